@@ -1,0 +1,28 @@
+"""affmotion: smooth, low-distortion affine spline motions through keyframes.
+
+An implementation of Hyun, Jüttler and Kim, "Minimizing the Distortion of
+Affine Spline Motions" (2002): interpolate affine keyframes by a C2 B-spline
+motion, refine it by knot insertion and degree elevation, and minimise
+rigidity and energy objectives while every keyframe stays interpolated.
+"""
+
+from .interpolation import interpolate
+from .keyframes import Keyframes
+from .motion import AffineSplineMotion
+from .objectives import Energy, Objective, Rigidity
+from .optimization import OptimizationResult, optimize
+from .parameterization import parameterize
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "AffineSplineMotion",
+    "Energy",
+    "Keyframes",
+    "Objective",
+    "OptimizationResult",
+    "Rigidity",
+    "interpolate",
+    "optimize",
+    "parameterize",
+]

@@ -1,0 +1,91 @@
+"""Checks at the public boundary.
+
+Each ``check_*`` converts its argument to a float64 array, validates it and
+returns what it checked, so that callers go on with exactly the checked value.
+Messages name the argument, what was expected and what came.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+
+def _shape_text(shape: tuple[int | None | str, ...]) -> str:
+    return "(" + ", ".join("…" if s is None else str(s) for s in shape) + (",)" if len(shape) == 1 else ")")
+
+
+def check_array(
+    value: ArrayLike,
+    name: str,
+    *,
+    ndim: int | None = None,
+    shape: tuple[int | None, ...] | None = None,
+    finite: bool = True,
+) -> np.ndarray:
+    """Convert ``value`` to a float64 array and check its shape and values.
+
+    Parameters
+    ----------
+    value : array-like
+        What the user gave.
+    name : str
+        The argument's name, used in messages.
+    ndim : int, optional
+        Required number of dimensions.
+    shape : tuple of int or None, optional
+        Required shape; ``None`` entries match any length.
+    finite : bool, default True
+        Reject NaN and infinite entries.
+
+    Returns
+    -------
+    array : ndarray
+        The checked float64 array (a copy when ``value`` was not float64).
+
+    Raises
+    ------
+    ValueError
+        When the value is not numeric, has the wrong shape, or is not finite.
+    """
+    try:
+        array = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"Expected `{name}` to be a numeric array, got {type(value).__name__}.") from error
+    if shape is not None:
+        ndim = len(shape)
+    if ndim is not None and array.ndim != ndim:
+        want = _shape_text(shape) if shape is not None else f"{ndim} dimensions"
+        raise ValueError(f"Expected `{name}` to have shape {want}, got {array.shape}.")
+    if shape is not None and any(s is not None and s != a for s, a in zip(shape, array.shape)):
+        raise ValueError(f"Expected `{name}` to have shape {_shape_text(shape)}, got {array.shape}.")
+    if finite and not np.all(np.isfinite(array)):
+        raise ValueError(f"`{name}` contains NaN or infinite values.")
+    return array
+
+
+def check_increasing(values: np.ndarray, name: str) -> np.ndarray:
+    """Require strictly increasing values (no repeats)."""
+    steps = np.diff(values)
+    if np.any(steps <= 0):
+        i = int(np.argmax(steps <= 0))
+        raise ValueError(
+            f"Expected `{name}` to be strictly increasing, got {name}[{i}] = {values[i]!r} "
+            f"and {name}[{i + 1}] = {values[i + 1]!r}."
+        )
+    return values
+
+
+def check_choice(value: str, name: str, choices: tuple[str, ...]) -> str:
+    """Require ``value`` to be one of ``choices``."""
+    if not isinstance(value, str) or value not in choices:
+        options = ", ".join(repr(c) for c in choices)
+        raise ValueError(f"Expected `{name}` to be one of {options}, got {value!r}.")
+    return value
+
+
+def check_positive_int(value: int, name: str, *, minimum: int = 0) -> int:
+    """Require an integer ``>= minimum``."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise ValueError(f"Expected `{name}` to be an integer >= {minimum}, got {value!r}.")
+    return int(value)

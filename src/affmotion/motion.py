@@ -1,0 +1,356 @@
+"""Affine spline motions x ↦ v(t) + A(t) x (paper Section 2.1, eq. 4–7)."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy.interpolate import BSpline
+
+from . import _bspline
+from ._validation import check_array, check_positive_int
+from .keyframes import homogeneous
+
+
+class AffineSplineMotion:
+    """An immutable B-spline motion ``x ↦ v(t) + A(t) x``.
+
+    ``[A(t) | v(t)] = Σ_k N_k(t) C_k`` with B-splines ``N_k`` of the given
+    degree over a clamped knot vector. The trajectory of every point is a
+    B-spline curve of the same degree and knots (paper eq. 7).
+
+    Parameters
+    ----------
+    knots : array-like, shape (n + degree + 1,)
+        Clamped knot vector: non-decreasing, the end knots repeated
+        ``degree + 1`` times, interior knots at most ``degree`` times (so the
+        motion is continuous).
+    coefficients : array-like, shape (n, d, d+1)
+        Control matrices ``C_k = [A_k | v_k]``.
+    degree : int
+        Polynomial degree p >= 1.
+
+    Raises
+    ------
+    ValueError
+        On a knot vector that is not clamped, decreasing, too repetitive, or
+        does not fit the number of coefficients; on non-finite entries.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from affmotion import AffineSplineMotion
+    >>> rot = np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]])
+    >>> motion = AffineSplineMotion.bezier([np.eye(3), rot])
+    >>> motion.motion(0.5)
+    array([[ 0.5, -0.5,  0. ],
+           [ 0.5,  0.5,  0. ],
+           [ 0. ,  0. ,  1. ]])
+    >>> motion.elevate_degree(2).insert_knots([0.25]).motion(0.5).round(12)
+    array([[ 0.5, -0.5,  0. ],
+           [ 0.5,  0.5,  0. ],
+           [ 0. ,  0. ,  1. ]])
+    """
+
+    def __init__(self, knots: ArrayLike, coefficients: ArrayLike, degree: int) -> None:
+        p = check_positive_int(degree, "degree", minimum=1)
+        t = check_array(knots, "knots", ndim=1)
+        c = check_array(coefficients, "coefficients", ndim=3)
+        n, d, cols = c.shape
+        if cols != d + 1 or d < 1:
+            raise ValueError(f"Expected `coefficients` to have shape (n, d, d+1), got {c.shape}.")
+        if n < p + 1:
+            raise ValueError(f"Expected at least degree + 1 = {p + 1} coefficients, got {n}.")
+        if t.size != n + p + 1:
+            raise ValueError(
+                f"Expected `knots` to have n + degree + 1 = {n + p + 1} entries for {n} coefficients "
+                f"of degree {p}, got {t.size}."
+            )
+        if np.any(np.diff(t) < 0):
+            raise ValueError("Expected `knots` to be non-decreasing.")
+        if not (np.all(t[: p + 1] == t[0]) and np.all(t[-p - 1 :] == t[-1]) and t[0] < t[-1]):
+            raise ValueError(
+                f"Expected `knots` to be clamped: the first and the last knot repeated degree + 1 = {p + 1} "
+                f"times around a domain of positive length, got {t[: p + 1].tolist()} … {t[-p - 1 :].tolist()}."
+            )
+        _check_interior_multiplicity(t[p + 1 : -p - 1], p, "knots")
+        self._init_fast(t, c, p)
+
+    def _init_fast(self, knots: np.ndarray, coefficients: np.ndarray, degree: int) -> None:
+        knots = np.array(knots, dtype=float)
+        coefficients = np.array(coefficients, dtype=float)
+        knots.setflags(write=False)
+        coefficients.setflags(write=False)
+        self._knots = knots
+        self._coefficients = coefficients
+        self._degree = degree
+
+    @classmethod
+    def construct_fast(cls, knots: np.ndarray, coefficients: np.ndarray, degree: int) -> "AffineSplineMotion":
+        """Build a motion without validation, for internal calls on checked data."""
+        self = cls.__new__(cls)
+        self._init_fast(knots, coefficients, degree)
+        return self
+
+    @classmethod
+    def bezier(cls, control_matrices: ArrayLike, domain: tuple[float, float] = (0.0, 1.0)) -> "AffineSplineMotion":
+        """A Bézier motion (one polynomial piece) from its control matrices.
+
+        Parameters
+        ----------
+        control_matrices : array-like, shape (p+1, d+1, d+1) or (p+1, d, d+1)
+            Homogeneous control matrices, or their top d rows ``[A_k | v_k]``.
+        domain : (float, float), default (0, 1)
+
+        Returns
+        -------
+        AffineSplineMotion
+            Of degree p, interpolating the first and last control matrix at
+            the ends of the domain.
+        """
+        c = check_array(control_matrices, "control_matrices", ndim=3)
+        count, rows, cols = c.shape
+        if rows == cols:
+            d = rows - 1
+            last = np.zeros(cols)
+            last[-1] = 1.0
+            if not np.all(c[:, d, :] == last):
+                raise ValueError(f"`control_matrices` are not affine: every last row must be {last.tolist()}.")
+            c = c[:, :d, :]
+        elif cols != rows + 1:
+            raise ValueError(f"Expected `control_matrices` to have shape (p+1, d+1, d+1), got {c.shape}.")
+        if count < 2:
+            raise ValueError(f"Expected at least 2 control matrices, got {count}.")
+        lo, hi = (float(x) for x in check_array(domain, "domain", shape=(2,)))
+        if not lo < hi:
+            raise ValueError(f"Expected `domain` = (a, b) with a < b, got ({lo}, {hi}).")
+        p = count - 1
+        knots = np.r_[np.full(p + 1, lo), np.full(p + 1, hi)]
+        return cls.construct_fast(knots, c, p)
+
+    # --- properties -----------------------------------------------------------------
+
+    @property
+    def knots(self) -> np.ndarray:
+        """ndarray, shape (n + degree + 1,): the clamped knot vector (read-only)."""
+        return self._knots
+
+    @property
+    def coefficients(self) -> np.ndarray:
+        """ndarray, shape (n, d, d+1): control matrices ``[A_k | v_k]`` (read-only)."""
+        return self._coefficients
+
+    @property
+    def degree(self) -> int:
+        """int: the polynomial degree p."""
+        return self._degree
+
+    @property
+    def dim(self) -> int:
+        """int: the dimension d of the space."""
+        return self._coefficients.shape[1]
+
+    @property
+    def domain(self) -> tuple[float, float]:
+        """(float, float): the parameter interval [a, b]."""
+        return float(self._knots[0]), float(self._knots[-1])
+
+    @property
+    def breakpoints(self) -> np.ndarray:
+        """ndarray, shape (B,): the distinct knots, ends included."""
+        return np.unique(self._knots)
+
+    @property
+    def bspline(self) -> BSpline:
+        """scipy.interpolate.BSpline: the motion as a SciPy spline, coefficients (n, d, d+1).
+
+        A fresh copy of the data on every access, so changing it cannot
+        change the motion.
+        """
+        return BSpline(self._knots.copy(), self._coefficients.copy(), self._degree, extrapolate=False)
+
+    def _derivative(self, nu: int) -> BSpline:
+        # A private spline per order (never the public `bspline`, which callers may
+        # change). Differentiated by hand: SciPy's BSpline.derivative refuses interior
+        # knots of multiplicity >= degree - nu + 2, which a valid motion may have; the
+        # terms with a zero knot difference belong to B-splines that vanish, so drop them.
+        cache = self.__dict__.setdefault("_derivatives", {})
+        if nu not in cache:
+            t, c, k = self._knots, self._coefficients, self._degree
+            for _ in range(nu):
+                gap = (t[k + 1 : -1] - t[1 : -k - 1]).reshape((-1,) + (1,) * (c.ndim - 1))
+                c = np.where(gap > 0, k * np.diff(c, axis=0) / np.where(gap > 0, gap, 1.0), 0.0)
+                t, k = t[1:-1], k - 1
+            cache[nu] = BSpline(t.copy(), c.copy(), k, extrapolate=False)
+        return cache[nu]
+
+    # --- evaluation -----------------------------------------------------------------
+
+    def _parameters(self, t: ArrayLike) -> np.ndarray:
+        x = check_array(t, "t")
+        lo, hi = self.domain
+        slack = 1e-12 * max(1.0, hi - lo, abs(lo), abs(hi))
+        if x.size and (np.min(x) < lo - slack or np.max(x) > hi + slack):
+            raise ValueError(f"Expected `t` inside the domain [{lo:g}, {hi:g}], got values in [{np.min(x):g}, {np.max(x):g}].")
+        return np.clip(x, lo, hi)
+
+    def rows(self, t: ArrayLike, nu: int = 0) -> np.ndarray:
+        """The top d rows ``[A(t) | v(t)]`` (or their nu-th derivative).
+
+        Parameters
+        ----------
+        t : array-like, shape (...)
+        nu : int, default 0
+
+        Returns
+        -------
+        rows : ndarray, shape (..., d, d+1)
+        """
+        nu = check_positive_int(nu, "nu")
+        x = self._parameters(t)
+        if nu > self._degree:
+            return np.zeros(x.shape + self._coefficients.shape[1:])
+        return self._derivative(nu)(x)
+
+    def motion(self, t: ArrayLike, nu: int = 0) -> np.ndarray:
+        """Homogeneous matrices of the motion (or of its nu-th derivative).
+
+        Parameters
+        ----------
+        t : array-like, shape (...)
+            Parameters inside the domain.
+        nu : int, default 0
+            Order of derivative; for nu > 0 the last row is zero.
+
+        Returns
+        -------
+        matrices : ndarray, shape (..., d+1, d+1)
+        """
+        r = self.rows(t, nu)
+        out = np.zeros(r.shape[:-2] + (self.dim + 1, self.dim + 1))
+        out[..., :-1, :] = r
+        if nu == 0:
+            out[..., -1, -1] = 1.0
+        return out
+
+    def linear(self, t: ArrayLike, nu: int = 0) -> np.ndarray:
+        """The linear part A(t) (or its derivative), shape (..., d, d)."""
+        return self.rows(t, nu)[..., :-1]
+
+    def translation(self, t: ArrayLike, nu: int = 0) -> np.ndarray:
+        """The translation v(t) (or its derivative), shape (..., d)."""
+        return self.rows(t, nu)[..., -1]
+
+    def apply(self, points: ArrayLike, t: ArrayLike) -> np.ndarray:
+        """Positions of object points at the given parameters.
+
+        Parameters
+        ----------
+        points : array-like, shape (N, d)
+        t : array-like, shape (m,)
+
+        Returns
+        -------
+        positions : ndarray, shape (m, N, d)
+        """
+        pts = check_array(points, "points", shape=(None, self.dim))
+        r = self.rows(np.atleast_1d(check_array(t, "t", ndim=None)))
+        return np.einsum("mrc,nc->mnr", r[..., :-1], pts) + r[:, None, :, -1]
+
+    def trajectory(self, point: ArrayLike) -> BSpline:
+        """The path of one object point as a B-spline curve (paper eq. 7).
+
+        Parameters
+        ----------
+        point : array-like, shape (d,)
+
+        Returns
+        -------
+        curve : scipy.interpolate.BSpline
+            Same knots and degree, control points ``v_k + A_k point`` of shape (n, d).
+        """
+        x = check_array(point, "point", shape=(self.dim,))
+        control = self._coefficients[..., :-1] @ x + self._coefficients[..., -1]
+        return BSpline(self._knots.copy(), control, self._degree, extrapolate=False)
+
+    def homogeneous_coefficients(self) -> np.ndarray:
+        """Control matrices as homogeneous matrices, shape (n, d+1, d+1)."""
+        return homogeneous(self._coefficients[..., :-1], self._coefficients[..., -1])
+
+    # --- refinement -----------------------------------------------------------------
+
+    def insert_knots(self, x: ArrayLike) -> "AffineSplineMotion":
+        """Insert knots without changing the motion (Oslo algorithm).
+
+        Parameters
+        ----------
+        x : array-like, shape (k,)
+            New knots strictly inside the domain, in any order; a value may
+            repeat (or repeat an existing knot) while its multiplicity stays
+            at most the degree.
+
+        Returns
+        -------
+        AffineSplineMotion
+            The same motion over the refined knot vector.
+
+        Raises
+        ------
+        ValueError
+            For knots outside the open domain or a multiplicity above the degree.
+        """
+        new = check_array(x, "x", ndim=None).ravel()
+        if new.size == 0:
+            return self
+        lo, hi = self.domain
+        if np.any(new <= lo) or np.any(new >= hi):
+            raise ValueError(f"Expected the new knots `x` strictly inside the domain ({lo:g}, {hi:g}), got {np.sort(new).tolist()}.")
+        p = self._degree
+        knots = np.sort(np.concatenate([self._knots, new]))
+        _check_interior_multiplicity(knots[p + 1 : -p - 1], p, "x", inserted=True)
+        return self.construct_fast(knots, _bspline.refine(self._knots, self._coefficients, p, knots), p)
+
+    def elevate_degree(self, by: int = 1) -> "AffineSplineMotion":
+        """Raise the degree without changing the motion.
+
+        Each distinct knot gains ``by`` in multiplicity, so the continuity
+        at every knot is unchanged.
+
+        Parameters
+        ----------
+        by : int, default 1
+
+        Returns
+        -------
+        AffineSplineMotion
+            Of degree ``degree + by``.
+        """
+        by = check_positive_int(by, "by")
+        knots, coefficients, p = self._knots, self._coefficients, self._degree
+        for _ in range(by):
+            knots, coefficients = _bspline.elevate(knots, coefficients, p)
+            p += 1
+        return self.construct_fast(knots, coefficients, p)
+
+    def with_coefficients(self, coefficients: np.ndarray) -> "AffineSplineMotion":
+        """The same knots and degree with other control matrices (unchecked shape (n, d, d+1))."""
+        return self.construct_fast(self._knots, coefficients, self._degree)
+
+    def __repr__(self) -> str:
+        lo, hi = self.domain
+        return (
+            f"<AffineSplineMotion (degree={self._degree}, dim={self.dim}, "
+            f"coefficients={self._coefficients.shape[0]}, domain=[{lo:g}, {hi:g}])>"
+        )
+
+
+def _check_interior_multiplicity(interior: np.ndarray, degree: int, name: str, inserted: bool = False) -> None:
+    if interior.size == 0:
+        return
+    values, counts = np.unique(interior, return_counts=True)
+    worst = int(np.argmax(counts))
+    if counts[worst] > degree:
+        what = "after insertion " if inserted else ""
+        raise ValueError(
+            f"Knot {values[worst]:g} would have multiplicity {counts[worst]} {what}in `{name}`; "
+            f"at most the degree ({degree}) keeps the motion continuous."
+        )

@@ -1,0 +1,553 @@
+"""Objective functions: rigidity R, R* and energy E (paper Section 3, eq. 12–14).
+
+All objectives are polynomials in the control coefficients (R and R* quartic,
+E quadratic) whose integrands are, on each knot span, polynomials in t. They
+are integrated exactly by Gauss–Legendre quadrature on every span with the
+number of nodes the integrand's degree needs (``../notes/math.md`` §4):
+
+========  ===================  =================
+measure   integrand degree     nodes per span
+========  ===================  =================
+R         4p − 2               2p
+R*        4p − 4               2p − 1
+E         2p − 4               max(1, p − 1)
+========  ===================  =================
+
+Derivatives are analytic. A coefficient touches only the spans under its
+B-spline, so the Hessian is block banded: its blocks couple control points
+k and l only for |k − l| <= p. The assembly works span by span, vectorised
+over spans and nodes, in chunks so that memory stays bounded.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import ArrayLike
+
+from . import _bspline
+from ._validation import check_array
+from .motion import AffineSplineMotion
+
+# Spans handled at once by the assembly; bounds the temporaries to a few MB.
+_CHUNK_NODES = 4096
+
+
+class Assembly:
+    """Accumulated value, gradient and block-banded Hessian of an objective.
+
+    Parameters
+    ----------
+    motion : AffineSplineMotion
+    gradient, hessian : bool
+        What to accumulate besides the value.
+
+    Attributes
+    ----------
+    value : float
+    gradient : ndarray, shape (n, d, d+1), or None
+    blocks : ndarray, shape (n, p+1, D, D), or None
+        ``blocks[k, j]`` is the Hessian block coupling control points k and
+        k + j over the D = d(d+1) entries of each control matrix in C order.
+    """
+
+    def __init__(self, motion: AffineSplineMotion, gradient: bool = True, hessian: bool = True) -> None:
+        n, d, cols = motion.coefficients.shape
+        p = motion.degree
+        self.motion = motion
+        self.value = 0.0
+        self.gradient = np.zeros((n, d, cols)) if gradient else None
+        self.blocks = np.zeros((n, p + 1, d * cols, d * cols)) if hessian else None
+
+    def add_gradient(self, spans: np.ndarray, local: np.ndarray) -> None:
+        """Add local gradients, shape (S, p+1, d, d+1), of the given spans."""
+        p = self.motion.degree
+        for a in range(p + 1):
+            # Span indices are distinct, so these fancy-index updates never collide.
+            self.gradient[spans - p + a] += local[:, a]
+
+    def add_hessian(self, spans: np.ndarray, local: np.ndarray) -> None:
+        """Add local Hessians, shape (S, p+1, D, p+1, D), of the given spans."""
+        p = self.motion.degree
+        for a in range(p + 1):
+            for b in range(a, p + 1):
+                self.blocks[spans - p + a, b - a] += local[:, a, :, b, :]
+
+
+def blocks_to_sparse(blocks: np.ndarray) -> sp.csr_array:
+    """The symmetric matrix of block-banded upper storage as a sparse array.
+
+    Parameters
+    ----------
+    blocks : ndarray, shape (n, w, D, D)
+        ``blocks[k, j]`` couples block rows k and k + j (j < w).
+
+    Returns
+    -------
+    matrix : scipy.sparse.csr_array, shape (n*D, n*D)
+    """
+    n, w, D, _ = blocks.shape
+    k = np.arange(n)[:, None]
+    j = np.arange(w)[None, :]
+    valid = (k + j) < n
+    kk, jj = np.broadcast_to(k, valid.shape)[valid], np.broadcast_to(j, valid.shape)[valid]
+    data = blocks[kk, jj]  # (B, D, D)
+    e = np.arange(D)
+    rows = (kk * D)[:, None, None] + e[None, :, None]
+    cols = ((kk + jj) * D)[:, None, None] + e[None, None, :]
+    rows = np.broadcast_to(rows, data.shape)
+    cols = np.broadcast_to(cols, data.shape)
+    off = jj > 0
+    all_rows = np.concatenate([rows.ravel(), cols[off].ravel()])
+    all_cols = np.concatenate([cols.ravel(), rows[off].ravel()])
+    all_data = np.concatenate([data.ravel(), data[off].ravel()])
+    return sp.coo_array((all_data, (all_rows, all_cols)), shape=(n * D, n * D)).tocsr()
+
+
+class Objective:
+    """Base class of the objectives: a smooth function of a motion's coefficients.
+
+    Objectives combine linearly: ``2.0 * Rigidity() + 0.1 * Energy(points)``
+    is an objective. Subclasses implement :meth:`assemble` and :meth:`integrand`.
+    """
+
+    def __call__(self, motion: AffineSplineMotion) -> float:
+        return self.value(motion)
+
+    def value(self, motion: AffineSplineMotion) -> float:
+        """The objective's value (a float)."""
+        acc = Assembly(motion, gradient=False, hessian=False)
+        self.assemble(acc, 1.0)
+        return acc.value
+
+    def gradient(self, motion: AffineSplineMotion) -> np.ndarray:
+        """Gradient with respect to the coefficients, shape (n, d, d+1)."""
+        acc = Assembly(motion, gradient=True, hessian=False)
+        self.assemble(acc, 1.0)
+        return acc.gradient
+
+    def hessian(self, motion: AffineSplineMotion) -> sp.csr_array:
+        """Hessian over the C-order flattening of the coefficients.
+
+        Returns
+        -------
+        hessian : scipy.sparse.csr_array, shape (n*d*(d+1), n*d*(d+1))
+            Symmetric and banded with half bandwidth below (p+1)·d(d+1).
+        """
+        acc = Assembly(motion, gradient=False, hessian=True)
+        self.assemble(acc, 1.0)
+        return blocks_to_sparse(acc.blocks)
+
+    def assemble(self, acc: Assembly, scale: float) -> None:  # pragma: no cover - abstract
+        """Add ``scale`` times the value (and derivatives) to ``acc``."""
+        raise NotImplementedError
+
+    def change(self, motion: AffineSplineMotion, step: np.ndarray) -> float:  # pragma: no cover - abstract
+        """f(C + step) − f(C), computed without cancellation.
+
+        Near an optimum the change of the value drowns in the rounding error
+        of two separate evaluations; expanding the polynomial objective in the
+        step keeps it accurate to rounding of the change itself, which is what
+        the line search compares.
+
+        Parameters
+        ----------
+        motion : AffineSplineMotion
+        step : ndarray, shape (n, d, d+1)
+
+        Returns
+        -------
+        float
+        """
+        raise NotImplementedError
+
+    def integrand(self, motion: AffineSplineMotion, t: ArrayLike) -> np.ndarray:  # pragma: no cover - abstract
+        """The integrand at parameters t, shape (len(t),)."""
+        raise NotImplementedError
+
+    def active_columns(self, dim: int) -> np.ndarray:
+        """Which columns of ``[A | v]`` the objective depends on, bool (d+1,)."""
+        return np.ones(dim + 1, dtype=bool)
+
+    def validate(self, dim: int) -> None:
+        """Raise ValueError when the objective does not fit motions in R^dim."""
+
+    # Linear combinations ------------------------------------------------------------
+
+    def __mul__(self, factor: float) -> "Objective":
+        factor = _check_factor(factor)
+        return LinearCombination(((factor, self),))
+
+    __rmul__ = __mul__
+
+    def __add__(self, other: "Objective") -> "Objective":
+        if not isinstance(other, Objective):
+            return NotImplemented
+        return LinearCombination(_terms(self) + _terms(other))
+
+    def __radd__(self, other: object) -> "Objective":
+        # sum([...]) starts from 0.
+        if isinstance(other, (int, float)) and other == 0:
+            return self
+        return NotImplemented
+
+
+def _check_factor(factor: object) -> float:
+    if isinstance(factor, bool) or not isinstance(factor, (int, float, np.floating, np.integer)):
+        raise TypeError(f"Objectives are scaled by real numbers, got {type(factor).__name__}.")
+    value = float(factor)
+    if not np.isfinite(value) or value < 0:
+        raise ValueError(f"Expected a finite, non-negative weight for an objective, got {factor!r}.")
+    return value
+
+
+def _terms(objective: Objective) -> tuple[tuple[float, Objective], ...]:
+    if isinstance(objective, LinearCombination):
+        return objective.terms
+    return ((1.0, objective),)
+
+
+class LinearCombination(Objective):
+    """A weighted sum of objectives.
+
+    Parameters
+    ----------
+    terms : sequence of (float, Objective)
+        Non-negative weights and their objectives.
+    """
+
+    def __init__(self, terms: tuple[tuple[float, Objective], ...]) -> None:
+        self.terms = tuple((_check_factor(w), o) for w, o in terms)
+
+    def assemble(self, acc: Assembly, scale: float) -> None:
+        for weight, objective in self.terms:
+            if weight:
+                objective.assemble(acc, scale * weight)
+
+    def integrand(self, motion: AffineSplineMotion, t: ArrayLike) -> np.ndarray:
+        return sum(w * o.integrand(motion, t) for w, o in self.terms)
+
+    def change(self, motion: AffineSplineMotion, step: np.ndarray) -> float:
+        return float(sum(w * o.change(motion, step) for w, o in self.terms if w))
+
+    def active_columns(self, dim: int) -> np.ndarray:
+        masks = [o.active_columns(dim) for w, o in self.terms if w]
+        return np.logical_or.reduce(masks) if masks else np.zeros(dim + 1, dtype=bool)
+
+    def validate(self, dim: int) -> None:
+        for _, objective in self.terms:
+            objective.validate(dim)
+
+    def __mul__(self, factor: float) -> "Objective":
+        factor = _check_factor(factor)
+        return LinearCombination(tuple((factor * w, o) for w, o in self.terms))
+
+    __rmul__ = __mul__
+
+    def __repr__(self) -> str:
+        return " + ".join(f"{w:g} * {o!r}" for w, o in self.terms)
+
+
+def _chunks(count: int, size: int):
+    for start in range(0, count, size):
+        yield slice(start, min(start + size, count))
+
+
+@dataclass(frozen=True)
+class _SpanData:
+    spans: np.ndarray  # (S,)
+    weights: np.ndarray  # (S, q)
+    basis: np.ndarray  # (S, q, order+1, p+1)
+    local: np.ndarray  # (S, p+1, d, d+1)
+    step: np.ndarray | None = None  # (S, p+1, d, d+1): local coefficients of a step
+
+
+def _span_data(motion: AffineSplineMotion, nodes_per_span: int, order: int, step: np.ndarray | None = None):
+    """Quadrature data span chunk by span chunk (with a step's local coefficients, if given)."""
+    knots, p, coefficients = motion.knots, motion.degree, motion.coefficients
+    spans, nodes, weights = _bspline.span_quadrature(knots, p, nodes_per_span)
+    q = nodes_per_span
+    for part in _chunks(spans.size, max(1, _CHUNK_NODES // q)):
+        s = spans[part]
+        x = nodes[part].ravel()
+        basis = _bspline.basis_derivatives(knots, p, x, np.repeat(s, q), order)
+        index = s[:, None] - p + np.arange(p + 1)
+        yield _SpanData(
+            s, weights[part], basis.reshape(s.size, q, order + 1, p + 1), coefficients[index],
+            None if step is None else step[index],
+        )
+
+
+def _point_basis(motion: AffineSplineMotion, t: ArrayLike, order: int) -> _SpanData:
+    """Basis data at arbitrary parameters, one 'span' per parameter."""
+    x = motion._parameters(t).ravel()
+    p = motion.degree
+    spans = _bspline.find_spans(motion.knots, p, x)
+    basis = _bspline.basis_derivatives(motion.knots, p, x, spans, order)
+    local = motion.coefficients[spans[:, None] - p + np.arange(p + 1)]
+    return _SpanData(spans, np.ones((x.size, 1)), basis[:, None], local)
+
+
+class Rigidity(Objective):
+    """Rigidity of the motion: R (``order=1``, eq. 12) or R* (``order=2``, eq. 13).
+
+    ``∫ Σ_ij w_ij (d^order/dt^order  q_iᵀ A(t)ᵀ A(t) q_j)² dt`` over the domain,
+    the sum running over all ordered pairs (i, j) exactly as in the paper.
+    Both vanish for rigid motions; only the linear part A(t) enters.
+
+    Parameters
+    ----------
+    test_vectors : array-like, shape (T, d), optional
+        Vectors spanning R^d; default the unit axes.
+    weights : array-like, shape (T, T), optional
+        Non-negative weights w_ij; default all ones.
+    order : {1, 2}, default 2
+
+    Raises
+    ------
+    ValueError
+        For test vectors that do not span R^d, negative or non-finite
+        weights, weights of the wrong shape, or another order.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from affmotion import AffineSplineMotion, Rigidity
+    >>> stretch = AffineSplineMotion.bezier([np.eye(3), np.diag([2.0, 1.0, 1.0])])
+    >>> round(Rigidity(order=1)(stretch), 12)   # g_11 = (1 + t)², ∫ (2(1+t))² dt = 28/3
+    9.333333333333
+    """
+
+    def __init__(self, test_vectors: ArrayLike | None = None, weights: ArrayLike | None = None, order: int = 2) -> None:
+        if order not in (1, 2) or isinstance(order, bool):
+            raise ValueError(f"Expected `order` 1 (R) or 2 (R*), got {order!r}.")
+        self.order = int(order)
+        self.test_vectors = None if test_vectors is None else check_array(test_vectors, "test_vectors", ndim=2)
+        if self.test_vectors is not None:
+            T, d = self.test_vectors.shape
+            if np.linalg.matrix_rank(self.test_vectors) < d:
+                raise ValueError(f"Expected `test_vectors` to span R^{d}; the {T} given span less.")
+        self.weights = None if weights is None else check_array(weights, "weights", ndim=2)
+        if self.weights is not None:
+            if self.weights.shape[0] != self.weights.shape[1]:
+                raise ValueError(f"Expected `weights` to have shape (T, T), got {self.weights.shape}.")
+            if np.any(self.weights < 0):
+                raise ValueError("Expected non-negative `weights`.")
+            if self.test_vectors is not None and self.weights.shape[0] != self.test_vectors.shape[0]:
+                raise ValueError(
+                    f"Expected `weights` of shape ({self.test_vectors.shape[0]}, {self.test_vectors.shape[0]}) "
+                    f"for {self.test_vectors.shape[0]} test vectors, got {self.weights.shape}."
+                )
+
+    def resolved(self, dim: int) -> tuple[np.ndarray, np.ndarray]:
+        """Test vectors (T, d) and weights (T, T) for motions in R^dim."""
+        self.validate(dim)
+        q = np.eye(dim) if self.test_vectors is None else self.test_vectors
+        w = np.ones((q.shape[0], q.shape[0])) if self.weights is None else self.weights
+        return q, w
+
+    def validate(self, dim: int) -> None:
+        if self.test_vectors is not None and self.test_vectors.shape[1] != dim:
+            raise ValueError(
+                f"The rigidity's test vectors are in R^{self.test_vectors.shape[1]}, the motion in R^{dim}."
+            )
+        if self.weights is not None and self.test_vectors is None and self.weights.shape[0] != dim:
+            raise ValueError(
+                f"Expected `weights` of shape ({dim}, {dim}) for the {dim} unit axes, got {self.weights.shape}."
+            )
+
+    def active_columns(self, dim: int) -> np.ndarray:
+        mask = np.ones(dim + 1, dtype=bool)
+        mask[dim] = False
+        return mask
+
+    def nodes_per_span(self, degree: int) -> int:
+        """Gauss nodes that integrate the degree-(4p − 2·order) integrand exactly."""
+        return max(1, 2 * degree - self.order + 1)
+
+    def _pairs(self) -> list[tuple[int, int, float]]:
+        # Leibniz: (a·b)^(o) = Σ_α binom(o, α) a^(α) b^(o−α).
+        return [(0, 1, 1.0), (1, 0, 1.0)] if self.order == 1 else [(0, 2, 1.0), (1, 1, 2.0), (2, 0, 1.0)]
+
+    def _images(self, data: _SpanData, q: np.ndarray, local: np.ndarray | None = None):
+        """Y[s, m, α, r, i] = (A^(α)(t_m) q_i)_r and the Leibniz partners Ỹ."""
+        d = q.shape[1]
+        local = data.local if local is None else local
+        images = np.einsum("sarc,ic->sari", local[..., :d], q)
+        y = np.einsum("smga,sari->smgri", data.basis, images)
+        partner = np.stack([c * y[:, :, b] for _, b, c in self._pairs()], axis=2)  # Ỹ_α = c·Y_(o−α)
+        return y, partner
+
+    def _gram_derivative(self, y: np.ndarray, partner: np.ndarray) -> np.ndarray:
+        # g_ij^(o) = Σ_α Σ_r Y_α,r,i Ỹ_α,r,j
+        return np.einsum("smgri,smgrj->smij", y[:, :, : self.order + 1], partner)
+
+    def integrand(self, motion: AffineSplineMotion, t: ArrayLike) -> np.ndarray:
+        q, w = self.resolved(motion.dim)
+        data = _point_basis(motion, t, self.order)
+        y, partner = self._images(data, q)
+        g = self._gram_derivative(y, partner)[:, 0]
+        return np.einsum("ij,sij->s", w, g**2)
+
+    def change(self, motion: AffineSplineMotion, step: np.ndarray) -> float:
+        q, w = self.resolved(motion.dim)
+        o = self.order
+        total = 0.0
+        for data in _span_data(motion, self.nodes_per_span(motion.degree), o, step):
+            y, partner = self._images(data, q)
+            dy, dpartner = self._images(data, q, data.step)
+            g = self._gram_derivative(y, partner)
+            # Δg = Σ_α Y·Ỹδ + Yδ·Ỹ + Yδ·Ỹδ, from the bilinear form, never as g(C+δ) − g(C).
+            dg = (
+                self._gram_derivative(y, dpartner)
+                + self._gram_derivative(dy, partner)
+                + self._gram_derivative(dy, dpartner)
+            )
+            total += float(np.einsum("sm,ij,smij->", data.weights, w, dg * (2.0 * g + dg)))
+        return total
+
+    def assemble(self, acc: Assembly, scale: float) -> None:
+        motion = acc.motion
+        d, p = motion.dim, motion.degree
+        q, w = self.resolved(d)
+        for data in _span_data(motion, self.nodes_per_span(p), self.order):
+            y, partner = self._images(data, q)
+            g = self._gram_derivative(y, partner)  # (S, m, T, T)
+            omega = scale * data.weights  # (S, m)
+            acc.value += float(np.einsum("sm,ij,smij->", omega, w, g**2))
+            if acc.gradient is None and acc.blocks is None:
+                continue
+            phi = 2.0 * omega[:, :, None, None] * w * g
+            phi_sym = phi + np.swapaxes(phi, 2, 3)
+            basis = data.basis[:, :, : self.order + 1]  # (S, m, α, a)
+            if acc.gradient is not None:
+                # ∂/∂A_a[r,c] = Σ_m Σ_α B_α,a Σ_i q_ic Σ_j Φ̄_ij Ỹ_α,r,j
+                z = np.einsum("smij,smgrj->smgri", phi_sym, partner)
+                local = np.zeros(data.local.shape)
+                local[..., :d] = np.einsum("smga,ic,smgri->sarc", basis, q, z)
+                acc.add_gradient(data.spans, local)
+            if acc.blocks is not None:
+                acc.add_hessian(data.spans, self._local_hessian(data, q, w, omega, phi_sym, y, partner, scale))
+
+    def _local_hessian(self, data, q, w, omega, phi_sym, y, partner, scale):
+        S, m, _, n_local = data.basis.shape
+        d = q.shape[1]
+        T = q.shape[0]
+        o = self.order
+        basis = data.basis[:, :, : o + 1]
+        # Gauss–Newton part Σ 2 ω w_ij ∇g_ij ∇g_ijᵀ with
+        # ∇g_ij[a,r,c] = Σ_α B_α,a (q_ic Ỹ_α,r,j + q_jc Ỹ_α,r,i).
+        bp = np.einsum("smga,smgrj->smarj", basis, partner)  # (S, m, a, r, j)
+        jac = np.einsum("ic,smarj->smijarc", q, bp)
+        jac = jac + np.swapaxes(jac, 2, 3)
+        root = np.sqrt(2.0 * omega[:, :, None, None] * w)  # (S, m, T, T)
+        jac = (root[..., None, None, None] * jac).reshape(S, m * T * T, n_local * d * d)
+        gauss_newton = np.matmul(np.swapaxes(jac, 1, 2), jac).reshape(S, n_local, d, d, n_local, d, d)
+        # Second-order part Σ Φ_ij ∇²g_ij = δ_rr' Σ_m Σ_α B_α,a B̃_α,b (qᵀ Φ̄ q)_cc'
+        psi = np.einsum("ic,smij,je->smce", q, phi_sym, q)
+        partner_basis = np.stack([c * data.basis[:, :, b] for _, b, c in self._pairs()], axis=2)
+        second = np.einsum("smga,smgb,smce->sabce", basis, partner_basis, psi)
+        full = np.zeros((S, n_local, d, d + 1, n_local, d, d + 1))
+        full[:, :, :, :d, :, :, :d] = gauss_newton.transpose(0, 1, 2, 3, 4, 5, 6)
+        eye = np.eye(d)
+        full[:, :, :, :d, :, :, :d] += np.einsum("sabce,rt->sarcbte", second, eye)
+        D = d * (d + 1)
+        return full.reshape(S, n_local, D, n_local, D)
+
+    def __repr__(self) -> str:
+        name = "R" if self.order == 1 else "R*"
+        extra = "" if self.test_vectors is None else f", T={self.test_vectors.shape[0]}"
+        return f"Rigidity(order={self.order}{extra})  # {name}"
+
+
+class Energy(Objective):
+    """Energy of test-point trajectories, E = Σ_i m_i ∫ |x_i''(t)|² dt (eq. 14).
+
+    Quadratic in the coefficients: with p̃_i = (p_i, 1) and
+    P = Σ_i m_i p̃_i p̃_iᵀ, E = Σ_kl G_kl trace(C_k P C_lᵀ), where
+    G_kl = ∫ N_k'' N_l'' dt.
+
+    Parameters
+    ----------
+    points : array-like, shape (P, d)
+        Test points in the moving object.
+    masses : array-like, shape (P,), optional
+        Non-negative masses; default ones.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from affmotion import AffineSplineMotion, Energy
+    >>> # the origin moves along x(t) = t² on [0, 1]: ∫ |x''|² = 4
+    >>> c = np.zeros((3, 2, 3)); c[:, :, :2] = np.eye(2); c[2, 0, 2] = 1.0
+    >>> round(Energy([[0.0, 0.0]])(AffineSplineMotion.bezier(c)), 12)
+    4.0
+    """
+
+    def __init__(self, points: ArrayLike, masses: ArrayLike | None = None) -> None:
+        self.points = check_array(points, "points", ndim=2)
+        if self.points.shape[0] == 0:
+            raise ValueError("Expected at least one point in `points`.")
+        count = self.points.shape[0]
+        self.masses = np.ones(count) if masses is None else check_array(masses, "masses", shape=(count,))
+        if np.any(self.masses < 0):
+            raise ValueError("Expected non-negative `masses`.")
+
+    def validate(self, dim: int) -> None:
+        if self.points.shape[1] != dim:
+            raise ValueError(f"The energy's test points are in R^{self.points.shape[1]}, the motion in R^{dim}.")
+
+    def moments(self) -> np.ndarray:
+        """P = Σ_i m_i p̃_i p̃_iᵀ, shape (d+1, d+1)."""
+        homog = np.hstack([self.points, np.ones((self.points.shape[0], 1))])
+        return np.einsum("i,ic,ie->ce", self.masses, homog, homog)
+
+    def nodes_per_span(self, degree: int) -> int:
+        """Gauss nodes that integrate the degree-(2p − 4) integrand exactly."""
+        return max(1, degree - 1)
+
+    def integrand(self, motion: AffineSplineMotion, t: ArrayLike) -> np.ndarray:
+        self.validate(motion.dim)
+        second = motion.rows(np.ravel(t), 2)  # (len(t), d, d+1)
+        homog = np.hstack([self.points, np.ones((self.points.shape[0], 1))])
+        accel = np.einsum("src,ic->sir", second, homog)
+        return np.einsum("i,sir->s", self.masses, accel**2)
+
+    def change(self, motion: AffineSplineMotion, step: np.ndarray) -> float:
+        self.validate(motion.dim)
+        if motion.degree < 2:
+            return 0.0
+        moments = self.moments()
+        total = 0.0
+        for data in _span_data(motion, self.nodes_per_span(motion.degree), 2, step):
+            curvature = data.basis[:, :, 2]
+            gram = np.einsum("sm,sma,smb->sab", data.weights, curvature, curvature)
+            # ΔE = Σ G_ab trace((2 C_a + δ_a) P δ_bᵀ)
+            weighted = np.einsum("sab,sbrc,ce->sare", gram, data.step, moments)
+            total += float(np.einsum("sare,sare->", weighted, 2.0 * data.local + data.step))
+        return total
+
+    def assemble(self, acc: Assembly, scale: float) -> None:
+        motion = acc.motion
+        self.validate(motion.dim)
+        if motion.degree < 2:
+            return  # piecewise linear trajectories have no acceleration inside spans
+        d = motion.dim
+        moments = scale * self.moments()
+        for data in _span_data(motion, self.nodes_per_span(motion.degree), 2):
+            curvature = data.basis[:, :, 2]  # (S, m, a)
+            gram = np.einsum("sm,sma,smb->sab", data.weights, curvature, curvature)
+            weighted = np.einsum("sab,sbrc,ce->sare", gram, data.local, moments)
+            acc.value += float(np.einsum("sare,sare->", weighted, data.local))
+            if acc.gradient is not None:
+                acc.add_gradient(data.spans, 2.0 * weighted)
+            if acc.blocks is not None:
+                local = 2.0 * np.einsum("sab,rt,ce->sarcbte", gram, np.eye(d), moments)
+                n_local = gram.shape[1]
+                D = d * (d + 1)
+                acc.add_hessian(data.spans, local.reshape(gram.shape[0], n_local, D, n_local, D))
+
+    def __repr__(self) -> str:
+        return f"Energy(points={self.points.shape[0]})"

@@ -1,0 +1,248 @@
+"""Constraint-keeping Newton iteration (paper Section 4.3–4.4).
+
+The interpolation conditions are eliminated (:mod:`affmotion.constraints`), so
+every iterate meets the keyframes to rounding error. On the free unknowns the
+exact Hessian gives Newton's quadratic convergence near the optimum; away from
+it the Hessian may be indefinite and is shifted by a multiple of the identity
+until its banded Cholesky factorisation succeeds (Levenberg–Marquardt), and a
+backtracking line search makes sure the value never increases.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg as la
+from numpy.typing import ArrayLike
+from threadpoolctl import threadpool_limits
+
+from ._validation import check_positive_int
+from .constraints import InterpolationConstraints
+from .keyframes import Keyframes
+from .motion import AffineSplineMotion
+from .objectives import Assembly, Objective
+from .parameterization import resolve_times
+
+
+@dataclass(frozen=True)
+class OptimizationResult:
+    """What :func:`optimize` found.
+
+    Attributes
+    ----------
+    motion : AffineSplineMotion
+        The best iterate; it meets every keyframe to rounding error.
+    value : float
+        Objective at ``motion``.
+    initial_value : float
+        Objective at the start (after making it interpolate, if it did not).
+    iterations : int
+        Newton steps taken.
+    gradient_norm : float
+        Norm of the reduced gradient (over the free unknowns) at ``motion``.
+    initial_gradient_norm : float
+        The same at the start.
+    converged : bool
+    message : str
+        Why the iteration stopped.
+    history : tuple of float
+        Objective after each iteration, the start first; never increasing.
+    gradient_history : tuple of float
+        Reduced gradient norm after each iteration, the start first.
+    """
+
+    motion: AffineSplineMotion
+    value: float
+    initial_value: float
+    iterations: int
+    gradient_norm: float
+    initial_gradient_norm: float
+    converged: bool
+    message: str
+    history: tuple[float, ...] = field(repr=False)
+    gradient_history: tuple[float, ...] = field(repr=False)
+
+
+def _entry_mask(objective: Objective, dim: int) -> np.ndarray:
+    columns = objective.active_columns(dim)
+    return np.tile(columns, dim)  # entries (r, c) in C order
+
+
+def _keyframe_times(keyframes: Keyframes, times: ArrayLike | str | None, motion: AffineSplineMotion) -> np.ndarray:
+    t = resolve_times(keyframes, times)
+    lo, hi = motion.domain
+    if t[0] < lo - 1e-12 * max(1, abs(lo)) or t[-1] > hi + 1e-12 * max(1, abs(hi)):
+        raise ValueError(
+            f"The keyframe times [{t[0]:g}, {t[-1]:g}] lie outside the motion's domain [{lo:g}, {hi:g}]; "
+            "pass the `times` the motion was built with."
+        )
+    return np.clip(t, lo, hi)
+
+
+def _shifted_cholesky(banded: np.ndarray, start_shift: float):
+    """Cholesky factor of H + τI for the smallest τ >= 0 tried that works."""
+    diag = banded[0]
+    scale = float(np.max(np.abs(diag))) if diag.size else 1.0
+    floor = 1e-10 * max(scale, np.finfo(float).tiny)
+    shift = start_shift
+    for _ in range(60):
+        trial = banded.copy()
+        trial[0] += shift
+        try:
+            return la.cholesky_banded(trial, lower=True, check_finite=False), shift
+        except la.LinAlgError:
+            shift = max(10.0 * shift, floor)
+    raise la.LinAlgError("The shifted Hessian stayed indefinite.")
+
+
+def optimize(
+    motion: AffineSplineMotion,
+    keyframes: Keyframes,
+    objective: Objective,
+    *,
+    times: ArrayLike | str | None = None,
+    max_iter: int = 50,
+    tol: float = 1e-10,
+    damping: float = 1.0,
+) -> OptimizationResult:
+    """Minimise an objective over the motions that interpolate the keyframes.
+
+    The knots and degree stay those of ``motion``; its coefficients are the
+    start. Entries of ``[A | v]`` the objective does not depend on (the
+    translation, for rigidity alone) are left as they are.
+
+    Parameters
+    ----------
+    motion : AffineSplineMotion
+        The start. If it does not interpolate the keyframes it is first made
+        to, by solving the conditions for the pivot control points.
+    keyframes : Keyframes
+        M keyframes in the motion's dimension.
+    objective : Objective
+        E.g. ``Rigidity()`` or ``Rigidity() + 0.1 * Energy(points)``.
+    times : array-like, shape (M,), or str, optional
+        The keyframes' parameters; default ``keyframes.times``, else uniform.
+    max_iter : int, default 50
+        Newton steps at most.
+    tol : float, default 1e-10
+        Stop when the reduced gradient norm falls below ``tol`` times its
+        initial value, or when the Newton decrement reaches rounding level.
+    damping : float, default 1.0
+        The paper's λ in (0, 1]: the first step length tried by the line search.
+
+    Returns
+    -------
+    OptimizationResult
+
+    Raises
+    ------
+    ValueError
+        On mismatched dimensions, times outside the domain, bad ``damping``,
+        or keyframe conditions that cannot be eliminated.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from affmotion import Keyframes, Rigidity, interpolate, optimize
+    >>> keys = Keyframes(linear=[np.eye(2), [[0, -1], [1, 0]], [[-1, 0], [0, -1]]])
+    >>> start = interpolate(keys).insert_knots([0.5, 1.5])
+    >>> result = optimize(start, keys, Rigidity(order=1))
+    >>> result.converged, result.value < 0.01 * result.initial_value
+    (True, True)
+    >>> bool(np.allclose(result.motion.motion([0, 1, 2]), keys.matrices, atol=1e-12))
+    True
+    """
+    if not isinstance(motion, AffineSplineMotion):
+        raise ValueError(f"Expected `motion` to be an AffineSplineMotion, got {type(motion).__name__}.")
+    if not isinstance(keyframes, Keyframes):
+        raise ValueError(f"Expected `keyframes` to be Keyframes, got {type(keyframes).__name__}.")
+    if not isinstance(objective, Objective):
+        raise ValueError(f"Expected `objective` to be an Objective, got {type(objective).__name__}.")
+    if keyframes.dim != motion.dim:
+        raise ValueError(f"The keyframes are in R^{keyframes.dim}, the motion in R^{motion.dim}.")
+    objective.validate(motion.dim)
+    max_iter = check_positive_int(max_iter, "max_iter")
+    if not (0.0 < damping <= 1.0):
+        raise ValueError(f"Expected `damping` in (0, 1], got {damping!r}.")
+    if not (tol >= 0.0):
+        raise ValueError(f"Expected a non-negative `tol`, got {tol!r}.")
+    t = _keyframe_times(keyframes, times, motion)
+    n, d, cols = motion.coefficients.shape
+    D = d * cols
+    targets = keyframes.coefficients.reshape(len(keyframes), D)
+    constraints = InterpolationConstraints(motion.knots, motion.degree, t, targets, _entry_mask(objective, d))
+    base = constraints.project(motion.coefficients.reshape(n, D))
+
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _newton(motion, constraints, base, objective, max_iter, tol, damping)
+
+
+def _newton(start, constraints, base, objective, max_iter, tol, damping) -> OptimizationResult:
+    n, d, cols = start.coefficients.shape
+    free = constraints.free_values(base)
+    current = start.with_coefficients(constraints.coefficients(free, base).reshape(n, d, cols))
+    acc = Assembly(current)
+    objective.assemble(acc, 1.0)
+    value = acc.value
+    history = [value]
+    grad_history: list[float] = []
+    message = "reached max_iter"
+    converged = False
+    iterations = 0
+    while True:
+        gradient = constraints.reduce_gradient(acc.gradient.reshape(n, -1))
+        gnorm = float(np.linalg.norm(gradient))
+        grad_history.append(gnorm)
+        if gradient.size == 0 or gnorm <= tol * grad_history[0] or gnorm == 0.0:
+            converged, message = True, "reduced gradient below tolerance"
+            break
+        if iterations >= max_iter:
+            break
+        banded, _ = constraints.reduce_hessian(acc.blocks)
+        try:
+            factor = _shifted_cholesky(banded, 0.0)[0]
+        except la.LinAlgError:
+            message = "the Hessian could not be made positive definite"
+            break
+        g = gradient.ravel()
+        direction = -la.cho_solve_banded((factor, True), g, check_finite=False).reshape(free.shape)
+        slope = float(g @ direction.ravel())
+        if -slope <= np.finfo(float).eps * abs(value):
+            # The Newton decrement: the decrease still to be had is below the
+            # rounding of the value itself.
+            converged, message = True, "Newton decrement at rounding level"
+            break
+        full_step = constraints.step(direction).reshape(n, d, cols)
+        alpha = damping
+        for _ in range(40):
+            # Armijo on the accurately computed change f(C + αδ) − f(C).
+            decrease = objective.change(current, alpha * full_step)
+            if decrease <= 1e-4 * alpha * slope:
+                break
+            alpha *= 0.5
+        else:
+            # Even tiny steps do not decrease: rounding, not the model, stops progress.
+            message = "line search found no decrease (rounding floor)"
+            converged = gnorm <= 1e-6 * grad_history[0]
+            break
+        free = free + alpha * direction
+        iterations += 1
+        current = start.with_coefficients(constraints.coefficients(free, base).reshape(n, d, cols))
+        acc = Assembly(current)
+        objective.assemble(acc, 1.0)
+        # The accumulated changes are more accurate than a fresh evaluation near the optimum.
+        value = history[-1] + decrease
+        history.append(value)
+    return OptimizationResult(
+        motion=current,
+        value=value,
+        initial_value=history[0],
+        iterations=iterations,
+        gradient_norm=grad_history[-1],
+        initial_gradient_norm=grad_history[0],
+        converged=converged,
+        message=message,
+        history=tuple(history),
+        gradient_history=tuple(grad_history),
+    )
