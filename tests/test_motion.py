@@ -73,7 +73,6 @@ def splines_with_insertions(draw):
     if existing:
         candidates = st.one_of(st.sampled_from(existing), candidates)
     wanted = draw(st.lists(candidates, min_size=1, max_size=8))
-    counts = Counter(spl.grid)
     counts = dict(spl.grid)
     accepted = []
     for k in wanted:
@@ -411,13 +410,20 @@ def test_elevate_degree(spl, by, seed):
     x = _sample(spl, rng)
     assert np.abs(high.motion(x) - old.motion(x)).max() <= 1e-12 * spl.scale
 
-    # derivatives of every order agree (orders > p vanish for the elevated one too),
-    # measured against the size of the original's derivative on the sample
+    # derivatives of every order agree (orders > p vanish for the elevated one too).
+    # Rounding in the coefficients is amplified by (q-k)/h per order of derivative,
+    # h the shortest span, so the tolerance is relative to the larger of the
+    # original derivative's size on the sample and that amplification.
     reference = BSpline(spl.knots, spl.coefficients, p)
+    h = np.diff(spl.knots)[np.diff(spl.knots) > 0].min()
     sizes = [max(spl.scale, np.abs(reference(x, nu)).max()) for nu in range(p + 1)]
+
+    def tolerance(nu):
+        return 1e-11 * sizes[min(nu, p)] + 1e-13 * spl.scale * np.prod([(q - k) / h for k in range(nu)])
+
     for nu in range(1, q + 1):
         expected = reference(x, nu) if nu <= p else np.zeros((x.size,) + spl.coefficients.shape[1:])
-        assert np.abs(high.rows(x, nu) - expected).max() <= 1e-11 * sizes[min(nu, p)]
+        assert np.abs(high.rows(x, nu) - expected).max() <= tolerance(nu)
 
     # continuity at the interior knots: the elevated spline has the same left and
     # right limits of every derivative as the original, so it is C^(p-m) at a knot
@@ -425,7 +431,7 @@ def test_elevate_degree(spl, by, seed):
     for k, m in spl.grid.items():
         tau = spl.knot(k)
         for nu in range(p + 1):
-            tol = 1e-11 * sizes[nu]
+            tol = tolerance(nu)
             old_left, old_right = _limits(spl.knots, spl.coefficients, p, tau, nu)
             new_left, new_right = _limits(high.knots, high.coefficients, q, tau, nu)
             assert np.abs(new_left - old_left).max() <= tol
@@ -641,3 +647,48 @@ def test_span_quadrature_exact(count):
     antiderivative = monomial.integ()
     exact = antiderivative(knots[spans + 1]) - antiderivative(knots[spans])
     assert np.abs(np.sum(weights * monomial(nodes), axis=1) - exact).max() > 1e-8
+
+
+# --- regressions ------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("gap", [1e-3, 1e-6, 1e-9])
+def test_refinement_stable_for_uneven_knots(gap):
+    # Knots crowded at both ends of the domain. The blossom arguments used to be fed to
+    # de Boor's levels in the wrong order, which extrapolates: errors grew like
+    # 1/gap^degree (about 1e7 at gap = 1e-6 with unit coefficients).
+    rng = np.random.default_rng(11)
+    for p in range(1, 6):
+        knots = np.r_[[0.0] * (p + 1), gap, 2 * gap, 0.4, 1 - gap, [1.0] * (p + 1)]
+        coefficients = rng.normal(size=(knots.size - p - 1, 2, 3))
+        motion = AffineSplineMotion(knots, coefficients, p)
+        x = np.r_[rng.uniform(0, 1, 300), rng.uniform(0, 3 * gap, 300), 1 - rng.uniform(0, 2 * gap, 300)]
+        new = [1.5 * gap, 0.7, 1 - 0.5 * gap] + ([0.4] if p > 1 else [])  # 0.4 repeats a knot
+        refined = motion.insert_knots(new)
+        boehm = BSpline(knots, coefficients, p)
+        for value in new:
+            boehm = boehm.insert_knot(value)
+        assert np.abs(refined.coefficients - boehm.c).max() <= 1e-12 * np.abs(coefficients).max()
+        assert np.abs(refined.motion(x) - motion.motion(x)).max() <= 1e-12 * np.abs(coefficients).max()
+        for by in (1, 2):
+            high = motion.elevate_degree(by)
+            assert np.abs(high.motion(x) - motion.motion(x)).max() <= 1e-12 * np.abs(coefficients).max()
+
+
+@pytest.mark.parametrize("p", [2, 3, 4])
+def test_derivatives_at_full_multiplicity(p):
+    # An interior knot of multiplicity p is allowed; SciPy's BSpline.derivative refuses
+    # such splines beyond the first derivative, motion(t, nu) must not.
+    rng = np.random.default_rng(12)
+    knots = np.r_[[0.0] * (p + 1), [0.3] * p, 0.6, [1.0] * (p + 1)]
+    coefficients = rng.normal(size=(knots.size - p - 1, 2, 3))
+    motion = AffineSplineMotion(knots, coefficients, p)
+    x = np.r_[rng.uniform(0, 1, 100), 0.0, 0.3, 0.6, 1.0]
+    reference = BSpline(knots, coefficients, p)
+    for nu in range(p + 1):
+        expected = reference(x, nu)
+        assert np.abs(motion.rows(x, nu) - expected).max() <= 1e-11 * max(1.0, np.abs(expected).max())
+    # the elevated linear interpolant (double knots at degree 2) has a second derivative
+    line = AffineSplineMotion([0, 0, 0.5, 1, 1], coefficients[:3], 1).elevate_degree()
+    second = line.rows(np.array([0.25, 0.75]), 2)
+    np.testing.assert_allclose(second, 0.0, atol=1e-10)

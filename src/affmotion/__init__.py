@@ -12,17 +12,21 @@ from .motion import AffineSplineMotion
 from .objectives import Energy, Objective, Rigidity
 from .optimization import OptimizationResult, optimize
 from .parameterization import parameterize
+from .refinement import DistortionResult, Stage, minimize_distortion
 
 __version__ = "0.1.0"
 
 __all__ = [
     "AffineSplineMotion",
+    "DistortionResult",
     "Energy",
     "Keyframes",
     "Objective",
     "OptimizationResult",
     "Rigidity",
+    "Stage",
     "interpolate",
+    "minimize_distortion",
     "optimize",
     "parameterize",
 ]

@@ -27,9 +27,13 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import ArrayLike
 
+from scipy.interpolate import CubicSpline
+
 from . import _bspline
 from ._validation import check_array
+from .keyframes import Keyframes
 from .motion import AffineSplineMotion
+from .parameterization import resolve_times
 
 # Spans handled at once by the assembly; bounds the temporaries to a few MB.
 _CHUNK_NODES = 4096
@@ -171,6 +175,10 @@ class Objective:
         """Which columns of ``[A | v]`` the objective depends on, bool (d+1,)."""
         return np.ones(dim + 1, dtype=bool)
 
+    def lower_bound(self, keyframes: Keyframes, times: ArrayLike | str | None = None) -> float:  # pragma: no cover
+        """A value no motion through the keyframes can go below (see subclasses)."""
+        raise NotImplementedError
+
     def validate(self, dim: int) -> None:
         """Raise ValueError when the objective does not fit motions in R^dim."""
 
@@ -232,6 +240,10 @@ class LinearCombination(Objective):
     def change(self, motion: AffineSplineMotion, step: np.ndarray) -> float:
         return float(sum(w * o.change(motion, step) for w, o in self.terms if w))
 
+    def lower_bound(self, keyframes: Keyframes, times: ArrayLike | str | None = None) -> float:
+        """The weighted sum of the terms' lower bounds."""
+        return float(sum(w * o.lower_bound(keyframes, times) for w, o in self.terms if w))
+
     def active_columns(self, dim: int) -> np.ndarray:
         masks = [o.active_columns(dim) for w, o in self.terms if w]
         return np.logical_or.reduce(masks) if masks else np.zeros(dim + 1, dtype=bool)
@@ -248,6 +260,34 @@ class LinearCombination(Objective):
 
     def __repr__(self) -> str:
         return " + ".join(f"{w:g} * {o!r}" for w, o in self.terms)
+
+
+def holladay_bound(times: np.ndarray, values: np.ndarray, order: int) -> np.ndarray:
+    """Least ∫ (f^(order))² over all functions with the given values (Holladay).
+
+    For order 1 the minimiser is the polygon through the values, for order 2
+    the natural cubic spline; the integral is evaluated in closed form.
+
+    Parameters
+    ----------
+    times : ndarray, shape (M,)
+    values : ndarray, shape (M, K)
+        K functions' values at the times.
+    order : {1, 2}
+
+    Returns
+    -------
+    bounds : ndarray, shape (K,)
+    """
+    h = np.diff(times)[:, None]
+    if order == 1:
+        return np.sum(np.diff(values, axis=0) ** 2 / h, axis=0)
+    if times.size < 3:
+        return np.zeros(values.shape[1])
+    second = CubicSpline(times, values, bc_type="natural", axis=0)(times, 2)  # (M, K)
+    lo, hi = second[:-1], second[1:]
+    # s'' is linear on each interval: ∫ = h/3 (a² + ab + b²)
+    return np.sum(h / 3.0 * (lo**2 + lo * hi + hi**2), axis=0)
 
 
 def _chunks(count: int, size: int):
@@ -362,6 +402,30 @@ class Rigidity(Objective):
         mask = np.ones(dim + 1, dtype=bool)
         mask[dim] = False
         return mask
+
+    def lower_bound(self, keyframes: Keyframes, times: ArrayLike | str | None = None) -> float:
+        """No motion through the keyframes has a lower R (or R*) than this.
+
+        Every g_ij must take its keyframe values q_iᵀ A_iᵀ A_i q_j at the
+        keyframe parameters; the polygon (R) or natural cubic spline (R*)
+        through them has the least ∫ (g^(order))² of all functions that do
+        (Holladay), whatever the degree and knots of the motion.
+
+        Parameters
+        ----------
+        keyframes : Keyframes
+        times : array-like, shape (M,), or str, optional
+            As for :func:`~affmotion.interpolate`.
+
+        Returns
+        -------
+        float
+        """
+        q, w = self.resolved(keyframes.dim)
+        t = resolve_times(keyframes, times)
+        images = np.einsum("mrc,ic->mri", keyframes.linear, q)
+        gram = np.einsum("mri,mrj->mij", images, images).reshape(len(keyframes), -1)
+        return float(w.ravel() @ holladay_bound(t, gram, self.order))
 
     def nodes_per_span(self, degree: int) -> int:
         """Gauss nodes that integrate the degree-(4p − 2·order) integrand exactly."""
@@ -503,6 +567,19 @@ class Energy(Objective):
         """P = Σ_i m_i p̃_i p̃_iᵀ, shape (d+1, d+1)."""
         homog = np.hstack([self.points, np.ones((self.points.shape[0], 1))])
         return np.einsum("i,ic,ie->ce", self.masses, homog, homog)
+
+    def lower_bound(self, keyframes: Keyframes, times: ArrayLike | str | None = None) -> float:
+        """No motion through the keyframes has a lower E than this.
+
+        Each test point must pass through its keyframe positions; the natural
+        cubic spline through them has the least ∫ |x''|² (Holladay).
+        """
+        self.validate(keyframes.dim)
+        t = resolve_times(keyframes, times)
+        homog = np.hstack([self.points, np.ones((self.points.shape[0], 1))])
+        positions = np.einsum("mrc,ic->mir", keyframes.coefficients, homog)  # (M, P, d)
+        bound = holladay_bound(t, positions.reshape(len(keyframes), -1), 2).reshape(self.points.shape)
+        return float(self.masses @ bound.sum(axis=1))
 
     def nodes_per_span(self, degree: int) -> int:
         """Gauss nodes that integrate the degree-(2p − 4) integrand exactly."""

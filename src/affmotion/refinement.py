@@ -1,0 +1,342 @@
+"""The paper's whole pipeline: interpolate, refine, optimise (Sections 4.2–5).
+
+Start from the C2 interpolant (or, for two keyframes, the linear Bézier
+motion), add freedom step by step — knots into every keyframe interval, then
+degrees — and re-optimise after each step from where the last one ended.
+Raising the energy weight gradually afterwards is the paper's continuation
+for FIG. 5.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ._validation import check_array, check_choice, check_positive_int
+from .interpolation import interpolate
+from .keyframes import Keyframes
+from .motion import AffineSplineMotion
+from .objectives import Energy, Objective, Rigidity
+from .optimization import optimize
+from .parameterization import resolve_times
+
+REFINEMENTS = ("uniform", "adaptive", "maximum", "none")
+INSERTIONS = ("all", "one")
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One step of :func:`minimize_distortion`.
+
+    Attributes
+    ----------
+    action : str
+        What was done: ``"interpolate"``, ``"insert 3 knots"``, ``"elevate to degree 4"``,
+        ``"energy weight 0.1"``, ….
+    knots : int
+        Interior knots (with multiplicity) after the step.
+    degree : int
+    value : float
+        The objective of this stage after its Newton iteration.
+    iterations : int
+        Newton steps of this stage.
+    converged : bool
+    seconds : float
+        Wall time of the stage.
+    """
+
+    action: str
+    knots: int
+    degree: int
+    value: float
+    iterations: int
+    converged: bool
+    seconds: float
+
+
+@dataclass(frozen=True)
+class DistortionResult:
+    """What :func:`minimize_distortion` made.
+
+    Attributes
+    ----------
+    motion : AffineSplineMotion
+        The final motion; it interpolates every keyframe.
+    value : float
+        The final objective (with the last energy weight, if any).
+    initial : AffineSplineMotion
+        The interpolating start (C2 interpolant, or linear Bézier for two keyframes).
+    initial_value : float
+        The final objective evaluated at ``initial``.
+    lower_bound : float
+        No interpolating motion can reach a lower value (Holladay bound, see
+        :meth:`Rigidity.lower_bound`).
+    stages : tuple of Stage
+    objective : Objective
+        The final objective.
+    times : ndarray, shape (M,)
+        The keyframe parameters used.
+    """
+
+    motion: AffineSplineMotion
+    value: float
+    initial: AffineSplineMotion
+    initial_value: float
+    lower_bound: float
+    stages: tuple[Stage, ...]
+    objective: Objective = field(repr=False)
+    times: np.ndarray = field(repr=False)
+
+    @property
+    def ratio(self) -> float:
+        """value / lower_bound: 1 is optimal; ``inf`` when the bound is 0 and the value is not."""
+        if self.lower_bound > 0:
+            return self.value / self.lower_bound
+        return 1.0 if self.value == 0 else float("inf")
+
+    @property
+    def converged(self) -> bool:
+        """Whether every Newton stage converged."""
+        return all(s.converged for s in self.stages)
+
+
+def _bisection_order(count: int) -> list[int]:
+    # The sub-interval positions j/(count+1), middle ones first, so that the
+    # intermediate rounds are spread out too.
+    return sorted(range(1, count + 1), key=lambda j: (abs(j / (count + 1) - 0.5), j))
+
+
+_SAMPLES = 128
+
+
+def _interval_samples(times: np.ndarray, intervals: np.ndarray) -> np.ndarray:
+    """Uniform samples of each keyframe interval, shape (I, _SAMPLES)."""
+    lo, hi = times[intervals], times[intervals + 1]
+    return lo[:, None] + (hi - lo)[:, None] * np.linspace(0.0, 1.0, _SAMPLES)
+
+
+def _equidistributed_knots(motion: AffineSplineMotion, objective: Objective, times: np.ndarray, count: int) -> np.ndarray:
+    """Knots that split every keyframe interval into parts of equal distortion.
+
+    The parts carry equal shares of ∫ sqrt(integrand), so the knots crowd
+    where the motion distorts most without piling up at a single maximum.
+
+    Returns
+    -------
+    knots : ndarray, shape (M-1, count)
+    """
+    x = _interval_samples(times, np.arange(times.size - 1))
+    density = np.sqrt(np.maximum(objective.integrand(motion, x.ravel()).reshape(x.shape), 0.0))
+    # A floor keeps flat (rigid) stretches from collapsing the quantiles.
+    density += 1e-3 * density.mean(axis=1, keepdims=True) + np.finfo(float).tiny
+    mass = np.concatenate([np.zeros((x.shape[0], 1)), np.cumsum(0.5 * (density[:, 1:] + density[:, :-1]) * np.diff(x), axis=1)], axis=1)
+    mass /= mass[:, -1:]
+    targets = np.arange(1, count + 1) / (count + 1)
+    rows = np.arange(x.shape[0])[:, None]
+    right = np.clip((mass[:, :, None] < targets).sum(axis=1), 1, _SAMPLES - 1)  # (I, count)
+    m0, m1 = mass[rows, right - 1], mass[rows, right]
+    x0, x1 = x[rows, right - 1], x[rows, right]
+    return x0 + (x1 - x0) * (targets - m0) / np.where(m1 > m0, m1 - m0, 1.0)
+
+
+def _maximum_knots(motion: AffineSplineMotion, objective: Objective, times: np.ndarray, intervals: np.ndarray) -> np.ndarray:
+    """Where the integrand is largest on each interval (the paper's rule), away from knots.
+
+    Samples within a quarter of a knot span of a knot are passed over: a knot
+    there would add little freedom. One parabolic step refines the best sample.
+    """
+    x = _interval_samples(times, intervals)
+    values = objective.integrand(motion, x.ravel()).reshape(x.shape)
+    breaks = motion.breakpoints
+    span = np.clip(np.searchsorted(breaks, x, side="right") - 1, 0, breaks.size - 2)
+    lo, hi = breaks[span], breaks[span + 1]
+    margin = 0.25 * (hi - lo)
+    allowed = (x - lo > margin) & (hi - x > margin)
+    masked = np.where(allowed, values, -np.inf)
+    j = np.clip(np.argmax(masked, axis=1), 1, _SAMPLES - 2)
+    rows = np.arange(x.shape[0])
+    y0, y1, y2 = masked[rows, j - 1], masked[rows, j], masked[rows, j + 1]
+    h = x[:, 1] - x[:, 0]
+    curvature = y0 - 2 * y1 + y2
+    ok = np.isfinite(curvature) & (curvature < 0)
+    shift = np.where(ok, 0.5 * h * (y0 - y2) / np.where(ok, curvature, 1.0), 0.0)
+    return x[rows, j] + np.clip(shift, -h, h)
+
+
+def _knot_count(motion: AffineSplineMotion) -> int:
+    return motion.knots.size - 2 * (motion.degree + 1)
+
+
+def minimize_distortion(
+    keyframes: Keyframes,
+    objective: Objective | None = None,
+    *,
+    degree: int = 3,
+    times: ArrayLike | str | None = None,
+    bc: str = "natural",
+    refine: str = "uniform",
+    knots_per_interval: int = 1,
+    insert: str = "all",
+    elevate: int = 0,
+    energy: Sequence[float] | None = None,
+    energy_points: ArrayLike | None = None,
+    energy_masses: ArrayLike | None = None,
+    max_iter: int = 50,
+    tol: float = 1e-10,
+    damping: float = 1.0,
+    callback: Callable[[Stage], None] | None = None,
+) -> DistortionResult:
+    """Interpolate keyframes by a low-distortion affine spline motion.
+
+    Parameters
+    ----------
+    keyframes : Keyframes
+        M >= 2 keyframes in R^d.
+    objective : Objective, optional
+        What to minimise; default ``Rigidity(order=2)`` (R*).
+    degree : int, default 3
+        For M >= 3: the (odd) degree of the interpolating start. For M = 2:
+        the degree of the Bézier motion, reached by elevating the linear one
+        a degree at a time with Newton after each (FIG. 1, 2).
+    times : array-like, shape (M,), or {"uniform", "chord", "centripetal"}, optional
+        Keyframe parameters; default ``keyframes.times``, else uniform.
+    bc : {"natural", "not-a-knot", "clamped"}, default "natural"
+        End conditions of the interpolating start.
+    refine : {"uniform", "adaptive", "none"}, default "uniform"
+        Where new knots go. ``"uniform"``: after the last round every keyframe
+        interval is split into ``knots_per_interval + 1`` equal parts.
+        ``"adaptive"``: the parts carry equal shares of ∫ sqrt(integrand) of
+        the start's objective, so knots gather where it distorts most.
+        ``"maximum"``: each round puts a knot where the objective's integrand
+        is largest on the interval, away from existing knots — the paper's
+        literal rule (Section 4.2). On the built-in examples ``"adaptive"``
+        beats ``"uniform"`` and ``"maximum"`` often does not; see the README.
+        ``"none"``: no knots (the interpolant, then elevation if asked).
+    knots_per_interval : int, default 1
+        Rounds of refinement; each inserts one knot into every keyframe interval.
+        Ignored for M = 2.
+    insert : {"all", "one"}, default "all"
+        ``"all"``: a round inserts its knots together, then Newton — cost linear
+        in M. ``"one"``: one knot at a time with Newton after each (the
+        paper's FIG. 3 procedure; fine for a handful of keyframes, quadratic for many).
+    elevate : int, default 0
+        Degrees to add afterwards, one at a time, Newton after each.
+    energy : sequence of float, optional
+        Energy weights w, raised in this order: each stage minimises
+        ``objective + w * Energy(energy_points, energy_masses)`` from the last result.
+    energy_points : array-like, shape (P, d), optional
+        Test points for the energy; default the corners of the unit cube.
+    energy_masses : array-like, shape (P,), optional
+    max_iter, tol, damping
+        Passed to :func:`~affmotion.optimize` for every stage.
+    callback : callable, optional
+        Called with each :class:`Stage` when it ends (progress reports).
+
+    Returns
+    -------
+    DistortionResult
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from affmotion import Keyframes, minimize_distortion
+    >>> angles = [0.0, 0.6, 1.5, 2.0]
+    >>> linear = [np.diag([1 + a / 2, 1]) @ [[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]] for a in angles]
+    >>> keys = Keyframes(linear=linear, translation=[[0, 0], [1, 0.5], [2, 0], [3, 1]])
+    >>> result = minimize_distortion(keys, knots_per_interval=3)
+    >>> [stage.action for stage in result.stages]
+    ['interpolate', 'insert 3 knots', 'insert 3 knots', 'insert 3 knots']
+    >>> print(f"{result.initial_value:.2f} -> {result.value:.2f}, bound {result.lower_bound:.2f}")
+    27.22 -> 16.56, bound 16.55
+    """
+    if not isinstance(keyframes, Keyframes):
+        raise ValueError(f"Expected `keyframes` to be Keyframes, got {type(keyframes).__name__}.")
+    objective = Rigidity(order=2) if objective is None else objective
+    if not isinstance(objective, Objective):
+        raise ValueError(f"Expected `objective` to be an Objective, got {type(objective).__name__}.")
+    objective.validate(keyframes.dim)
+    check_choice(refine, "refine", REFINEMENTS)
+    check_choice(insert, "insert", INSERTIONS)
+    degree = check_positive_int(degree, "degree", minimum=1)
+    knots_per_interval = check_positive_int(knots_per_interval, "knots_per_interval")
+    elevate = check_positive_int(elevate, "elevate")
+    weights = [] if energy is None else [float(w) for w in check_array(energy, "energy", ndim=1)]
+    if any(w < 0 for w in weights):
+        raise ValueError("Expected non-negative `energy` weights.")
+    t = resolve_times(keyframes, times)
+    options = dict(times=t, max_iter=max_iter, tol=tol, damping=damping)
+    stages: list[Stage] = []
+
+    def run(motion: AffineSplineMotion, action: str, goal: Objective) -> AffineSplineMotion:
+        started = time.perf_counter()
+        result = optimize(motion, keyframes, goal, **options)
+        stage = Stage(action, _knot_count(result.motion), result.motion.degree, result.value,
+                      result.iterations, result.converged, time.perf_counter() - started)
+        stages.append(stage)
+        if callback is not None:
+            callback(stage)
+        return result.motion
+
+    def record_start(motion: AffineSplineMotion, action: str, seconds: float) -> None:
+        stage = Stage(action, _knot_count(motion), motion.degree, objective(motion), 0, True, seconds)
+        stages.append(stage)
+        if callback is not None:
+            callback(stage)
+
+    started = time.perf_counter()
+    if len(keyframes) == 2:
+        initial = AffineSplineMotion.bezier(keyframes.coefficients, domain=(t[0], t[1]))
+        record_start(initial, "linear", time.perf_counter() - started)
+        motion = initial
+        for p in range(2, degree + 1):
+            motion = run(motion.elevate_degree(), f"elevate to degree {p}", objective)
+    else:
+        initial = interpolate(keyframes, degree, times=t, bc=bc)
+        record_start(initial, "interpolate", time.perf_counter() - started)
+        motion = initial
+        rounds = knots_per_interval if refine != "none" else 0
+        order = _bisection_order(rounds)
+        intervals = np.arange(len(keyframes) - 1)
+        if refine == "adaptive" and rounds:
+            planned = _equidistributed_knots(initial, objective, t, rounds)  # (M-1, rounds)
+        for r in range(rounds):
+            for group in ([intervals] if insert == "all" else [[i] for i in intervals]):
+                group = np.asarray(group)
+                if refine == "uniform":
+                    lo, hi = t[group], t[group + 1]
+                    new = lo + (hi - lo) * (order[r] / (rounds + 1))
+                elif refine == "adaptive":
+                    new = planned[group, order[r] - 1]
+                else:
+                    new = _maximum_knots(motion, objective, t, group)
+                action = f"insert {new.size} knots" if insert == "all" else f"insert knot {new[0]:.6g}"
+                motion = run(motion.insert_knots(new), action, objective)
+    for _ in range(elevate):
+        motion = run(motion.elevate_degree(), f"elevate to degree {motion.degree + 1}", objective)
+    final = objective
+    if weights:
+        points = _default_corners(keyframes.dim) if energy_points is None else energy_points
+        term = Energy(points, energy_masses)
+        term.validate(keyframes.dim)
+        for w in weights:
+            final = objective + w * term
+            motion = run(motion, f"energy weight {w:g}", final)
+    return DistortionResult(
+        motion=motion,
+        value=float(stages[-1].value),
+        initial=initial,
+        initial_value=float(final(initial)),
+        lower_bound=final.lower_bound(keyframes, t),
+        stages=tuple(stages),
+        objective=final,
+        times=t,
+    )
+
+
+def _default_corners(dim: int) -> np.ndarray:
+    """The 2^d corners of the unit cube, shape (2^d, d)."""
+    return np.array(np.meshgrid(*[[0.0, 1.0]] * dim, indexing="ij")).reshape(dim, -1).T
