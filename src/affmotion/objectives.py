@@ -47,6 +47,10 @@ class Assembly:
     motion : AffineSplineMotion
     gradient, hessian : bool
         What to accumulate besides the value.
+    project : bool, default False
+        Replace each span's Hessian by its nearest positive semidefinite
+        matrix (negative eigenvalues set to zero) before adding it up: a
+        convex model that stays local where the exact Hessian is indefinite.
 
     Attributes
     ----------
@@ -57,10 +61,13 @@ class Assembly:
         k + j over the D = d(d+1) entries of each control matrix in C order.
     """
 
-    def __init__(self, motion: AffineSplineMotion, gradient: bool = True, hessian: bool = True) -> None:
+    def __init__(
+        self, motion: AffineSplineMotion, gradient: bool = True, hessian: bool = True, project: bool = False
+    ) -> None:
         n, d, cols = motion.coefficients.shape
         p = motion.degree
         self.motion = motion
+        self.project = project
         self.value = 0.0
         self.gradient = np.zeros((n, d, cols)) if gradient else None
         self.blocks = np.zeros((n, p + 1, d * cols, d * cols)) if hessian else None
@@ -72,12 +79,36 @@ class Assembly:
             # Span indices are distinct, so these fancy-index updates never collide.
             self.gradient[spans - p + a] += local[:, a]
 
-    def add_hessian(self, spans: np.ndarray, local: np.ndarray) -> None:
-        """Add local Hessians, shape (S, p+1, D, p+1, D), of the given spans."""
+    def add_hessian(self, spans: np.ndarray, local: np.ndarray, entries: np.ndarray | None = None) -> None:
+        """Add local Hessians of the given spans.
+
+        Parameters
+        ----------
+        spans : ndarray of int, shape (S,)
+        local : ndarray, shape (S, p+1, E, p+1, E)
+            Over the E entries ``entries`` of each control matrix (all D when None).
+        entries : ndarray of int, shape (E,), optional
+        """
         p = self.motion.degree
+        if self.project:
+            local = _project_psd(local)
         for a in range(p + 1):
+            rows = spans - p + a
             for b in range(a, p + 1):
-                self.blocks[spans - p + a, b - a] += local[:, a, :, b, :]
+                if entries is None:
+                    self.blocks[rows, b - a] += local[:, a, :, b, :]
+                else:
+                    self.blocks[rows[:, None, None], b - a, entries[:, None], entries[None, :]] += local[:, a, :, b, :]
+
+
+def _project_psd(local: np.ndarray) -> np.ndarray:
+    """Each (L, L) matrix of a stack (S, a, E, b, E) with negative eigenvalues set to zero."""
+    shape = local.shape
+    size = shape[1] * shape[2]
+    stack = local.reshape(shape[0], size, size)
+    values, vectors = np.linalg.eigh(0.5 * (stack + np.swapaxes(stack, 1, 2)))
+    clipped = np.maximum(values, 0.0)
+    return ((vectors * clipped[:, None, :]) @ np.swapaxes(vectors, 1, 2)).reshape(shape)
 
 
 def blocks_to_sparse(blocks: np.ndarray) -> sp.csr_array:
@@ -148,13 +179,15 @@ class Objective:
         """Add ``scale`` times the value (and derivatives) to ``acc``."""
         raise NotImplementedError
 
-    def change(self, motion: AffineSplineMotion, step: np.ndarray) -> float:  # pragma: no cover - abstract
-        """f(C + step) − f(C), computed without cancellation.
+    def step_polynomial(self, motion: AffineSplineMotion, step: np.ndarray) -> np.ndarray:  # pragma: no cover
+        """Coefficients of α ↦ f(C + α·step) − f(C), span by span.
 
-        Near an optimum the change of the value drowns in the rounding error
-        of two separate evaluations; expanding the polynomial objective in the
-        step keeps it accurate to rounding of the change itself, which is what
-        the line search compares.
+        The objectives are polynomials of degree at most four in the
+        coefficients, so along a line the change is
+        ``c1 α + c2 α² + c3 α³ + c4 α⁴`` on every span. Computing the c's from
+        the expansion, never as a difference of two values, keeps the change
+        accurate where it is far below the value's rounding (near an optimum),
+        and gives the line search the exact objective along the whole line.
 
         Parameters
         ----------
@@ -163,9 +196,14 @@ class Objective:
 
         Returns
         -------
-        float
+        coefficients : ndarray, shape (S, 4)
+            ``[c1, c2, c3, c4]`` for each nonempty span, in knot order.
         """
         raise NotImplementedError
+
+    def change(self, motion: AffineSplineMotion, step: np.ndarray) -> float:
+        """f(C + step) − f(C), accurate to the rounding of the change itself."""
+        return float(self.step_polynomial(motion, step).sum())
 
     def integrand(self, motion: AffineSplineMotion, t: ArrayLike) -> np.ndarray:  # pragma: no cover - abstract
         """The integrand at parameters t, shape (len(t),)."""
@@ -237,8 +275,13 @@ class LinearCombination(Objective):
     def integrand(self, motion: AffineSplineMotion, t: ArrayLike) -> np.ndarray:
         return sum(w * o.integrand(motion, t) for w, o in self.terms)
 
-    def change(self, motion: AffineSplineMotion, step: np.ndarray) -> float:
-        return float(sum(w * o.change(motion, step) for w, o in self.terms if w))
+    def step_polynomial(self, motion: AffineSplineMotion, step: np.ndarray) -> np.ndarray:
+        spans = _bspline.nonempty_spans(motion.knots, motion.degree).size
+        total = np.zeros((spans, 4))
+        for w, o in self.terms:
+            if w:
+                total += w * o.step_polynomial(motion, step)
+        return total
 
     def lower_bound(self, keyframes: Keyframes, times: ArrayLike | str | None = None) -> float:
         """The weighted sum of the terms' lower bounds."""
@@ -403,6 +446,11 @@ class Rigidity(Objective):
         mask[dim] = False
         return mask
 
+    @staticmethod
+    def _entries(dim: int) -> np.ndarray:
+        """Flat indices (r, c < d) of the linear part among the d(d+1) entries."""
+        return (np.arange(dim)[:, None] * (dim + 1) + np.arange(dim)).ravel()
+
     def lower_bound(self, keyframes: Keyframes, times: ArrayLike | str | None = None) -> float:
         """No motion through the keyframes has a lower R (or R*) than this.
 
@@ -455,22 +503,20 @@ class Rigidity(Objective):
         g = self._gram_derivative(y, partner)[:, 0]
         return np.einsum("ij,sij->s", w, g**2)
 
-    def change(self, motion: AffineSplineMotion, step: np.ndarray) -> float:
+    def step_polynomial(self, motion: AffineSplineMotion, step: np.ndarray) -> np.ndarray:
         q, w = self.resolved(motion.dim)
-        o = self.order
-        total = 0.0
-        for data in _span_data(motion, self.nodes_per_span(motion.degree), o, step):
+        parts = []
+        for data in _span_data(motion, self.nodes_per_span(motion.degree), self.order, step):
             y, partner = self._images(data, q)
             dy, dpartner = self._images(data, q, data.step)
             g = self._gram_derivative(y, partner)
-            # Δg = Σ_α Y·Ỹδ + Yδ·Ỹ + Yδ·Ỹδ, from the bilinear form, never as g(C+δ) − g(C).
-            dg = (
-                self._gram_derivative(y, dpartner)
-                + self._gram_derivative(dy, partner)
-                + self._gram_derivative(dy, dpartner)
-            )
-            total += float(np.einsum("sm,ij,smij->", data.weights, w, dg * (2.0 * g + dg)))
-        return total
+            # g(C + αδ) = g + α G1 + α² G2, from the bilinear form.
+            g1 = self._gram_derivative(y, dpartner) + self._gram_derivative(dy, partner)
+            g2 = self._gram_derivative(dy, dpartner)
+            # (g + α G1 + α² G2)² − g² = 2g G1 α + (2g G2 + G1²) α² + 2 G1 G2 α³ + G2² α⁴
+            terms = np.stack([2.0 * g * g1, 2.0 * g * g2 + g1**2, 2.0 * g1 * g2, g2**2], axis=-1)
+            parts.append(np.einsum("sm,ij,smijk->sk", data.weights, w, terms))
+        return np.concatenate(parts) if parts else np.zeros((0, 4))
 
     def assemble(self, acc: Assembly, scale: float) -> None:
         motion = acc.motion
@@ -493,32 +539,32 @@ class Rigidity(Objective):
                 local[..., :d] = np.einsum("smga,ic,smgri->sarc", basis, q, z)
                 acc.add_gradient(data.spans, local)
             if acc.blocks is not None:
-                acc.add_hessian(data.spans, self._local_hessian(data, q, w, omega, phi_sym, y, partner, scale))
+                acc.add_hessian(data.spans, self._local_hessian(data, q, w, omega, phi_sym, partner), self._entries(d))
 
-    def _local_hessian(self, data, q, w, omega, phi_sym, y, partner, scale):
+    def _local_hessian(self, data, q, w, omega, phi_sym, partner):
         S, m, _, n_local = data.basis.shape
-        d = q.shape[1]
-        T = q.shape[0]
-        o = self.order
-        basis = data.basis[:, :, : o + 1]
+        T, d = q.shape
+        basis = data.basis[:, :, : self.order + 1]
         # Gauss–Newton part Σ 2 ω w_ij ∇g_ij ∇g_ijᵀ with
         # ∇g_ij[a,r,c] = Σ_α B_α,a (q_ic Ỹ_α,r,j + q_jc Ỹ_α,r,i).
-        bp = np.einsum("smga,smgrj->smarj", basis, partner)  # (S, m, a, r, j)
-        jac = np.einsum("ic,smarj->smijarc", q, bp)
-        jac = jac + np.swapaxes(jac, 2, 3)
-        root = np.sqrt(2.0 * omega[:, :, None, None] * w)  # (S, m, T, T)
-        jac = (root[..., None, None, None] * jac).reshape(S, m * T * T, n_local * d * d)
-        gauss_newton = np.matmul(np.swapaxes(jac, 1, 2), jac).reshape(S, n_local, d, d, n_local, d, d)
+        # ∇g_ij = ∇g_ji, so the pairs i <= j suffice, weighted by w_ij + w_ji.
+        bp = np.einsum("smga,smgrj->smjar", basis, partner)  # (S, m, j, a, r)
+        upper_i, upper_j = np.triu_indices(T)
+        jac = (
+            q[upper_i][:, None, None, :] * bp[:, :, upper_j, :, :, None]
+            + q[upper_j][:, None, None, :] * bp[:, :, upper_i, :, :, None]
+        )  # (S, m, pairs, a, r, c)
+        pair_weight = np.where(upper_i == upper_j, 1.0, 2.0) * 0.5 * (w + w.T)[upper_i, upper_j]
+        jac *= np.sqrt(2.0 * omega[:, :, None] * pair_weight)[..., None, None, None]
+        jac = jac.reshape(S, -1, n_local * d * d)
+        hessian = np.matmul(np.swapaxes(jac, 1, 2), jac).reshape(S, n_local, d, d, n_local, d, d)
         # Second-order part Σ Φ_ij ∇²g_ij = δ_rr' Σ_m Σ_α B_α,a B̃_α,b (qᵀ Φ̄ q)_cc'
-        psi = np.einsum("ic,smij,je->smce", q, phi_sym, q)
+        psi = np.einsum("ic,smij,je->smce", q, phi_sym, q, optimize=True)
         partner_basis = np.stack([c * data.basis[:, :, b] for _, b, c in self._pairs()], axis=2)
-        second = np.einsum("smga,smgb,smce->sabce", basis, partner_basis, psi)
-        full = np.zeros((S, n_local, d, d + 1, n_local, d, d + 1))
-        full[:, :, :, :d, :, :, :d] = gauss_newton.transpose(0, 1, 2, 3, 4, 5, 6)
-        eye = np.eye(d)
-        full[:, :, :, :d, :, :, :d] += np.einsum("sabce,rt->sarcbte", second, eye)
-        D = d * (d + 1)
-        return full.reshape(S, n_local, D, n_local, D)
+        second = np.einsum("smga,smgb,smce->sacbe", basis, partner_basis, psi, optimize=True)
+        for r in range(d):
+            hessian[:, :, r, :, :, r, :] += second
+        return hessian.reshape(S, n_local, d * d, n_local, d * d)
 
     def __repr__(self) -> str:
         name = "R" if self.order == 1 else "R*"
@@ -592,19 +638,22 @@ class Energy(Objective):
         accel = np.einsum("src,ic->sir", second, homog)
         return np.einsum("i,sir->s", self.masses, accel**2)
 
-    def change(self, motion: AffineSplineMotion, step: np.ndarray) -> float:
+    def step_polynomial(self, motion: AffineSplineMotion, step: np.ndarray) -> np.ndarray:
         self.validate(motion.dim)
+        spans = _bspline.nonempty_spans(motion.knots, motion.degree).size
         if motion.degree < 2:
-            return 0.0
+            return np.zeros((spans, 4))
         moments = self.moments()
-        total = 0.0
+        parts = []
         for data in _span_data(motion, self.nodes_per_span(motion.degree), 2, step):
             curvature = data.basis[:, :, 2]
             gram = np.einsum("sm,sma,smb->sab", data.weights, curvature, curvature)
-            # ΔE = Σ G_ab trace((2 C_a + δ_a) P δ_bᵀ)
+            # E(C + αδ) − E(C) = 2α Σ G_ab tr(C_a P δ_bᵀ) + α² Σ G_ab tr(δ_a P δ_bᵀ)
             weighted = np.einsum("sab,sbrc,ce->sare", gram, data.step, moments)
-            total += float(np.einsum("sare,sare->", weighted, 2.0 * data.local + data.step))
-        return total
+            linear = 2.0 * np.einsum("sare,sare->s", weighted, data.local)
+            quadratic = np.einsum("sare,sare->s", weighted, data.step)
+            parts.append(np.stack([linear, quadratic, np.zeros_like(linear), np.zeros_like(linear)], axis=1))
+        return np.concatenate(parts)
 
     def assemble(self, acc: Assembly, scale: float) -> None:
         motion = acc.motion

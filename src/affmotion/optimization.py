@@ -14,9 +14,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg as la
+from scipy.linalg import lapack
 from numpy.typing import ArrayLike
 from threadpoolctl import threadpool_limits
 
+from . import _bspline
 from ._validation import check_positive_int
 from .constraints import InterpolationConstraints
 from .keyframes import Keyframes
@@ -80,20 +82,41 @@ def _keyframe_times(keyframes: Keyframes, times: ArrayLike | str | None, motion:
     return np.clip(t, lo, hi)
 
 
-def _shifted_cholesky(banded: np.ndarray, start_shift: float):
-    """Cholesky factor of H + τI for the smallest τ >= 0 tried that works."""
+def _locally_shifted_cholesky(banded: np.ndarray, max_attempts: int = 100_000):
+    """Cholesky factor of H + diag(τ), τ nonzero only where H is indefinite.
+
+    LAPACK reports the first pivot at which the factorisation breaks down;
+    the diagonal is raised in a window of one bandwidth around it, ten times
+    more at each repeated failure there, and the factorisation tried again.
+    Regions where H is positive definite keep the exact Newton model (and its
+    quadratic convergence) while others get a Levenberg–Marquardt step: a
+    global shift would slow every region to the pace of the worst one.
+
+    Returns
+    -------
+    factor : ndarray, like ``banded``
+    shifted : int
+        Number of diagonal entries that were raised.
+    """
+    u = banded.shape[0] - 1
+    size = banded.shape[1]
     diag = banded[0]
-    scale = float(np.max(np.abs(diag))) if diag.size else 1.0
-    floor = 1e-10 * max(scale, np.finfo(float).tiny)
-    shift = start_shift
-    for _ in range(60):
+    typical = float(np.max(np.abs(diag))) if size else 1.0
+    shift = np.zeros(size)
+    for _ in range(max_attempts):
         trial = banded.copy()
         trial[0] += shift
-        try:
-            return la.cholesky_banded(trial, lower=True, check_finite=False), shift
-        except la.LinAlgError:
-            shift = max(10.0 * shift, floor)
-    raise la.LinAlgError("The shifted Hessian stayed indefinite.")
+        factor, info = lapack.dpbtrf(trial, lower=1)
+        if info == 0:
+            return factor, int(np.count_nonzero(shift))
+        if info < 0:  # pragma: no cover - argument error, cannot happen for our arrays
+            raise la.LinAlgError(f"dpbtrf argument {-info} is invalid")
+        k = info - 1
+        window = slice(max(0, k - u), min(size, k + u + 1))
+        local = float(np.max(np.abs(diag[window])))
+        floor = 1e-3 * max(local, 1e-12 * typical, 1e-300)
+        shift[window] = np.maximum(4.0 * shift[window], floor)
+    raise la.LinAlgError("The locally shifted Hessian stayed indefinite.")
 
 
 def optimize(
@@ -178,6 +201,66 @@ def optimize(
         return _newton(motion, constraints, base, objective, max_iter, tol, damping)
 
 
+def _polyval(c: np.ndarray, alpha):
+    """c1 α + c2 α² + c3 α³ + c4 α⁴."""
+    return alpha * (c[0] + alpha * (c[1] + alpha * (c[2] + alpha * c[3])))
+
+
+def _line_search(line: np.ndarray, slope: float, damping: float):
+    """Step length along the Newton direction from the exact change polynomial.
+
+    Returns the scaled step factor and the change, or (None, None) when no
+    step length in (0, damping] gives an Armijo decrease.
+    """
+    if _polyval(line, damping) <= 1e-4 * damping * slope:
+        return damping, _polyval(line, damping)
+    # The exact minimiser on (0, damping]: a root of the cubic derivative.
+    roots = np.roots([4 * line[3], 3 * line[2], 2 * line[1], line[0]]) if np.any(line[1:]) else np.array([])
+    real = roots[np.isreal(roots)].real if roots.size else roots
+    candidates = np.concatenate([real[(real > 0) & (real < damping)], damping * 0.5 ** np.arange(1, 60)])
+    values = _polyval(line, candidates)
+    ok = values <= 1e-4 * candidates * slope
+    if not np.any(ok):
+        return None, None
+    best = int(np.argmin(np.where(ok, values, np.inf)))
+    return candidates[best], values[best]
+
+
+def _regional_step(current, objective, constraints, spans_poly, direction, gradient, damping):
+    """A step whose length varies along the motion, or None.
+
+    Each span takes the longest of damping·2^-k that gives it an Armijo
+    decrease by its own change polynomial; each control point takes the
+    shortest step of the spans it touches. The mixed step is kept only if it
+    is a descent step for the whole objective.
+    """
+    grid = damping * 0.5 ** np.arange(0, 30)
+    c = spans_poly.T[:, :, None]  # (4, S, 1)
+    values = grid * (c[0] + grid * (c[1] + grid * (c[2] + grid * c[3])))  # (S, G)
+    slope = spans_poly[:, 0:1]
+    fine = (values <= 1e-4 * grid * slope) | (slope >= 0)
+    first = np.where(fine.any(axis=1), np.argmax(fine, axis=1), grid.size - 1)
+    span_alpha = grid[first]
+    motion = current
+    p = motion.degree
+    spans = _bspline.nonempty_spans(motion.knots, motion.degree)
+    control_alpha = np.full(constraints.n, damping)
+    for a in range(p + 1):
+        np.minimum.at(control_alpha, spans - p + a, span_alpha)
+    if np.all(control_alpha == control_alpha[0]):
+        return None  # no better than one shared step length
+    step = control_alpha[constraints.free][:, None] * direction
+    slope_total = float(gradient.ravel() @ step.ravel())
+    if slope_total >= 0:
+        return None
+    n, d, cols = motion.coefficients.shape
+    full = constraints.step(step).reshape(n, d, cols)
+    decrease = objective.change(motion, full)
+    if decrease <= 1e-4 * slope_total:
+        return step, decrease
+    return None
+
+
 def _newton(start, constraints, base, objective, max_iter, tol, damping) -> OptimizationResult:
     n, d, cols = start.coefficients.shape
     free = constraints.free_values(base)
@@ -201,7 +284,7 @@ def _newton(start, constraints, base, objective, max_iter, tol, damping) -> Opti
             break
         banded, _ = constraints.reduce_hessian(acc.blocks)
         try:
-            factor = _shifted_cholesky(banded, 0.0)[0]
+            factor = _locally_shifted_cholesky(banded)[0]
         except la.LinAlgError:
             message = "the Hessian could not be made positive definite"
             break
@@ -214,25 +297,27 @@ def _newton(start, constraints, base, objective, max_iter, tol, damping) -> Opti
             converged, message = True, "Newton decrement at rounding level"
             break
         full_step = constraints.step(direction).reshape(n, d, cols)
-        alpha = damping
-        for _ in range(40):
-            # Armijo on the accurately computed change f(C + αδ) − f(C).
-            decrease = objective.change(current, alpha * full_step)
-            if decrease <= 1e-4 * alpha * slope:
-                break
-            alpha *= 0.5
-        else:
-            # Even tiny steps do not decrease: rounding, not the model, stops progress.
+        spans_poly = objective.step_polynomial(current, full_step)
+        line = spans_poly.sum(axis=0)
+        alpha, decrease = _line_search(line, slope, damping)
+        step = None if alpha is None else alpha * direction
+        if alpha is None or alpha < damping:
+            # Some region wants a shorter step than the others: try damping
+            # region by region before settling for the shared step length.
+            regional = _regional_step(current, objective, constraints, spans_poly, direction, gradient, damping)
+            if regional is not None and (decrease is None or regional[1] < decrease):
+                step, decrease = regional
+        if step is None:
             message = "line search found no decrease (rounding floor)"
             converged = gnorm <= 1e-6 * grad_history[0]
             break
-        free = free + alpha * direction
+        free = free + step
         iterations += 1
         current = start.with_coefficients(constraints.coefficients(free, base).reshape(n, d, cols))
         acc = Assembly(current)
         objective.assemble(acc, 1.0)
         # The accumulated changes are more accurate than a fresh evaluation near the optimum.
-        value = history[-1] + decrease
+        value = float(history[-1] + decrease)
         history.append(value)
     return OptimizationResult(
         motion=current,
