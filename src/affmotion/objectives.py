@@ -323,6 +323,10 @@ def holladay_bound(times: np.ndarray, values: np.ndarray, order: int) -> np.ndar
     bounds : ndarray, shape (K,)
     """
     h = np.diff(times)[:, None]
+    # Values equal up to rounding (rigid keyframes) must give exactly 0.
+    spread = values - values.mean(axis=0)
+    scale = np.max(np.abs(values), initial=0.0)
+    values = np.where(np.abs(spread) <= 64 * np.finfo(float).eps * scale, 0.0, spread)
     if order == 1:
         return np.sum(np.diff(values, axis=0) ** 2 / h, axis=0)
     if times.size < 3:

@@ -42,6 +42,8 @@ class Stage:
     degree : int
     value : float
         The objective of this stage after its Newton iteration.
+    lower_bound : float
+        What no interpolating motion can beat for this stage's objective.
     iterations : int
         Newton steps of this stage.
     converged : bool
@@ -53,6 +55,7 @@ class Stage:
     knots: int
     degree: int
     value: float
+    lower_bound: float
     iterations: int
     converged: bool
     seconds: float
@@ -271,10 +274,17 @@ def minimize_distortion(
     options = dict(times=t, max_iter=max_iter, tol=tol, damping=damping)
     stages: list[Stage] = []
 
+    bounds: dict[int, float] = {}
+
+    def bound(goal: Objective) -> float:
+        if id(goal) not in bounds:
+            bounds[id(goal)] = goal.lower_bound(keyframes, t)
+        return bounds[id(goal)]
+
     def run(motion: AffineSplineMotion, action: str, goal: Objective) -> AffineSplineMotion:
         started = time.perf_counter()
         result = optimize(motion, keyframes, goal, **options)
-        stage = Stage(action, _knot_count(result.motion), result.motion.degree, result.value,
+        stage = Stage(action, _knot_count(result.motion), result.motion.degree, result.value, bound(goal),
                       result.iterations, result.converged, time.perf_counter() - started)
         stages.append(stage)
         if callback is not None:
@@ -282,7 +292,7 @@ def minimize_distortion(
         return result.motion
 
     def record_start(motion: AffineSplineMotion, action: str, seconds: float) -> None:
-        stage = Stage(action, _knot_count(motion), motion.degree, objective(motion), 0, True, seconds)
+        stage = Stage(action, _knot_count(motion), motion.degree, objective(motion), bound(objective), 0, True, seconds)
         stages.append(stage)
         if callback is not None:
             callback(stage)
@@ -330,7 +340,7 @@ def minimize_distortion(
         value=float(stages[-1].value),
         initial=initial,
         initial_value=float(final(initial)),
-        lower_bound=final.lower_bound(keyframes, t),
+        lower_bound=bound(final),
         stages=tuple(stages),
         objective=final,
         times=t,
