@@ -6,6 +6,7 @@ motion, refine it by knot insertion and degree elevation, and minimise
 rigidity and energy objectives while every keyframe stays interpolated.
 """
 
+from ._version import __version__
 from .interpolation import interpolate
 from .keyframes import Keyframes
 from .motion import AffineSplineMotion
@@ -14,7 +15,6 @@ from .optimization import OptimizationResult, optimize
 from .parameterization import parameterize
 from .refinement import DistortionResult, Stage, minimize_distortion
 
-__version__ = "0.1.0"
 
 __all__ = [
     "AffineSplineMotion",

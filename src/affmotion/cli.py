@@ -8,63 +8,317 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from . import __version__, examples
-from .refinement import DistortionResult, minimize_distortion
+from . import examples
+from ._version import __version__
+from .io import (
+    Scene,
+    check_not_input,
+    load_motion,
+    load_motion_info,
+    load_scene,
+    sample_times,
+    samples_to_text,
+    save_keyframes,
+    save_motion,
+    write_atomic,
+)
+from .objectives import Objective, Rigidity
+from .refinement import INSERTIONS, REFINEMENTS, DistortionResult, Stage, minimize_distortion
+
+# Above this many keyframes `optimize` shows a progress bar (unless --quiet).
+_PROGRESS_FROM = 200
 
 
 class _UsageError(Exception):
     """Bad input: exit code 2."""
 
 
-def _format_ratio(result_value: float, bound: float) -> str:
-    if bound > 0:
-        return f"{result_value / bound:.4f}"
-    return "— (bound 0)"
+def _ratio(value: float, bound: float) -> str:
+    return f"{value / bound:.4f}" if bound > 0 else "— (bound 0)"
 
 
-def _run_example(name: str, quiet: bool) -> tuple[examples.Example, DistortionResult, float]:
-    ex = examples.get(name)
-    started = time.perf_counter()
-    result = minimize_distortion(ex.keyframes, ex.objective, **ex.options)
-    seconds = time.perf_counter() - started
-    if not quiet:
-        print(f"\n{ex.name}: {ex.title}")
-        print(f"  {'stage':<24} {'knots':>5} {'deg':>3} {'value':>12} {'bound':>12} {'ratio':>12} {'newton':>6}")
-        for stage in result.stages:
-            print(
-                f"  {stage.action:<24} {stage.knots:>5} {stage.degree:>3} {stage.value:>12.6g} "
-                f"{stage.lower_bound:>12.6g} {_format_ratio(stage.value, stage.lower_bound):>12} {stage.iterations:>6}"
-            )
-        error = float(np.max(np.abs(result.motion.motion(result.times) - ex.keyframes.matrices)))
-        print(f"  keyframes met to {error:.1e}; {seconds * 1e3:.0f} ms; paper: {ex.claim}")
-    return ex, result, seconds
+def _stage_table(stages: tuple[Stage, ...], indent: str = "  ") -> str:
+    lines = [f"{indent}{'stage':<24} {'knots':>5} {'deg':>3} {'value':>12} {'bound':>12} {'ratio':>12} {'newton':>6} {'ms':>7}"]
+    for s in stages:
+        lines.append(
+            f"{indent}{s.action:<24} {s.knots:>5} {s.degree:>3} {s.value:>12.6g} {s.lower_bound:>12.6g} "
+            f"{_ratio(s.value, s.lower_bound):>12} {s.iterations:>6} {s.seconds * 1e3:>7.1f}"
+        )
+    return "\n".join(lines)
+
+
+def _keyframe_error(result: DistortionResult, scene_keys) -> float:
+    return float(np.max(np.abs(result.motion.motion(result.times) - scene_keys.matrices)))
+
+
+def _motion_info(result: DistortionResult, options: dict[str, Any]) -> dict[str, Any]:
+    return {
+        "objective": repr(result.objective),
+        "options": options,
+        "value": result.value,
+        "initial_value": result.initial_value,
+        "lower_bound": result.lower_bound,
+        "keyframe_times": result.times.tolist(),
+        "stages": [dict(action=s.action, knots=s.knots, degree=s.degree, value=s.value, lower_bound=s.lower_bound,
+                        iterations=s.iterations, converged=s.converged, seconds=s.seconds) for s in result.stages],
+    }
+
+
+# --- shared option groups ---------------------------------------------------------------
+
+
+def _add_method_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("method")
+    g.add_argument("--rigidity", choices=("r", "rstar"), default="rstar",
+                   help="rigidity measure: r = first derivatives (paper eq. 12), rstar = second (eq. 13; default)")
+    g.add_argument("--energy", type=float, nargs="+", metavar="W",
+                   help="after the rigidity, add the energy of the test points with these weights, raised in turn (eq. 14)")
+    g.add_argument("--degree", type=int, default=3,
+                   help="odd degree of the interpolating start (two keyframes: the Bézier degree); default 3")
+    g.add_argument("--times", choices=("uniform", "chord", "centripetal"),
+                   help="keyframe parameters when the file gives none (default uniform)")
+    g.add_argument("--bc", choices=("natural", "not-a-knot", "clamped"), default="natural",
+                   help="end conditions of the interpolating start (default natural)")
+    g.add_argument("--refine", choices=REFINEMENTS, default="uniform",
+                   help="where knots go: uniform, adaptive (equal shares of distortion), maximum (paper's rule), none")
+    g.add_argument("--knots-per-interval", type=int, default=1, metavar="K",
+                   help="rounds of refinement, one knot into every keyframe interval each (default 1)")
+    g.add_argument("--insert", choices=INSERTIONS, default="all",
+                   help="all: a round's knots together (linear cost); one: a knot at a time (paper, small inputs)")
+    g.add_argument("--elevate", type=int, default=0, metavar="E", help="degrees to add after the knots (default 0)")
+    g.add_argument("--max-iter", type=int, default=50, help="Newton steps per stage at most (default 50)")
+
+
+def _objective(args: argparse.Namespace, scene: Scene) -> Objective:
+    return Rigidity(scene.test_vectors, scene.weights, order=1 if args.rigidity == "r" else 2)
+
+
+def _method_options(args: argparse.Namespace, scene: Scene) -> dict[str, Any]:
+    options: dict[str, Any] = dict(
+        degree=args.degree, bc=args.bc, refine=args.refine, knots_per_interval=args.knots_per_interval,
+        insert=args.insert, elevate=args.elevate, max_iter=args.max_iter,
+    )
+    if args.times is not None:
+        if scene.keyframes.times is not None:
+            raise _UsageError("--times given, but the keyframe file has its own times")
+        options["times"] = args.times
+    if args.energy:
+        options["energy"] = list(args.energy)
+        if scene.test_points is not None:
+            options["energy_points"] = scene.test_points
+            options["energy_masses"] = scene.masses
+    return options
+
+
+class _Progress:
+    """A one-line progress bar on stderr, redrawn after each stage."""
+
+    def __init__(self, total: int, enabled: bool) -> None:
+        self.total, self.done, self.enabled = total, 0, enabled
+
+    def __call__(self, stage: Stage) -> None:
+        self.done += 1
+        if self.enabled:
+            filled = int(30 * self.done / self.total)
+            sys.stderr.write(f"\r[{'#' * filled}{'.' * (30 - filled)}] stage {self.done}/{self.total}: {stage.action:<24}")
+            if self.done == self.total:
+                sys.stderr.write("\n")
+            sys.stderr.flush()
+
+
+def _stage_count(keys, options: dict[str, Any]) -> int:
+    if len(keys) == 2:
+        rounds = max(options["degree"] - 1, 0)
+    else:
+        rounds = 0 if options["refine"] == "none" else options["knots_per_interval"]
+        if options["insert"] == "one":
+            rounds *= len(keys) - 1
+    return 1 + rounds + options["elevate"] + len(options.get("energy", []))
+
+
+# --- commands ---------------------------------------------------------------------------
+
+
+def _command_optimize(args: argparse.Namespace) -> int:
+    check_not_input(args.output, [args.keyframes])
+    scene = load_scene(args.keyframes)
+    options = _method_options(args, scene)
+    progress = _Progress(_stage_count(scene.keyframes, options),
+                         not args.quiet and not args.json and len(scene.keyframes) >= _PROGRESS_FROM)
+    result = minimize_distortion(scene.keyframes, _objective(args, scene), callback=progress, **options)
+    recorded = {k: v for k, v in options.items() if k not in ("energy_points", "energy_masses")}
+    save_motion(result.motion, args.output, info=_motion_info(result, recorded), inputs=[args.keyframes])
+    error = _keyframe_error(result, scene.keyframes)
+    if args.json:
+        print(json.dumps({"output": str(args.output), "keyframe_error": error, **_motion_info(result, recorded)}, indent=1))
+    elif not args.quiet:
+        print(_stage_table(result.stages, ""))
+        print(f"keyframes met to {error:.1e}; motion written to {args.output}")
+    return 0
+
+
+def _command_compare(args: argparse.Namespace) -> int:
+    from .comparison import compare
+
+    if args.markdown:
+        check_not_input(args.markdown, [args.keyframes])
+    scene = load_scene(args.keyframes)
+    options = _method_options(args, scene)
+    table = compare(scene.keyframes, objective=_objective(args, scene), **options)
+    print(table)
+    if args.markdown:
+        write_atomic(args.markdown, table.to_markdown() + "\n", inputs=[args.keyframes])
+        print(f"table written to {args.markdown}")
+    return 0
+
+
+def _keyframes_for(args: argparse.Namespace, motion_path: str):
+    """The keyframes (with their times) to mark in a figure, and the shape to draw."""
+    scene = load_scene(args.keyframes) if getattr(args, "keyframes", None) else None
+    times = None
+    info = load_motion_info(motion_path)
+    if "keyframe_times" in info:
+        times = np.asarray(info["keyframe_times"], dtype=float)
+    keys = None
+    if scene is not None:
+        keys = scene.keyframes
+        if keys.times is None and times is not None and times.size == len(keys):
+            keys = keys.with_times(times)
+        times = keys.times if keys.times is not None else times
+    return scene, keys, times
+
+
+def _shape_for(args: argparse.Namespace, scene: Scene | None, dim: int):
+    from .shapes import Shape
+
+    if getattr(args, "shape", None):
+        shape = Shape.primitive(args.shape)
+    elif scene is not None and scene.shape is not None:
+        shape = scene.shape
+    else:
+        shape = Shape.primitive("letter_k" if dim == 2 else "cube")
+    if shape.dim != dim:
+        raise _UsageError(f"the shape is {shape.dim}D but the motion is {dim}D")
+    return shape
+
+
+def _command_plot(args: argparse.Namespace) -> int:
+    from .plotting import inner_products_figure, save_figure
+
+    inputs = list(args.motions) + ([args.keyframes] if args.keyframes else [])
+    check_not_input(args.output, inputs)
+    motions = {}
+    labels = args.label or []
+    for i, path in enumerate(args.motions):
+        motions[labels[i] if i < len(labels) else Path(path).stem] = load_motion(path)
+    scene, keys, times = _keyframes_for(args, args.motions[0])
+    if args.baseline:
+        if keys is None:
+            raise _UsageError("--baseline needs --keyframes")
+        from . import baselines
+
+        for name in args.baseline:
+            try:
+                motions[name] = getattr(baselines, name)(keys, times=times)
+            except ValueError as error:
+                print(f"affmotion: {name} baseline skipped: {error}", file=sys.stderr)
+    figure = inner_products_figure(motions, times=times, test_vectors=scene.test_vectors if scene else None,
+                                   title=args.title or "Inner products of the test vectors")
+    save_figure(figure, args.output)
+    print(f"figure written to {args.output}")
+    return 0
+
+
+def _command_snapshot(args: argparse.Namespace) -> int:
+    from .plotting import save_figure, snapshot_figure
+
+    check_not_input(args.output, [args.motion] + ([args.keyframes] if args.keyframes else []))
+    motion = load_motion(args.motion)
+    scene, keys, times = _keyframes_for(args, args.motion)
+    figure = snapshot_figure(motion, _shape_for(args, scene, motion.dim), keyframes=keys, times=times,
+                             count=args.count, title=args.title)
+    save_figure(figure, args.output)
+    print(f"figure written to {args.output}")
+    return 0
+
+
+def _command_animate(args: argparse.Namespace) -> int:
+    from .plotting import animate
+
+    check_not_input(args.output, [args.motion] + ([args.keyframes] if args.keyframes else []))
+    motion = load_motion(args.motion)
+    scene, keys, times = _keyframes_for(args, args.motion)
+    animate(motion, _shape_for(args, scene, motion.dim), args.output, keyframes=keys, times=times,
+            fps=args.fps, duration=args.duration, title=args.title)
+    print(f"animation written to {args.output}")
+    return 0
+
+
+def _command_sample(args: argparse.Namespace) -> int:
+    check_not_input(args.output, [args.motion])
+    suffix = Path(args.output).suffix.lower()
+    if suffix not in (".csv", ".json"):
+        raise _UsageError(f"cannot write samples as {suffix or 'a file without suffix'}: use .csv or .json")
+    motion = load_motion(args.motion)
+    if args.fps is None and args.count is None:
+        raise _UsageError("give --fps or --count")
+    times = sample_times(motion.domain, fps=args.fps, count=args.count)
+    write_atomic(args.output, samples_to_text(times, motion.motion(times), suffix), inputs=[args.motion])
+    print(f"{times.size} frames written to {args.output}")
+    return 0
 
 
 def _command_examples(args: argparse.Namespace) -> int:
     for name in examples.names():
-        ex = examples.get(name)
-        print(f"{name}  {ex.title}")
+        print(f"{name}  {examples.get(name).title}")
     return 0
 
 
 def _command_demo(args: argparse.Namespace) -> int:
+    from . import baselines
+    from .plotting import animate, inner_products_figure, save_figure, snapshot_figure
+
     out = Path(args.output)
     if out.exists() and not out.is_dir():
-        raise _UsageError(f"--output {out} exists and is not a folder.")
+        raise _UsageError(f"--output {out} exists and is not a folder")
+    out.mkdir(parents=True, exist_ok=True)
     names = args.examples or list(examples.names())
     rows = []
     for name in names:
-        ex, result, seconds = _run_example(name, args.quiet)
-        error = float(np.max(np.abs(result.motion.motion(result.times) - ex.keyframes.matrices)))
+        ex = examples.get(name)
+        started = time.perf_counter()
+        result = minimize_distortion(ex.keyframes, ex.objective, **ex.options)
+        seconds = time.perf_counter() - started
+        error = _keyframe_error(result, ex.keyframes)
+        keys = ex.keyframes.with_times(result.times)
+        save_keyframes(Scene(keys, shape=ex.shape), out / f"{name}-keyframes.json")
+        options = {k: v for k, v in ex.options.items() if k != "energy_points"}
+        save_motion(result.motion, out / f"{name}-motion.json", info=_motion_info(result, options))
+        compared = {"optimised": result.motion, "initial": result.initial}
+        try:
+            compared["polar (Shoemake–Duff)"] = baselines.polar(keys)
+        except ValueError:
+            pass
+        save_figure(inner_products_figure(compared, times=result.times, title=f"{name}: inner products of the unit axes"),
+                    out / f"{name}-inner-products.png")
+        save_figure(snapshot_figure(result.motion, ex.shape, keyframes=keys, times=result.times,
+                                    title=f"{name}: {ex.title}"), out / f"{name}-snapshot.png")
+        if name in args.animate:
+            animate(result.motion, ex.shape, out / f"{name}.gif", keyframes=keys, times=result.times,
+                    title=f"{name}: optimised motion")
         rows.append((ex, result, seconds, error))
-    out.mkdir(parents=True, exist_ok=True)
-    summary = out / "summary.md"
+        if not args.quiet:
+            print(f"\n{ex.name}: {ex.title}")
+            print(_stage_table(result.stages))
+            print(f"  keyframes met to {error:.1e}; {seconds * 1e3:.0f} ms; paper: {ex.claim}")
     lines = [
         "| example | keyframes | dim | initial | optimised | lower bound | ratio | keyframe error | time (ms) |",
         "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
@@ -72,18 +326,22 @@ def _command_demo(args: argparse.Namespace) -> int:
     for ex, result, seconds, error in rows:
         lines.append(
             f"| {ex.name} | {len(ex.keyframes)} | {ex.keyframes.dim} | {result.initial_value:.6g} | {result.value:.6g} "
-            f"| {result.lower_bound:.6g} | {_format_ratio(result.value, result.lower_bound)} | {error:.1e} | {seconds * 1e3:.0f} |"
+            f"| {result.lower_bound:.6g} | {_ratio(result.value, result.lower_bound)} | {error:.1e} | {seconds * 1e3:.0f} |"
         )
-    _write_text(summary, "\n".join(lines) + "\n")
-    print(f"\nSummary table written to {summary}")
+    summary = write_atomic(out / "summary.md", "\n".join(lines) + "\n")
+    print(f"\nFigures, motions and the summary table ({summary}) written to {out}/")
     return 0
 
 
-def _write_text(path: Path, text: str) -> None:
-    """Write atomically: a temporary file in the same folder, then a rename."""
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text, encoding="utf-8")
-    tmp.replace(path)
+# --- the parser -------------------------------------------------------------------------
+
+
+def _add_figure_options(p: argparse.ArgumentParser, motion_help: str) -> None:
+    p.add_argument("motion", help=motion_help)
+    p.add_argument("-o", "--output", required=True, help="file to write")
+    p.add_argument("--keyframes", metavar="KEYS", help="keyframe file: highlights the keyframes and gives the shape")
+    p.add_argument("--shape", help="a named shape to draw instead (see affmotion.shapes.Shape.names())")
+    p.add_argument("--title", help="figure title")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -97,35 +355,83 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
 
+    p = sub.add_parser("optimize", help="optimise a motion through keyframes",
+                       description="Interpolate the keyframes, refine and minimise the distortion; write the motion as JSON.")
+    p.add_argument("keyframes", metavar="KEYS", help="keyframe file (.json, .npy or .npz)")
+    p.add_argument("-o", "--output", required=True, metavar="MOTION.json", help="motion file to write")
+    _add_method_options(p)
+    p.add_argument("-q", "--quiet", action="store_true", help="print nothing on success")
+    p.add_argument("--json", action="store_true", help="print the stages and values as JSON")
+    p.set_defaults(run=_command_optimize)
+
+    p = sub.add_parser("compare", help="compare the optimised motion with the baselines",
+                       description="One table: distortion measures and evaluation speed of the optimised motion and of "
+                       "componentwise, polar (Shoemake–Duff) and matrix-log (Alexa) interpolation.")
+    p.add_argument("keyframes", metavar="KEYS", help="keyframe file (.json, .npy or .npz)")
+    p.add_argument("--markdown", metavar="FILE", help="also write the table as Markdown")
+    _add_method_options(p)
+    p.set_defaults(run=_command_compare)
+
+    p = sub.add_parser("plot", help="plot the inner products of the test vectors (paper FIG. 1(d)–4)",
+                       description="Plot q_iᵀA(t)ᵀA(t)q_j over t for one or more motions, keyframe times marked.")
+    p.add_argument("motions", nargs="+", metavar="MOTION.json", help="motion files to overlay")
+    p.add_argument("-o", "--output", required=True, help="figure file: .png, .svg or .pdf")
+    p.add_argument("--keyframes", metavar="KEYS", help="keyframe file (test vectors, and needed for --baseline)")
+    p.add_argument("--label", action="append", help="legend label of each motion, in order")
+    p.add_argument("--baseline", action="append", choices=("componentwise", "polar", "matrix_log"),
+                   help="overlay a baseline interpolation of the keyframes")
+    p.add_argument("--title", help="figure title")
+    p.set_defaults(run=_command_plot)
+
+    p = sub.add_parser("snapshot", help="the object at several instants along its path (paper style)")
+    _add_figure_options(p, "motion file")
+    p.add_argument("--count", type=int, default=9, help="instants to draw (default 9)")
+    p.set_defaults(run=_command_snapshot)
+
+    p = sub.add_parser("animate", help="an animation of the object moving (.gif, or .mp4 with affmotion[mp4])")
+    _add_figure_options(p, "motion file")
+    p.add_argument("--fps", type=float, default=24.0, help="frames per second (default 24)")
+    p.add_argument("--duration", type=float, default=4.0, help="seconds (default 4)")
+    p.set_defaults(run=_command_animate)
+
+    p = sub.add_parser("sample", help="write per-frame homogeneous matrices as CSV or JSON")
+    p.add_argument("motion", help="motion file")
+    p.add_argument("-o", "--output", required=True, help="file to write: .csv or .json")
+    how = p.add_mutually_exclusive_group()
+    how.add_argument("--fps", type=float, help="frames per unit of the parameter, from the start")
+    how.add_argument("--count", type=int, help="this many frames, evenly spaced, ends included")
+    p.set_defaults(run=_command_sample)
+
     p = sub.add_parser("examples", help="list the built-in examples")
     p.set_defaults(run=_command_examples)
 
     p = sub.add_parser(
-        "demo",
-        help="optimise the built-in examples and write a summary",
-        description="Run the whole pipeline (interpolate, refine, Newton) on the built-in examples, print each "
-        "stage's value next to the lower bound no interpolating motion can beat, and write a summary table.",
+        "demo", help="optimise the built-in examples; write figures, motions and a summary",
+        description="Run the whole pipeline on the built-in examples, print each stage's value next to the lower "
+        "bound no interpolating motion can beat, and write figures, motions and a summary table.",
     )
-    p.add_argument("examples", nargs="*", metavar="NAME", help="examples to run (default: all; see 'affmotion examples')")
+    p.add_argument("examples", nargs="*", metavar="NAME", help="examples to run (default: all)")
     p.add_argument("-o", "--output", default="affmotion-demo", help="folder for the output (default: %(default)s)")
+    p.add_argument("--animate", nargs="*", default=["fig3", "fig4"], metavar="NAME",
+                   help="examples to animate as GIF (default: fig3 fig4)")
     p.add_argument("-q", "--quiet", action="store_true", help="print only where the output went")
     p.set_defaults(run=_command_demo)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run the command line; returns the exit code."""
+    """Run the command line; returns the exit code (0 ok, 2 bad usage or input, 1 failed computation)."""
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
     except SystemExit as exit_:
         return int(exit_.code or 0)
     try:
-        for name in getattr(args, "examples", None) or []:
+        for name in (getattr(args, "examples", None) or []) + (getattr(args, "animate", None) or []):
             if name not in examples.names():
                 raise _UsageError(f"unknown example {name!r}; the built-in ones are {', '.join(examples.names())}")
         return args.run(args)
-    except (_UsageError, ValueError, OSError) as error:
+    except (_UsageError, ValueError, OSError, ImportError) as error:
         if args.debug:
             raise
         print(f"affmotion: error: {error}", file=sys.stderr)
@@ -133,7 +439,7 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as error:  # a computation that failed
         if args.debug:
             raise
-        print(f"affmotion: computation failed: {error}", file=sys.stderr)
+        print(f"affmotion: computation failed: {type(error).__name__}: {error}", file=sys.stderr)
         return 1
 
 
