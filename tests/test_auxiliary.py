@@ -182,3 +182,11 @@ def test_bad_counts_raise(counts):
     keys = Keyframes(linear=[np.eye(2)] * 4)
     with pytest.raises(ValueError, match="counts"):
         insert_keyframes(keys, counts)
+
+
+def test_counts_of_the_wrong_length_are_named():
+    from affmotion.auxiliary import insert_keyframes
+
+    keys = Keyframes(linear=[np.eye(2)] * 4)
+    with pytest.raises(ValueError, match=r"`counts` to be one integer or one per interval \(3\), got shape \(2,\)"):
+        insert_keyframes(keys, [1, 2])

@@ -64,7 +64,10 @@ def insert_keyframes(
     """
     t = resolve_times(keyframes, times)
     M = len(keyframes)
-    per = np.broadcast_to(np.asarray(counts), (M - 1,))
+    per = np.asarray(counts)
+    if per.ndim > 1 or (per.ndim == 1 and per.size != M - 1):
+        raise ValueError(f"Expected `counts` to be one integer or one per interval ({M - 1}), got shape {per.shape}.")
+    per = np.broadcast_to(per, (M - 1,))
     if not np.issubdtype(per.dtype, np.integer) or np.any(per < 0):
         raise ValueError(f"Expected `counts` to be non-negative integers, one per interval ({M - 1}), got {counts!r}.")
     data = keyframes.coefficients

@@ -206,23 +206,37 @@ def _polyval(c: np.ndarray, alpha):
     return alpha * (c[0] + alpha * (c[1] + alpha * (c[2] + alpha * c[3])))
 
 
-def _line_search(line: np.ndarray, slope: float, damping: float):
+# How far past the damped Newton step the exact line search may go: a shifted
+# (conservative) model in a region of negative curvature asks for too short a step.
+_EXTRAPOLATION = 16.0
+
+
+def _line_search(line: np.ndarray, slope: float, damping: float, extrapolate: bool):
     """Step length along the Newton direction from the exact change polynomial.
 
-    Returns the scaled step factor and the change, or (None, None) when no
-    step length in (0, damping] gives an Armijo decrease.
+    The change f(C + αδ) − f(C) is a known quartic in α, so the search is
+    exact: among the damped step, its halvings and the quartic's stationary
+    points below it — or, when the Hessian had to be shifted
+    (``extrapolate``), below 16 times it, since the shifted model then asks
+    for too short a step — the one with the largest Armijo decrease, except
+    that the damped step is kept when it gives 90 % of that. Near the optimum
+    that is the plain Newton step.
+
+    Returns the step factor and the change, or (None, None) when no step
+    length gives an Armijo decrease.
     """
-    if _polyval(line, damping) <= 1e-4 * damping * slope:
-        return damping, _polyval(line, damping)
-    # The exact minimiser on (0, damping]: a root of the cubic derivative.
     roots = np.roots([4 * line[3], 3 * line[2], 2 * line[1], line[0]]) if np.any(line[1:]) else np.array([])
     real = roots[np.isreal(roots)].real if roots.size else roots
-    candidates = np.concatenate([real[(real > 0) & (real < damping)], damping * 0.5 ** np.arange(1, 60)])
+    reach = _EXTRAPOLATION * damping if extrapolate else damping
+    stationary = real[(real > 0) & (real <= reach)]
+    candidates = np.concatenate([[damping], stationary, damping * 0.5 ** np.arange(1, 60)])
     values = _polyval(line, candidates)
     ok = values <= 1e-4 * candidates * slope
     if not np.any(ok):
         return None, None
     best = int(np.argmin(np.where(ok, values, np.inf)))
+    if ok[0] and values[0] <= 0.9 * values[best]:
+        best = 0  # the damped step gives 90 % of the best decrease: keep Newton's step
     return candidates[best], values[best]
 
 
@@ -280,11 +294,17 @@ def _newton(start, constraints, base, objective, max_iter, tol, damping) -> Opti
         if gradient.size == 0 or gnorm <= tol * grad_history[0] or gnorm == 0.0:
             converged, message = True, "reduced gradient below tolerance"
             break
+        banded, _ = constraints.reduce_hessian(acc.blocks)
+        # What rounding alone leaves in a gradient of this size of problem:
+        # the Hessian's scale times the unknowns' scale times a few eps.
+        noise = 100 * np.finfo(float).eps * float(np.max(np.abs(banded[0]))) * max(1.0, float(np.max(np.abs(free))))
+        if gnorm <= noise:
+            converged, message = True, "reduced gradient at rounding level"
+            break
         if iterations >= max_iter:
             break
-        banded, _ = constraints.reduce_hessian(acc.blocks)
         try:
-            factor = _locally_shifted_cholesky(banded)[0]
+            factor, shifted = _locally_shifted_cholesky(banded)
         except la.LinAlgError:
             message = "the Hessian could not be made positive definite"
             break
@@ -299,7 +319,7 @@ def _newton(start, constraints, base, objective, max_iter, tol, damping) -> Opti
         full_step = constraints.step(direction).reshape(n, d, cols)
         spans_poly = objective.step_polynomial(current, full_step)
         line = spans_poly.sum(axis=0)
-        alpha, decrease = _line_search(line, slope, damping)
+        alpha, decrease = _line_search(line, slope, damping, extrapolate=shifted > 0)
         step = None if alpha is None else alpha * direction
         if alpha is None or alpha < damping:
             # Some region wants a shorter step than the others: try damping
