@@ -7,6 +7,8 @@ rigidity and energy objectives while every keyframe stays interpolated.
 """
 
 from ._version import __version__
+from . import baselines, measures
+from .comparison import Comparison, compare
 from .interpolation import interpolate
 from .keyframes import Keyframes
 from .motion import AffineSplineMotion
@@ -14,19 +16,27 @@ from .objectives import Energy, Objective, Rigidity
 from .optimization import OptimizationResult, optimize
 from .parameterization import parameterize
 from .refinement import DistortionResult, Stage, minimize_distortion
+from .shapes import Shape
+from .rigid import rigidify
 
 
 __all__ = [
     "AffineSplineMotion",
+    "Comparison",
     "DistortionResult",
     "Energy",
     "Keyframes",
     "Objective",
     "OptimizationResult",
     "Rigidity",
+    "Shape",
     "Stage",
+    "baselines",
+    "compare",
     "interpolate",
+    "measures",
     "minimize_distortion",
     "optimize",
     "parameterize",
+    "rigidify",
 ]

@@ -246,8 +246,9 @@ class InterpolationConstraints:
 
         Parameters
         ----------
-        blocks : ndarray, shape (n, p+1, D, D)
-            Block-banded upper storage of H (see :class:`~affmotion.objectives.Assembly`).
+        blocks : ndarray, shape (n, p+1, E, E)
+            Block-banded upper storage of H (see :class:`~affmotion.objectives.Assembly`),
+            over the active entries (E = Da) or over all D entries.
 
         Returns
         -------
@@ -257,13 +258,16 @@ class InterpolationConstraints:
         u : int
             Half bandwidth.
         """
-        n, width, D, _ = blocks.shape
-        act = self.active
-        Da = int(act.sum())
-        sub = blocks[:, :, act][:, :, :, act].reshape(n * width, Da * Da)
+        n, width, E, _ = blocks.shape
+        if E != self.active.sum():
+            # Blocks over all D entries: keep the optimised ones.
+            act = self.active
+            blocks = blocks[:, :, act][:, :, :, act]
+            E = blocks.shape[2]
+        sub = blocks.reshape(n * width, E * E)
+        transposed = blocks.transpose(0, 1, 3, 2).reshape(n * width, E * E)
         straight, flipped, band = self._reduction_map(width)
-        transposed = blocks[:, :, act][:, :, :, act].transpose(0, 1, 3, 2).reshape(n * width, Da * Da)
-        reduced = (straight @ sub + flipped @ transposed).reshape(self.n_free, band, Da, Da)
+        reduced = (straight @ sub + flipped @ transposed).reshape(self.n_free, band, E, E)
         return _upper_blocks_to_lower_banded(reduced)
 
 

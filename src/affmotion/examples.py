@@ -18,6 +18,7 @@ from scipy.spatial.transform import Rotation
 
 from .keyframes import Keyframes
 from .objectives import Objective, Rigidity
+from .shapes import Shape
 
 
 @dataclass(frozen=True)
@@ -37,6 +38,8 @@ class Example:
         Keyword arguments for :func:`~affmotion.minimize_distortion`.
     claim : str
         What the paper reports for the figure.
+    shape : Shape
+        The object drawn in figures.
     """
 
     name: str
@@ -45,6 +48,7 @@ class Example:
     objective: Objective
     options: Mapping[str, Any] = field(default_factory=dict)
     claim: str = ""
+    shape: Shape | None = None
 
 
 def _rot2(angle: float) -> np.ndarray:
@@ -58,6 +62,7 @@ def _fig1() -> Example:
         "fig1", "two orthogonal keyframes of a letter K (2D), Bézier motions minimising R",
         keys, Rigidity(order=1), MappingProxyType({"degree": 3}),
         "the cubic motion is very close to rigid: inner products of the unit axes almost 0 or 1",
+        Shape.primitive("letter_k"),
     )
 
 
@@ -69,6 +74,7 @@ def _fig2() -> Example:
         "fig2", "two general keyframes, the first non-orthogonal (2D), Bézier motions minimising R*",
         keys, Rigidity(order=2), MappingProxyType({"degree": 3}),
         "cubic: the inner products change almost linearly, i.e. almost optimally",
+        Shape.primitive("letter_k"),
     )
 
 
@@ -84,6 +90,7 @@ def _fig3() -> Example:
         "fig3", "four general affine keyframes of eight ellipses (2D), one knot per interval, R*",
         keys, Rigidity(order=2), MappingProxyType({"knots_per_interval": 1, "times": "uniform"}),
         "non-uniform (adaptive) knots: about 10 % lower rigidity than uniform ones",
+        Shape.primitive("ellipses"),
     )
 
 
@@ -95,6 +102,7 @@ def _fig4() -> Example:
         "fig4", "an ellipsoid, four keyframes without shear (3D), one knot per interval, R*",
         keys, Rigidity(order=2), MappingProxyType({"knots_per_interval": 1, "times": "uniform"}),
         "test vectors stay nearly orthogonal; adaptive knots about 10 % better than uniform",
+        Shape.primitive("ellipsoid", radii=(0.8, 0.5, 0.3)),
     )
 
 
@@ -109,6 +117,7 @@ def _fig5() -> Example:
         keys, Rigidity(order=2),
         MappingProxyType({"knots_per_interval": 1, "energy": (0.001, 0.01, 0.1), "energy_points": corners}),
         "adding the energy smooths the corners' trajectories while the rigidity is about kept",
+        Shape.primitive("cube"),
     )
 
 
@@ -121,6 +130,7 @@ def _fig6() -> Example:
         "fig6", "an abruptly changing planar motion: long and short steps mixed, centripetal parameters",
         keys, Rigidity(order=2), MappingProxyType({"knots_per_interval": 1, "times": "centripetal"}),
         "uniform parameters give loops or overshoot; centripetal ones do not",
+        Shape.primitive("arrow"),
     )
 
 
@@ -132,6 +142,7 @@ def _fig7() -> Example:
         "fig7", "an abruptly changing spatial motion of rigid keyframes, centripetal parameters",
         keys, Rigidity(order=2), MappingProxyType({"knots_per_interval": 1, "times": "centripetal"}),
         "uniform parameters give loops or overshoot; centripetal ones do not",
+        Shape.primitive("tetrahedron"),
     )
 
 

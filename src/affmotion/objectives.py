@@ -51,26 +51,38 @@ class Assembly:
         Replace each span's Hessian by its nearest positive semidefinite
         matrix (negative eigenvalues set to zero) before adding it up: a
         convex model that stays local where the exact Hessian is indefinite.
+    entries : array-like of int, optional
+        Sorted entries to keep in the Hessian blocks (default all D).
 
     Attributes
     ----------
     value : float
     gradient : ndarray, shape (n, d, d+1), or None
-    blocks : ndarray, shape (n, p+1, D, D), or None
+    blocks : ndarray, shape (n, p+1, E, E), or None
         ``blocks[k, j]`` is the Hessian block coupling control points k and
-        k + j over the D = d(d+1) entries of each control matrix in C order.
+        k + j over the E stored entries of each control matrix.
+    entries : ndarray of int, shape (E,)
+        Which of the D = d(d+1) entries (C order) the Hessian blocks hold:
+        all by default; the optimiser asks only for those it optimises.
     """
 
     def __init__(
-        self, motion: AffineSplineMotion, gradient: bool = True, hessian: bool = True, project: bool = False
+        self,
+        motion: AffineSplineMotion,
+        gradient: bool = True,
+        hessian: bool = True,
+        project: bool = False,
+        entries: np.ndarray | None = None,
     ) -> None:
         n, d, cols = motion.coefficients.shape
         p = motion.degree
         self.motion = motion
         self.project = project
+        self.entries = np.arange(d * cols) if entries is None else np.asarray(entries)
         self.value = 0.0
         self.gradient = np.zeros((n, d, cols)) if gradient else None
-        self.blocks = np.zeros((n, p + 1, d * cols, d * cols)) if hessian else None
+        size = self.entries.size
+        self.blocks = np.zeros((n, p + 1, size, size)) if hessian else None
 
     def add_gradient(self, spans: np.ndarray, local: np.ndarray) -> None:
         """Add local gradients, shape (S, p+1, d, d+1), of the given spans."""
@@ -92,13 +104,21 @@ class Assembly:
         p = self.motion.degree
         if self.project:
             local = _project_psd(local)
+        if entries is None:
+            entries = np.arange(local.shape[2])
+        if entries.size == self.entries.size and np.array_equal(entries, self.entries):
+            target = None  # the local entries are the stored ones: plain slices
+        else:
+            keep = np.isin(entries, self.entries)
+            local = local[:, :, keep][:, :, :, :, keep]
+            target = np.searchsorted(self.entries, entries[keep])
         for a in range(p + 1):
             rows = spans - p + a
             for b in range(a, p + 1):
-                if entries is None:
+                if target is None:
                     self.blocks[rows, b - a] += local[:, a, :, b, :]
                 else:
-                    self.blocks[rows[:, None, None], b - a, entries[:, None], entries[None, :]] += local[:, a, :, b, :]
+                    self.blocks[rows[:, None, None], b - a, target[:, None], target[None, :]] += local[:, a, :, b, :]
 
 
 def _project_psd(local: np.ndarray) -> np.ndarray:
@@ -519,7 +539,7 @@ class Rigidity(Objective):
             g2 = self._gram_derivative(dy, dpartner)
             # (g + α G1 + α² G2)² − g² = 2g G1 α + (2g G2 + G1²) α² + 2 G1 G2 α³ + G2² α⁴
             terms = np.stack([2.0 * g * g1, 2.0 * g * g2 + g1**2, 2.0 * g1 * g2, g2**2], axis=-1)
-            parts.append(np.einsum("sm,ij,smijk->sk", data.weights, w, terms))
+            parts.append(np.einsum("sm,ij,smijk->sk", data.weights, w, terms, optimize=True))
         return np.concatenate(parts) if parts else np.zeros((0, 4))
 
     def assemble(self, acc: Assembly, scale: float) -> None:
@@ -530,7 +550,7 @@ class Rigidity(Objective):
             y, partner = self._images(data, q)
             g = self._gram_derivative(y, partner)  # (S, m, T, T)
             omega = scale * data.weights  # (S, m)
-            acc.value += float(np.einsum("sm,ij,smij->", omega, w, g**2))
+            acc.value += float(np.einsum("sm,ij,smij->", omega, w, g**2, optimize=True))
             if acc.gradient is None and acc.blocks is None:
                 continue
             phi = 2.0 * omega[:, :, None, None] * w * g
@@ -540,7 +560,7 @@ class Rigidity(Objective):
                 # ∂/∂A_a[r,c] = Σ_m Σ_α B_α,a Σ_i q_ic Σ_j Φ̄_ij Ỹ_α,r,j
                 z = np.einsum("smij,smgrj->smgri", phi_sym, partner)
                 local = np.zeros(data.local.shape)
-                local[..., :d] = np.einsum("smga,ic,smgri->sarc", basis, q, z)
+                local[..., :d] = np.einsum("smga,ic,smgri->sarc", basis, q, z, optimize=True)
                 acc.add_gradient(data.spans, local)
             if acc.blocks is not None:
                 acc.add_hessian(data.spans, self._local_hessian(data, q, w, omega, phi_sym, partner), self._entries(d))
@@ -653,7 +673,7 @@ class Energy(Objective):
             curvature = data.basis[:, :, 2]
             gram = np.einsum("sm,sma,smb->sab", data.weights, curvature, curvature)
             # E(C + αδ) − E(C) = 2α Σ G_ab tr(C_a P δ_bᵀ) + α² Σ G_ab tr(δ_a P δ_bᵀ)
-            weighted = np.einsum("sab,sbrc,ce->sare", gram, data.step, moments)
+            weighted = np.einsum("sab,sbrc,ce->sare", gram, data.step, moments, optimize=True)
             linear = 2.0 * np.einsum("sare,sare->s", weighted, data.local)
             quadratic = np.einsum("sare,sare->s", weighted, data.step)
             parts.append(np.stack([linear, quadratic, np.zeros_like(linear), np.zeros_like(linear)], axis=1))
@@ -669,7 +689,7 @@ class Energy(Objective):
         for data in _span_data(motion, self.nodes_per_span(motion.degree), 2):
             curvature = data.basis[:, :, 2]  # (S, m, a)
             gram = np.einsum("sm,sma,smb->sab", data.weights, curvature, curvature)
-            weighted = np.einsum("sab,sbrc,ce->sare", gram, data.local, moments)
+            weighted = np.einsum("sab,sbrc,ce->sare", gram, data.local, moments, optimize=True)
             acc.value += float(np.einsum("sare,sare->", weighted, data.local))
             if acc.gradient is not None:
                 acc.add_gradient(data.spans, 2.0 * weighted)

@@ -279,7 +279,8 @@ def _newton(start, constraints, base, objective, max_iter, tol, damping) -> Opti
     n, d, cols = start.coefficients.shape
     free = constraints.free_values(base)
     current = start.with_coefficients(constraints.coefficients(free, base).reshape(n, d, cols))
-    acc = Assembly(current)
+    entries = np.flatnonzero(constraints.active)
+    acc = Assembly(current, entries=entries)
     objective.assemble(acc, 1.0)
     value = acc.value
     history = [value]
@@ -334,7 +335,7 @@ def _newton(start, constraints, base, objective, max_iter, tol, damping) -> Opti
         free = free + step
         iterations += 1
         current = start.with_coefficients(constraints.coefficients(free, base).reshape(n, d, cols))
-        acc = Assembly(current)
+        acc = Assembly(current, entries=entries)
         objective.assemble(acc, 1.0)
         # The accumulated changes are more accurate than a fresh evaluation near the optimum.
         value = float(history[-1] + decrease)
