@@ -1,0 +1,279 @@
+"""Benchmarks of affmotion: paper-size cases, scaling, peers, the banded-solve floor, evaluation.
+
+Run ``make bench`` (or ``python benchmarks/bench.py``); ``--quick`` runs small
+sizes only (CI uses it to keep the script working). Prints tables and writes
+them as JSON (``--json PATH``, default benchmarks/results.json).
+
+Every time is the median of several runs in this process. BLAS is pinned to
+one thread around the solves by the library itself.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import statistics
+import sys
+import time
+import tracemalloc
+from datetime import date
+from pathlib import Path
+
+import numpy as np
+import scipy
+import scipy.linalg as la
+import scipy.optimize as so
+import scipy.sparse as sp
+from scipy.spatial.transform import Rotation
+from threadpoolctl import threadpool_limits
+
+import affmotion
+from affmotion import Keyframes, Rigidity, examples, interpolate, minimize_distortion, optimize
+from affmotion.constraints import InterpolationConstraints
+from affmotion.objectives import Assembly
+from affmotion.optimization import _entry_mask
+
+
+def median_time(function, repeats: int) -> tuple[float, object]:
+    times, result = [], None
+    for _ in range(repeats):
+        started = time.perf_counter()
+        result = function()
+        times.append(time.perf_counter() - started)
+    return statistics.median(times), result
+
+
+def smooth_keyframes(count: int, seed: int = 0) -> Keyframes:
+    """Random smooth 3D keyframes: rotation, stretch and translation from a few sinusoids, ~8 keyframes a wave."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(count) / 8.0
+
+    def wave(dim, amplitude):
+        a = rng.normal(scale=amplitude, size=(4, dim))
+        w = rng.uniform(0.5, 1.5, size=(4, 1))
+        phase = rng.uniform(0, 2 * np.pi, size=(4, dim))
+        return np.sum(a[None] * np.sin(w[None] * t[:, None, None] * np.pi / 2 + phase[None]), axis=1)
+
+    rotations = Rotation.from_rotvec(wave(3, 1.0)).as_matrix()
+    stretch = np.exp(wave(3, 0.15))
+    return Keyframes(linear=rotations * stretch[:, None, :], translation=wave(3, 2.0))
+
+
+def table(title: str, header: list[str], rows: list[list[object]]) -> str:
+    cells = [[str(c) for c in header]] + [[c if isinstance(c, str) else f"{c:.4g}" for c in row] for row in rows]
+    widths = [max(len(r[i]) for r in cells) for i in range(len(header))]
+    lines = [title, "  ".join(h.rjust(w) for h, w in zip(cells[0], widths))]
+    lines += ["  ".join(c.rjust(w) for c, w in zip(r, widths)) for r in cells[1:]]
+    return "\n".join(lines)
+
+
+# --- 1. paper-size cases ------------------------------------------------------------------
+
+
+def paper_cases(repeats: int):
+    rows = []
+    for name in examples.names():
+        ex = examples.get(name)
+        seconds, result = median_time(lambda: minimize_distortion(ex.keyframes, ex.objective, **ex.options), repeats)
+        newton = [s.seconds for s in result.stages if s.iterations]
+        rows.append([name, len(ex.keyframes), ex.keyframes.dim, seconds * 1e3, max(newton) * 1e3 if newton else 0.0,
+                     sum(s.iterations for s in result.stages)])
+    return table("1. Paper-size cases (whole minimize_distortion pipeline)",
+                 ["example", "M", "d", "total ms", "slowest Newton solve ms", "Newton its"], rows), rows
+
+
+# --- 2. scaling ---------------------------------------------------------------------------
+
+
+def scaling(sizes: list[int], repeats: int):
+    rows, totals = [], {}
+    for count in sizes:
+        keys = smooth_keyframes(count)
+        runs = 1 if count >= 5000 else repeats
+        tracemalloc.start()
+        seconds, result = median_time(lambda: minimize_distortion(keys, knots_per_interval=1), runs)
+        peak = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+        stage = result.stages[-1]
+        totals[count] = seconds
+        rows.append([count, seconds, stage.iterations, stage.seconds / max(stage.iterations, 1) * 1e3, peak / 2**20,
+                     result.ratio, "yes" if result.converged else "NO"])
+    for row in rows:
+        bigger = row[0] * 10
+        row.append(totals[bigger] / totals[row[0]] if bigger in totals else "")
+    return table("2. Scaling: smooth 3D keyframes, R*, one knot per interval (time under tracemalloc)",
+                 ["M", "total s", "Newton its", "ms / it", "peak MiB", "value / bound", "converged", "time(10M)/time(M)"],
+                 rows), rows
+
+
+# --- 3. peers -----------------------------------------------------------------------------
+
+
+class ReducedProblem:
+    """The same problem as ours, on the free unknowns, for scipy.optimize."""
+
+    def __init__(self, keys: Keyframes, objective):
+        self.keys = keys
+        self.objective = objective
+        start = interpolate(keys)
+        self.motion = start.insert_knots(np.arange(len(keys) - 1) + 0.5)
+        n, d, cols = self.motion.coefficients.shape
+        self.shape = (n, d, cols)
+        times = np.arange(len(keys), dtype=float)
+        self.constraints = InterpolationConstraints(self.motion.knots, self.motion.degree, times,
+                                                    keys.coefficients.reshape(len(keys), -1), _entry_mask(objective, d))
+        self.base = self.constraints.project(self.motion.coefficients.reshape(n, -1))
+        self.x0 = self.constraints.free_values(self.base).ravel()
+        self.free_shape = self.constraints.free_values(self.base).shape
+
+    def at(self, x):
+        return self.motion.with_coefficients(self.constraints.coefficients(x.reshape(self.free_shape), self.base).reshape(self.shape))
+
+    def value(self, x):
+        return self.objective.value(self.at(x))
+
+    def gradient(self, x):
+        acc = Assembly(self.at(x), gradient=True, hessian=False)
+        self.objective.assemble(acc, 1.0)
+        return self.constraints.reduce_gradient(acc.gradient.reshape(self.shape[0], -1)).ravel()
+
+    def hessian(self, x):
+        acc = Assembly(self.at(x), gradient=False, hessian=True)
+        self.objective.assemble(acc, 1.0)
+        banded, u = self.constraints.reduce_hessian(acc.blocks)
+        size = banded.shape[1]
+        lower = sp.dia_array((banded, -np.arange(u + 1)), shape=(size, size))
+        return (lower + lower.T - sp.diags_array(banded[0])).tocsr()
+
+
+def peers(sizes: list[int], repeats: int, budget: float):
+    rows = []
+    objective = Rigidity(order=2)
+    for count in sizes:
+        keys = smooth_keyframes(count, seed=1)
+        problem = ReducedProblem(keys, objective)
+        ours_time, ours = median_time(lambda: optimize(problem.motion, keys, objective, times=np.arange(count, dtype=float)), repeats)
+        target = ours.value * (1 + 1e-8)
+        row = [count, ours_time * 1e3, ours.iterations]
+        for method in ("L-BFGS-B", "trust-constr"):
+            reached = {"time": None}
+            started = time.perf_counter()
+
+            def watch(x, *args):
+                if reached["time"] is None and problem.value(x) <= target:
+                    reached["time"] = time.perf_counter() - started
+                    raise StopIteration
+                if time.perf_counter() - started > budget:
+                    raise StopIteration
+
+            kwargs = dict(jac=problem.gradient, callback=watch)
+            if method == "trust-constr":
+                kwargs["hess"] = problem.hessian
+                kwargs["options"] = {"gtol": 1e-14, "xtol": 1e-16, "maxiter": 100000}
+            else:
+                kwargs["options"] = {"ftol": 1e-16, "gtol": 1e-14, "maxiter": 100000, "maxcor": 20}
+            with threadpool_limits(limits=1, user_api="blas"):
+                try:
+                    result = so.minimize(problem.value, problem.x0, method=method, **kwargs)
+                    final = result.fun
+                except StopIteration:
+                    final = None
+            if reached["time"] is None:
+                best = final if final is not None else float("nan")
+                row += [f"> {budget:.0f} s" if final is None else f"stalled at {best / ours.value - 1:.1e} above", ""]
+            else:
+                row += [reached["time"] * 1e3, reached["time"] / ours_time]
+        rows.append(row)
+    return table("3. Peers: same problem and knots, time to reach our value (relative 1e-8)",
+                 ["M", "ours ms", "our its", "L-BFGS-B ms", "ratio", "trust-constr ms", "ratio"], rows), rows
+
+
+# --- 4. the floor -------------------------------------------------------------------------
+
+
+def floor(sizes: list[int], repeats: int):
+    rows = []
+    objective = Rigidity(order=2)
+    for count in sizes:
+        keys = smooth_keyframes(count, seed=2)
+        problem = ReducedProblem(keys, objective)
+        result = optimize(problem.motion, keys, objective, times=np.arange(count, dtype=float), max_iter=3)
+        # One Newton iteration = assembly + reduction + factor + solve + line search: time three, divide.
+        per_iteration, _ = median_time(
+            lambda: optimize(problem.motion, keys, objective, times=np.arange(count, dtype=float), max_iter=3, tol=0.0),
+            repeats)
+        acc = Assembly(result.motion)
+        objective.assemble(acc, 1.0)
+        banded, u = problem.constraints.reduce_hessian(acc.blocks)
+        rhs = np.ones(banded.shape[1])
+
+        def solve():
+            with threadpool_limits(limits=1, user_api="blas"):
+                factor = la.cholesky_banded(banded, lower=True)
+                return la.cho_solve_banded((factor, True), rhs)
+
+        solve_time, _ = median_time(solve, max(repeats, 5))
+        per_iteration /= 3
+        rows.append([count, banded.shape[1], u, per_iteration * 1e3, solve_time * 1e3, per_iteration / solve_time])
+    return table("4. Floor: one Newton iteration vs one banded Cholesky factor + solve of its size",
+                 ["M", "unknowns", "half band", "Newton it ms", "cholesky+solve ms", "ratio"], rows), rows
+
+
+# --- 5. evaluation ------------------------------------------------------------------------
+
+
+def evaluation(samples: int, repeats: int):
+    from affmotion import baselines
+
+    keys = smooth_keyframes(50, seed=3)
+    motions = {"optimised spline": minimize_distortion(keys).motion}
+    for name in ("polar", "matrix_log"):
+        try:
+            motions[name] = getattr(baselines, name)(keys)
+        except ValueError as error:
+            motions[name] = str(error)
+    t = np.linspace(0.0, len(keys) - 1.0, samples)
+    rows = []
+    ours = None
+    for name, motion in motions.items():
+        if isinstance(motion, str):
+            rows.append([name, motion, "", ""])
+            continue
+        seconds, _ = median_time(lambda: motion.motion(t), repeats)
+        fps = samples / seconds
+        ours = ours or fps
+        rows.append([name, fps, seconds * 1e6 / samples, ours / fps])
+    return table(f"5. Evaluation: frames per second of motion(t), {samples:,} parameters, 50 keyframes",
+                 ["method", "frames / s", "µs / frame", "ours / this"], rows), rows
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="small sizes only (seconds, for CI)")
+    parser.add_argument("--json", default=str(Path(__file__).with_name("results.json")), help="where to write the tables")
+    args = parser.parse_args(argv)
+    quick = args.quick
+    repeats = 1 if quick else 3
+    sections = [
+        ("paper", lambda: paper_cases(repeats)),
+        ("scaling", lambda: scaling([10, 100] if quick else [10, 100, 1000, 10000], repeats)),
+        ("peers", lambda: peers([4] if quick else [4, 100, 1000], repeats, 20.0 if quick else 600.0)),
+        ("floor", lambda: floor([10] if quick else [100, 1000, 10000], repeats)),
+        ("evaluation", lambda: evaluation(10_000 if quick else 1_000_000, repeats)),
+    ]
+    header = (f"affmotion {affmotion.__version__} benchmarks, {date.today()}, Python {platform.python_version()}, "
+              f"NumPy {np.__version__}, SciPy {scipy.__version__}, {platform.machine()}")
+    print(header)
+    results = {"header": header, "quick": quick}
+    for name, run in sections:
+        text, rows = run()
+        print("\n" + text, flush=True)
+        results[name] = rows
+    Path(args.json).write_text(json.dumps(results, indent=1, default=str) + "\n")
+    print(f"\nwritten to {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,234 @@
+"""Rigid projection of an affine motion (math.md §10).
+
+With the polar decomposition ``A(t) = U(t) P(t)`` (U orthogonal, P symmetric
+positive definite), ``x ↦ v(t) + U(t) x`` is a rigid motion that agrees with the
+affine one wherever A(t) is a rotation — at every rigid keyframe in particular.
+From the SVD ``A = W Σ Vᵀ``: ``U = W Vᵀ`` and ``P = V Σ Vᵀ``.
+
+Derivatives
+-----------
+Write ``Ω = Uᵀ U'`` (skew). Differentiating ``A = U P`` gives
+``Uᵀ A' = Ω P + P'``; as P' is symmetric, the skew part is the Sylvester equation
+
+    Ω P + P Ω = Uᵀ A' − A'ᵀ U,
+
+which the eigenbasis of P diagonalises: ``(Vᵀ Ω V)_ij = (Vᵀ C V)_ij / (σ_i + σ_j)``.
+Then ``P' = Uᵀ A' − Ω P``, ``U' = U Ω``. Once more,
+``Uᵀ A'' − Ω² P − 2 Ω P' = Ω' P + P''`` gives Ω' from the same equation, and
+``U'' = U (Ω² + Ω')``. All batched over the parameters.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy.spatial.transform import Rotation
+
+from ._validation import check_array
+from .keyframes import homogeneous
+from .measures import _check_motion
+
+__all__ = ["RigidMotion", "rigidify"]
+
+
+def _sylvester(c: np.ndarray, v: np.ndarray, sigma: np.ndarray) -> np.ndarray:
+    """X with X P + P X = C for P = V diag(σ) Vᵀ, all stacked (N, d, d)."""
+    vt = np.swapaxes(v, -1, -2)
+    return v @ ((vt @ c @ v) / (sigma[:, :, None] + sigma[:, None, :])) @ vt
+
+
+class RigidMotion:
+    """The rigid motion ``x ↦ v(t) + U(t) x``, U(t) the orthogonal polar factor of A(t).
+
+    Made by :func:`rigidify`. Immutable; has the motion protocol
+    (``motion``, ``linear``, ``translation``, ``rows`` with ``nu`` = 0, 1, 2,
+    ``domain``, ``dim``) and :meth:`rotation`.
+
+    Attributes
+    ----------
+    base : object with the motion protocol
+        The affine motion projected.
+    domain : (float, float)
+    dim : int
+    """
+
+    __slots__ = ("_base",)
+
+    def __init__(self, base: object) -> None:
+        object.__setattr__(self, "_base", _check_motion(base, "base"))
+
+    def __setattr__(self, name: str, value: object) -> None:
+        raise AttributeError(f"{type(self).__name__} is immutable.")
+
+    @property
+    def base(self) -> object:
+        """The affine motion this is the rigid projection of."""
+        return self._base
+
+    @property
+    def domain(self) -> tuple[float, float]:
+        """(float, float): the base motion's parameter interval."""
+        lo, hi = self._base.domain
+        return float(lo), float(hi)
+
+    @property
+    def dim(self) -> int:
+        """int: the dimension d of the space."""
+        return int(self._base.dim)
+
+    @property
+    def breakpoints(self) -> np.ndarray:
+        """ndarray: the base motion's breakpoints (or just the domain's ends)."""
+        points = getattr(self._base, "breakpoints", None)
+        return np.asarray(self.domain if points is None else points, dtype=float)
+
+    def _factors(self, t: ArrayLike, nu: int) -> list[np.ndarray]:
+        """[U, U', …, U^(nu)], each (..., d, d)."""
+        x = check_array(t, "t")
+        d = self.dim
+        a = np.asarray(self._base.linear(x)).reshape(-1, d, d)
+        w, sigma, vt = np.linalg.svd(a)
+        det = np.linalg.det(a)
+        bad = np.flatnonzero(~(det > 0) | ~(sigma[:, -1] > 0))
+        if bad.size:
+            i = int(bad[0])
+            raise ValueError(
+                f"Cannot rigidify at t = {x.ravel()[i]:g}: det A(t) = {det[i]:.6g} <= 0, so the polar factor "
+                "of A(t) is not a rotation."
+            )
+        u = w @ vt
+        out = [u]
+        if nu >= 1:
+            v = np.swapaxes(vt, -1, -2)
+            p = (v * sigma[:, None, :]) @ vt
+            ut = np.swapaxes(u, -1, -2)
+            b1 = ut @ np.asarray(self._base.linear(x, 1)).reshape(-1, d, d)
+            omega = _sylvester(b1 - np.swapaxes(b1, -1, -2), v, sigma)
+            out.append(u @ omega)
+            if nu >= 2:
+                p1 = b1 - omega @ p
+                p1 = 0.5 * (p1 + np.swapaxes(p1, -1, -2))
+                omega2 = omega @ omega
+                b2 = ut @ np.asarray(self._base.linear(x, 2)).reshape(-1, d, d) - omega2 @ p - 2.0 * omega @ p1
+                omega_dot = _sylvester(b2 - np.swapaxes(b2, -1, -2), v, sigma)
+                out.append(u @ (omega2 + omega_dot))
+        return [m.reshape(x.shape + (d, d)) for m in out]
+
+    def linear(self, t: ArrayLike, nu: int = 0) -> np.ndarray:
+        """The rotation U(t) (or its nu-th derivative).
+
+        Parameters
+        ----------
+        t : array-like, shape (...)
+            Parameters inside the domain.
+        nu : {0, 1, 2}, default 0
+
+        Returns
+        -------
+        linear : ndarray, shape (..., d, d)
+
+        Raises
+        ------
+        ValueError
+            Where det A(t) <= 0: its polar factor is no rotation (a
+            reflection, or undefined).
+        """
+        if isinstance(nu, bool) or nu not in (0, 1, 2):
+            raise ValueError(f"Expected `nu` to be 0, 1 or 2, got {nu!r}.")
+        return self._factors(t, int(nu))[-1]
+
+    def translation(self, t: ArrayLike, nu: int = 0) -> np.ndarray:
+        """The translation v(t) of the base motion (or its nu-th derivative), shape (..., d)."""
+        return np.asarray(self._base.translation(t, nu))
+
+    def rows(self, t: ArrayLike, nu: int = 0) -> np.ndarray:
+        """``[U(t) | v(t)]`` (or the nu-th derivative), shape (..., d, d+1)."""
+        return np.concatenate([self.linear(t, nu), self.translation(t, nu)[..., None]], axis=-1)
+
+    def motion(self, t: ArrayLike, nu: int = 0) -> np.ndarray:
+        """Homogeneous matrices ``[[U, v], [0, 1]]`` (for nu > 0 the last row is zero), shape (..., d+1, d+1)."""
+        out = homogeneous(self.linear(t, nu), self.translation(t, nu))
+        if nu:
+            out[..., -1, -1] = 0.0
+        return out
+
+    def rotation(self, t: ArrayLike) -> Rotation | np.ndarray:
+        """The rotation at t as SciPy's Rotation (3D) or as an angle (2D).
+
+        Parameters
+        ----------
+        t : float or array-like, shape (N,)
+
+        Returns
+        -------
+        scipy.spatial.transform.Rotation, or ndarray of shape t.shape
+            In 3D a Rotation (a single one for scalar t); in 2D the angles in
+            radians, in (−π, π] (``np.unwrap`` them for a continuous curve).
+
+        Raises
+        ------
+        ValueError
+            In dimensions other than 2 and 3, or (3D) for t with more than one axis.
+        """
+        d = self.dim
+        if d == 2:
+            u = self.linear(t)
+            return np.arctan2(u[..., 1, 0], u[..., 0, 0])
+        if d == 3:
+            x = check_array(t, "t")
+            if x.ndim > 1:
+                raise ValueError(f"Expected `t` to be a number or 1-D for Rotation, got shape {x.shape}.")
+            return Rotation.from_matrix(self.linear(x))
+        raise ValueError(f"`rotation` is defined in 2D (angle) and 3D (Rotation), not in R^{d}.")
+
+    def __repr__(self) -> str:
+        lo, hi = self.domain
+        return f"<RigidMotion (dim={self.dim}, domain=[{lo:g}, {hi:g}]) of {type(self._base).__name__}>"
+
+
+def rigidify(motion: object) -> RigidMotion:
+    """The rigid projection ``x ↦ v(t) + U(t) x`` of an affine motion.
+
+    U(t) is the orthogonal polar factor of A(t) (``A = U P``, P symmetric
+    positive definite), the rotation nearest to A(t) in the Frobenius norm.
+    Where A(t) is a rotation — at rigid keyframes, say — U(t) = A(t), so the
+    rigid motion meets those keyframes; the translation is the base motion's.
+    As smooth as A(t) (the polar factor is an analytic function of an
+    invertible matrix); derivatives up to the second are exact.
+
+    Parameters
+    ----------
+    motion : object with the motion protocol
+        E.g. an :class:`~affmotion.AffineSplineMotion`, a baseline, or the
+        result of :func:`~affmotion.minimize_distortion`.
+
+    Returns
+    -------
+    RigidMotion
+        Evaluating it where det A(t) <= 0 raises ValueError: there the polar
+        factor is a reflection (or undefined), not a rotation.
+
+    Raises
+    ------
+    ValueError
+        For an object without the motion protocol.
+
+    See Also
+    --------
+    affmotion.baselines.polar
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from affmotion import Keyframes, interpolate, rigidify
+    >>> angles = [0.0, 0.8, 1.6]
+    >>> rot = [[[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]] for a in angles]
+    >>> affine = interpolate(Keyframes(linear=rot, translation=[[0, 0], [1, 0], [2, 1]]))
+    >>> rigid = rigidify(affine)
+    >>> u = rigid.linear(np.linspace(0, 2, 5))
+    >>> bool(np.allclose(u @ np.swapaxes(u, 1, 2), np.eye(2), atol=1e-12))
+    True
+    >>> rigid.rotation([0.0, 1.0, 2.0]).round(12)   # the keyframe angles
+    array([0. , 0.8, 1.6])
+    """
+    return RigidMotion(motion)
