@@ -1,13 +1,14 @@
 # Two commands on a fresh machine with Python 3.11 and pip:
 #   make demo   - run the main job on a built-in example
 #   make test   - run the whole test suite
+#   make bench  - the benchmark tables (minutes; not part of the tests)
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 TSTAMP := $(VENV)/.installed-test
 
-.PHONY: demo test clean
+.PHONY: demo test bench clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -26,6 +27,9 @@ demo: $(STAMP)
 
 test: $(TSTAMP)
 	MPLBACKEND=Agg $(BIN)/python -m pytest
+
+bench: $(TSTAMP)
+	$(BIN)/python benchmarks/bench.py
 
 clean:
 	rm -rf $(VENV) build src/*.egg-info

@@ -258,7 +258,7 @@ def main(argv=None) -> int:
     sections = [
         ("paper", lambda: paper_cases(repeats)),
         ("scaling", lambda: scaling([10, 100] if quick else [10, 100, 1000, 10000], repeats)),
-        ("peers", lambda: peers([4] if quick else [4, 100, 1000], repeats, 20.0 if quick else 600.0)),
+        ("peers", lambda: peers([4] if quick else [4, 100, 1000], repeats, 20.0 if quick else 180.0)),
         ("floor", lambda: floor([10] if quick else [100, 1000, 10000], repeats)),
         ("evaluation", lambda: evaluation(10_000 if quick else 1_000_000, repeats)),
     ]

@@ -157,3 +157,27 @@ def test_python_dash_m(tmp_path):
 
     done = subprocess.run([sys.executable, "-m", "affmotion", "examples"], capture_output=True, text=True, check=False)
     assert done.returncode == 0 and "fig3" in done.stdout
+
+
+@pytest.mark.parametrize("suffix", [".obj", ".ply", ".usda", ".glb", ".3dm"])
+def test_export_writes_files_other_tools_open(workspace, suffix):
+    folder, keys, motion = workspace
+    out = folder / f"export{suffix}"
+    assert main(["export", str(motion), "--keyframes", str(keys), "-o", str(out)]) == 0
+    data = out.read_bytes()
+    assert len(data) > 100
+    if suffix == ".glb":
+        assert data[:4] == b"glTF"
+    if suffix == ".usda":
+        assert data.startswith(b"#usda")
+    if suffix == ".obj":
+        assert b"affmotion" in data[:500]  # what made it
+
+
+def test_export_refuses_unknown_suffix_and_affine_shear(workspace, capsys):
+    folder, keys, motion = workspace
+    assert main(["export", str(motion), "-o", str(folder / "x.abc")]) == 2
+    assert ".abc" in capsys.readouterr().err
+    # fig3's keyframes shear: an affine glTF cannot hold them
+    assert main(["export", str(motion), "--keyframes", str(keys), "--mode", "affine", "-o", str(folder / "a.glb")]) == 2
+    assert "shear" in capsys.readouterr().err

@@ -16,8 +16,9 @@ from .objectives import Energy, Objective, Rigidity
 from .optimization import OptimizationResult, optimize
 from .parameterization import parameterize
 from .refinement import DistortionResult, Stage, minimize_distortion
-from .shapes import Shape
 from .rigid import rigidify
+from .shapes import Shape
+from .sweep import NurbsCurve, SweepSurface
 
 
 __all__ = [
@@ -26,11 +27,13 @@ __all__ = [
     "DistortionResult",
     "Energy",
     "Keyframes",
+    "NurbsCurve",
     "Objective",
     "OptimizationResult",
     "Rigidity",
     "Shape",
     "Stage",
+    "SweepSurface",
     "baselines",
     "compare",
     "interpolate",

@@ -262,6 +262,20 @@ def _command_animate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _command_export(args: argparse.Namespace) -> int:
+    from .export import export_file
+
+    inputs = [args.motion] + ([args.keyframes] if args.keyframes else [])
+    check_not_input(args.output, inputs)
+    motion = load_motion(args.motion)
+    scene, _, _ = _keyframes_for(args, args.motion)
+    path = export_file(motion, _shape_for(args, scene, motion.dim), args.output, content=args.content, fps=args.fps,
+                       rigid=args.rigid, mode=args.mode, count=args.count, info=load_motion_info(args.motion),
+                       inputs=inputs)
+    print(f"exported to {path}")
+    return 0
+
+
 def _command_sample(args: argparse.Namespace) -> int:
     check_not_input(args.output, [args.motion])
     suffix = Path(args.output).suffix.lower()
@@ -284,6 +298,7 @@ def _command_examples(args: argparse.Namespace) -> int:
 
 def _command_demo(args: argparse.Namespace) -> int:
     from . import baselines
+    from .export import export_bundle
     from .plotting import animate, inner_products_figure, save_figure, snapshot_figure
 
     out = Path(args.output)
@@ -311,6 +326,8 @@ def _command_demo(args: argparse.Namespace) -> int:
                     out / f"{name}-inner-products.png")
         save_figure(snapshot_figure(result.motion, ex.shape, keyframes=keys, times=result.times,
                                     title=f"{name}: {ex.title}"), out / f"{name}-snapshot.png")
+        if not args.no_export:
+            export_bundle(result.motion, ex.shape, out, name, info=_motion_info(result, options))
         if name in args.animate:
             animate(result.motion, ex.shape, out / f"{name}.gif", keyframes=keys, times=result.times,
                     title=f"{name}: optimised motion")
@@ -394,6 +411,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, default=4.0, help="seconds (default 4)")
     p.set_defaults(run=_command_animate)
 
+    p = sub.add_parser(
+        "export", help="export for other tools: .3dm (exact NURBS), .obj/.ply/.stl, .usda/.usdc/.usd, .glb/.gltf",
+        description="Write the motion moving its object to a file other tools open, the kind chosen by the suffix: "
+        ".3dm: the sweep of the object's profile as an exact NURBS surface plus exact point trajectories "
+        "(needs affmotion[rhino]); .obj/.ply/.stl: the sweep or the object at sampled instants as a mesh; "
+        ".usda/.usdc/.usd: the object under a time-sampled affine transform (needs affmotion[usd]); "
+        ".glb/.gltf: a node animation (needs affmotion[gltf]). The motion's parameter counts as seconds.",
+    )
+    _add_figure_options(p, "motion file")
+    p.add_argument("--content", choices=("sweep", "frames"), default="sweep",
+                   help="for meshes: the swept surface (default) or the object at --count instants")
+    p.add_argument("--count", type=int, default=9, help="instants for --content frames (default 9)")
+    p.add_argument("--fps", type=float, default=24.0, help="samples per second for USD and glTF (default 24)")
+    p.add_argument("--rigid", action="store_true", help="USD: the rigidified motion as translate/orient ops")
+    p.add_argument("--mode", choices=("rigid", "affine"), default="rigid",
+                   help="glTF: rigidified motion (default) or translation/rotation/scale (refused where it shears)")
+    p.set_defaults(run=_command_export)
+
     p = sub.add_parser("sample", help="write per-frame homogeneous matrices as CSV or JSON")
     p.add_argument("motion", help="motion file")
     p.add_argument("-o", "--output", required=True, help="file to write: .csv or .json")
@@ -414,6 +449,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", default="affmotion-demo", help="folder for the output (default: %(default)s)")
     p.add_argument("--animate", nargs="*", default=["fig3", "fig4"], metavar="NAME",
                    help="examples to animate as GIF (default: fig3 fig4)")
+    p.add_argument("--no-export", action="store_true",
+                   help="skip the exports (.3dm sweep, OBJ meshes, USD and glTF animations)")
     p.add_argument("-q", "--quiet", action="store_true", help="print only where the output went")
     p.set_defaults(run=_command_demo)
     return parser
