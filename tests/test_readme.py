@@ -25,3 +25,14 @@ def test_readme_example_runs(index, capsys):
     values = [float(v) for v in re.findall(r"R\* =\s+([\d.]+)", printed)]
     quoted = [float(v) for v in re.findall(r"then ([\d.]+), ([\d.]+), ([\d.]+) after", text)[0]]
     assert [round(v, 2) for v in values[1:]] == quoted
+
+
+def test_readme_keyframe_format_example_loads(tmp_path):
+    from affmotion.io import load_scene
+
+    block = re.findall(r"```json\n(.*?)```", README.read_text(encoding="utf-8"), re.S)[0]
+    path = tmp_path / "keys.json"
+    path.write_text(block)
+    scene = load_scene(path)
+    assert len(scene.keyframes) == 3 and scene.keyframes.dim == 2
+    assert scene.shape is not None and scene.masses.tolist() == [1.0]
