@@ -238,7 +238,7 @@ def evaluation(samples: int, repeats: int):
     ours = None
     for name, motion in motions.items():
         if isinstance(motion, str):
-            rows.append([name, motion, "", ""])
+            rows.append([name, "fails: " + (motion if len(motion) < 50 else motion[:47] + "..."), "", ""])
             continue
         seconds, _ = median_time(lambda: motion.motion(t), repeats)
         fps = samples / seconds
@@ -246,6 +246,34 @@ def evaluation(samples: int, repeats: int):
         rows.append([name, fps, seconds * 1e6 / samples, ours / fps])
     return table(f"5. Evaluation: frames per second of motion(t), {samples:,} parameters, 50 keyframes",
                  ["method", "frames / s", "µs / frame", "ours / this"], rows), rows
+
+
+def targets(results: dict) -> str:
+    """The issue's targets, each with its measured value and whether it is met."""
+    rows = []
+
+    def add(name, value, goal, met):
+        rows.append([name, value if isinstance(value, str) else f"{value:.3g}", goal, "met" if met else "MISSED"])
+
+    scaling = {row[0]: row for row in results["scaling"]}
+    if 1000 in scaling and 10000 in scaling:
+        ratio = scaling[10000][1] / scaling[1000][1]
+        add("time(10 000) / time(1 000)", ratio, "<= 12", ratio <= 12)
+        add("M = 10 000 total s", scaling[10000][1], "< 30", scaling[10000][1] < 30)
+        add("M = 10 000 peak MiB", scaling[10000][4], "< 2048", scaling[10000][4] < 2048)
+    for row in results["peers"]:
+        ratios = [r for r in (row[4], row[6]) if not isinstance(r, str)]
+        if row[0] in (100, 1000) and ratios:
+            goal = 10 if row[0] == 100 else 100
+            add(f"faster SciPy optimiser / ours, M = {row[0]}", min(ratios), f">= {goal}", min(ratios) >= goal)
+    for row in results["floor"]:
+        add(f"Newton iteration / banded Cholesky, M = {row[0]}", row[5], "<= 10", row[5] <= 10)
+    slowest = max(row[4] for row in results["paper"])
+    add("slowest Newton solve, paper cases (ms)", slowest, "< 50", slowest < 50)
+    for row in results["evaluation"]:
+        if row[0] == "polar" and not isinstance(row[3], str):
+            add("frames/s ours / polar", row[3], ">= 10", row[3] >= 10)
+    return table("Targets (issue 7)", ["target", "measured", "goal", ""], rows)
 
 
 def main(argv=None) -> int:
@@ -270,6 +298,8 @@ def main(argv=None) -> int:
         text, rows = run()
         print("\n" + text, flush=True)
         results[name] = rows
+    if not quick:
+        print("\n" + targets(results))
     Path(args.json).write_text(json.dumps(results, indent=1, default=str) + "\n")
     print(f"\nwritten to {args.json}")
     return 0
