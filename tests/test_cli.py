@@ -98,9 +98,10 @@ def test_examples_and_demo(tmp_path, capsys):
     listed = capsys.readouterr().out
     assert all(name in listed for name in examples.names())
     out = tmp_path / "demo"
-    assert main(["demo", "fig1", "fig5", "-o", str(out), "--animate", "fig1"]) == 0
+    assert main(["demo", "fig1", "fig5", "fig6", "-o", str(out), "--animate", "fig1"]) == 0
     printed = capsys.readouterr().out
     assert "fig5" in printed and "energy weight" in printed and str(out) in printed
+    assert "uniform: path" in printed and "centripetal: path" in printed  # the FIG. 6 comparison
     names = {p.name for p in out.iterdir()}
     for stem in ("fig1", "fig5"):
         assert {f"{stem}-motion.json", f"{stem}-keyframes.json", f"{stem}-inner-products.png", f"{stem}-snapshot.png"} <= names

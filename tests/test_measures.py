@@ -303,3 +303,35 @@ def test_report_validation():
     keys = random_keyframes(37, 2)
     with pytest.raises(ValueError, match="leave the motion's domain"):
         report(motion, keys, times=keys.times + 10.0)
+
+
+@pytest.mark.parametrize("name", ["fig6", "fig7"])
+def test_centripetal_parameters_avoid_the_overshoot_of_uniform_ones(name):
+    # The paper's FIG. 6-7 claim, measured on the path of the shape's centre.
+    from affmotion.measures import path_report
+
+    ex = examples.get(name)
+    centre = ex.shape.points().mean(axis=0)
+    numbers = {}
+    for times in ("uniform", "centripetal"):
+        motion = minimize_distortion(ex.keyframes, ex.objective, **{**ex.options, "times": times}).motion
+        numbers[times] = path_report(motion, ex.keyframes, centre)
+    assert numbers["uniform"]["length_ratio"] > 1.2
+    assert numbers["centripetal"]["length_ratio"] < 1.01
+    assert numbers["uniform"]["overshoot"] > 5 * numbers["centripetal"]["overshoot"]
+
+
+def test_path_report_of_a_straight_path_and_a_detour():
+    from affmotion.measures import path_report
+
+    keys = Keyframes(linear=[np.eye(2)] * 2, translation=[[0, 0], [2, 0]], times=[0, 1])
+    straight = AffineSplineMotion.bezier(keys.coefficients)
+    numbers = path_report(straight, keys, [0.0, 0.0])
+    assert numbers["path_length"] == pytest.approx(2.0, rel=1e-12)
+    assert numbers["length_ratio"] == pytest.approx(1.0, rel=1e-12) and numbers["overshoot"] == 0.0
+    # (1, 1) as the middle control point: a parabola with apex height 0.5
+    middle = np.array([[1.0, 0.0, 1.0], [0.0, 1.0, 1.0]])
+    bulge = AffineSplineMotion.bezier(np.stack([keys.coefficients[0], middle, keys.coefficients[1]]))
+    numbers = path_report(bulge, keys, [0.0, 0.0])
+    assert numbers["overshoot"] == pytest.approx(0.5, abs=1e-6)
+    assert numbers["length_ratio"] > 1.1

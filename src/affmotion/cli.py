@@ -296,6 +296,19 @@ def _command_examples(args: argparse.Namespace) -> int:
     return 0
 
 
+def _parameterization_report(ex: examples.Example) -> str:
+    """The path of the shape's centre under uniform and under centripetal parameters."""
+    from .measures import path_report
+
+    centre = ex.shape.points().mean(axis=0)
+    parts = []
+    for times in ("uniform", "centripetal"):
+        motion = minimize_distortion(ex.keyframes, ex.objective, **{**ex.options, "times": times}).motion
+        numbers = path_report(motion, ex.keyframes, centre)
+        parts.append(f"{times}: path {numbers['length_ratio']:.3f}× the keyframe polygon, overshoot {numbers['overshoot']:.3f}")
+    return "; ".join(parts)
+
+
 def _command_demo(args: argparse.Namespace) -> int:
     from . import baselines
     from .export import export_bundle
@@ -336,6 +349,8 @@ def _command_demo(args: argparse.Namespace) -> int:
             print(f"\n{ex.name}: {ex.title}")
             print(_stage_table(result.stages))
             print(f"  keyframes met to {error:.1e}; {seconds * 1e3:.0f} ms; paper: {ex.claim}")
+            if ex.options.get("times") == "centripetal":
+                print("  " + _parameterization_report(ex))
     lines = [
         "| example | keyframes | dim | initial | optimised | lower bound | ratio | keyframe error | time (ms) |",
         "|---|---:|---:|---:|---:|---:|---:|---:|---:|",

@@ -29,7 +29,7 @@ from .motion import AffineSplineMotion
 from .objectives import Rigidity
 from .parameterization import resolve_times
 
-__all__ = ["REPORT_KEYS", "gram", "integrate", "report", "rigidity"]
+__all__ = ["REPORT_KEYS", "gram", "integrate", "path_report", "report", "rigidity"]
 
 REPORT_KEYS = (
     "R",
@@ -451,3 +451,58 @@ def report(
             )
         out["keyframe_error"] = float(np.max(np.abs(np.asarray(motion.motion(np.clip(t, lo, hi))) - keyframes.matrices)))
     return out
+
+
+def path_report(
+    motion: object,
+    keyframes: Keyframes,
+    point: ArrayLike | None = None,
+    *,
+    samples: int = 4001,
+) -> dict[str, float]:
+    """How far a point's path strays from its keyframe positions: loops and overshoot.
+
+    Parameters
+    ----------
+    motion : motion protocol
+    keyframes : Keyframes
+    point : array-like, shape (d,), optional
+        The object point followed; default the centre of the unit cube.
+    samples : int, default 4001
+
+    Returns
+    -------
+    dict
+        ``path_length``: length of the point's path; ``polygon_length``: of the
+        polygon through its keyframe positions; ``length_ratio``: their ratio
+        (1 for a path without detours; loops and swings make it larger);
+        ``overshoot``: how far the path leaves the bounding box of the keyframe
+        positions.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from affmotion import Keyframes, interpolate
+    >>> from affmotion.measures import path_report
+    >>> keys = Keyframes(linear=[np.eye(2)] * 3, translation=[[0, 0], [1, 0], [2, 0]])
+    >>> numbers = path_report(interpolate(keys), keys)
+    >>> round(numbers["length_ratio"], 12), round(numbers["overshoot"], 12)
+    (1.0, 0.0)
+    """
+    _check_motion(motion)
+    d = keyframes.dim
+    p = np.full(d, 0.5) if point is None else check_array(point, "point", shape=(d,))
+    lo, hi = motion.domain
+    t = np.linspace(lo, hi, int(samples))
+    path = np.asarray(motion.linear(t)) @ p + np.asarray(motion.translation(t))
+    positions = keyframes.linear @ p + keyframes.translation
+    path_length = float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
+    polygon_length = float(np.sum(np.linalg.norm(np.diff(positions, axis=0), axis=1)))
+    low, high = positions.min(axis=0), positions.max(axis=0)
+    overshoot = float(np.max(np.clip(np.maximum(path - high, low - path), 0.0, None)))
+    return {
+        "path_length": path_length,
+        "polygon_length": polygon_length,
+        "length_ratio": path_length / polygon_length if polygon_length > 0 else float("inf"),
+        "overshoot": overshoot,
+    }
