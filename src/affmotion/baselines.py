@@ -231,10 +231,7 @@ class _KeyframeMotion:
         -------
         matrices : ndarray, shape (..., d+1, d+1)
         """
-        out = homogeneous(self.linear(t, nu), self.translation(t, nu))
-        if nu:
-            out[..., -1, -1] = 0.0
-        return out
+        return homogeneous(self.linear(t, nu), self.translation(t, nu), derivative=nu > 0)
 
     def __repr__(self) -> str:
         lo, hi = self.domain

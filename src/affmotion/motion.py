@@ -8,7 +8,7 @@ from scipy.interpolate import BSpline
 
 from . import _bspline
 from ._validation import check_array, check_positive_int
-from .keyframes import homogeneous
+from .keyframes import homogeneous, homogeneous_rows
 
 
 class AffineSplineMotion:
@@ -225,12 +225,7 @@ class AffineSplineMotion:
         -------
         matrices : ndarray, shape (..., d+1, d+1)
         """
-        r = self.rows(t, nu)
-        out = np.zeros(r.shape[:-2] + (self.dim + 1, self.dim + 1))
-        out[..., :-1, :] = r
-        if nu == 0:
-            out[..., -1, -1] = 1.0
-        return out
+        return homogeneous_rows(self.rows(t, nu), derivative=nu > 0)
 
     def linear(self, t: ArrayLike, nu: int = 0) -> np.ndarray:
         """The linear part A(t) (or its derivative), shape (..., d, d)."""

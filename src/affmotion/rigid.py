@@ -147,10 +147,7 @@ class RigidMotion:
 
     def motion(self, t: ArrayLike, nu: int = 0) -> np.ndarray:
         """Homogeneous matrices ``[[U, v], [0, 1]]`` (for nu > 0 the last row is zero), shape (..., d+1, d+1)."""
-        out = homogeneous(self.linear(t, nu), self.translation(t, nu))
-        if nu:
-            out[..., -1, -1] = 0.0
-        return out
+        return homogeneous(self.linear(t, nu), self.translation(t, nu), derivative=nu > 0)
 
     def rotation(self, t: ArrayLike) -> Rotation | np.ndarray:
         """The rotation at t as SciPy's Rotation (3D) or as an angle (2D).
