@@ -11,7 +11,6 @@ objectives up to rounding).
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 import pytest

@@ -16,13 +16,11 @@ from scipy.spatial.transform import Rotation
 
 import affmotion.refinement as refinement
 from affmotion import (
-    AffineSplineMotion,
     DistortionResult,
     Energy,
     Keyframes,
     OptimizationResult,
     Rigidity,
-    Stage,
     interpolate,
     minimize_distortion,
     optimize,

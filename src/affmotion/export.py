@@ -45,8 +45,7 @@ import json
 import math
 import os
 import struct
-import tempfile
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -58,7 +57,7 @@ from scipy.spatial.transform import Rotation
 
 from ._validation import check_array, check_choice, check_positive_int
 from ._version import __version__
-from .io import check_not_input, write_atomic
+from .io import write_atomic, write_atomic_with
 from .motion import AffineSplineMotion
 from .sweep import NurbsCurve, SweepSurface, _lift, as_profile
 
@@ -133,19 +132,6 @@ def _comment_lines(info: Info) -> list[str]:
         text = value if isinstance(value, str) else json.dumps(value)
         lines.append(" ".join(f"{key}: {text}".split()))  # no newlines inside a comment
     return lines
-
-
-def _write_via_file(path: str | os.PathLike, write: Callable[[str], None], inputs: Iterable[str | os.PathLike]) -> Path:
-    """Let a library write into a temporary folder, then move the bytes atomically to ``path``."""
-    target = Path(path)
-    inputs = tuple(inputs)
-    check_not_input(target, inputs)
-    with tempfile.TemporaryDirectory(prefix=".affmotion-") as folder:
-        temporary = os.path.join(folder, "out" + target.suffix.lower())
-        write(temporary)
-        with open(temporary, "rb") as stream:
-            data = stream.read()
-    return write_atomic(target, data, inputs=inputs)
 
 
 def _suffix(path: str | os.PathLike, allowed: tuple[str, ...], what: str) -> str:
@@ -590,7 +576,7 @@ def export_3dm(
         if not model.Write(temporary, _RHINO_VERSION):
             raise OSError(f"rhino3dm could not write {path}.")
 
-    return _write_via_file(path, write, inputs)
+    return write_atomic_with(path, write, inputs=inputs)
 
 
 # --- USD ----------------------------------------------------------------------------------
@@ -701,7 +687,7 @@ def export_usd(
         "domain": f"[{float(times[0])!r}, {float(times[-1])!r}]",
         "info": json.dumps(meta),
     }}
-    return _write_via_file(path, lambda temporary: _usd_export(layer, temporary), inputs)
+    return write_atomic_with(path, lambda temporary: _usd_export(layer, temporary), inputs=inputs)
 
 
 def _usd_export(layer: Any, temporary: str) -> None:

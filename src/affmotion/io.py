@@ -28,19 +28,20 @@ JSON with ``"format": "affmotion-motion"``, ``version``, ``dimension``,
 motion was made: objective, options, value, lower bound, keyframe times).
 Floats are written with ``repr`` precision, so a motion round-trips exactly.
 
-Every writer goes through :func:`write_atomic`: a temporary file in the same
-folder, then a rename, and never onto a file the user named as input.
+Every writer goes through :func:`write_atomic_with`: a temporary file in the
+same folder, then a rename, and never onto a file the user named as input.
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io as _io
 import json
 import math
 import os
 import tempfile
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -86,13 +87,21 @@ class Scene:
 # --- writing ----------------------------------------------------------------------------
 
 
-def write_atomic(path: str | os.PathLike, data: str | bytes, *, inputs: Iterable[str | os.PathLike] = ()) -> Path:
-    """Write a file atomically, refusing to replace an input.
+def write_atomic_with(
+    path: str | os.PathLike, write: Callable[[str], None], *, inputs: Iterable[str | os.PathLike] = ()
+) -> Path:
+    """Let ``write(temporary)`` make a file beside ``path``, then rename it onto ``path``.
+
+    The temporary file ends in ``path``'s suffix, so libraries that choose a
+    format by the name (matplotlib, USD, glTF) see the right one. An existing
+    target keeps its permissions; a new one gets those of a plain ``open``.
+    Nothing is left behind when ``write`` fails, and an old target is untouched.
 
     Parameters
     ----------
     path : path-like
-    data : str or bytes
+    write : callable
+        Called with the temporary file's name; must write the whole file.
     inputs : iterable of path-like
         Files the user gave as input; writing onto one of them is refused.
 
@@ -104,26 +113,54 @@ def write_atomic(path: str | os.PathLike, data: str | bytes, *, inputs: Iterable
     ------
     ValueError
         When ``path`` is one of ``inputs``.
-    OSError
-        When the folder is missing or not writable.
+    FileNotFoundError
+        When the folder does not exist.
     """
     target = Path(path)
     check_not_input(target, inputs)
-    folder = target.parent if str(target.parent) else Path(".")
-    handle, temporary = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
+    folder = target.parent
+    if not folder.is_dir():
+        raise FileNotFoundError(f"Cannot write {str(target)!r}: the folder {str(folder)!r} does not exist.")
+    handle, temporary = tempfile.mkstemp(dir=folder, prefix=f".{target.stem}.", suffix=f".tmp{target.suffix.lower()}")
+    os.close(handle)
     try:
-        with os.fdopen(handle, "wb") as stream:
-            stream.write(data.encode("utf-8") if isinstance(data, str) else data)
-        # mkstemp makes the file private (0600); give it the mode a plain open() would.
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(temporary, 0o666 & ~umask)
+        write(temporary)
+        if target.exists():
+            mode = target.stat().st_mode & 0o777
+        else:
+            umask = os.umask(0)
+            os.umask(umask)
+            mode = 0o666 & ~umask
+        os.chmod(temporary, mode)  # mkstemp made it private (0600)
         os.replace(temporary, target)
     except BaseException:
-        if os.path.exists(temporary):
+        with contextlib.suppress(OSError):
             os.unlink(temporary)
         raise
     return target
+
+
+def write_atomic(path: str | os.PathLike, data: str | bytes, *, inputs: Iterable[str | os.PathLike] = ()) -> Path:
+    """Write text or bytes atomically, refusing to replace an input (see :func:`write_atomic_with`).
+
+    Parameters
+    ----------
+    path : path-like
+    data : str or bytes
+    inputs : iterable of path-like
+        Files the user gave as input; writing onto one of them is refused.
+
+    Returns
+    -------
+    Path
+    """
+    payload = data.encode("utf-8") if isinstance(data, str) else data
+
+    def write(temporary: str) -> None:
+        with open(temporary, "wb") as stream:
+            stream.write(payload)
+
+    return write_atomic_with(path, write, inputs=inputs)
 
 
 def check_not_input(path: str | os.PathLike, inputs: Iterable[str | os.PathLike]) -> None:

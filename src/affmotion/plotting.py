@@ -16,8 +16,7 @@ from __future__ import annotations
 
 import contextlib
 import os
-import tempfile
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -25,6 +24,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ._validation import check_array, check_positive_int
+from .io import write_atomic_with
 from .keyframes import Keyframes
 from .shapes import Shape
 
@@ -233,30 +233,6 @@ def _new_axes(ax: Any, dim: int, figsize: tuple[float, float]) -> tuple["Figure"
     if dim == 2 and is_3d:
         raise ValueError("Expected `ax` to be 2D axes for a 2D motion, got 3D axes.")
     return ax.figure, ax
-
-
-def _atomic_write(path: Path, write: Callable[[str], None]) -> Path:
-    """Call ``write(temporary)`` on a file beside ``path``, then move it onto ``path``."""
-    folder = path.parent
-    if not folder.is_dir():
-        raise FileNotFoundError(f"Cannot write {str(path)!r}: the folder {str(folder)!r} does not exist.")
-    handle, temporary = tempfile.mkstemp(dir=folder, prefix=f".{path.stem}.", suffix=f".tmp{path.suffix.lower()}")
-    os.close(handle)
-    try:
-        write(temporary)
-        if path.exists():
-            mode = path.stat().st_mode & 0o777
-        else:
-            umask = os.umask(0)
-            os.umask(umask)
-            mode = 0o666 & ~umask
-        os.chmod(temporary, mode)
-        os.replace(temporary, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(temporary)
-        raise
-    return path
 
 
 def _legend_outside(ax: "Axes", handles: list[Any], below: bool = False) -> None:
@@ -772,7 +748,7 @@ def animate(
                 raise
             writer.finish()
 
-    return _atomic_write(target, write)
+    return write_atomic_with(target, write)
 
 
 def _gif_writer(fps: float) -> Any:
@@ -870,4 +846,4 @@ def save_figure(fig: "Figure", path: str | os.PathLike[str]) -> Path:
         options["metadata"] = {"Date": None}
     else:
         options["metadata"] = {"CreationDate": None}
-    return _atomic_write(target, lambda temporary: fig.savefig(temporary, **options))
+    return write_atomic_with(target, lambda temporary: fig.savefig(temporary, **options))
