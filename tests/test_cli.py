@@ -62,8 +62,9 @@ def test_progress_bar_on_many_keyframes(tmp_path, capsys):
 def test_plot_snapshot_animate_sample(workspace):
     folder, keys, motion = workspace
     png = folder / "gram.png"
-    assert main(["plot", str(motion), "--keyframes", str(keys), "--baseline", "polar", "-o", str(png)]) == 0
+    assert main(["plot", str(motion), "--keyframes", str(keys), "--initial", "--baseline", "polar", "-o", str(png)]) == 0
     assert png.read_bytes().startswith(PNG)
+    assert main(["plot", str(motion), "--initial", "-o", str(folder / "x.png")]) == 2  # needs --keyframes
     svg = folder / "snap.svg"
     assert main(["snapshot", str(motion), "--keyframes", str(keys), "-o", str(svg)]) == 0
     assert b"<svg" in svg.read_bytes()[:2000]

@@ -220,6 +220,12 @@ def _command_plot(args: argparse.Namespace) -> int:
     for i, path in enumerate(args.motions):
         motions[labels[i] if i < len(labels) else Path(path).stem] = load_motion(path)
     scene, keys, times = _keyframes_for(args, args.motions[0])
+    if args.initial:
+        if keys is None:
+            raise _UsageError("--initial needs --keyframes")
+        from .interpolation import interpolate
+
+        motions["initial (C2 interpolant)"] = interpolate(keys, times=times)
     if args.baseline:
         if keys is None:
             raise _UsageError("--baseline needs --keyframes")
@@ -410,8 +416,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", required=True, help="figure file: .png, .svg or .pdf")
     p.add_argument("--keyframes", metavar="KEYS", help="keyframe file (test vectors, and needed for --baseline)")
     p.add_argument("--label", action="append", help="legend label of each motion, in order")
+    p.add_argument("--initial", action="store_true",
+                   help="overlay the initial C2 cubic interpolant of the keyframes (needs --keyframes)")
     p.add_argument("--baseline", action="append", choices=("componentwise", "polar", "matrix_log"),
-                   help="overlay a baseline interpolation of the keyframes")
+                   help="overlay a baseline interpolation of the keyframes (repeatable; needs --keyframes)")
     p.add_argument("--title", help="figure title")
     p.set_defaults(run=_command_plot)
 
