@@ -474,3 +474,20 @@ def test_rigid_keyframes_reach_zero():
     assert result.lower_bound == 0.0
     assert result.value <= 1e-3 * result.initial_value
 
+
+
+def test_objectives_refuse_motions_too_rough_for_them():
+    # Piecewise linear motions have kinks: R* and E would miss the Dirac part there.
+    keys = Keyframes(linear=[np.eye(2), [[1.2, 0.1], [0.0, 0.9]], [[0.0, -1.0], [1.0, 0.0]]])
+    with pytest.raises(ValueError, match=r"needs a C1 motion; the degree-1 interpolant is only C0"):
+        minimize_distortion(keys, degree=1)
+    with pytest.raises(ValueError, match=r"needs a C1 motion, but at the knot 0\.5 \(multiplicity 1, degree 1\)"):
+        optimize(interpolate(keys, 1).insert_knots([0.5, 1.5]), keys, Rigidity() + Energy([[0.0, 0.0]]))
+    # a double knot in a cubic leaves it C1: fine for R*; a triple one (C0) is not
+    cubic = interpolate(keys).insert_knots([0.5, 1.5])
+    assert optimize(cubic.insert_knots([0.5]), keys, Rigidity()).converged
+    with pytest.raises(ValueError, match=r"only C0"):
+        optimize(cubic.insert_knots([0.5, 0.5]), keys, Rigidity())
+    # R needs only continuity: degree 1 works, and respects its lower bound
+    result = minimize_distortion(keys, Rigidity(order=1), degree=1, knots_per_interval=2)
+    assert result.value >= result.lower_bound > 0

@@ -233,6 +233,15 @@ class Objective:
         """Which columns of ``[A | v]`` the objective depends on, bool (d+1,)."""
         return np.ones(dim + 1, dtype=bool)
 
+    def continuity(self) -> int:
+        """The smoothness C^k of the motion that the objective needs to be finite.
+
+        The value is computed span by span; across a knot where the motion is
+        less smooth than this, the true integral has a Dirac part the spans do
+        not see, so minimising it there would be meaningless.
+        """
+        return 0
+
     def lower_bound(self, keyframes: Keyframes, times: ArrayLike | str | None = None) -> float:  # pragma: no cover
         """A value no motion through the keyframes can go below (see subclasses)."""
         raise NotImplementedError
@@ -306,6 +315,9 @@ class LinearCombination(Objective):
     def lower_bound(self, keyframes: Keyframes, times: ArrayLike | str | None = None) -> float:
         """The weighted sum of the terms' lower bounds."""
         return float(sum(w * o.lower_bound(keyframes, times) for w, o in self.terms if w))
+
+    def continuity(self) -> int:
+        return max((o.continuity() for w, o in self.terms if w), default=0)
 
     def active_columns(self, dim: int) -> np.ndarray:
         masks = [o.active_columns(dim) for w, o in self.terms if w]
@@ -402,7 +414,9 @@ class Rigidity(Objective):
 
     ``∫ Σ_ij w_ij (d^order/dt^order  q_iᵀ A(t)ᵀ A(t) q_j)² dt`` over the domain,
     the sum running over all ordered pairs (i, j) exactly as in the paper.
-    Both vanish for rigid motions; only the linear part A(t) enters.
+    Both vanish for rigid motions; only the linear part A(t) enters. The
+    integral is taken span by span, which is the whole of it when the motion
+    is C1 for R* (C0 for R); :func:`~affmotion.optimize` refuses rougher ones.
 
     Parameters
     ----------
@@ -469,6 +483,10 @@ class Rigidity(Objective):
         mask = np.ones(dim + 1, dtype=bool)
         mask[dim] = False
         return mask
+
+    def continuity(self) -> int:
+        # R* squares second derivatives of AᵀA: A must be C1. R needs only C0.
+        return self.order - 1
 
     @staticmethod
     def _entries(dim: int) -> np.ndarray:
@@ -601,7 +619,8 @@ class Energy(Objective):
 
     Quadratic in the coefficients: with p̃_i = (p_i, 1) and
     P = Σ_i m_i p̃_i p̃_iᵀ, E = Σ_kl G_kl trace(C_k P C_lᵀ), where
-    G_kl = ∫ N_k'' N_l'' dt.
+    G_kl = ∫ N_k'' N_l'' dt, taken span by span (the whole integral for C1
+    motions, which :func:`~affmotion.optimize` requires).
 
     Parameters
     ----------
@@ -632,6 +651,10 @@ class Energy(Objective):
     def validate(self, dim: int) -> None:
         if self.points.shape[1] != dim:
             raise ValueError(f"The energy's test points are in R^{self.points.shape[1]}, the motion in R^{dim}.")
+
+    def continuity(self) -> int:
+        # ∫ |x''|² is finite only for C1 trajectories.
+        return 1
 
     def moments(self) -> np.ndarray:
         """P = Σ_i m_i p̃_i p̃_iᵀ, shape (d+1, d+1)."""

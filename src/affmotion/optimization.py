@@ -82,6 +82,23 @@ def _keyframe_times(keyframes: Keyframes, times: ArrayLike | str | None, motion:
     return np.clip(t, lo, hi)
 
 
+def _check_continuity(motion: AffineSplineMotion, objective: Objective) -> None:
+    needed = objective.continuity()
+    interior = motion.knots[motion.degree + 1 : -motion.degree - 1]
+    if interior.size == 0:
+        return
+    values, counts = np.unique(interior, return_counts=True)
+    worst = int(np.argmax(counts))
+    smoothness = motion.degree - int(counts[worst])
+    if smoothness < needed:
+        raise ValueError(
+            f"The objective needs a C{needed} motion, but at the knot {values[worst]:g} (multiplicity "
+            f"{counts[worst]}, degree {motion.degree}) the motion is only C{smoothness}: there the integral "
+            "has a part the knot spans do not see. Use a higher degree or simpler knots"
+            + (" (degree 1 suits R, order=1, only)." if motion.degree == 1 else ".")
+        )
+
+
 def _locally_shifted_cholesky(banded: np.ndarray, max_attempts: int = 100_000):
     """Cholesky factor of H + diag(τ), τ nonzero only where H is indefinite.
 
@@ -190,6 +207,7 @@ def optimize(
         raise ValueError(f"Expected `damping` in (0, 1], got {damping!r}.")
     if not (tol >= 0.0):
         raise ValueError(f"Expected a non-negative `tol`, got {tol!r}.")
+    _check_continuity(motion, objective)
     t = _keyframe_times(keyframes, times, motion)
     n, d, cols = motion.coefficients.shape
     D = d * cols

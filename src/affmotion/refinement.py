@@ -271,6 +271,11 @@ def minimize_distortion(
     if any(w < 0 for w in weights):
         raise ValueError("Expected non-negative `energy` weights.")
     t = resolve_times(keyframes, times)
+    if len(keyframes) > 2 and degree - 1 < objective.continuity():
+        raise ValueError(
+            f"The objective needs a C{objective.continuity()} motion; the degree-{degree} interpolant is only "
+            f"C{degree - 1} at the keyframes. Use degree >= {objective.continuity() + 1} (3 is the paper's)."
+        )
     options = dict(times=t, max_iter=max_iter, tol=tol, damping=damping)
     stages: list[Stage] = []
 
