@@ -47,10 +47,6 @@ class Assembly:
     motion : AffineSplineMotion
     gradient, hessian : bool
         What to accumulate besides the value.
-    project : bool, default False
-        Replace each span's Hessian by its nearest positive semidefinite
-        matrix (negative eigenvalues set to zero) before adding it up: a
-        convex model that stays local where the exact Hessian is indefinite.
     entries : array-like of int, optional
         Sorted entries to keep in the Hessian blocks (default all D).
 
@@ -71,13 +67,11 @@ class Assembly:
         motion: AffineSplineMotion,
         gradient: bool = True,
         hessian: bool = True,
-        project: bool = False,
         entries: np.ndarray | None = None,
     ) -> None:
         n, d, cols = motion.coefficients.shape
         p = motion.degree
         self.motion = motion
-        self.project = project
         self.entries = np.arange(d * cols) if entries is None else np.asarray(entries)
         self.value = 0.0
         self.gradient = np.zeros((n, d, cols)) if gradient else None
@@ -102,8 +96,6 @@ class Assembly:
         entries : ndarray of int, shape (E,), optional
         """
         p = self.motion.degree
-        if self.project:
-            local = _project_psd(local)
         if entries is None:
             entries = np.arange(local.shape[2])
         if entries.size == self.entries.size and np.array_equal(entries, self.entries):
@@ -119,16 +111,6 @@ class Assembly:
                     self.blocks[rows, b - a] += local[:, a, :, b, :]
                 else:
                     self.blocks[rows[:, None, None], b - a, target[:, None], target[None, :]] += local[:, a, :, b, :]
-
-
-def _project_psd(local: np.ndarray) -> np.ndarray:
-    """Each (L, L) matrix of a stack (S, a, E, b, E) with negative eigenvalues set to zero."""
-    shape = local.shape
-    size = shape[1] * shape[2]
-    stack = local.reshape(shape[0], size, size)
-    values, vectors = np.linalg.eigh(0.5 * (stack + np.swapaxes(stack, 1, 2)))
-    clipped = np.maximum(values, 0.0)
-    return ((vectors * clipped[:, None, :]) @ np.swapaxes(vectors, 1, 2)).reshape(shape)
 
 
 def blocks_to_sparse(blocks: np.ndarray) -> sp.csr_array:
