@@ -103,8 +103,9 @@ def _locally_shifted_cholesky(banded: np.ndarray, max_attempts: int = 100_000):
     """Cholesky factor of H + diag(τ), τ nonzero only where H is indefinite.
 
     LAPACK reports the first pivot at which the factorisation breaks down;
-    the diagonal is raised in a window of one bandwidth around it, ten times
-    more at each repeated failure there, and the factorisation tried again.
+    the diagonal is raised in a window of one bandwidth around it (from
+    1e-3 of the local diagonal, four times more at each repeated failure
+    there), and the factorisation tried again.
     Regions where H is positive definite keep the exact Newton model (and its
     quadratic convergence) while others get a Levenberg–Marquardt step: a
     global shift would slow every region to the pace of the worst one.
