@@ -573,6 +573,43 @@ class Rigidity(Objective):
         # ∇g_ij[a,r,c] = Σ_α B_α,a (q_ic Ỹ_α,r,j + q_jc Ỹ_α,r,i).
         # ∇g_ij = ∇g_ji, so the pairs i <= j suffice, weighted by w_ij + w_ji.
         bp = np.einsum("smga,smgrj->smjar", basis, partner)  # (S, m, j, a, r)
+        if T == d and np.array_equal(q, np.eye(d)):
+            hessian = self._gauss_newton_unit_axes(bp.reshape(S, m, T, -1), w, omega, n_local, d)
+        else:
+            hessian = self._gauss_newton(bp, q, w, omega, n_local, d)
+        # Second-order part Σ Φ_ij ∇²g_ij = δ_rr' Σ_m Σ_α B_α,a B̃_α,b (qᵀ Φ̄ q)_cc'
+        psi = np.einsum("ic,smij,je->smce", q, phi_sym, q, optimize=True)
+        partner_basis = np.stack([c * data.basis[:, :, b] for _, b, c in self._pairs()], axis=2)
+        second = np.einsum("smga,smgb,smce->sacbe", basis, partner_basis, psi, optimize=True)
+        for r in range(d):
+            hessian[:, :, r, :, :, r, :] += second
+        return hessian.reshape(S, n_local, d * d, n_local, d * d)
+
+    @staticmethod
+    def _gauss_newton_unit_axes(X, w, omega, n_local, d):
+        """Σ_ij 2ω w_ij ∇g_ij ∇g_ijᵀ for the unit axes, where ∇g_ij[x,c] = δ_ic X_j[x] + δ_jc X_i[x].
+
+        Expanded with w̄ = w + wᵀ: the block (c, e) is
+        δ_ce Σ_j w̄_cj Σ_m 2ω X_j X_jᵀ + w̄_ec Σ_m 2ω X_e X_cᵀ — two small
+        batched products, a quarter of the arithmetic of forming ∇g.
+        """
+        S, m, T, L = X.shape
+        wbar = w + w.T
+        weighted = X * (2.0 * omega)[:, :, None, None]
+        # K[s, (e, x), (c, y)] = Σ_m 2ω X_e[x] X_c[y]
+        flat = X.reshape(S, m, T * L)
+        K = np.matmul(np.swapaxes(weighted.reshape(S, m, T * L), 1, 2), flat).reshape(S, T, L, T, L)
+        out = K.transpose(0, 2, 3, 4, 1) * wbar.T[None, None, :, None, :]  # (s, x, c, y, e): w̄_ec K[e,x,c,y]
+        gram = K[:, np.arange(T), :, np.arange(T), :].transpose(1, 0, 2, 3)  # (S, j, x, y) = Σ_m 2ω X_j X_jᵀ
+        diagonal = np.einsum("cj,sjxy->scxy", wbar, gram)
+        for c in range(T):
+            out[:, :, c, :, c] += diagonal[:, c]
+        return out.reshape(S, n_local, d, d, n_local, d, d)
+
+    @staticmethod
+    def _gauss_newton(bp, q, w, omega, n_local, d):
+        """Σ_ij 2ω w_ij ∇g_ij ∇g_ijᵀ for general test vectors, through the Jacobian of the pairs i <= j."""
+        S, m, T = bp.shape[:3]
         upper_i, upper_j = np.triu_indices(T)
         jac = (
             q[upper_i][:, None, None, :] * bp[:, :, upper_j, :, :, None]
@@ -581,14 +618,7 @@ class Rigidity(Objective):
         pair_weight = np.where(upper_i == upper_j, 1.0, 2.0) * 0.5 * (w + w.T)[upper_i, upper_j]
         jac *= np.sqrt(2.0 * omega[:, :, None] * pair_weight)[..., None, None, None]
         jac = jac.reshape(S, -1, n_local * d * d)
-        hessian = np.matmul(np.swapaxes(jac, 1, 2), jac).reshape(S, n_local, d, d, n_local, d, d)
-        # Second-order part Σ Φ_ij ∇²g_ij = δ_rr' Σ_m Σ_α B_α,a B̃_α,b (qᵀ Φ̄ q)_cc'
-        psi = np.einsum("ic,smij,je->smce", q, phi_sym, q, optimize=True)
-        partner_basis = np.stack([c * data.basis[:, :, b] for _, b, c in self._pairs()], axis=2)
-        second = np.einsum("smga,smgb,smce->sacbe", basis, partner_basis, psi, optimize=True)
-        for r in range(d):
-            hessian[:, :, r, :, :, r, :] += second
-        return hessian.reshape(S, n_local, d * d, n_local, d * d)
+        return np.matmul(np.swapaxes(jac, 1, 2), jac).reshape(S, n_local, d, d, n_local, d, d)
 
     def __repr__(self) -> str:
         name = "R" if self.order == 1 else "R*"
