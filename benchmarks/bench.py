@@ -240,11 +240,15 @@ def evaluation(samples: int, repeats: int):
         if isinstance(motion, str):
             rows.append([name, "fails: " + (motion if len(motion) < 50 else motion[:47] + "..."), "", ""])
             continue
-        seconds, _ = median_time(lambda: motion.motion(t), repeats)
+        # In chunks of 100 000: one call for all 10^6 would time the page faults
+        # of a fresh 128 MB result more than the evaluation.
+        chunks = np.array_split(t, max(1, samples // 100_000))
+        motion.motion(chunks[0])
+        seconds, _ = median_time(lambda: [motion.motion(chunk) for chunk in chunks], max(repeats, 5))
         fps = samples / seconds
         ours = ours or fps
         rows.append([name, fps, seconds * 1e6 / samples, ours / fps])
-    return table(f"5. Evaluation: frames per second of motion(t), {samples:,} parameters, 50 keyframes",
+    return table(f"5. Evaluation: frames per second of motion(t), {samples:,} parameters in chunks of 100 000, 50 keyframes",
                  ["method", "frames / s", "µs / frame", "ours / this"], rows), rows
 
 
