@@ -20,7 +20,7 @@ from hypothesis import strategies as st
 from scipy import integrate
 from scipy.interpolate import CubicSpline
 
-from affmotion import AffineSplineMotion, Energy, Keyframes, Objective, Rigidity, interpolate
+from affmotion import AffineSplineMotion, Energy, Keyframes, Objective, Rigidity, interpolate, minimize_distortion
 from affmotion.constraints import InterpolationConstraints
 from affmotion.objectives import LinearCombination, holladay_bound
 
@@ -705,3 +705,15 @@ def test_dimension_mismatch_between_objective_and_motion():
             objective.step_polynomial(motion, np.zeros(motion.coefficients.shape))
         with pytest.raises(ValueError, match=message):
             objective.lower_bound(keys)
+
+
+def test_rigidity_lower_bound_function_matches_the_method():
+    from affmotion import rigidity_lower_bound
+
+    rng = np.random.default_rng(11)
+    keys = Keyframes(linear=rng.normal(size=(5, 3, 3)) + 2 * np.eye(3), translation=rng.normal(size=(5, 3)))
+    vectors, weights = rng.normal(size=(4, 3)), rng.uniform(size=(4, 4))
+    for order in (1, 2):
+        expected = Rigidity(vectors, weights, order=order).lower_bound(keys, "chord")
+        assert rigidity_lower_bound(keys, vectors, weights, order=order, times="chord") == expected
+    assert rigidity_lower_bound(keys) == minimize_distortion(keys, refine="none").lower_bound

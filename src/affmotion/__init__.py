@@ -12,7 +12,7 @@ from .comparison import Comparison, compare
 from .interpolation import interpolate
 from .keyframes import Keyframes
 from .motion import AffineSplineMotion
-from .objectives import Energy, Objective, Rigidity
+from .objectives import Energy, Objective, Rigidity, rigidity_lower_bound
 from .optimization import OptimizationResult, optimize
 from .parameterization import parameterize
 from .refinement import DistortionResult, Stage, minimize_distortion
@@ -42,4 +42,5 @@ __all__ = [
     "optimize",
     "parameterize",
     "rigidify",
+    "rigidity_lower_bound",
 ]

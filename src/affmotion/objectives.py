@@ -736,3 +736,41 @@ class Energy(Objective):
 
     def __repr__(self) -> str:
         return f"Energy(points={self.points.shape[0]})"
+
+
+def rigidity_lower_bound(
+    keyframes: Keyframes,
+    test_vectors: ArrayLike | None = None,
+    weights: ArrayLike | None = None,
+    order: int = 2,
+    times: ArrayLike | str | None = None,
+) -> float:
+    """The least R (``order=1``) or R* (``order=2``) any motion through the keyframes can have.
+
+    Holladay's theorem applied to the keyframes' inner products (see
+    :meth:`Rigidity.lower_bound`): whatever the degree and knots, no
+    interpolating motion goes below this, so ``value / bound`` certifies how
+    close to optimal a result is.
+
+    Parameters
+    ----------
+    keyframes : Keyframes
+    test_vectors : array-like, shape (T, d), optional
+    weights : array-like, shape (T, T), optional
+    order : {1, 2}, default 2
+    times : array-like, shape (M,), or str, optional
+        As for :func:`~affmotion.interpolate`.
+
+    Returns
+    -------
+    float
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from affmotion import Keyframes, rigidity_lower_bound
+    >>> keys = Keyframes(linear=[np.eye(2), np.diag([2.0, 1.0])])
+    >>> rigidity_lower_bound(keys, order=1)   # g_11 goes from 1 to 4 in unit time: (4 − 1)² / 1
+    9.0
+    """
+    return Rigidity(test_vectors, weights, order).lower_bound(keyframes, times)
