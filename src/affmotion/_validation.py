@@ -89,3 +89,21 @@ def check_positive_int(value: int, name: str, *, minimum: int = 0) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
         raise ValueError(f"Expected `{name}` to be an integer >= {minimum}, got {value!r}.")
     return int(value)
+
+
+def check_in_domain(t: ArrayLike, domain: tuple[float, float], name: str = "t") -> np.ndarray:
+    """Parameters inside ``domain``, with rounding-level excursions clipped back in.
+
+    Raises
+    ------
+    ValueError
+        When a value lies outside the domain by more than rounding.
+    """
+    x = check_array(t, name)
+    lo, hi = domain
+    slack = 1e-12 * max(1.0, hi - lo, abs(lo), abs(hi))
+    if x.size and (np.min(x) < lo - slack or np.max(x) > hi + slack):
+        raise ValueError(
+            f"Expected `{name}` inside the domain [{lo:g}, {hi:g}], got values in [{np.min(x):g}, {np.max(x):g}]."
+        )
+    return np.clip(x, lo, hi)

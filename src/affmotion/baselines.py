@@ -57,7 +57,7 @@ from scipy.interpolate import CubicSpline
 from scipy.linalg import logm
 from scipy.spatial.transform import Rotation, RotationSpline
 
-from ._validation import check_array, check_choice
+from ._validation import check_choice, check_in_domain
 from .interpolation import interpolate
 from .keyframes import Keyframes, homogeneous
 from .motion import AffineSplineMotion
@@ -177,14 +177,7 @@ class _KeyframeMotion:
         return self._times
 
     def _parameters(self, t: ArrayLike) -> np.ndarray:
-        x = check_array(t, "t")
-        lo, hi = self.domain
-        slack = 1e-12 * max(1.0, hi - lo, abs(lo), abs(hi))
-        if x.size and (np.min(x) < lo - slack or np.max(x) > hi + slack):
-            raise ValueError(
-                f"Expected `t` inside the domain [{lo:g}, {hi:g}], got values in [{np.min(x):g}, {np.max(x):g}]."
-            )
-        return np.clip(x, lo, hi)
+        return check_in_domain(t, self.domain)
 
     def _linear(self, x: np.ndarray, nu: int) -> np.ndarray:  # pragma: no cover - abstract
         raise NotImplementedError

@@ -7,7 +7,7 @@ from numpy.typing import ArrayLike
 from scipy.interpolate import BSpline
 
 from . import _bspline
-from ._validation import check_array, check_positive_int
+from ._validation import check_array, check_in_domain, check_positive_int
 from .keyframes import homogeneous, homogeneous_rows
 
 
@@ -186,12 +186,7 @@ class AffineSplineMotion:
     # --- evaluation -----------------------------------------------------------------
 
     def _parameters(self, t: ArrayLike) -> np.ndarray:
-        x = check_array(t, "t")
-        lo, hi = self.domain
-        slack = 1e-12 * max(1.0, hi - lo, abs(lo), abs(hi))
-        if x.size and (np.min(x) < lo - slack or np.max(x) > hi + slack):
-            raise ValueError(f"Expected `t` inside the domain [{lo:g}, {hi:g}], got values in [{np.min(x):g}, {np.max(x):g}].")
-        return np.clip(x, lo, hi)
+        return check_in_domain(t, self.domain)
 
     def rows(self, t: ArrayLike, nu: int = 0) -> np.ndarray:
         """The top d rows ``[A(t) | v(t)]`` (or their nu-th derivative).

@@ -25,7 +25,7 @@ from numpy.typing import ArrayLike
 from scipy.interpolate import BSpline
 
 from . import _bspline
-from ._validation import check_array, check_positive_int
+from ._validation import check_array, check_positive_int, check_in_domain
 from .motion import AffineSplineMotion
 
 __all__ = ["NurbsCurve", "SweepSurface", "as_profile", "sweep"]
@@ -83,14 +83,6 @@ def _lift(points: np.ndarray, dim: int) -> np.ndarray:
     if extra <= 0:
         return points
     return np.concatenate([points, np.zeros(points.shape[:-1] + (extra,))], axis=-1)
-
-
-def _check_parameters(x: np.ndarray, domain: tuple[float, float], name: str) -> np.ndarray:
-    lo, hi = domain
-    slack = 1e-12 * max(1.0, hi - lo, abs(lo), abs(hi))
-    if x.size and (np.min(x) < lo - slack or np.max(x) > hi + slack):
-        raise ValueError(f"Expected `{name}` inside the domain [{lo:g}, {hi:g}], got values in [{np.min(x):g}, {np.max(x):g}].")
-    return np.clip(x, lo, hi)
 
 
 def _check_knots(knots: ArrayLike, degree: int, count: int, name: str) -> np.ndarray:
@@ -281,7 +273,7 @@ class NurbsCurve:
         -------
         points : ndarray, shape (..., d)
         """
-        x = _check_parameters(check_array(u, "u"), self.domain, "u")
+        x = check_in_domain(u, self.domain, "u")
         net = _homogeneous(self._control_points, self._weights)
         return _evaluate_curve(self._knots, self._degree, net, x.ravel()).reshape(x.shape + (self.dim,))
 
@@ -482,8 +474,8 @@ class SweepSurface:
         ValueError
             For parameters outside the domains or shapes that do not broadcast.
         """
-        x = _check_parameters(check_array(u, "u"), self.domain_u, "u")
-        y = _check_parameters(check_array(t, "t"), self.domain_t, "t")
+        x = check_in_domain(u, self.domain_u, "u")
+        y = check_in_domain(t, self.domain_t, "t")
         try:
             x, y = np.broadcast_arrays(x, y)
         except ValueError:
