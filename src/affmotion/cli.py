@@ -22,7 +22,7 @@ from .io import (
     Scene,
     check_not_input,
     load_motion,
-    load_motion_info,
+    load_motion_with_info,
     load_scene,
     sample_times,
     samples_to_text,
@@ -180,11 +180,10 @@ def _command_compare(args: argparse.Namespace) -> int:
     return 0
 
 
-def _keyframes_for(args: argparse.Namespace, motion_path: str):
+def _keyframes_for(args: argparse.Namespace, info: dict[str, Any]):
     """The keyframes (with their times) to mark in a figure, and the shape to draw."""
     scene = load_scene(args.keyframes) if getattr(args, "keyframes", None) else None
     times = None
-    info = load_motion_info(motion_path)
     if "keyframe_times" in info:
         times = np.asarray(info["keyframe_times"], dtype=float)
     keys = None
@@ -217,9 +216,12 @@ def _command_plot(args: argparse.Namespace) -> int:
     check_not_input(args.output, inputs)
     motions = {}
     labels = args.label or []
+    infos = []
     for i, path in enumerate(args.motions):
-        motions[labels[i] if i < len(labels) else Path(path).stem] = load_motion(path)
-    scene, keys, times = _keyframes_for(args, args.motions[0])
+        motion, info = load_motion_with_info(path)
+        motions[labels[i] if i < len(labels) else Path(path).stem] = motion
+        infos.append(info)
+    scene, keys, times = _keyframes_for(args, infos[0])
     if args.initial:
         if keys is None:
             raise _UsageError("--initial needs --keyframes")
@@ -247,8 +249,8 @@ def _command_snapshot(args: argparse.Namespace) -> int:
     from .plotting import save_figure, snapshot_figure
 
     check_not_input(args.output, [args.motion] + ([args.keyframes] if args.keyframes else []))
-    motion = load_motion(args.motion)
-    scene, keys, times = _keyframes_for(args, args.motion)
+    motion, info = load_motion_with_info(args.motion)
+    scene, keys, times = _keyframes_for(args, info)
     figure = snapshot_figure(motion, _shape_for(args, scene, motion.dim), keyframes=keys, times=times,
                              count=args.count, title=args.title)
     save_figure(figure, args.output)
@@ -260,8 +262,8 @@ def _command_animate(args: argparse.Namespace) -> int:
     from .plotting import animate
 
     check_not_input(args.output, [args.motion] + ([args.keyframes] if args.keyframes else []))
-    motion = load_motion(args.motion)
-    scene, keys, times = _keyframes_for(args, args.motion)
+    motion, info = load_motion_with_info(args.motion)
+    scene, keys, times = _keyframes_for(args, info)
     animate(motion, _shape_for(args, scene, motion.dim), args.output, keyframes=keys, times=times,
             fps=args.fps, duration=args.duration, title=args.title)
     print(f"animation written to {args.output}")
@@ -273,10 +275,10 @@ def _command_export(args: argparse.Namespace) -> int:
 
     inputs = [args.motion] + ([args.keyframes] if args.keyframes else [])
     check_not_input(args.output, inputs)
-    motion = load_motion(args.motion)
-    scene, _, _ = _keyframes_for(args, args.motion)
+    motion, info = load_motion_with_info(args.motion)
+    scene, _, _ = _keyframes_for(args, info)
     path = export_file(motion, _shape_for(args, scene, motion.dim), args.output, content=args.content, fps=args.fps,
-                       rigid=args.rigid, mode=args.mode, count=args.count, info=load_motion_info(args.motion),
+                       rigid=args.rigid, mode=args.mode, count=args.count, info=info,
                        inputs=inputs)
     print(f"exported to {path}")
     return 0

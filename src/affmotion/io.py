@@ -513,6 +513,11 @@ def load_motion_info(path: str | os.PathLike) -> dict[str, Any]:
     return _load_motion(Path(path))[1]
 
 
+def load_motion_with_info(path: str | os.PathLike) -> tuple[AffineSplineMotion, dict[str, Any]]:
+    """The motion and its ``info``, from one reading of the file."""
+    return _load_motion(Path(path))
+
+
 def _load_motion(source: Path) -> tuple[AffineSplineMotion, dict[str, Any]]:
     data = _read_json(source)
     _check_header(source, data, MOTION_FORMAT)
