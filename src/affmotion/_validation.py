@@ -107,3 +107,24 @@ def check_in_domain(t: ArrayLike, domain: tuple[float, float], name: str = "t") 
             f"Expected `{name}` inside the domain [{lo:g}, {hi:g}], got values in [{np.min(x):g}, {np.max(x):g}]."
         )
     return np.clip(x, lo, hi)
+
+
+def check_motion_protocol(
+    motion: object, name: str = "motion", methods: tuple[str, ...] = ("motion", "linear", "translation")
+) -> object:
+    """Require the motion protocol: the callable ``methods`` (of t, nu), ``domain`` and ``dim``.
+
+    Raises
+    ------
+    ValueError
+        Naming what the object lacks.
+    """
+    missing = [a for a in methods if not callable(getattr(motion, a, None))]
+    missing += [a for a in ("domain", "dim") if not hasattr(motion, a)]
+    if missing:
+        wanted = ", ".join(f"{m}(t, nu)" for m in methods)
+        raise ValueError(
+            f"Expected `{name}` to have the motion protocol ({wanted}, domain, dim); "
+            f"{type(motion).__name__} lacks {', '.join(missing)}."
+        )
+    return motion

@@ -55,7 +55,7 @@ from numpy.typing import ArrayLike
 from scipy.interpolate import BSpline
 from scipy.spatial.transform import Rotation
 
-from ._validation import check_array, check_choice, check_positive_int
+from ._validation import check_array, check_choice, check_motion_protocol, check_positive_int
 from ._version import __version__
 from .io import write_atomic, write_atomic_with
 from .motion import AffineSplineMotion
@@ -156,13 +156,7 @@ def _check_mesh(vertices: ArrayLike, triangles: ArrayLike) -> tuple[np.ndarray, 
 
 
 def _check_protocol(motion: object) -> object:
-    missing = [a for a in ("motion",) if not callable(getattr(motion, a, None))]
-    missing += [a for a in ("domain", "dim") if not hasattr(motion, a)]
-    if missing:
-        raise ValueError(
-            f"Expected `motion` to have the motion protocol (motion(t), domain, dim); "
-            f"{type(motion).__name__} lacks {', '.join(missing)}."
-        )
+    check_motion_protocol(motion, "motion", ("motion",))
     if motion.dim not in (2, 3):
         raise ValueError(f"Expected `motion` to act in 2 or 3 dimensions, got {motion.dim}.")
     return motion

@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.integrate import IntegrationWarning
 
-from ._validation import check_array, check_choice, check_positive_int
+from ._validation import check_array, check_choice, check_motion_protocol, check_positive_int
 from .keyframes import Keyframes
 from .motion import AffineSplineMotion
 from .objectives import Rigidity
@@ -49,14 +49,7 @@ _PROTOCOL = ("motion", "linear", "translation")
 
 def _check_motion(motion: object, name: str = "motion") -> object:
     """Require the motion protocol (callable motion/linear/translation, domain, dim)."""
-    missing = [a for a in _PROTOCOL if not callable(getattr(motion, a, None))]
-    missing += [a for a in ("domain", "dim") if not hasattr(motion, a)]
-    if missing:
-        raise ValueError(
-            f"Expected `{name}` to have the motion protocol (motion(t, nu), linear(t, nu), translation(t, nu), "
-            f"domain, dim); {type(motion).__name__} lacks {', '.join(missing)}."
-        )
-    return motion
+    return check_motion_protocol(motion, name, _PROTOCOL)
 
 
 def _test_vectors(test_vectors: ArrayLike | None, dim: int) -> np.ndarray:
