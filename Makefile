@@ -1,6 +1,6 @@
 # Two commands on a fresh machine with Python 3.11 and pip:
 #   make demo   - run the main job on a built-in example
-#   make test   - run the whole test suite
+#   make test   - lint (ruff) and run the whole test suite
 #   make bench  - the benchmark tables (minutes; not part of the tests)
 PYTHON ?= python3
 VENV   := .venv
@@ -26,6 +26,8 @@ demo: $(STAMP)
 	$(BIN)/affmotion demo
 
 test: $(TSTAMP)
+	$(BIN)/ruff check src tests benchmarks
+	$(BIN)/ruff format --check src tests benchmarks
 	MPLBACKEND=Agg $(BIN)/python -m pytest
 
 bench: $(TSTAMP)

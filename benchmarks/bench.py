@@ -77,10 +77,21 @@ def paper_cases(repeats: int):
         ex = examples.get(name)
         seconds, result = median_time(lambda: minimize_distortion(ex.keyframes, ex.objective, **ex.options), repeats)
         newton = [s.seconds for s in result.stages if s.iterations]
-        rows.append([name, len(ex.keyframes), ex.keyframes.dim, seconds * 1e3, max(newton) * 1e3 if newton else 0.0,
-                     sum(s.iterations for s in result.stages)])
-    return table("1. Paper-size cases (whole minimize_distortion pipeline)",
-                 ["example", "M", "d", "total ms", "slowest Newton solve ms", "Newton its"], rows), rows
+        rows.append(
+            [
+                name,
+                len(ex.keyframes),
+                ex.keyframes.dim,
+                seconds * 1e3,
+                max(newton) * 1e3 if newton else 0.0,
+                sum(s.iterations for s in result.stages),
+            ]
+        )
+    return table(
+        "1. Paper-size cases (whole minimize_distortion pipeline)",
+        ["example", "M", "d", "total ms", "slowest Newton solve ms", "Newton its"],
+        rows,
+    ), rows
 
 
 # --- 2. scaling ---------------------------------------------------------------------------
@@ -97,14 +108,25 @@ def scaling(sizes: list[int], repeats: int):
         tracemalloc.stop()
         stage = result.stages[-1]
         totals[count] = seconds
-        rows.append([count, seconds, stage.iterations, stage.seconds / max(stage.iterations, 1) * 1e3, peak / 2**20,
-                     result.ratio, "yes" if result.converged else "NO"])
+        rows.append(
+            [
+                count,
+                seconds,
+                stage.iterations,
+                stage.seconds / max(stage.iterations, 1) * 1e3,
+                peak / 2**20,
+                result.ratio,
+                "yes" if result.converged else "NO",
+            ]
+        )
     for row in rows:
         bigger = row[0] * 10
         row.append(totals[bigger] / totals[row[0]] if bigger in totals else "")
-    return table("2. Scaling: smooth 3D keyframes, R*, one knot per interval (time under tracemalloc)",
-                 ["M", "total s", "Newton its", "ms / it", "peak MiB", "value / bound", "converged", "time(10M)/time(M)"],
-                 rows), rows
+    return table(
+        "2. Scaling: smooth 3D keyframes, R*, one knot per interval (time under tracemalloc)",
+        ["M", "total s", "Newton its", "ms / it", "peak MiB", "value / bound", "converged", "time(10M)/time(M)"],
+        rows,
+    ), rows
 
 
 # --- 3. peers -----------------------------------------------------------------------------
@@ -121,14 +143,21 @@ class ReducedProblem:
         n, d, cols = self.motion.coefficients.shape
         self.shape = (n, d, cols)
         times = np.arange(len(keys), dtype=float)
-        self.constraints = InterpolationConstraints(self.motion.knots, self.motion.degree, times,
-                                                    keys.coefficients.reshape(len(keys), -1), _entry_mask(objective, d))
+        self.constraints = InterpolationConstraints(
+            self.motion.knots,
+            self.motion.degree,
+            times,
+            keys.coefficients.reshape(len(keys), -1),
+            _entry_mask(objective, d),
+        )
         self.base = self.constraints.project(self.motion.coefficients.reshape(n, -1))
         self.x0 = self.constraints.free_values(self.base).ravel()
         self.free_shape = self.constraints.free_values(self.base).shape
 
     def at(self, x):
-        return self.motion.with_coefficients(self.constraints.coefficients(x.reshape(self.free_shape), self.base).reshape(self.shape))
+        return self.motion.with_coefficients(
+            self.constraints.coefficients(x.reshape(self.free_shape), self.base).reshape(self.shape)
+        )
 
     def value(self, x):
         return self.objective.value(self.at(x))
@@ -153,7 +182,9 @@ def peers(sizes: list[int], repeats: int, budget: float):
     for count in sizes:
         keys = smooth_keyframes(count, seed=1)
         problem = ReducedProblem(keys, objective)
-        ours_time, ours = median_time(lambda: optimize(problem.motion, keys, objective, times=np.arange(count, dtype=float)), repeats)
+        ours_time, ours = median_time(
+            lambda: optimize(problem.motion, keys, objective, times=np.arange(count, dtype=float)), repeats
+        )
         target = ours.value * (1 + 1e-8)
         row = [count, ours_time * 1e3, ours.iterations]
         for method in ("L-BFGS-B", "trust-constr"):
@@ -185,8 +216,11 @@ def peers(sizes: list[int], repeats: int, budget: float):
             else:
                 row += [reached["time"] * 1e3, reached["time"] / ours_time]
         rows.append(row)
-    return table("3. Peers: same problem and knots, time to reach our value (relative 1e-8)",
-                 ["M", "ours ms", "our its", "L-BFGS-B ms", "ratio", "trust-constr ms", "ratio"], rows), rows
+    return table(
+        "3. Peers: same problem and knots, time to reach our value (relative 1e-8)",
+        ["M", "ours ms", "our its", "L-BFGS-B ms", "ratio", "trust-constr ms", "ratio"],
+        rows,
+    ), rows
 
 
 # --- 4. the floor -------------------------------------------------------------------------
@@ -202,7 +236,8 @@ def floor(sizes: list[int], repeats: int):
         # One Newton iteration = assembly + reduction + factor + solve + line search: time three, divide.
         per_iteration, _ = median_time(
             lambda: optimize(problem.motion, keys, objective, times=np.arange(count, dtype=float), max_iter=3, tol=0.0),
-            repeats)
+            repeats,
+        )
         acc = Assembly(result.motion)
         objective.assemble(acc, 1.0)
         banded, u = problem.constraints.reduce_hessian(acc.blocks)
@@ -216,8 +251,11 @@ def floor(sizes: list[int], repeats: int):
         solve_time, _ = median_time(solve, max(repeats, 5))
         per_iteration /= 3
         rows.append([count, banded.shape[1], u, per_iteration * 1e3, solve_time * 1e3, per_iteration / solve_time])
-    return table("4. Floor: one Newton iteration vs one banded Cholesky factor + solve of its size",
-                 ["M", "unknowns", "half band", "Newton it ms", "cholesky+solve ms", "ratio"], rows), rows
+    return table(
+        "4. Floor: one Newton iteration vs one banded Cholesky factor + solve of its size",
+        ["M", "unknowns", "half band", "Newton it ms", "cholesky+solve ms", "ratio"],
+        rows,
+    ), rows
 
 
 # --- 5. evaluation ------------------------------------------------------------------------
@@ -248,8 +286,11 @@ def evaluation(samples: int, repeats: int):
         fps = samples / seconds
         ours = ours or fps
         rows.append([name, fps, seconds * 1e6 / samples, ours / fps])
-    return table(f"5. Evaluation: frames per second of motion(t), {samples:,} parameters in chunks of 100 000, 50 keyframes",
-                 ["method", "frames / s", "µs / frame", "ours / this"], rows), rows
+    return table(
+        f"5. Evaluation: frames per second of motion(t), {samples:,} parameters in chunks of 100 000, 50 keyframes",
+        ["method", "frames / s", "µs / frame", "ours / this"],
+        rows,
+    ), rows
 
 
 def targets(results: dict) -> str:
@@ -283,7 +324,9 @@ def targets(results: dict) -> str:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="small sizes only (seconds, for CI)")
-    parser.add_argument("--json", default=str(Path(__file__).with_name("results.json")), help="where to write the tables")
+    parser.add_argument(
+        "--json", default=str(Path(__file__).with_name("results.json")), help="where to write the tables"
+    )
     args = parser.parse_args(argv)
     quick = args.quick
     repeats = 1 if quick else 3
@@ -294,8 +337,10 @@ def main(argv=None) -> int:
         ("floor", lambda: floor([10] if quick else [100, 1000, 10000], repeats)),
         ("evaluation", lambda: evaluation(10_000 if quick else 1_000_000, repeats)),
     ]
-    header = (f"affmotion {affmotion.__version__} benchmarks, {date.today()}, Python {platform.python_version()}, "
-              f"NumPy {np.__version__}, SciPy {scipy.__version__}, {platform.machine()}")
+    header = (
+        f"affmotion {affmotion.__version__} benchmarks, {date.today()}, Python {platform.python_version()}, "
+        f"NumPy {np.__version__}, SciPy {scipy.__version__}, {platform.machine()}"
+    )
     print(header)
     results = {"header": header, "quick": quick}
     for name, run in sections:

@@ -141,7 +141,7 @@ def test_polar_of_a_rotation_pair_is_the_slerp_3d():
     t = np.linspace(0.0, 2.0, 17)
     expected = Slerp([0.0, 2.0], rotations)(t).as_matrix()
     assert np.max(np.abs(motion.linear(t) - expected)) <= 1e-12
-    u, s = motion.factors(t)
+    _u, s = motion.factors(t)
     assert np.max(np.abs(s - np.eye(3))) <= 1e-12
     assert np.max(np.abs(motion.translation(t) - np.outer(t / 2, [1, 2, 3]))) <= 1e-12
     # constant angular velocity: A' = A [ω]× with ω fixed

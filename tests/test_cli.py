@@ -26,7 +26,7 @@ def workspace(tmp_path_factory):
 
 
 def test_optimize_writes_a_motion_that_meets_the_keyframes(workspace, capsys):
-    folder, keys, motion = workspace
+    folder, keys, _motion = workspace
     out = folder / "again.json"
     assert main(["optimize", str(keys), "-o", str(out), "--knots-per-interval", "2", "--refine", "adaptive"]) == 0
     printed = capsys.readouterr().out
@@ -41,7 +41,9 @@ def test_optimize_writes_a_motion_that_meets_the_keyframes(workspace, capsys):
 
 def test_optimize_json_output(workspace, capsys):
     folder, keys, _ = workspace
-    assert main(["optimize", str(keys), "-o", str(folder / "j.json"), "--json", "--rigidity", "r", "--energy", "0.1"]) == 0
+    assert (
+        main(["optimize", str(keys), "-o", str(folder / "j.json"), "--json", "--rigidity", "r", "--energy", "0.1"]) == 0
+    )
     report = json.loads(capsys.readouterr().out)
     assert report["stages"][-1]["action"] == "energy weight 0.1"
     assert report["keyframe_error"] < 1e-12
@@ -62,14 +64,18 @@ def test_progress_bar_on_many_keyframes(tmp_path, capsys):
 def test_plot_snapshot_animate_sample(workspace):
     folder, keys, motion = workspace
     png = folder / "gram.png"
-    assert main(["plot", str(motion), "--keyframes", str(keys), "--initial", "--baseline", "polar", "-o", str(png)]) == 0
+    assert (
+        main(["plot", str(motion), "--keyframes", str(keys), "--initial", "--baseline", "polar", "-o", str(png)]) == 0
+    )
     assert png.read_bytes().startswith(PNG)
     assert main(["plot", str(motion), "--initial", "-o", str(folder / "x.png")]) == 2  # needs --keyframes
     svg = folder / "snap.svg"
     assert main(["snapshot", str(motion), "--keyframes", str(keys), "-o", str(svg)]) == 0
     assert b"<svg" in svg.read_bytes()[:2000]
     gif = folder / "anim.gif"
-    assert main(["animate", str(motion), "--keyframes", str(keys), "-o", str(gif), "--fps", "6", "--duration", "0.5"]) == 0
+    assert (
+        main(["animate", str(motion), "--keyframes", str(keys), "-o", str(gif), "--fps", "6", "--duration", "0.5"]) == 0
+    )
     from PIL import Image
 
     with Image.open(gif) as image:
@@ -105,7 +111,12 @@ def test_examples_and_demo(tmp_path, capsys):
     assert "uniform: path" in printed and "centripetal: path" in printed  # the FIG. 6 comparison
     names = {p.name for p in out.iterdir()}
     for stem in ("fig1", "fig5"):
-        assert {f"{stem}-motion.json", f"{stem}-keyframes.json", f"{stem}-inner-products.png", f"{stem}-snapshot.png"} <= names
+        assert {
+            f"{stem}-motion.json",
+            f"{stem}-keyframes.json",
+            f"{stem}-inner-products.png",
+            f"{stem}-snapshot.png",
+        } <= names
     assert "fig1.gif" in names and "summary.md" in names
     assert (out / "fig1-snapshot.png").read_bytes().startswith(PNG)
     assert "| fig5 |" in (out / "summary.md").read_text()
@@ -147,8 +158,9 @@ def test_times_conflict_is_reported(workspace, capsys):
     folder, _, _ = workspace
     from affmotion import Keyframes
 
-    timed = save_keyframes(Keyframes(linear=[np.eye(2)] * 3, translation=[[0, 0], [1, 0], [2, 1]], times=[0, 1, 3]),
-                           folder / "timed.json")
+    timed = save_keyframes(
+        Keyframes(linear=[np.eye(2)] * 3, translation=[[0, 0], [1, 0], [2, 1]], times=[0, 1, 3]), folder / "timed.json"
+    )
     assert main(["optimize", str(timed), "-o", str(folder / "t.json"), "--times", "chord"]) == 2
     assert "has its own times" in capsys.readouterr().err
 
@@ -180,6 +192,8 @@ def test_export_refuses_unknown_suffix_and_affine_shear(workspace, capsys):
     folder, keys, motion = workspace
     assert main(["export", str(motion), "-o", str(folder / "x.abc")]) == 2
     assert ".abc" in capsys.readouterr().err
-    # fig3's keyframes shear: an affine glTF cannot hold them
-    assert main(["export", str(motion), "--keyframes", str(keys), "--mode", "affine", "-o", str(folder / "a.glb")]) == 2
-    assert "shear" in capsys.readouterr().err
+    # fig3's keyframes shear: an affine glTF cannot hold them. The input is fine, the
+    # computation cannot be done: exit 1, one line.
+    assert main(["export", str(motion), "--keyframes", str(keys), "--mode", "affine", "-o", str(folder / "a.glb")]) == 1
+    err = capsys.readouterr().err
+    assert "shear" in err and err.count("\n") == 1 and "Traceback" not in err

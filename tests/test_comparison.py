@@ -9,7 +9,6 @@ from affmotion import Keyframes, Rigidity, examples
 from affmotion.baselines import polar
 from affmotion.comparison import COLUMNS, METHODS, Comparison, ComparisonRow, compare
 from affmotion.measures import REPORT_KEYS, report, rigidity
-
 from test_baselines import random_keyframes, rot2
 
 BASELINES = ("componentwise", "polar", "matrix_log")
@@ -131,8 +130,16 @@ def test_a_method_that_cannot_handle_the_keyframes_gets_its_reason():
 
 def test_only_times_and_bc_reach_the_baselines():
     keys = random_keyframes(51, 2)
-    table = compare(keys, ("polar", "optimized"), knots_per_interval=2, refine="adaptive", bc="clamped",
-                    times="centripetal", samples=101, speed_samples=100)
+    table = compare(
+        keys,
+        ("polar", "optimized"),
+        knots_per_interval=2,
+        refine="adaptive",
+        bc="clamped",
+        times="centripetal",
+        samples=101,
+        speed_samples=100,
+    )
     assert table.methods == ("polar", "optimized")
     assert [stage.action for stage in table["optimized"].result.stages].count("insert 4 knots") == 2
     from affmotion.parameterization import parameterize

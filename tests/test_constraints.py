@@ -16,7 +16,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.interpolate import BSpline
 
-from affmotion import AffineSplineMotion, Energy, Keyframes, Rigidity, interpolate
+from affmotion import AffineSplineMotion, ComputationError, Energy, InputError, Keyframes, Rigidity, interpolate
 from affmotion.constraints import InterpolationConstraints
 from affmotion.objectives import Assembly
 
@@ -85,9 +85,9 @@ def dense_hessian(blocks):
     for k in range(n):
         for j in range(width):
             if k + j < n:
-                H[k * D:(k + 1) * D, (k + j) * D:(k + j + 1) * D] = blocks[k, j]
+                H[k * D : (k + 1) * D, (k + j) * D : (k + j + 1) * D] = blocks[k, j]
                 if j:
-                    H[(k + j) * D:(k + j + 1) * D, k * D:(k + 1) * D] = blocks[k, j].T
+                    H[(k + j) * D : (k + j + 1) * D, k * D : (k + 1) * D] = blocks[k, j].T
     return H
 
 
@@ -131,7 +131,7 @@ def case_id(case):
 def test_coefficients_meet_keyframes_and_match_dense_solution(case):
     rng = np.random.default_rng(zlib.crc32(case_id(case).encode()))
     keys, t, motion, constraints, targets, active = build(rng, **case)
-    B, Z = dense_oracle(motion, t, constraints)
+    B, _Z = dense_oracle(motion, t, constraints)
     n, D = B.shape[1], targets.shape[1]
     base = motion.coefficients.reshape(n, D) + 0.1 * rng.standard_normal((n, D))
     scale = np.max(np.abs(targets))
@@ -145,7 +145,9 @@ def test_coefficients_meet_keyframes_and_match_dense_solution(case):
         assert np.array_equal(full[constraints.free][:, active], F)
         # The dense solution for the same pivots.
         pivot_values = np.linalg.solve(B[:, constraints.pivots], targets[:, active] - B[:, constraints.free] @ F)
-        assert np.allclose(full[constraints.pivots][:, active], pivot_values, rtol=1e-12, atol=1e-12 * np.max(np.abs(pivot_values)))
+        assert np.allclose(
+            full[constraints.pivots][:, active], pivot_values, rtol=1e-12, atol=1e-12 * np.max(np.abs(pivot_values))
+        )
         assert np.allclose(constraints.free_values(full), F, rtol=0, atol=0)
     # project: pivots recomputed over all entries, the motion then interpolates.
     projected = constraints.project(base)
@@ -202,7 +204,7 @@ def test_reduced_gradient_hessian_and_step(case):
 def test_decoupled_and_coupled_paths_are_both_exercised():
     rng = np.random.default_rng(5)
     for knots, want_coupled in (("all", False), ("some", True), ("none", True)):
-        keys, t, motion, constraints, targets, active = build(rng, knots=knots)
+        _keys, t, motion, constraints, _targets, _active = build(rng, knots=knots)
         B = BSpline.design_matrix(t, motion.knots, motion.degree).toarray()
         touched = np.count_nonzero(B[:, constraints.pivots], axis=0)
         owned = touched == 1
@@ -213,14 +215,18 @@ def test_decoupled_and_coupled_paths_are_both_exercised():
             assert np.max(np.diff(constraints.Z.tocsr().indptr)[constraints.pivots]) <= motion.degree
 
 
-@given(seed=st.integers(0, 2**32 - 1), count=st.integers(3, 7), degree=st.sampled_from([1, 3, 5]),
-       knots=st.sampled_from(["all", "some", "one", "none"]))
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    count=st.integers(3, 7),
+    degree=st.sampled_from([1, 3, 5]),
+    knots=st.sampled_from(["all", "some", "one", "none"]),
+)
 @settings(max_examples=20, deadline=None)
 def test_keyframes_met_for_random_unknowns(seed, count, degree, knots):
     rng = np.random.default_rng(seed)
     if knots == "one" and count < 3:
         knots = "all"
-    keys, t, motion, constraints, targets, active = build(rng, count=count, degree=degree, knots=knots)
+    keys, t, motion, constraints, targets, _active = build(rng, count=count, degree=degree, knots=knots)
     n, D = motion.coefficients.shape[0], targets.shape[1]
     F = 5.0 * rng.standard_normal((constraints.n_free, D))
     full = constraints.coefficients(F, motion.coefficients.reshape(n, D))
@@ -235,9 +241,9 @@ def test_errors():
     active = np.ones(6, dtype=bool)
     line = AffineSplineMotion.bezier([np.eye(3), np.eye(3)])
     # Three conditions on a motion with two control points.
-    with pytest.raises(ValueError, match="insert knots"):
+    with pytest.raises(ComputationError, match="insert knots"):
         InterpolationConstraints(line.knots, 1, np.array([0.0, 0.5, 1.0]), targets, active)
-    with pytest.raises(ValueError, match="outside"):
+    with pytest.raises(InputError, match="outside"):
         InterpolationConstraints(line.knots, 1, np.array([0.0, 0.5, 1.5]), targets, active)
-    with pytest.raises(ValueError, match="outside"):
+    with pytest.raises(InputError, match="outside"):
         InterpolationConstraints(line.knots, 1, np.array([-0.5, 0.5, 1.0]), targets, active)

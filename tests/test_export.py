@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from affmotion import AffineSplineMotion, __version__, examples, minimize_distortion, rigidify
+from affmotion import AffineSplineMotion, ComputationError, __version__, examples, minimize_distortion, rigidify
 from affmotion.export import (
     export_3dm,
     export_bundle,
@@ -29,7 +29,12 @@ from affmotion.export import (
 from affmotion.shapes import Shape
 from affmotion.sweep import NurbsCurve, sweep
 
-INFO = {"objective": "Rigidity(order=2)", "value": 0.125, "lower_bound": np.float64(0.0625), "times": np.array([0.0, 1.0])}
+INFO = {
+    "objective": "Rigidity(order=2)",
+    "value": 0.125,
+    "lower_bound": np.float64(0.0625),
+    "times": np.array([0.0, 1.0]),
+}
 
 
 # --- fixtures -----------------------------------------------------------------------------
@@ -41,7 +46,9 @@ def clamped_knots(rng: np.random.Generator, n: int, degree: int, lo: float, hi: 
 
 def random_motion(seed: int, dim: int = 3, degree: int = 3, n: int = 6, domain=(0.0, 1.5)) -> AffineSplineMotion:
     rng = np.random.default_rng(seed)
-    coefficients = np.concatenate([np.eye(dim) + 0.3 * rng.normal(size=(n, dim, dim)), 2 * rng.normal(size=(n, dim, 1))], axis=2)
+    coefficients = np.concatenate(
+        [np.eye(dim) + 0.3 * rng.normal(size=(n, dim, dim)), 2 * rng.normal(size=(n, dim, 1))], axis=2
+    )
     return AffineSplineMotion(clamped_knots(rng, n, degree, *domain), coefficients, degree)
 
 
@@ -93,7 +100,9 @@ def test_obj_round_trips_exactly(tmp_path: Path) -> None:
     np.testing.assert_array_equal(v, vertices)  # repr floats: bit for bit
     np.testing.assert_array_equal(f, triangles)
     assert comments[0] == f"made by affmotion {__version__}"
-    assert "objective: Rigidity(order=2)" in comments and "value: 0.125" in comments and "lower_bound: 0.0625" in comments
+    assert (
+        "objective: Rigidity(order=2)" in comments and "value: 0.125" in comments and "lower_bound: 0.0625" in comments
+    )
     assert "times: [0.0, 1.0]" in comments
 
 
@@ -145,11 +154,16 @@ def test_frames_mesh_is_the_object_at_the_instants(tmp_path: Path) -> None:
     comments, v, f = parse_obj(export_frames_mesh(motion, vertices, triangles, tmp_path / "f.obj", count=5, info=INFO))
     times = np.linspace(*motion.domain, 5)
     np.testing.assert_allclose(v.reshape(5, -1, 3), motion.apply(vertices, times), rtol=0, atol=1e-14)
-    np.testing.assert_array_equal(f.reshape(5, -1, 3) - (len(vertices) * np.arange(5))[:, None, None], np.broadcast_to(triangles, (5,) + triangles.shape))
+    np.testing.assert_array_equal(
+        f.reshape(5, -1, 3) - (len(vertices) * np.arange(5))[:, None, None],
+        np.broadcast_to(triangles, (5,) + triangles.shape),
+    )
     assert any(c.startswith("frame_times: [0.0,") for c in comments)
     planar = random_motion(4, dim=2)
     square = np.array([[0, 0], [1, 0], [1, 1], [0, 1.0]])
-    _, v, _ = parse_obj(export_frames_mesh(planar, square, [[0, 1, 2], [0, 2, 3]], tmp_path / "p.obj", times=[0.0, 0.7]))
+    _, v, _ = parse_obj(
+        export_frames_mesh(planar, square, [[0, 1, 2], [0, 2, 3]], tmp_path / "p.obj", times=[0.0, 0.7])
+    )
     np.testing.assert_allclose(v.reshape(2, 4, 3)[..., :2], planar.apply(square, [0.0, 0.7]), atol=1e-14)
     assert np.all(v[:, 2] == 0)
 
@@ -196,7 +210,7 @@ def test_3dm_sweep_surface_and_trajectories_read_back_exactly(tmp_path: Path, ra
     points = rng.normal(size=(4, 3))
     curves = trajectory_curves(motion, points)
     path = export_3dm(tmp_path / "sweep.3dm", surface=surface, curves=curves + (profile,), info=INFO)
-    _, model, objects = read_3dm(path)
+    _, _model, objects = read_3dm(path)
     assert sorted(objects) == ["sweep surface"] + [f"trajectory {k}" for k in range(5)]
 
     srf = objects["sweep surface"].Geometry
@@ -211,12 +225,14 @@ def test_3dm_sweep_surface_and_trajectories_read_back_exactly(tmp_path: Path, ra
     ours = surface(u, t)
     np.testing.assert_allclose(theirs, ours, rtol=0, atol=1e-12 * np.abs(ours).max())
 
-    for k, curve in enumerate(curves):
+    for k in range(len(curves)):
         crv = objects[f"trajectory {k}"].Geometry
         assert crv.IsValid and not crv.IsRational and crv.Degree == motion.degree
         np.testing.assert_array_equal(list(crv.Knots), motion.knots[1:-1])
         theirs = np.array([[p.X, p.Y, p.Z] for p in (crv.PointAt(x) for x in t)])
-        np.testing.assert_allclose(theirs, motion.apply(points[k : k + 1], t)[:, 0], rtol=0, atol=1e-12 * np.abs(theirs).max())
+        np.testing.assert_allclose(
+            theirs, motion.apply(points[k : k + 1], t)[:, 0], rtol=0, atol=1e-12 * np.abs(theirs).max()
+        )
     crv = objects["trajectory 4"].Geometry  # the profile itself, rational or not
     assert crv.IsRational == rational
     uu = rng.uniform(*profile.domain, 50)
@@ -313,7 +329,9 @@ def test_usd_fractional_last_frame_and_planar_motion(tmp_path: Path) -> None:
     Usd, UsdGeom, stage = open_usd(path)
     xform = UsdGeom.Xformable(stage.GetPrimAtPath("/affmotion/motion"))
     samples = xform.GetOrderedXformOps()[0].GetAttr().GetTimeSamples()
-    assert samples[:-1] == list(range(22)) and samples[-1] == pytest.approx(21.4) and stage.GetEndTimeCode() == samples[-1]
+    assert (
+        samples[:-1] == list(range(22)) and samples[-1] == pytest.approx(21.4) and stage.GetEndTimeCode() == samples[-1]
+    )
     frames, times = frame_times(motion.domain, 20)
     for frame, t in zip(frames, times):
         m = np.array(xform.ComputeLocalToWorldTransform(Usd.TimeCode(frame))).T
@@ -424,7 +442,9 @@ def test_gltf_rigid_animation(tmp_path: Path, suffix: str) -> None:
     np.testing.assert_allclose(times, frames / 12, rtol=1e-7)
     rigid = rigidify(motion)
     expected = rigid.motion(t)
-    np.testing.assert_allclose(values["translation"], expected[:, :3, 3], rtol=1e-6, atol=1e-6 * np.abs(expected[:, :3, 3]).max())
+    np.testing.assert_allclose(
+        values["translation"], expected[:, :3, 3], rtol=1e-6, atol=1e-6 * np.abs(expected[:, :3, 3]).max()
+    )
     q = values["rotation"].astype(float)
     np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-6)
     assert np.all(np.einsum("ij,ij->i", q[1:], q[:-1]) > 0)  # no sign flips between samples
@@ -437,11 +457,16 @@ def test_gltf_affine_mode_without_shear(tmp_path: Path) -> None:
     # A(t) = R diag(s(t)): a rotation times a scaling that passes through a reflection-free
     # range; columns stay orthogonal, so translation/rotation/scale is exact.
     rot = Rotation.from_rotvec([0.3, -0.5, 0.9]).as_matrix()
-    control = [np.c_[rot @ np.diag(s), v] for s, v in (([1, 1, 1], [0, 0, 0]), ([2, 0.5, 1.5], [1, 2, 3]), ([0.7, 1.2, 3.0], [2, 0, 1]))]
+    control = [
+        np.c_[rot @ np.diag(s), v]
+        for s, v in (([1, 1, 1], [0, 0, 0]), ([2, 0.5, 1.5], [1, 2, 3]), ([0.7, 1.2, 3.0], [2, 0, 1]))
+    ]
     motion = AffineSplineMotion.bezier(control)
     vertices, triangles = cube()
-    gltf, accessor = read_gltf(export_gltf(motion, vertices, triangles, tmp_path / "a.glb", fps=8, mode="affine", info=INFO))
-    times, values = channels(gltf, accessor)
+    gltf, accessor = read_gltf(
+        export_gltf(motion, vertices, triangles, tmp_path / "a.glb", fps=8, mode="affine", info=INFO)
+    )
+    _times, values = channels(gltf, accessor)
     assert sorted(values) == ["rotation", "scale", "translation"]
     _, t = frame_times(motion.domain, 8)
     rs = Rotation.from_quat(values["rotation"].astype(float)).as_matrix() * values["scale"].astype(float)[:, None, :]
@@ -466,7 +491,7 @@ def test_gltf_refuses_shear_naming_the_time(tmp_path: Path) -> None:
     pytest.importorskip("pygltflib")
     shear = np.array([[1.0, 0.5, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0]])
     motion = AffineSplineMotion.bezier([np.eye(4)[:3], shear])
-    with pytest.raises(ValueError, match=r"shear at t = 0\.25: columns 0 and 1 .* mode='rigid'"):
+    with pytest.raises(ComputationError, match=r"shear at t = 0\.25: columns 0 and 1 .* mode='rigid'"):
         export_gltf(motion, *cube(), tmp_path / "s.glb", fps=4, mode="affine")
     assert not (tmp_path / "s.glb").exists()
     path = export_gltf(motion, *cube(), tmp_path / "s.glb", fps=4, mode="rigid")  # rigidified: fine
@@ -482,7 +507,7 @@ def test_gltf_errors(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     flip = AffineSplineMotion.bezier([np.eye(4)[:3], np.diag([1.0, -1.0, 1.0, 1.0])[:3]])
     with pytest.raises(ValueError, match=r"Cannot rigidify at t = 0\.5"):
         export_gltf(flip, *cube(), tmp_path / "x.glb", fps=2)
-    with pytest.raises(ValueError, match=r"singular at t = 0\.5"):
+    with pytest.raises(ComputationError, match=r"singular at t = 0\.5"):
         export_gltf(flip, *cube(), tmp_path / "x.glb", fps=2, mode="affine")
     monkeypatch.setitem(sys.modules, "pygltflib", None)
     with pytest.raises(ImportError, match=r"pip install 'affmotion\[gltf\]'"):
@@ -521,7 +546,8 @@ def test_export_bundle_writes_one_of_each(tmp_path: Path, name: str) -> None:
     written = export_bundle(result.motion, ex.shape, tmp_path, name, info=info)
     assert sorted(written) == ["3dm", "frames", "gltf", "sweep", "usd"]
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
-        [f"{name}-sweep.3dm", f"{name}-sweep.obj", f"{name}-frames.obj", f"{name}.usda", f"{name}.glb"])
+        [f"{name}-sweep.3dm", f"{name}-sweep.obj", f"{name}-frames.obj", f"{name}.usda", f"{name}.glb"]
+    )
     _, model, objects = read_3dm(written["3dm"])
     assert "sweep surface" in objects and json.loads(model.Strings["affmotion"])["value"] == result.value
     surface = sweep(result.motion, shape_profile(ex.shape))
@@ -531,7 +557,7 @@ def test_export_bundle_writes_one_of_each(tmp_path: Path, name: str) -> None:
     np.testing.assert_allclose(theirs[:, : ex.keyframes.dim], surface(u, t), rtol=0, atol=1e-12 * np.abs(theirs).max())
     comments, _, _ = parse_obj(written["sweep"])
     assert f"value: {result.value!r}" in comments
-    Usd, UsdGeom, stage = open_usd(written["usd"])
+    _Usd, UsdGeom, stage = open_usd(written["usd"])
     assert stage.GetPrimAtPath("/affmotion/motion/object").IsA(UsdGeom.Mesh)
     gltf, _ = read_gltf(written["gltf"])
     assert gltf.nodes[0].mesh == 0 and gltf.asset.extras["value"] == result.value

@@ -45,8 +45,13 @@ def test_keyframes_round_trip_exactly(tmp_path, suffix, d):
 def test_scene_extras_round_trip(tmp_path):
     rng = np.random.default_rng(1)
     keys = random_keys(rng, d=3)
-    scene = Scene(keys, test_vectors=rng.normal(size=(4, 3)), weights=rng.uniform(size=(4, 4)),
-                  test_points=rng.normal(size=(2, 3)), masses=np.array([1.0, 2.5]))
+    scene = Scene(
+        keys,
+        test_vectors=rng.normal(size=(4, 3)),
+        weights=rng.uniform(size=(4, 4)),
+        test_points=rng.normal(size=(2, 3)),
+        masses=np.array([1.0, 2.5]),
+    )
     back = load_scene(save_keyframes(scene, tmp_path / "scene.json"))
     for name in ("test_vectors", "weights", "test_points", "masses"):
         assert np.array_equal(getattr(back, name), getattr(scene, name))
@@ -87,9 +92,15 @@ def _write(tmp_path, data, name="bad.json"):
     return path
 
 
-GOOD = {"format": "affmotion-keyframes", "version": 1, "dimension": 2,
-        "keyframes": [{"linear": [[1, 0], [0, 1]], "translation": [0, 0]},
-                      {"linear": [[2, 0], [0, 1]], "translation": [1, 0]}]}
+GOOD = {
+    "format": "affmotion-keyframes",
+    "version": 1,
+    "dimension": 2,
+    "keyframes": [
+        {"linear": [[1, 0], [0, 1]], "translation": [0, 0]},
+        {"linear": [[2, 0], [0, 1]], "translation": [1, 0]},
+    ],
+}
 
 
 def _with(**changes):
@@ -110,14 +121,35 @@ def _with(**changes):
         (_with(keyframes=GOOD["keyframes"][:1]), r"keyframes: expected at least 2 keyframes, got 1"),
         (_with(keyframes="none"), r"keyframes: missing or not a list"),
         (_with(keyframes=[{"linear": [[1, 0], [0, 1]]}, {"foo": 1}]), r'keyframes\[1\]: expected "matrix" or "linear"'),
-        (_with(keyframes=[{"linear": [[1, 0, 0], [0, 1, 0]]}, GOOD["keyframes"][1]]), r"keyframes\[0\]\.linear: expected shape \(2, 2\), got \(2, 3\)"),
-        (_with(keyframes=[{"linear": [[1, 0], [0, "x"]]}, GOOD["keyframes"][1]]), r"keyframes\[0\]\.linear: expected numbers"),
-        ('{"format": "affmotion-keyframes", "version": 1, "dimension": 2, "keyframes": '
-         '[{"linear": [[NaN, 0], [0, 1]]}, {"linear": [[1, 0], [0, 1]]}]}', r"keyframes\[0\]\.linear: contains NaN"),
-        (_with(keyframes=[{"matrix": [[1, 0, 0], [0, 1, 0], [1, 0, 1]]}, GOOD["keyframes"][1]]), r"keyframes\[0\]\.matrix: last row must be"),
-        (_with(keyframes=[dict(GOOD["keyframes"][0], time=0.0), GOOD["keyframes"][1]]), r"a time for every keyframe or for none"),
-        (_with(keyframes=[dict(GOOD["keyframes"][0], time=1.0), dict(GOOD["keyframes"][1], time=1.0)]), r"keyframes: Expected `times` to be strictly increasing"),
-        (_with(keyframes=[dict(GOOD["keyframes"][0], time="soon"), GOOD["keyframes"][1]]), r"keyframes\[0\]\.time: expected a finite number"),
+        (
+            _with(keyframes=[{"linear": [[1, 0, 0], [0, 1, 0]]}, GOOD["keyframes"][1]]),
+            r"keyframes\[0\]\.linear: expected shape \(2, 2\), got \(2, 3\)",
+        ),
+        (
+            _with(keyframes=[{"linear": [[1, 0], [0, "x"]]}, GOOD["keyframes"][1]]),
+            r"keyframes\[0\]\.linear: expected numbers",
+        ),
+        (
+            '{"format": "affmotion-keyframes", "version": 1, "dimension": 2, "keyframes": '
+            '[{"linear": [[NaN, 0], [0, 1]]}, {"linear": [[1, 0], [0, 1]]}]}',
+            r"keyframes\[0\]\.linear: contains NaN",
+        ),
+        (
+            _with(keyframes=[{"matrix": [[1, 0, 0], [0, 1, 0], [1, 0, 1]]}, GOOD["keyframes"][1]]),
+            r"keyframes\[0\]\.matrix: last row must be",
+        ),
+        (
+            _with(keyframes=[dict(GOOD["keyframes"][0], time=0.0), GOOD["keyframes"][1]]),
+            r"a time for every keyframe or for none",
+        ),
+        (
+            _with(keyframes=[dict(GOOD["keyframes"][0], time=1.0), dict(GOOD["keyframes"][1], time=1.0)]),
+            r"keyframes: Expected `times` to be strictly increasing",
+        ),
+        (
+            _with(keyframes=[dict(GOOD["keyframes"][0], time="soon"), GOOD["keyframes"][1]]),
+            r"keyframes\[0\]\.time: expected a finite number",
+        ),
         (_with(test_vectors=[[1, 0, 0]]), r"test_vectors: expected shape \(…, 2\)"),
         (_with(weights=[[1, -1], [1, 1]]), r"weights: expected non-negative"),
         (_with(masses=[1, 2]), r'masses: given without "test_points"'),

@@ -11,7 +11,6 @@ from affmotion import AffineSplineMotion, Keyframes, Rigidity, examples, interpo
 from affmotion.baselines import componentwise, matrix_log, polar
 from affmotion.measures import REPORT_KEYS, gram, integrate, report, rigidity
 from affmotion.rigid import rigidify
-
 from test_baselines import derivative, random_keyframes, relative_error
 
 
@@ -178,7 +177,7 @@ def test_rigidity_validation():
 def test_integrate_is_exact_for_polynomials_and_accurate_for_smooth_functions():
     breaks = np.array([0.0, 0.3, 1.0, 2.5])
     for k in range(0, 24, 3):
-        value, error = integrate(lambda x: x**k, breaks)
+        value, _error = integrate(lambda x: x**k, breaks)
         assert value == pytest.approx(2.5 ** (k + 1) / (k + 1), rel=1e-14)
     value, _ = integrate(lambda x: np.exp(np.sin(3 * x)), np.array([0.0, 2.0]), epsrel=1e-13)
     expected = quad(lambda x: np.exp(np.sin(3 * x)), 0.0, 2.0, epsabs=0, epsrel=1e-13)[0]

@@ -617,7 +617,9 @@ def test_basis_derivatives_order_zero():
     ders = _bspline.basis_derivatives(t, 3, x, spans, 0)
     assert ders.shape == (23, 1, 4)
     design = BSpline.design_matrix(x, t, 3).toarray()
-    np.testing.assert_allclose(ders[:, 0, :], design[np.arange(23)[:, None], spans[:, None] - 3 + np.arange(4)], atol=1e-14)
+    np.testing.assert_allclose(
+        ders[:, 0, :], design[np.arange(23)[:, None], spans[:, None] - 3 + np.arange(4)], atol=1e-14
+    )
 
 
 @pytest.mark.parametrize("count", [1, 2, 3, 5, 8])

@@ -11,7 +11,6 @@ objectives up to rounding).
 
 from __future__ import annotations
 
-
 import numpy as np
 import pytest
 import scipy.sparse as sp
@@ -176,7 +175,9 @@ def test_values_match_independent_quadrature(kind, dim, degree):
         assert objective.value(motion) == value
 
 
-@given(seed=st.integers(0, 2**32 - 1), degree=st.integers(1, 5), dim=st.sampled_from([2, 3]), kind=st.sampled_from(KINDS))
+@given(
+    seed=st.integers(0, 2**32 - 1), degree=st.integers(1, 5), dim=st.sampled_from([2, 3]), kind=st.sampled_from(KINDS)
+)
 @SETTINGS
 def test_values_match_independent_quadrature_hypothesis(seed, degree, dim, kind):
     rng = np.random.default_rng(seed)
@@ -268,7 +269,9 @@ def fd_directional(objective, motion, direction, h=1e-3):
     c = motion.coefficients
 
     def central(step):
-        return (_value_at(objective, motion, c + step * direction) - _value_at(objective, motion, c - step * direction)) / (2 * step)
+        return (
+            _value_at(objective, motion, c + step * direction) - _value_at(objective, motion, c - step * direction)
+        ) / (2 * step)
 
     return (4.0 * central(h) - central(2 * h)) / 3.0
 
@@ -496,7 +499,9 @@ def test_holladay_bound_order_1_is_polygon_energy():
     rng = np.random.default_rng(21)
     times = np.cumsum(rng.uniform(0.2, 2.0, size=6))
     values = rng.standard_normal((6, 5))
-    expected = [sum((values[m + 1, k] - values[m, k]) ** 2 / (times[m + 1] - times[m]) for m in range(5)) for k in range(5)]
+    expected = [
+        sum((values[m + 1, k] - values[m, k]) ** 2 / (times[m + 1] - times[m]) for m in range(5)) for k in range(5)
+    ]
     assert rel_close(holladay_bound(times, values, 1), expected, 1e-13)
 
 
@@ -508,10 +513,12 @@ def test_holladay_bound_order_2_is_natural_spline_energy(count):
     expected = []
     for k in range(3):
         spline = CubicSpline(times, values[:, k], bc_type="natural")
-        expected.append(sum(
-            integrate.quad(lambda s: spline(s, 2) ** 2, a, b, epsabs=0.0, epsrel=1e-13)[0]
-            for a, b in zip(times[:-1], times[1:])
-        ))
+        expected.append(
+            sum(
+                integrate.quad(lambda s: spline(s, 2) ** 2, a, b, epsabs=0.0, epsrel=1e-13)[0]
+                for a, b in zip(times[:-1], times[1:])
+            )
+        )
     got = holladay_bound(times, values, 2)
     assert got.shape == (3,)
     if count == 2:
@@ -540,7 +547,9 @@ def test_rigidity_lower_bound_formula_with_custom_vectors():
                 bound = np.sum(np.diff(values[:, k]) ** 2 / np.diff(times))
             else:
                 s = CubicSpline(times, values[:, k], bc_type="natural")
-                bound = sum(integrate.quad(lambda x: s(x, 2) ** 2, a, b, epsrel=1e-13)[0] for a, b in zip(times[:-1], times[1:]))
+                bound = sum(
+                    integrate.quad(lambda x: s(x, 2) ** 2, a, b, epsrel=1e-13)[0] for a, b in zip(times[:-1], times[1:])
+                )
             expected += w.ravel()[k] * bound
         got = Rigidity(q, w, order=order).lower_bound(keys, times)
         assert abs(got - expected) <= 1e-10 * expected
@@ -623,7 +632,9 @@ def test_energy_lower_bound_formula():
         path = keys.translation + np.einsum("mrc,c->mr", keys.linear, points[i])
         for r in range(2):
             s = CubicSpline(times, path[:, r], bc_type="natural")
-            expected += masses[i] * sum(integrate.quad(lambda x: s(x, 2) ** 2, a, b, epsrel=1e-13)[0] for a, b in zip(times[:-1], times[1:]))
+            expected += masses[i] * sum(
+                integrate.quad(lambda x: s(x, 2) ** 2, a, b, epsrel=1e-13)[0] for a, b in zip(times[:-1], times[1:])
+            )
     assert abs(Energy(points, masses).lower_bound(keys, times) - expected) <= 1e-10 * expected
 
 
@@ -695,7 +706,12 @@ def test_dimension_mismatch_between_objective_and_motion():
     rigid3 = Rigidity(test_vectors=np.eye(3))
     energy3 = Energy(np.zeros((1, 3)))
     weights3 = Rigidity(weights=np.ones((3, 3)))
-    for objective, message in [(rigid3, "R\\^3"), (energy3, "R\\^3"), (weights3, "shape"), (Rigidity() + rigid3, "R\\^3")]:
+    for objective, message in [
+        (rigid3, "R\\^3"),
+        (energy3, "R\\^3"),
+        (weights3, "shape"),
+        (Rigidity() + rigid3, "R\\^3"),
+    ]:
         for call in (objective.value, objective.gradient, objective.hessian):
             with pytest.raises(ValueError, match=message):
                 call(motion)

@@ -172,7 +172,7 @@ def dense_reduced_gradient(motion, keys, times, objective):
     # Null space of B (n × (n − M)), orthonormal: the reduced gradient vanishes exactly
     # when the projection of the gradient onto it does, whatever the basis.
     _, _, vt = np.linalg.svd(B)
-    null = vt[B.shape[0]:].T
+    null = vt[B.shape[0] :].T
     d = motion.dim
     gradient = objective.gradient(motion).reshape(n, -1)
     active = np.tile(objective.active_columns(d), d)
@@ -246,8 +246,9 @@ def test_keyframes_kept_by_manual_stages(keys):
 def test_keyframes_kept_after_every_stage(keys, refine, insert, stage_motions):
     times = np.arange(4.0)
     seen = []
-    result = minimize_distortion(keys, refine=refine, insert=insert, knots_per_interval=2, elevate=1,
-                                 energy=[0.1, 1.0], callback=seen.append)
+    result = minimize_distortion(
+        keys, refine=refine, insert=insert, knots_per_interval=2, elevate=1, energy=[0.1, 1.0], callback=seen.append
+    )
     assert seen == list(result.stages)
     actions = [s.action for s in result.stages]
     assert actions[0] == "interpolate"
@@ -286,13 +287,17 @@ def test_adaptive_knots_equidistribute_sqrt_integrand(knots_per_interval):
     objective = Rigidity()
     knots = np.unique(result.motion.knots)
     assert knots.size == 4 + 3 * knots_per_interval
-    shares = np.array([
-        integrate.quad(lambda s: np.sqrt(objective.integrand(result.initial, [s])[0]), a, b, epsrel=1e-10, limit=200)[0]
-        for a, b in zip(knots[:-1], knots[1:])
-    ]).reshape(3, knots_per_interval + 1)
+    shares = np.array(
+        [
+            integrate.quad(
+                lambda s: np.sqrt(objective.integrand(result.initial, [s])[0]), a, b, epsrel=1e-10, limit=200
+            )[0]
+            for a, b in zip(knots[:-1], knots[1:])
+        ]
+    ).reshape(3, knots_per_interval + 1)
     assert np.allclose(shares / shares.mean(axis=1, keepdims=True), 1.0, rtol=0, atol=5e-3), shares
     uniform = np.arange(1, knots_per_interval + 1) / (knots_per_interval + 1)
-    assert not np.allclose(knots[1:-1].reshape(-1)[: knots_per_interval], uniform, atol=1e-3)
+    assert not np.allclose(knots[1:-1].reshape(-1)[:knots_per_interval], uniform, atol=1e-3)
 
 
 @pytest.mark.parametrize("keys", [FIG3, FIG4], ids=["fig3", "fig4"])
@@ -341,7 +346,9 @@ def test_energy_continuation(stage_motions):
     assert np.array_equal(objective.terms[1][1].points, corners)
     final = Rigidity() + Energy(corners)
     assert abs(result.value - final(result.motion)) <= 1e-9 * result.value
-    assert result.lower_bound == pytest.approx(Rigidity().lower_bound(FIG3) + Energy(corners).lower_bound(FIG3), rel=1e-14)
+    assert result.lower_bound == pytest.approx(
+        Rigidity().lower_bound(FIG3) + Energy(corners).lower_bound(FIG3), rel=1e-14
+    )
     assert result.initial_value == pytest.approx(final(result.initial), rel=1e-14)
     energy = Energy(corners)
     assert energy(result.motion) < energy(plain.motion)
@@ -473,7 +480,6 @@ def test_rigid_keyframes_reach_zero():
     result = minimize_distortion(keys, Rigidity(order=1), knots_per_interval=2)
     assert result.lower_bound == 0.0
     assert result.value <= 1e-3 * result.initial_value
-
 
 
 def test_objectives_refuse_motions_too_rough_for_them():

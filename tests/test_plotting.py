@@ -43,7 +43,9 @@ def keys2():
 def keys3():
     rot = Rotation.from_rotvec([[0, 0, 0], [0.4, 0.2, 0.9], [1.0, -0.3, 1.5]]).as_matrix()
     stretch = [np.eye(3), np.diag([1.4, 0.8, 1.0]), np.diag([0.7, 1.2, 1.3])]
-    return Keyframes(linear=rot @ np.array(stretch), translation=[[0, 0, 0], [2, 1, 0], [4, 0, 1]], times=[0.0, 1.0, 2.0])
+    return Keyframes(
+        linear=rot @ np.array(stretch), translation=[[0, 0, 0], [2, 1, 0], [4, 0, 1]], times=[0.0, 1.0, 2.0]
+    )
 
 
 @pytest.fixture(scope="module")
@@ -128,7 +130,9 @@ def test_inner_products_of_several_motions(motion2, keys2):
     ax = fig.axes[0]
     assert ax.get_title() == "Compare"
     assert _legend_texts(ax)[-3:] == ["cubic", "linear", "keyframes"]
-    styles = {line.get_label().split(":")[0]: line.get_linestyle() for line in ax.lines if line.get_label().startswith("_")}
+    styles = {
+        line.get_label().split(":")[0]: line.get_linestyle() for line in ax.lines if line.get_label().startswith("_")
+    }
     assert styles["_cubic"] == "-" and styles["_linear"] == "--"
     # one colour per pair, shared by both motions
     colours = {}
@@ -147,13 +151,16 @@ def test_inner_products_with_test_vectors_and_axes(motion2):
     assert ax.get_title() == "Inner products of the test vectors under A(t)"
     assert not _keyframe_lines(ax)
     assert _legend_texts(ax) == ["q₁ᵀAᵀAq₁", "q₁ᵀAᵀAq₂", "q₂ᵀAᵀAq₂"]
-    g12 = [line for line in ax.lines if line.get_label() == "_:01"][0]
+    g12 = next(line for line in ax.lines if line.get_label() == "_:01")
     t = np.linspace(*motion2.domain, 20)
     np.testing.assert_allclose(g12.get_ydata(), [q[0] @ motion2.linear(s).T @ motion2.linear(s) @ q[1] for s in t])
 
 
 def test_inner_products_validation(motion2, motion3):
-    with pytest.raises(ValueError, match=r"Expected `motions` to be a motion with linear\(t\), translation\(t\), domain and dim, got str"):
+    with pytest.raises(
+        ValueError,
+        match=r"Expected `motions` to be a motion with linear\(t\), translation\(t\), domain and dim, got str",
+    ):
         inner_products_figure("motion")
     with pytest.raises(ValueError, match=r"`motions\['b'\]` to be a motion .* got int"):
         inner_products_figure({"a": motion2, "b": 3})
@@ -210,7 +217,12 @@ def test_snapshot_3d(motion3, keys3):
     assert ax.name == "3d"
     assert (ax.get_xlabel(), ax.get_ylabel(), ax.get_zlabel()) == ("x", "y", "z")
     assert ax.get_title() == "Cube"
-    assert _legend_texts(ax)[1:] == ["keyframe 1 (t = 0)", "keyframe 2 (t = 1)", "keyframe 3 (t = 2)", "point trajectories"]
+    assert _legend_texts(ax)[1:] == [
+        "keyframe 1 (t = 0)",
+        "keyframe 2 (t = 1)",
+        "keyframe 3 (t = 2)",
+        "point trajectories",
+    ]
     meshes = [c for c in ax.collections if isinstance(c, Poly3DCollection)]
     assert len(meshes) == 1 + len(keys3)
     assert len(ax.lines) == 4
@@ -233,7 +245,9 @@ def test_snapshot_options(motion2, keys2):
     fig = snapshot_figure(motion2, shape, times=keys2.times, trajectories=False)
     poses = [c for c in fig.axes[0].collections if isinstance(c, LineCollection)][1:]
     for matrix, pose in zip(keys2.matrices, poses):
-        np.testing.assert_allclose(pose.get_segments()[0], shape.polylines[0] @ matrix[:2, :2].T + matrix[:2, 2], atol=1e-9)
+        np.testing.assert_allclose(
+            pose.get_segments()[0], shape.polylines[0] @ matrix[:2, :2].T + matrix[:2, 2], atol=1e-9
+        )
     # into given axes
     figure, axes = plt.subplots()
     assert snapshot_figure(motion2, shape, ax=axes) is figure
@@ -433,6 +447,7 @@ def test_missing_matplotlib(monkeypatch, tmp_path, motion2):
         snapshot_figure(motion2, Shape.primitive("square"))
     with pytest.raises(ImportError, match=message):
         animate(motion2, Shape.primitive("square"), tmp_path / "a.gif")
+
     class FigureLike:
         def savefig(self, *args, **kwargs):
             raise AssertionError("not reached")

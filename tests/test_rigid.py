@@ -9,7 +9,6 @@ from affmotion import AffineSplineMotion, Keyframes, examples, interpolate, mini
 from affmotion.baselines import componentwise, matrix_log, polar
 from affmotion.measures import report, rigidity
 from affmotion.rigid import RigidMotion, rigidify
-
 from test_baselines import derivative, random_keyframes, relative_error
 
 

@@ -157,7 +157,10 @@ def test_primitive_dict_records_every_parameter():
     assert Shape.primitive("ellipses", count=5).to_dict() == {
         "primitive": "ellipses", "count": 5, "radius": 0.5, "radii": [0.14, 0.07], "resolution": 32,
     }  # fmt: skip
-    assert Shape.from_dict({"primitive": "box", "sizes": [1, 2, 3]}).to_dict() == {"primitive": "box", "sizes": [1.0, 2.0, 3.0]}
+    assert Shape.from_dict({"primitive": "box", "sizes": [1, 2, 3]}).to_dict() == {
+        "primitive": "box",
+        "sizes": [1.0, 2.0, 3.0],
+    }
     assert Shape.from_dict({"primitive": "circle", "resolution": 12.0}).to_dict()["resolution"] == 12
 
 
@@ -167,7 +170,9 @@ def test_explicit_forms():
     assert shape.dim == 2 and len(shape.polylines) == 2
     np.testing.assert_array_equal(shape.points(), [[0, 0], [1, 0], [1, 1], [0, 1], [2, 2], [3, 3]])
     assert shape.to_dict() == {"polylines": [[[float(x) for x in p] for p in square], [[2.0, 2.0], [3.0, 3.0]]]}
-    mesh = Shape.from_dict({"vertices": [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], "triangles": [[0, 2, 1], [0, 1, 3]]})
+    mesh = Shape.from_dict(
+        {"vertices": [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], "triangles": [[0, 2, 1], [0, 1, 3]]}
+    )
     assert mesh.dim == 3 and mesh.triangles.tolist() == [[0, 2, 1], [0, 1, 3]]
 
 
@@ -184,7 +189,11 @@ def test_constructors_copy_their_input():
 
 
 @settings(max_examples=25, deadline=None)
-@given(st.lists(st.lists(st.tuples(st.floats(-1e6, 1e6), st.floats(-1e6, 1e6)), min_size=2, max_size=6), min_size=1, max_size=4))
+@given(
+    st.lists(
+        st.lists(st.tuples(st.floats(-1e6, 1e6), st.floats(-1e6, 1e6)), min_size=2, max_size=6), min_size=1, max_size=4
+    )
+)
 def test_any_polylines_round_trip(lines):
     shape = Shape.from_polylines(lines)
     assert Shape.from_dict(json.loads(json.dumps(shape.to_dict()))) == shape
@@ -245,29 +254,62 @@ CUBE = Shape.primitive("cube").to_dict(explicit=True)
         ({**CUBE, "name": "x"}, r"shape: unexpected field 'name' beside 'vertices' and 'triangles'"),
         ({"polylines": "abc"}, r"shape.polylines: expected a list of polylines"),
         ({"polylines": []}, r"shape.polylines: expected at least one polyline"),
-        ({"polylines": [[[0, 0], [1, 1]], [[0, 0]]]}, r"shape.polylines\[1\]: expected an array of shape \(N, 2\) with N >= 2, got shape \(1, 2\)"),
+        (
+            {"polylines": [[[0, 0], [1, 1]], [[0, 0]]]},
+            r"shape.polylines\[1\]: expected an array of shape \(N, 2\) with N >= 2, got shape \(1, 2\)",
+        ),
         ({"polylines": [[[0, 0, 0], [1, 1, 1]]]}, r"shape.polylines\[0\]: .* got shape \(2, 3\)"),
         ({"polylines": [[[0, 0], [1, "a"]]]}, r"shape.polylines\[0\]: expected an array of shape \(N, 2\)"),
         ({"polylines": [[[0, 0], [1, float("nan")]]]}, r"shape.polylines\[0\]: expected finite coordinates"),
-        ({"vertices": CUBE["vertices"], "triangles": [[0, 1, 9]]}, r"^shape.triangles: expected integer indices below 8, got 9.$"),
-        ({"vertices": CUBE["vertices"], "triangles": [[0, -1, 2]]}, r"shape.triangles: expected non-negative integer indices, got -1"),
-        ({"vertices": CUBE["vertices"], "triangles": [[0, 1.5, 2]]}, r"shape.triangles: expected integer indices, got values of type float64"),
-        ({"vertices": CUBE["vertices"], "triangles": [[0, 1]]}, r"shape.triangles: expected an integer array of shape \(F, 3\) with F >= 1, got shape \(1, 2\)"),
+        (
+            {"vertices": CUBE["vertices"], "triangles": [[0, 1, 9]]},
+            r"^shape.triangles: expected integer indices below 8, got 9.$",
+        ),
+        (
+            {"vertices": CUBE["vertices"], "triangles": [[0, -1, 2]]},
+            r"shape.triangles: expected non-negative integer indices, got -1",
+        ),
+        (
+            {"vertices": CUBE["vertices"], "triangles": [[0, 1.5, 2]]},
+            r"shape.triangles: expected integer indices, got values of type float64",
+        ),
+        (
+            {"vertices": CUBE["vertices"], "triangles": [[0, 1]]},
+            r"shape.triangles: expected an integer array of shape \(F, 3\) with F >= 1, got shape \(1, 2\)",
+        ),
         ({"vertices": CUBE["vertices"], "triangles": []}, r"shape.triangles: .* got shape \(0,\)"),
-        ({"vertices": CUBE["vertices"], "triangles": [[0, 1, 2], [3, 3, 4]]}, r"shape.triangles: expected three distinct corners per triangle, got \[3, 3, 4\] at row 1"),
+        (
+            {"vertices": CUBE["vertices"], "triangles": [[0, 1, 2], [3, 3, 4]]},
+            r"shape.triangles: expected three distinct corners per triangle, got \[3, 3, 4\] at row 1",
+        ),
         ({"vertices": CUBE["vertices"], "triangles": [[0, 1], [2]]}, r"shape.triangles: expected an integer array"),
-        ({"vertices": [[0, 0], [1, 0], [0, 1]], "triangles": [[0, 1, 2]]}, r"shape.vertices: expected an array of shape \(N, 3\) with N >= 3, got shape \(3, 2\)"),
-        ({"primitive": "hexagon"}, r"shape.primitive: expected one of 'square', 'circle', .*'tetrahedron', got 'hexagon'"),
+        (
+            {"vertices": [[0, 0], [1, 0], [0, 1]], "triangles": [[0, 1, 2]]},
+            r"shape.vertices: expected an array of shape \(N, 3\) with N >= 3, got shape \(3, 2\)",
+        ),
+        (
+            {"primitive": "hexagon"},
+            r"shape.primitive: expected one of 'square', 'circle', .*'tetrahedron', got 'hexagon'",
+        ),
         ({"primitive": 3}, r"shape.primitive: expected one of .* got 3"),
-        ({"primitive": "circle", "size": 1}, r"shape.size: unknown parameter of 'circle'; expected one of 'radius', 'resolution'"),
+        (
+            {"primitive": "circle", "size": 1},
+            r"shape.size: unknown parameter of 'circle'; expected one of 'radius', 'resolution'",
+        ),
         ({"primitive": "circle", "radius": -1}, r"shape.radius: expected a positive number, got -1.0"),
         ({"primitive": "circle", "radius": "big"}, r"shape.radius: expected a positive number, got 'big'"),
         ({"primitive": "circle", "radius": True}, r"shape.radius: expected a positive number, got True"),
         ({"primitive": "circle", "resolution": 2}, r"shape.resolution: expected an integer >= 3, got 2"),
         ({"primitive": "circle", "resolution": 7.5}, r"shape.resolution: expected an integer >= 3, got 7.5"),
         ({"primitive": "ellipses", "count": 0}, r"shape.count: expected an integer >= 1, got 0"),
-        ({"primitive": "ellipse", "radii": [1, 2, 3]}, r"shape.radii: expected 2 positive numbers, got \[1.0, 2.0, 3.0\]"),
-        ({"primitive": "ellipsoid", "radii": [1, 0, 1]}, r"shape.radii: expected 3 positive numbers, got \[1.0, 0.0, 1.0\]"),
+        (
+            {"primitive": "ellipse", "radii": [1, 2, 3]},
+            r"shape.radii: expected 2 positive numbers, got \[1.0, 2.0, 3.0\]",
+        ),
+        (
+            {"primitive": "ellipsoid", "radii": [1, 0, 1]},
+            r"shape.radii: expected 3 positive numbers, got \[1.0, 0.0, 1.0\]",
+        ),
         ({"primitive": "box", "sizes": "abc"}, r"shape.sizes: expected 3 positive numbers, got 'abc'"),
     ],
 )

@@ -11,7 +11,6 @@ from scipy.interpolate import BSpline
 from affmotion import AffineSplineMotion
 from affmotion.sweep import NurbsCurve, SweepSurface, as_profile, sweep
 
-
 # --- helpers: random data and independent references ---------------------------------------
 
 
@@ -20,8 +19,12 @@ def clamped_knots(rng: np.random.Generator, n: int, degree: int, lo: float = 0.0
     return np.r_[np.full(degree + 1, lo), inner, np.full(degree + 1, hi)]
 
 
-def random_motion(rng: np.random.Generator, dim: int = 3, degree: int = 3, n: int = 6, domain=(0.0, 2.0)) -> AffineSplineMotion:
-    coefficients = np.concatenate([np.eye(dim) + 0.4 * rng.normal(size=(n, dim, dim)), rng.normal(size=(n, dim, 1))], axis=2)
+def random_motion(
+    rng: np.random.Generator, dim: int = 3, degree: int = 3, n: int = 6, domain=(0.0, 2.0)
+) -> AffineSplineMotion:
+    coefficients = np.concatenate(
+        [np.eye(dim) + 0.4 * rng.normal(size=(n, dim, dim)), rng.normal(size=(n, dim, 1))], axis=2
+    )
     return AffineSplineMotion(clamped_knots(rng, n, degree, *domain), coefficients, degree)
 
 
@@ -30,7 +33,9 @@ def random_profile(rng: np.random.Generator, dim: int = 3, degree: int = 2, n: i
 
 
 def random_nurbs(rng: np.random.Generator, dim: int = 3, degree: int = 2, n: int = 7) -> NurbsCurve:
-    return NurbsCurve(rng.normal(size=(n, dim)), rng.uniform(0.2, 3.0, n), clamped_knots(rng, n, degree, 0.0, 5.0), degree)
+    return NurbsCurve(
+        rng.normal(size=(n, dim)), rng.uniform(0.2, 3.0, n), clamped_knots(rng, n, degree, 0.0, 5.0), degree
+    )
 
 
 def nurbs_reference(curve: NurbsCurve, u: np.ndarray) -> np.ndarray:
@@ -72,7 +77,9 @@ def test_bspline_profile_surface_equals_moved_profile(dim: int, degree_u: int, d
     got = surface(u, t)
     assert got.shape == (u.size, dim)
     np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12 * max(1.0, np.abs(expected).max()))
-    np.testing.assert_allclose(got, surface_reference(surface, u, t), rtol=0, atol=1e-12 * max(1.0, np.abs(expected).max()))
+    np.testing.assert_allclose(
+        got, surface_reference(surface, u, t), rtol=0, atol=1e-12 * max(1.0, np.abs(expected).max())
+    )
 
 
 @pytest.mark.parametrize("dim", [2, 3])
@@ -80,10 +87,14 @@ def test_nurbs_profile_surface_equals_moved_profile(dim: int) -> None:
     rng = np.random.default_rng(7 + dim)
     motion = random_motion(rng, dim)
     profile = random_nurbs(rng, dim, degree=3, n=8)
-    np.testing.assert_allclose(profile(np.linspace(0, 5, 31)), nurbs_reference(profile, np.linspace(0, 5, 31)), atol=1e-13)
+    np.testing.assert_allclose(
+        profile(np.linspace(0, 5, 31)), nurbs_reference(profile, np.linspace(0, 5, 31)), atol=1e-13
+    )
     surface = sweep(motion, profile)
     assert surface.rational and surface.weights.shape == (8, motion.coefficients.shape[0])
-    np.testing.assert_array_equal(surface.weights, np.repeat(profile.weights[:, None], motion.coefficients.shape[0], axis=1))
+    np.testing.assert_array_equal(
+        surface.weights, np.repeat(profile.weights[:, None], motion.coefficients.shape[0], axis=1)
+    )
     u = uniform_in(surface.domain_u, rng, 300)
     t = uniform_in(surface.domain_t, rng, 300)
     moved = motion.apply(profile(u), t)
@@ -94,8 +105,13 @@ def test_nurbs_profile_surface_equals_moved_profile(dim: int) -> None:
 
 
 @settings(max_examples=40, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1), dim=st.sampled_from([2, 3]), degree_u=st.integers(1, 4),
-       degree_t=st.integers(1, 5), rational=st.booleans())
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    dim=st.sampled_from([2, 3]),
+    degree_u=st.integers(1, 4),
+    degree_t=st.integers(1, 5),
+    rational=st.booleans(),
+)
 def test_sweep_property(seed: int, dim: int, degree_u: int, degree_t: int, rational: bool) -> None:
     rng = np.random.default_rng(seed)
     motion = random_motion(rng, dim, degree_t, n=degree_t + 1 + int(rng.integers(0, 4)))
@@ -176,8 +192,11 @@ def test_circle_nurbs_is_exact() -> None:
     circle = NurbsCurve.circle(1.75, center=(0.5, -1.0))
     u = np.random.default_rng(9).uniform(0, 1, 500)
     np.testing.assert_allclose(np.linalg.norm(circle(u) - [0.5, -1.0], axis=1), 1.75, rtol=0, atol=1e-14)
-    np.testing.assert_allclose(circle(np.array([0.0, 0.25, 0.5, 0.75, 1.0])),
-                               [[2.25, -1], [0.5, 0.75], [-1.25, -1], [0.5, -2.75], [2.25, -1]], atol=1e-15)
+    np.testing.assert_allclose(
+        circle(np.array([0.0, 0.25, 0.5, 0.75, 1.0])),
+        [[2.25, -1], [0.5, 0.75], [-1.25, -1], [0.5, -2.75], [2.25, -1]],
+        atol=1e-15,
+    )
 
 
 def rotation_z(angle: float) -> np.ndarray:
@@ -246,7 +265,7 @@ def test_mesh_vertices_are_surface_points_on_the_grid() -> None:
 def test_mesh_orientation_is_consistent() -> None:
     rng = np.random.default_rng(14)
     surface = sweep(random_motion(rng), random_profile(rng))
-    vertices, triangles = surface.mesh(9, 8)
+    _vertices, triangles = surface.mesh(9, 8)
     edges = np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]])
     directed = {tuple(e) for e in edges.tolist()}
     assert len(directed) == len(edges)  # no directed edge twice: orientations agree
@@ -329,7 +348,14 @@ def test_objects_are_immutable() -> None:
     for obj in (surface, curve):
         with pytest.raises(AttributeError, match="immutable"):
             obj.degree = 4  # type: ignore[misc]
-    for array in (surface.control_points, surface.weights, surface.knots_u, surface.knots_t, curve.control_points, curve.knots):
+    for array in (
+        surface.control_points,
+        surface.weights,
+        surface.knots_u,
+        surface.knots_t,
+        curve.control_points,
+        curve.knots,
+    ):
         with pytest.raises(ValueError):
             array[0] = 1.0
     assert "SweepSurface (degree_u=2, degree_t=3" in repr(surface)

@@ -6,9 +6,10 @@ motion, refine it by knot insertion and degree elevation, and minimise
 rigidity and energy objectives while every keyframe stays interpolated.
 """
 
-from ._version import __version__
 from . import baselines, measures
+from ._version import __version__
 from .comparison import Comparison, compare
+from .errors import AffmotionError, ComputationError, FileFormatError, InputError
 from .interpolation import interpolate
 from .keyframes import Keyframes
 from .motion import AffineSplineMotion
@@ -20,12 +21,15 @@ from .rigid import rigidify
 from .shapes import Shape
 from .sweep import NurbsCurve, SweepSurface
 
-
 __all__ = [
     "AffineSplineMotion",
+    "AffmotionError",
     "Comparison",
+    "ComputationError",
     "DistortionResult",
     "Energy",
+    "FileFormatError",
+    "InputError",
     "Keyframes",
     "NurbsCurve",
     "Objective",
@@ -34,6 +38,7 @@ __all__ = [
     "Shape",
     "Stage",
     "SweepSurface",
+    "__version__",
     "baselines",
     "compare",
     "interpolate",

@@ -109,7 +109,9 @@ def basis_derivatives(knots: np.ndarray, degree: int, x: np.ndarray, spans: np.n
     return ders
 
 
-def blossom(knots: np.ndarray, coefficients: np.ndarray, degree: int, spans: np.ndarray, args: np.ndarray) -> np.ndarray:
+def blossom(
+    knots: np.ndarray, coefficients: np.ndarray, degree: int, spans: np.ndarray, args: np.ndarray
+) -> np.ndarray:
     """Evaluate the blossom of the polynomial piece on each span.
 
     de Boor's recursion with a different argument at each level gives the
@@ -145,7 +147,9 @@ def blossom(knots: np.ndarray, coefficients: np.ndarray, degree: int, spans: np.
     return points[:, 0]
 
 
-def _spans_for_new_coefficients(old_knots: np.ndarray, new_knots: np.ndarray, degree_old: int, degree_new: int) -> np.ndarray:
+def _spans_for_new_coefficients(
+    old_knots: np.ndarray, new_knots: np.ndarray, degree_old: int, degree_new: int
+) -> np.ndarray:
     # New coefficient i is the blossom of the spline at new_knots[i+1 : i+degree_new+1],
     # taken on any polynomial piece under the support of the new B-spline i; the
     # piece on the first nonempty new span at or after max(i, degree_new) is one,

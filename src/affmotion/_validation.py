@@ -10,8 +10,10 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .errors import InputError
 
-def _shape_text(shape: tuple[int | None | str, ...]) -> str:
+
+def _shape_text(shape: tuple[int | str | None, ...]) -> str:
     return "(" + ", ".join("…" if s is None else str(s) for s in shape) + (",)" if len(shape) == 1 else ")")
 
 
@@ -45,22 +47,22 @@ def check_array(
 
     Raises
     ------
-    ValueError
+    InputError
         When the value is not numeric, has the wrong shape, or is not finite.
     """
     try:
         array = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as error:
-        raise ValueError(f"Expected `{name}` to be a numeric array, got {type(value).__name__}.") from error
+        raise InputError(f"Expected `{name}` to be a numeric array, got {type(value).__name__}.") from error
     if shape is not None:
         ndim = len(shape)
     if ndim is not None and array.ndim != ndim:
         want = _shape_text(shape) if shape is not None else f"{ndim} dimensions"
-        raise ValueError(f"Expected `{name}` to have shape {want}, got {array.shape}.")
+        raise InputError(f"Expected `{name}` to have shape {want}, got {array.shape}.")
     if shape is not None and any(s is not None and s != a for s, a in zip(shape, array.shape)):
-        raise ValueError(f"Expected `{name}` to have shape {_shape_text(shape)}, got {array.shape}.")
+        raise InputError(f"Expected `{name}` to have shape {_shape_text(shape)}, got {array.shape}.")
     if finite and not np.all(np.isfinite(array)):
-        raise ValueError(f"`{name}` contains NaN or infinite values.")
+        raise InputError(f"`{name}` contains NaN or infinite values.")
     return array
 
 
@@ -69,7 +71,7 @@ def check_increasing(values: np.ndarray, name: str) -> np.ndarray:
     steps = np.diff(values)
     if np.any(steps <= 0):
         i = int(np.argmax(steps <= 0))
-        raise ValueError(
+        raise InputError(
             f"Expected `{name}` to be strictly increasing, got {name}[{i}] = {values[i]!r} "
             f"and {name}[{i + 1}] = {values[i + 1]!r}."
         )
@@ -80,14 +82,14 @@ def check_choice(value: str, name: str, choices: tuple[str, ...]) -> str:
     """Require ``value`` to be one of ``choices``."""
     if not isinstance(value, str) or value not in choices:
         options = ", ".join(repr(c) for c in choices)
-        raise ValueError(f"Expected `{name}` to be one of {options}, got {value!r}.")
+        raise InputError(f"Expected `{name}` to be one of {options}, got {value!r}.")
     return value
 
 
 def check_positive_int(value: int, name: str, *, minimum: int = 0) -> int:
     """Require an integer ``>= minimum``."""
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-        raise ValueError(f"Expected `{name}` to be an integer >= {minimum}, got {value!r}.")
+        raise InputError(f"Expected `{name}` to be an integer >= {minimum}, got {value!r}.")
     return int(value)
 
 
@@ -96,14 +98,14 @@ def check_in_domain(t: ArrayLike, domain: tuple[float, float], name: str = "t") 
 
     Raises
     ------
-    ValueError
+    InputError
         When a value lies outside the domain by more than rounding.
     """
     x = check_array(t, name)
     lo, hi = domain
     slack = 1e-12 * max(1.0, hi - lo, abs(lo), abs(hi))
     if x.size and (np.min(x) < lo - slack or np.max(x) > hi + slack):
-        raise ValueError(
+        raise InputError(
             f"Expected `{name}` inside the domain [{lo:g}, {hi:g}], got values in [{np.min(x):g}, {np.max(x):g}]."
         )
     return np.clip(x, lo, hi)
@@ -116,14 +118,14 @@ def check_motion_protocol(
 
     Raises
     ------
-    ValueError
+    InputError
         Naming what the object lacks.
     """
     missing = [a for a in methods if not callable(getattr(motion, a, None))]
     missing += [a for a in ("domain", "dim") if not hasattr(motion, a)]
     if missing:
         wanted = ", ".join(f"{m}(t, nu)" for m in methods)
-        raise ValueError(
+        raise InputError(
             f"Expected `{name}` to have the motion protocol ({wanted}, domain, dim); "
             f"{type(motion).__name__} lacks {', '.join(missing)}."
         )

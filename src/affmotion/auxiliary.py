@@ -13,6 +13,7 @@ from numpy.typing import ArrayLike
 from scipy.interpolate import BarycentricInterpolator
 
 from ._validation import check_array
+from .errors import InputError
 from .keyframes import Keyframes
 from .parameterization import resolve_times
 
@@ -45,7 +46,7 @@ def insert_keyframes(
 
     Raises
     ------
-    ValueError
+    InputError
         For negative counts, or with ``rigid=True`` a new keyframe whose
         linear part is singular or reverses orientation.
 
@@ -66,10 +67,10 @@ def insert_keyframes(
     M = len(keyframes)
     per = np.asarray(counts)
     if per.ndim > 1 or (per.ndim == 1 and per.size != M - 1):
-        raise ValueError(f"Expected `counts` to be one integer or one per interval ({M - 1}), got shape {per.shape}.")
+        raise InputError(f"Expected `counts` to be one integer or one per interval ({M - 1}), got shape {per.shape}.")
     per = np.broadcast_to(per, (M - 1,))
     if not np.issubdtype(per.dtype, np.integer) or np.any(per < 0):
-        raise ValueError(f"Expected `counts` to be non-negative integers, one per interval ({M - 1}), got {counts!r}.")
+        raise InputError(f"Expected `counts` to be non-negative integers, one per interval ({M - 1}), got {counts!r}.")
     data = keyframes.coefficients
     new_times, new_rows = [], []
     for i in np.flatnonzero(per):
@@ -92,7 +93,7 @@ def insert_keyframes(
         bad = (orientation <= 1e-12 * sigma[:, 0] ** d) | (sigma[:, -1] <= 1e-12 * sigma[:, 0])
         if np.any(bad):
             k = int(np.argmax(bad))
-            raise ValueError(
+            raise InputError(
                 f"The auxiliary keyframe at t = {s[k]:g} is singular or mirrored; it has no rotation to keep. "
                 "Add keyframes closer together or use rigid=False."
             )

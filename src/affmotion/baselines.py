@@ -58,6 +58,7 @@ from scipy.linalg import logm
 from scipy.spatial.transform import Rotation, RotationSpline
 
 from ._validation import check_choice, check_in_domain
+from .errors import InputError
 from .interpolation import interpolate
 from .keyframes import Keyframes, homogeneous
 from .motion import AffineSplineMotion
@@ -73,13 +74,13 @@ __all__ = ["MatrixLogMotion", "PolarMotion", "componentwise", "matrix_log", "pol
 
 def _check_keyframes(keyframes: object) -> Keyframes:
     if not isinstance(keyframes, Keyframes):
-        raise ValueError(f"Expected `keyframes` to be Keyframes, got {type(keyframes).__name__}.")
+        raise InputError(f"Expected `keyframes` to be Keyframes, got {type(keyframes).__name__}.")
     return keyframes
 
 
 def _check_nu(nu: object) -> int:
     if isinstance(nu, bool) or not isinstance(nu, (int, np.integer)) or nu not in (0, 1, 2):
-        raise ValueError(f"Expected `nu` to be 0, 1 or 2 (derivatives up to the second), got {nu!r}.")
+        raise InputError(f"Expected `nu` to be 0, 1 or 2 (derivatives up to the second), got {nu!r}.")
     return int(nu)
 
 
@@ -95,9 +96,20 @@ def _skew3(w: np.ndarray) -> np.ndarray:
 # Padé [13/13] scaling and squaring (Higham 2005), vectorised over the stack: SciPy's
 # expm accepts stacks but loops over them in Python (about 50–100 µs a matrix).
 _PADE13 = (
-    64764752532480000.0, 32382376266240000.0, 7771770303897600.0, 1187353796428800.0,
-    129060195264000.0, 10559470521600.0, 670442572800.0, 33522128640.0, 1323241920.0,
-    40840800.0, 960960.0, 16380.0, 182.0, 1.0,
+    64764752532480000.0,
+    32382376266240000.0,
+    7771770303897600.0,
+    1187353796428800.0,
+    129060195264000.0,
+    10559470521600.0,
+    670442572800.0,
+    33522128640.0,
+    1323241920.0,
+    40840800.0,
+    960960.0,
+    16380.0,
+    182.0,
+    1.0,
 )
 _THETA13 = 5.371920351148152
 
@@ -147,7 +159,7 @@ def _rot2(angle: np.ndarray) -> np.ndarray:
 class _KeyframeMotion:
     """Base of the baselines: a motion over the keyframe parameters, evaluated via ``_linear``."""
 
-    __slots__ = ("_times", "_dim", "_translation")
+    __slots__ = ("_dim", "_times", "_translation")
 
     def _init_base(self, times: np.ndarray, dim: int, translation: CubicSpline) -> None:
         times = np.array(times, dtype=float)
@@ -266,7 +278,7 @@ def componentwise(
 
     Raises
     ------
-    ValueError
+    InputError
         For anything but Keyframes, an unknown end condition or bad times.
 
     See Also
@@ -298,7 +310,7 @@ def _polar_factors(linear: np.ndarray, name: str = "keyframes") -> tuple[np.ndar
     bad = np.flatnonzero(sigma[:, -1] <= 1e-12 * scale)
     if bad.size:
         i = int(bad[0])
-        raise ValueError(
+        raise InputError(
             f"Keyframe {i} of `{name}` is singular (singular values {np.array2string(sigma[i], precision=3)}): "
             "the polar decomposition A = U S needs invertible keyframes."
         )
@@ -320,13 +332,13 @@ class PolarMotion(_KeyframeMotion):
         U_i is a rotation (see :func:`polar`).
     """
 
-    __slots__ = ("_rotation", "_stretch", "_reflected")
+    __slots__ = ("_reflected", "_rotation", "_stretch")
 
     def __init__(self, *args: object, **kwargs: object) -> None:
         raise TypeError("Make a PolarMotion with affmotion.baselines.polar(keyframes).")
 
     @classmethod
-    def _construct(cls, times, translation, rotation, stretch, reflected, dim) -> "PolarMotion":
+    def _construct(cls, times, translation, rotation, stretch, reflected, dim) -> PolarMotion:
         self = cls.__new__(cls)
         self._init_base(times, dim, translation)
         self._rotation = rotation
@@ -441,7 +453,7 @@ def polar(keyframes: Keyframes, *, times: ArrayLike | str | None = None, bc: str
 
     Raises
     ------
-    ValueError
+    InputError
         For anything but Keyframes, a dimension other than 2 or 3, a singular
         keyframe (no polar decomposition with an invertible factor), an
         unknown end condition or bad times.
@@ -469,7 +481,7 @@ def polar(keyframes: Keyframes, *, times: ArrayLike | str | None = None, bc: str
     t, translation = _setup(keyframes, times, bc)
     d = keyframes.dim
     if d not in (2, 3):
-        raise ValueError(f"`polar` interpolates rotations in 2D and 3D only; the keyframes are in R^{d}.")
+        raise InputError(f"`polar` interpolates rotations in 2D and 3D only; the keyframes are in R^{d}.")
     u, s, _ = _polar_factors(keyframes.linear)
     reflected = np.linalg.det(u) < 0
     if np.any(reflected):
@@ -495,14 +507,14 @@ def polar(keyframes: Keyframes, *, times: ArrayLike | str | None = None, bc: str
 
 
 def _real_logarithms(linear: np.ndarray) -> np.ndarray:
-    """Principal real logarithms of a stack (M, d, d), or a ValueError saying which has none."""
+    """Principal real logarithms of a stack (M, d, d), or an InputError saying which has none."""
     det = np.linalg.det(linear)
     scale = np.max(np.abs(linear), axis=(1, 2)) ** linear.shape[1]
     bad = np.flatnonzero(det <= 1e-12 * scale)
     if bad.size:
         i = int(bad[0])
         what = "singular" if abs(det[i]) <= 1e-12 * scale[i] else "orientation-reversing"
-        raise ValueError(
+        raise InputError(
             f"Keyframe {i} has no real logarithm: det A_{i} = {det[i]:.6g} ({what}); "
             "`matrix_log` needs keyframes with det > 0 and no negative real eigenvalue."
         )
@@ -513,7 +525,7 @@ def _real_logarithms(linear: np.ndarray) -> np.ndarray:
     if bad.size:
         i = int(bad[0])
         lam = eig[i][negative[i]][0].real
-        raise ValueError(
+        raise InputError(
             f"Keyframe {i} has no real logarithm: it has the negative real eigenvalue {lam:.6g} "
             "(e.g. a rotation by 180°); `matrix_log` needs keyframes without negative real eigenvalues."
         )
@@ -522,7 +534,7 @@ def _real_logarithms(linear: np.ndarray) -> np.ndarray:
     imag = np.max(np.abs(logs.imag), axis=(1, 2)) if np.iscomplexobj(logs) else np.zeros(len(linear))
     bad = np.flatnonzero(imag > 1e-8 * np.maximum(1.0, np.max(np.abs(logs.real), axis=(1, 2))))
     if bad.size:  # pragma: no cover - excluded by the eigenvalue test above
-        raise ValueError(f"Keyframe {int(bad[0])} has no real logarithm (logm is complex).")
+        raise InputError(f"Keyframe {int(bad[0])} has no real logarithm (logm is complex).")
     return np.real(logs)
 
 
@@ -542,7 +554,7 @@ class MatrixLogMotion(_KeyframeMotion):
         raise TypeError("Make a MatrixLogMotion with affmotion.baselines.matrix_log(keyframes).")
 
     @classmethod
-    def _construct(cls, times, translation, log, dim) -> "MatrixLogMotion":
+    def _construct(cls, times, translation, log, dim) -> MatrixLogMotion:
         self = cls.__new__(cls)
         self._init_base(times, dim, translation)
         self._log = log
@@ -602,7 +614,7 @@ def matrix_log(keyframes: Keyframes, *, times: ArrayLike | str | None = None, bc
 
     Raises
     ------
-    ValueError
+    InputError
         When a keyframe has no real logarithm (det <= 0, or a negative real
         eigenvalue such as a rotation by 180°); for anything but Keyframes, an
         unknown end condition or bad times.

@@ -18,6 +18,7 @@ import numpy as np
 
 from . import examples
 from ._version import __version__
+from .errors import ComputationError, InputError
 from .io import (
     Scene,
     check_not_input,
@@ -37,16 +38,14 @@ from .refinement import INSERTIONS, REFINEMENTS, DistortionResult, Stage, minimi
 _PROGRESS_FROM = 200
 
 
-class _UsageError(Exception):
-    """Bad input: exit code 2."""
-
-
 def _ratio(value: float, bound: float) -> str:
     return f"{value / bound:.4f}" if bound > 0 else "— (bound 0)"
 
 
 def _stage_table(stages: tuple[Stage, ...], indent: str = "  ") -> str:
-    lines = [f"{indent}{'stage':<24} {'knots':>5} {'deg':>3} {'value':>12} {'bound':>12} {'ratio':>12} {'newton':>6} {'ms':>7}"]
+    lines = [
+        f"{indent}{'stage':<24} {'knots':>5} {'deg':>3} {'value':>12} {'bound':>12} {'ratio':>12} {'newton':>6} {'ms':>7}"
+    ]
     for s in stages:
         lines.append(
             f"{indent}{s.action:<24} {s.knots:>5} {s.degree:>3} {s.value:>12.6g} {s.lower_bound:>12.6g} "
@@ -67,8 +66,19 @@ def _motion_info(result: DistortionResult, options: dict[str, Any]) -> dict[str,
         "initial_value": result.initial_value,
         "lower_bound": result.lower_bound,
         "keyframe_times": result.times.tolist(),
-        "stages": [dict(action=s.action, knots=s.knots, degree=s.degree, value=s.value, lower_bound=s.lower_bound,
-                        iterations=s.iterations, converged=s.converged, seconds=s.seconds) for s in result.stages],
+        "stages": [
+            dict(
+                action=s.action,
+                knots=s.knots,
+                degree=s.degree,
+                value=s.value,
+                lower_bound=s.lower_bound,
+                iterations=s.iterations,
+                converged=s.converged,
+                seconds=s.seconds,
+            )
+            for s in result.stages
+        ],
     }
 
 
@@ -77,22 +87,55 @@ def _motion_info(result: DistortionResult, options: dict[str, Any]) -> dict[str,
 
 def _add_method_options(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("method")
-    g.add_argument("--rigidity", choices=("r", "rstar"), default="rstar",
-                   help="rigidity measure: r = first derivatives (paper eq. 12), rstar = second (eq. 13; default)")
-    g.add_argument("--energy", type=float, nargs="+", metavar="W",
-                   help="after the rigidity, add the energy of the test points with these weights, raised in turn (eq. 14)")
-    g.add_argument("--degree", type=int, default=3,
-                   help="odd degree of the interpolating start (two keyframes: the Bézier degree); default 3")
-    g.add_argument("--times", choices=("uniform", "chord", "centripetal"),
-                   help="keyframe parameters when the file gives none (default uniform)")
-    g.add_argument("--bc", choices=("natural", "not-a-knot", "clamped"), default="natural",
-                   help="end conditions of the interpolating start (default natural)")
-    g.add_argument("--refine", choices=REFINEMENTS, default="uniform",
-                   help="where knots go: uniform, adaptive (equal shares of distortion), maximum (paper's rule), none")
-    g.add_argument("--knots-per-interval", type=int, default=1, metavar="K",
-                   help="rounds of refinement, one knot into every keyframe interval each (default 1)")
-    g.add_argument("--insert", choices=INSERTIONS, default="all",
-                   help="all: a round's knots together (linear cost); one: a knot at a time (paper, small inputs)")
+    g.add_argument(
+        "--rigidity",
+        choices=("r", "rstar"),
+        default="rstar",
+        help="rigidity measure: r = first derivatives (paper eq. 12), rstar = second (eq. 13; default)",
+    )
+    g.add_argument(
+        "--energy",
+        type=float,
+        nargs="+",
+        metavar="W",
+        help="after the rigidity, add the energy of the test points with these weights, raised in turn (eq. 14)",
+    )
+    g.add_argument(
+        "--degree",
+        type=int,
+        default=3,
+        help="odd degree of the interpolating start (two keyframes: the Bézier degree); default 3",
+    )
+    g.add_argument(
+        "--times",
+        choices=("uniform", "chord", "centripetal"),
+        help="keyframe parameters when the file gives none (default uniform)",
+    )
+    g.add_argument(
+        "--bc",
+        choices=("natural", "not-a-knot", "clamped"),
+        default="natural",
+        help="end conditions of the interpolating start (default natural)",
+    )
+    g.add_argument(
+        "--refine",
+        choices=REFINEMENTS,
+        default="uniform",
+        help="where knots go: uniform, adaptive (equal shares of distortion), maximum (paper's rule), none",
+    )
+    g.add_argument(
+        "--knots-per-interval",
+        type=int,
+        default=1,
+        metavar="K",
+        help="rounds of refinement, one knot into every keyframe interval each (default 1)",
+    )
+    g.add_argument(
+        "--insert",
+        choices=INSERTIONS,
+        default="all",
+        help="all: a round's knots together (linear cost); one: a knot at a time (paper, small inputs)",
+    )
     g.add_argument("--elevate", type=int, default=0, metavar="E", help="degrees to add after the knots (default 0)")
     g.add_argument("--max-iter", type=int, default=50, help="Newton steps per stage at most (default 50)")
 
@@ -103,12 +146,17 @@ def _objective(args: argparse.Namespace, scene: Scene) -> Objective:
 
 def _method_options(args: argparse.Namespace, scene: Scene) -> dict[str, Any]:
     options: dict[str, Any] = dict(
-        degree=args.degree, bc=args.bc, refine=args.refine, knots_per_interval=args.knots_per_interval,
-        insert=args.insert, elevate=args.elevate, max_iter=args.max_iter,
+        degree=args.degree,
+        bc=args.bc,
+        refine=args.refine,
+        knots_per_interval=args.knots_per_interval,
+        insert=args.insert,
+        elevate=args.elevate,
+        max_iter=args.max_iter,
     )
     if args.times is not None:
         if scene.keyframes.times is not None:
-            raise _UsageError("--times given, but the keyframe file has its own times")
+            raise InputError("--times given, but the keyframe file has its own times")
         options["times"] = args.times
     if args.energy:
         options["energy"] = list(args.energy)
@@ -128,7 +176,9 @@ class _Progress:
         self.done += 1
         if self.enabled:
             filled = int(30 * self.done / self.total)
-            sys.stderr.write(f"\r[{'#' * filled}{'.' * (30 - filled)}] stage {self.done}/{self.total}: {stage.action:<24}")
+            sys.stderr.write(
+                f"\r[{'#' * filled}{'.' * (30 - filled)}] stage {self.done}/{self.total}: {stage.action:<24}"
+            )
             if self.done == self.total:
                 sys.stderr.write("\n")
             sys.stderr.flush()
@@ -151,14 +201,20 @@ def _command_optimize(args: argparse.Namespace) -> int:
     check_not_input(args.output, [args.keyframes])
     scene = load_scene(args.keyframes)
     options = _method_options(args, scene)
-    progress = _Progress(_stage_count(scene.keyframes, options),
-                         not args.quiet and not args.json and len(scene.keyframes) >= _PROGRESS_FROM)
+    progress = _Progress(
+        _stage_count(scene.keyframes, options),
+        not args.quiet and not args.json and len(scene.keyframes) >= _PROGRESS_FROM,
+    )
     result = minimize_distortion(scene.keyframes, _objective(args, scene), callback=progress, **options)
     recorded = {k: v for k, v in options.items() if k not in ("energy_points", "energy_masses")}
     save_motion(result.motion, args.output, info=_motion_info(result, recorded), inputs=[args.keyframes])
     error = _keyframe_error(result, scene.keyframes)
     if args.json:
-        print(json.dumps({"output": str(args.output), "keyframe_error": error, **_motion_info(result, recorded)}, indent=1))
+        print(
+            json.dumps(
+                {"output": str(args.output), "keyframe_error": error, **_motion_info(result, recorded)}, indent=1
+            )
+        )
     elif not args.quiet:
         print(_stage_table(result.stages, ""))
         print(f"keyframes met to {error:.1e}; motion written to {args.output}")
@@ -205,7 +261,7 @@ def _shape_for(args: argparse.Namespace, scene: Scene | None, dim: int):
     else:
         shape = Shape.primitive("letter_k" if dim == 2 else "cube")
     if shape.dim != dim:
-        raise _UsageError(f"the shape is {shape.dim}D but the motion is {dim}D")
+        raise InputError(f"the shape is {shape.dim}D but the motion is {dim}D")
     return shape
 
 
@@ -224,13 +280,13 @@ def _command_plot(args: argparse.Namespace) -> int:
     scene, keys, times = _keyframes_for(args, infos[0])
     if args.initial:
         if keys is None:
-            raise _UsageError("--initial needs --keyframes")
+            raise InputError("--initial needs --keyframes")
         from .interpolation import interpolate
 
         motions["initial (C2 interpolant)"] = interpolate(keys, times=times)
     if args.baseline:
         if keys is None:
-            raise _UsageError("--baseline needs --keyframes")
+            raise InputError("--baseline needs --keyframes")
         from . import baselines
 
         for name in args.baseline:
@@ -238,8 +294,12 @@ def _command_plot(args: argparse.Namespace) -> int:
                 motions[name] = getattr(baselines, name)(keys, times=times)
             except ValueError as error:
                 print(f"affmotion: {name} baseline skipped: {error}", file=sys.stderr)
-    figure = inner_products_figure(motions, times=times, test_vectors=scene.test_vectors if scene else None,
-                                   title=args.title or "Inner products of the test vectors")
+    figure = inner_products_figure(
+        motions,
+        times=times,
+        test_vectors=scene.test_vectors if scene else None,
+        title=args.title or "Inner products of the test vectors",
+    )
     save_figure(figure, args.output)
     print(f"figure written to {args.output}")
     return 0
@@ -251,8 +311,9 @@ def _command_snapshot(args: argparse.Namespace) -> int:
     check_not_input(args.output, [args.motion] + ([args.keyframes] if args.keyframes else []))
     motion, info = load_motion_with_info(args.motion)
     scene, keys, times = _keyframes_for(args, info)
-    figure = snapshot_figure(motion, _shape_for(args, scene, motion.dim), keyframes=keys, times=times,
-                             count=args.count, title=args.title)
+    figure = snapshot_figure(
+        motion, _shape_for(args, scene, motion.dim), keyframes=keys, times=times, count=args.count, title=args.title
+    )
     save_figure(figure, args.output)
     print(f"figure written to {args.output}")
     return 0
@@ -264,8 +325,16 @@ def _command_animate(args: argparse.Namespace) -> int:
     check_not_input(args.output, [args.motion] + ([args.keyframes] if args.keyframes else []))
     motion, info = load_motion_with_info(args.motion)
     scene, keys, times = _keyframes_for(args, info)
-    animate(motion, _shape_for(args, scene, motion.dim), args.output, keyframes=keys, times=times,
-            fps=args.fps, duration=args.duration, title=args.title)
+    animate(
+        motion,
+        _shape_for(args, scene, motion.dim),
+        args.output,
+        keyframes=keys,
+        times=times,
+        fps=args.fps,
+        duration=args.duration,
+        title=args.title,
+    )
     print(f"animation written to {args.output}")
     return 0
 
@@ -277,9 +346,18 @@ def _command_export(args: argparse.Namespace) -> int:
     check_not_input(args.output, inputs)
     motion, info = load_motion_with_info(args.motion)
     scene, _, _ = _keyframes_for(args, info)
-    path = export_file(motion, _shape_for(args, scene, motion.dim), args.output, content=args.content, fps=args.fps,
-                       rigid=args.rigid, mode=args.mode, count=args.count, info=info,
-                       inputs=inputs)
+    path = export_file(
+        motion,
+        _shape_for(args, scene, motion.dim),
+        args.output,
+        content=args.content,
+        fps=args.fps,
+        rigid=args.rigid,
+        mode=args.mode,
+        count=args.count,
+        info=info,
+        inputs=inputs,
+    )
     print(f"exported to {path}")
     return 0
 
@@ -288,10 +366,10 @@ def _command_sample(args: argparse.Namespace) -> int:
     check_not_input(args.output, [args.motion])
     suffix = Path(args.output).suffix.lower()
     if suffix not in (".csv", ".json"):
-        raise _UsageError(f"cannot write samples as {suffix or 'a file without suffix'}: use .csv or .json")
+        raise InputError(f"cannot write samples as {suffix or 'a file without suffix'}: use .csv or .json")
     motion = load_motion(args.motion)
     if args.fps is None and args.count is None:
-        raise _UsageError("give --fps or --count")
+        raise InputError("give --fps or --count")
     times = sample_times(motion.domain, fps=args.fps, count=args.count)
     write_atomic(args.output, samples_to_text(times, motion.motion(times), suffix), inputs=[args.motion])
     print(f"{times.size} frames written to {args.output}")
@@ -313,7 +391,9 @@ def _parameterization_report(ex: examples.Example) -> str:
     for times in ("uniform", "centripetal"):
         motion = minimize_distortion(ex.keyframes, ex.objective, **{**ex.options, "times": times}).motion
         numbers = path_report(motion, ex.keyframes, centre)
-        parts.append(f"{times}: path {numbers['length_ratio']:.3f}× the keyframe polygon, overshoot {numbers['overshoot']:.3f}")
+        parts.append(
+            f"{times}: path {numbers['length_ratio']:.3f}× the keyframe polygon, overshoot {numbers['overshoot']:.3f}"
+        )
     return "; ".join(parts)
 
 
@@ -324,7 +404,7 @@ def _command_demo(args: argparse.Namespace) -> int:
 
     out = Path(args.output)
     if out.exists() and not out.is_dir():
-        raise _UsageError(f"--output {out} exists and is not a folder")
+        raise InputError(f"--output {out} exists and is not a folder")
     out.mkdir(parents=True, exist_ok=True)
     names = args.examples or list(examples.names())
     rows = []
@@ -343,15 +423,25 @@ def _command_demo(args: argparse.Namespace) -> int:
             compared["polar (Shoemake–Duff)"] = baselines.polar(keys)
         except ValueError:
             pass
-        save_figure(inner_products_figure(compared, times=result.times, title=f"{name}: inner products of the unit axes"),
-                    out / f"{name}-inner-products.png")
-        save_figure(snapshot_figure(result.motion, ex.shape, keyframes=keys, times=result.times,
-                                    title=f"{name}: {ex.title}"), out / f"{name}-snapshot.png")
+        save_figure(
+            inner_products_figure(compared, times=result.times, title=f"{name}: inner products of the unit axes"),
+            out / f"{name}-inner-products.png",
+        )
+        save_figure(
+            snapshot_figure(result.motion, ex.shape, keyframes=keys, times=result.times, title=f"{name}: {ex.title}"),
+            out / f"{name}-snapshot.png",
+        )
         if not args.no_export:
             export_bundle(result.motion, ex.shape, out, name, info=_motion_info(result, options))
         if name in args.animate:
-            animate(result.motion, ex.shape, out / f"{name}.gif", keyframes=keys, times=result.times,
-                    title=f"{name}: optimised motion")
+            animate(
+                result.motion,
+                ex.shape,
+                out / f"{name}.gif",
+                keyframes=keys,
+                times=result.times,
+                title=f"{name}: optimised motion",
+            )
         rows.append((ex, result, seconds, error))
         if not args.quiet:
             print(f"\n{ex.name}: {ex.title}")
@@ -395,8 +485,11 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
 
-    p = sub.add_parser("optimize", help="optimise a motion through keyframes",
-                       description="Interpolate the keyframes, refine and minimise the distortion; write the motion as JSON.")
+    p = sub.add_parser(
+        "optimize",
+        help="optimise a motion through keyframes",
+        description="Interpolate the keyframes, refine and minimise the distortion; write the motion as JSON.",
+    )
     p.add_argument("keyframes", metavar="KEYS", help="keyframe file (.json, .npy or .npz)")
     p.add_argument("-o", "--output", required=True, metavar="MOTION.json", help="motion file to write")
     _add_method_options(p)
@@ -404,24 +497,37 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the stages and values as JSON")
     p.set_defaults(run=_command_optimize)
 
-    p = sub.add_parser("compare", help="compare the optimised motion with the baselines",
-                       description="One table: distortion measures and evaluation speed of the optimised motion and of "
-                       "componentwise, polar (Shoemake–Duff) and matrix-log (Alexa) interpolation.")
+    p = sub.add_parser(
+        "compare",
+        help="compare the optimised motion with the baselines",
+        description="One table: distortion measures and evaluation speed of the optimised motion and of "
+        "componentwise, polar (Shoemake–Duff) and matrix-log (Alexa) interpolation.",
+    )
     p.add_argument("keyframes", metavar="KEYS", help="keyframe file (.json, .npy or .npz)")
     p.add_argument("--markdown", metavar="FILE", help="also write the table as Markdown")
     _add_method_options(p)
     p.set_defaults(run=_command_compare)
 
-    p = sub.add_parser("plot", help="plot the inner products of the test vectors (paper FIG. 1(d)–4)",
-                       description="Plot q_iᵀA(t)ᵀA(t)q_j over t for one or more motions, keyframe times marked.")
+    p = sub.add_parser(
+        "plot",
+        help="plot the inner products of the test vectors (paper FIG. 1(d)–4)",
+        description="Plot q_iᵀA(t)ᵀA(t)q_j over t for one or more motions, keyframe times marked.",
+    )
     p.add_argument("motions", nargs="+", metavar="MOTION.json", help="motion files to overlay")
     p.add_argument("-o", "--output", required=True, help="figure file: .png, .svg or .pdf")
     p.add_argument("--keyframes", metavar="KEYS", help="keyframe file (test vectors, and needed for --baseline)")
     p.add_argument("--label", action="append", help="legend label of each motion, in order")
-    p.add_argument("--initial", action="store_true",
-                   help="overlay the initial C2 cubic interpolant of the keyframes (needs --keyframes)")
-    p.add_argument("--baseline", action="append", choices=("componentwise", "polar", "matrix_log"),
-                   help="overlay a baseline interpolation of the keyframes (repeatable; needs --keyframes)")
+    p.add_argument(
+        "--initial",
+        action="store_true",
+        help="overlay the initial C2 cubic interpolant of the keyframes (needs --keyframes)",
+    )
+    p.add_argument(
+        "--baseline",
+        action="append",
+        choices=("componentwise", "polar", "matrix_log"),
+        help="overlay a baseline interpolation of the keyframes (repeatable; needs --keyframes)",
+    )
     p.add_argument("--title", help="figure title")
     p.set_defaults(run=_command_plot)
 
@@ -437,7 +543,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(run=_command_animate)
 
     p = sub.add_parser(
-        "export", help="export for other tools: .3dm (exact NURBS), .obj/.ply/.stl, .usda/.usdc/.usd, .glb/.gltf",
+        "export",
+        help="export for other tools: .3dm (exact NURBS), .obj/.ply/.stl, .usda/.usdc/.usd, .glb/.gltf",
         description="Write the motion moving its object to a file other tools open, the kind chosen by the suffix: "
         ".3dm: the sweep of the object's profile as an exact NURBS surface plus exact point trajectories "
         "(needs affmotion[rhino]); .obj/.ply/.stl: the sweep or the object at sampled instants as a mesh; "
@@ -445,13 +552,21 @@ def build_parser() -> argparse.ArgumentParser:
         ".glb/.gltf: a node animation (needs affmotion[gltf]). The motion's parameter counts as seconds.",
     )
     _add_figure_options(p, "motion file")
-    p.add_argument("--content", choices=("sweep", "frames"), default="sweep",
-                   help="for meshes: the swept surface (default) or the object at --count instants")
+    p.add_argument(
+        "--content",
+        choices=("sweep", "frames"),
+        default="sweep",
+        help="for meshes: the swept surface (default) or the object at --count instants",
+    )
     p.add_argument("--count", type=int, default=9, help="instants for --content frames (default 9)")
     p.add_argument("--fps", type=float, default=24.0, help="samples per second for USD and glTF (default 24)")
     p.add_argument("--rigid", action="store_true", help="USD: the rigidified motion as translate/orient ops")
-    p.add_argument("--mode", choices=("rigid", "affine"), default="rigid",
-                   help="glTF: rigidified motion (default) or translation/rotation/scale (refused where it shears)")
+    p.add_argument(
+        "--mode",
+        choices=("rigid", "affine"),
+        default="rigid",
+        help="glTF: rigidified motion (default) or translation/rotation/scale (refused where it shears)",
+    )
     p.set_defaults(run=_command_export)
 
     p = sub.add_parser("sample", help="write per-frame homogeneous matrices as CSV or JSON")
@@ -466,16 +581,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(run=_command_examples)
 
     p = sub.add_parser(
-        "demo", help="optimise the built-in examples; write figures, motions and a summary",
+        "demo",
+        help="optimise the built-in examples; write figures, motions and a summary",
         description="Run the whole pipeline on the built-in examples, print each stage's value next to the lower "
         "bound no interpolating motion can beat, and write figures, motions and a summary table.",
     )
     p.add_argument("examples", nargs="*", metavar="NAME", help="examples to run (default: all)")
     p.add_argument("-o", "--output", default="affmotion-demo", help="folder for the output (default: %(default)s)")
-    p.add_argument("--animate", nargs="*", default=["fig3", "fig4"], metavar="NAME",
-                   help="examples to animate as GIF (default: fig3 fig4)")
-    p.add_argument("--no-export", action="store_true",
-                   help="skip the exports (.3dm sweep, OBJ meshes, USD and glTF animations)")
+    p.add_argument(
+        "--animate",
+        nargs="*",
+        default=["fig3", "fig4"],
+        metavar="NAME",
+        help="examples to animate as GIF (default: fig3 fig4)",
+    )
+    p.add_argument(
+        "--no-export", action="store_true", help="skip the exports (.3dm sweep, OBJ meshes, USD and glTF animations)"
+    )
     p.add_argument("-q", "--quiet", action="store_true", help="print only where the output went")
     p.set_defaults(run=_command_demo)
     return parser
@@ -491,14 +613,19 @@ def main(argv: list[str] | None = None) -> int:
     try:
         for name in (getattr(args, "examples", None) or []) + (getattr(args, "animate", None) or []):
             if name not in examples.names():
-                raise _UsageError(f"unknown example {name!r}; the built-in ones are {', '.join(examples.names())}")
+                raise InputError(f"unknown example {name!r}; the built-in ones are {', '.join(examples.names())}")
         return args.run(args)
-    except (_UsageError, ValueError, OSError, ImportError) as error:
+    except (InputError, OSError, ImportError) as error:
         if args.debug:
             raise
         print(f"affmotion: error: {error}", file=sys.stderr)
         return 2
-    except Exception as error:  # a computation that failed
+    except ComputationError as error:
+        if args.debug:
+            raise
+        print(f"affmotion: computation failed: {error}", file=sys.stderr)
+        return 1
+    except Exception as error:  # a failure nobody foresaw: still one line, still exit 1
         if args.debug:
             raise
         print(f"affmotion: computation failed: {type(error).__name__}: {error}", file=sys.stderr)

@@ -11,20 +11,22 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
 from . import baselines, measures
 from ._validation import check_positive_int
+from .errors import InputError
 from .keyframes import Keyframes
 from .objectives import Objective, Rigidity
 from .parameterization import resolve_times
 from .refinement import DistortionResult, minimize_distortion
 
-__all__ = ["Comparison", "ComparisonRow", "METHODS", "compare"]
+__all__ = ["METHODS", "Comparison", "ComparisonRow", "compare"]
 
 METHODS = ("componentwise", "polar", "matrix_log", "optimized")
 """The methods :func:`compare` knows, in its default order."""
@@ -327,7 +329,7 @@ def compare(
 
     Raises
     ------
-    ValueError
+    InputError
         For anything but Keyframes, an unknown or repeated method, an
         objective that is not an Objective, or bad ``times`` or ``bc`` (which
         every method would reject).
@@ -356,24 +358,24 @@ def compare(
     True
     """
     if not isinstance(keyframes, Keyframes):
-        raise ValueError(f"Expected `keyframes` to be Keyframes, got {type(keyframes).__name__}.")
+        raise InputError(f"Expected `keyframes` to be Keyframes, got {type(keyframes).__name__}.")
     if isinstance(methods, str):
         methods = (methods,)
     methods = tuple(methods)
     for name in methods:
         if name not in METHODS:
-            raise ValueError(f"Unknown method {name!r} in `methods`; choose from {', '.join(METHODS)}.")
+            raise InputError(f"Unknown method {name!r} in `methods`; choose from {', '.join(METHODS)}.")
     if len(set(methods)) != len(methods):
-        raise ValueError(f"Expected each method at most once in `methods`, got {list(methods)}.")
+        raise InputError(f"Expected each method at most once in `methods`, got {list(methods)}.")
     if not methods:
-        raise ValueError("Expected at least one method in `methods`.")
+        raise InputError("Expected at least one method in `methods`.")
     if objective is not None and not isinstance(objective, Objective):
-        raise ValueError(f"Expected `objective` to be an Objective, got {type(objective).__name__}.")
+        raise InputError(f"Expected `objective` to be an Objective, got {type(objective).__name__}.")
     samples = check_positive_int(samples, "samples", minimum=2)
     speed_samples = check_positive_int(speed_samples, "speed_samples", minimum=2)
     bc = options.get("bc", "natural")
     if bc not in baselines.END_CONDITIONS:
-        raise ValueError(f"Expected `bc` to be one of {', '.join(map(repr, baselines.END_CONDITIONS))}, got {bc!r}.")
+        raise InputError(f"Expected `bc` to be one of {', '.join(map(repr, baselines.END_CONDITIONS))}, got {bc!r}.")
     times = resolve_times(keyframes, options.get("times"))
     options = {**options, "times": times}
     test_vectors = weights = None

@@ -25,6 +25,8 @@ import scipy.linalg as la
 import scipy.sparse as sp
 from scipy.interpolate import BSpline
 
+from .errors import ComputationError, InputError
+
 # Above this many block products the reduction of a non-decoupled problem
 # would cost more than the problem is worth; refuse with advice instead.
 _MAX_REDUCTION_PRODUCTS = 20_000_000
@@ -46,15 +48,19 @@ class InterpolationConstraints:
 
     Raises
     ------
-    ValueError
+    InputError
         When the conditions are dependent, or too many of them are coupled
         for an affordable elimination.
     """
 
-    def __init__(self, knots: np.ndarray, degree: int, times: np.ndarray, targets: np.ndarray, active: np.ndarray) -> None:
+    def __init__(
+        self, knots: np.ndarray, degree: int, times: np.ndarray, targets: np.ndarray, active: np.ndarray
+    ) -> None:
         lo, hi = knots[0], knots[-1]
         if times[0] < lo or times[-1] > hi:
-            raise ValueError(f"Keyframe times [{times[0]:g}, {times[-1]:g}] lie outside the motion's domain [{lo:g}, {hi:g}].")
+            raise InputError(
+                f"Keyframe times [{times[0]:g}, {times[-1]:g}] lie outside the motion's domain [{lo:g}, {hi:g}]."
+            )
         n = knots.size - degree - 1
         self.n = n
         self.targets = targets
@@ -109,7 +115,9 @@ class InterpolationConstraints:
             rows_list.append(
                 sp.csr_array((-coo.data[others] / diag[r], (r, coo.col[others])), shape=(decoupled.size, n))
             )
-            weight_list.append(sp.csr_array((1.0 / diag, (np.arange(decoupled.size), decoupled)), shape=(decoupled.size, M)))
+            weight_list.append(
+                sp.csr_array((1.0 / diag, (np.arange(decoupled.size), decoupled)), shape=(decoupled.size, M))
+            )
             pivot_list.append(pivots)
         if coupled.size:
             block = dense[coupled]
@@ -117,7 +125,7 @@ class InterpolationConstraints:
             taken[pivots] = True
             columns = np.flatnonzero(np.any(block != 0, axis=0) & ~taken)
             if columns.size < coupled.size:
-                raise ValueError(
+                raise ComputationError(
                     f"The {coupled.size} keyframe conditions at parameters that share control points "
                     f"have only {columns.size} control points to satisfy them; insert knots."
                 )
@@ -125,7 +133,7 @@ class InterpolationConstraints:
             _, r, perm = la.qr(sub, mode="economic", pivoting=True)
             scale = np.abs(r[0, 0])
             if np.abs(r[coupled.size - 1, coupled.size - 1]) <= 1e-12 * scale:
-                raise ValueError("The keyframe conditions are dependent: two keyframes share a parameter value.")
+                raise ComputationError("The keyframe conditions are dependent: two keyframes share a parameter value.")
             chosen = columns[perm[: coupled.size]]
             basis = block[:, chosen]
             rest = block.copy()
@@ -212,7 +220,7 @@ class InterpolationConstraints:
         pairs = counts[k] * counts[l]
         total = int(pairs.sum())
         if total > _MAX_REDUCTION_PRODUCTS:
-            raise ValueError(
+            raise ComputationError(
                 "Too many keyframe conditions are coupled for an affordable elimination; insert at least one "
                 "knot into every keyframe interval first (insert='all')."
             )

@@ -9,13 +9,15 @@ and in space without shear (FIG. 4), a cube whose origin follows a cubic
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from .errors import InputError
 from .keyframes import Keyframes
 from .objectives import Objective, Rigidity
 from .shapes import Shape
@@ -59,8 +61,11 @@ def _rot2(angle: float) -> np.ndarray:
 def _fig1() -> Example:
     keys = Keyframes(linear=[np.eye(2), _rot2(np.pi / 2)], translation=[[0.0, 0.0], [3.0, 1.0]], times=[0.0, 1.0])
     return Example(
-        "fig1", "two orthogonal keyframes of a letter K (2D), Bézier motions minimising R",
-        keys, Rigidity(order=1), MappingProxyType({"degree": 3}),
+        "fig1",
+        "two orthogonal keyframes of a letter K (2D), Bézier motions minimising R",
+        keys,
+        Rigidity(order=1),
+        MappingProxyType({"degree": 3}),
         "the cubic motion is very close to rigid: inner products of the unit axes almost 0 or 1",
         Shape.primitive("letter_k"),
     )
@@ -71,8 +76,11 @@ def _fig2() -> Example:
     second = _rot2(1.2) @ np.diag([1.4, 0.7])
     keys = Keyframes(linear=[first, second], translation=[[0.0, 0.0], [3.0, 0.5]], times=[0.0, 1.0])
     return Example(
-        "fig2", "two general keyframes, the first non-orthogonal (2D), Bézier motions minimising R*",
-        keys, Rigidity(order=2), MappingProxyType({"degree": 3}),
+        "fig2",
+        "two general keyframes, the first non-orthogonal (2D), Bézier motions minimising R*",
+        keys,
+        Rigidity(order=2),
+        MappingProxyType({"degree": 3}),
         "cubic: the inner products change almost linearly, i.e. almost optimally",
         Shape.primitive("letter_k"),
     )
@@ -87,8 +95,11 @@ def _fig3() -> Example:
     ]
     keys = Keyframes(linear=linear, translation=[[0, 0], [3, 1], [5, -1], [8, 0]])
     return Example(
-        "fig3", "four general affine keyframes of eight ellipses (2D), one knot per interval, R*",
-        keys, Rigidity(order=2), MappingProxyType({"knots_per_interval": 1, "times": "uniform"}),
+        "fig3",
+        "four general affine keyframes of eight ellipses (2D), one knot per interval, R*",
+        keys,
+        Rigidity(order=2),
+        MappingProxyType({"knots_per_interval": 1, "times": "uniform"}),
         "non-uniform (adaptive) knots: about 10 % lower rigidity than uniform ones",
         Shape.primitive("ellipses"),
     )
@@ -97,10 +108,15 @@ def _fig3() -> Example:
 def _fig4() -> Example:
     rotations = Rotation.from_rotvec([[0, 0, 0], [0.5, 0.3, 0.2], [1.0, -0.4, 0.8], [1.4, 0.2, 1.6]]).as_matrix()
     stretches = [np.diag(s) for s in ([1, 1, 1], [1.5, 0.8, 1], [0.7, 1.2, 1.4], [1.1, 0.9, 0.6])]
-    keys = Keyframes(linear=[r @ s for r, s in zip(rotations, stretches)], translation=[[0, 0, 0], [2, 1, 0], [4, 0, 1], [6, 1, 1]])
+    keys = Keyframes(
+        linear=[r @ s for r, s in zip(rotations, stretches)], translation=[[0, 0, 0], [2, 1, 0], [4, 0, 1], [6, 1, 1]]
+    )
     return Example(
-        "fig4", "an ellipsoid, four keyframes without shear (3D), one knot per interval, R*",
-        keys, Rigidity(order=2), MappingProxyType({"knots_per_interval": 1, "times": "uniform"}),
+        "fig4",
+        "an ellipsoid, four keyframes without shear (3D), one knot per interval, R*",
+        keys,
+        Rigidity(order=2),
+        MappingProxyType({"knots_per_interval": 1, "times": "uniform"}),
         "test vectors stay nearly orthogonal; adaptive knots about 10 % better than uniform",
         Shape.primitive("ellipsoid", radii=(0.8, 0.5, 0.3)),
     )
@@ -113,8 +129,10 @@ def _fig5() -> Example:
     keys = Keyframes(linear=rotations, translation=origin)
     corners = np.array(np.meshgrid([0.0, 1.0], [0.0, 1.0], [0.0, 1.0], indexing="ij")).reshape(3, -1).T[1:]
     return Example(
-        "fig5", "a cube whose origin follows a cubic (3D): rigidity alone, then with the energy of seven corners",
-        keys, Rigidity(order=2),
+        "fig5",
+        "a cube whose origin follows a cubic (3D): rigidity alone, then with the energy of seven corners",
+        keys,
+        Rigidity(order=2),
         MappingProxyType({"knots_per_interval": 1, "energy": (0.001, 0.01, 0.1), "energy_points": corners}),
         "adding the energy smooths the corners' trajectories while the rigidity is about kept",
         Shape.primitive("cube"),
@@ -127,20 +145,28 @@ def _fig6() -> Example:
     linear = [_rot2(a) @ np.diag([1.0, 1.0 + 0.1 * i]) for i, a in enumerate(angles)]
     keys = Keyframes(linear=linear, translation=translation)
     return Example(
-        "fig6", "an abruptly changing planar motion: long and short steps mixed, centripetal parameters",
-        keys, Rigidity(order=2), MappingProxyType({"knots_per_interval": 1, "times": "centripetal"}),
+        "fig6",
+        "an abruptly changing planar motion: long and short steps mixed, centripetal parameters",
+        keys,
+        Rigidity(order=2),
+        MappingProxyType({"knots_per_interval": 1, "times": "centripetal"}),
         "uniform parameters give loops or overshoot; centripetal ones do not",
         Shape.primitive("arrow"),
     )
 
 
 def _fig7() -> Example:
-    rotations = Rotation.from_rotvec([[0, 0, 0], [0.1, 0, 0.2], [1.2, 0.9, 2.0], [1.3, 1.0, 2.1], [1.3, 1.0, 2.6]]).as_matrix()
+    rotations = Rotation.from_rotvec(
+        [[0, 0, 0], [0.1, 0, 0.2], [1.2, 0.9, 2.0], [1.3, 1.0, 2.1], [1.3, 1.0, 2.6]]
+    ).as_matrix()
     translation = [[0, 0, 0], [0.4, 0.1, 0], [5, 3, 2], [5.2, 3.3, 2.1], [5.4, 3.5, 2.9]]
     keys = Keyframes(linear=rotations, translation=translation)
     return Example(
-        "fig7", "an abruptly changing spatial motion of rigid keyframes, centripetal parameters",
-        keys, Rigidity(order=2), MappingProxyType({"knots_per_interval": 1, "times": "centripetal"}),
+        "fig7",
+        "an abruptly changing spatial motion of rigid keyframes, centripetal parameters",
+        keys,
+        Rigidity(order=2),
+        MappingProxyType({"knots_per_interval": 1, "times": "centripetal"}),
         "uniform parameters give loops or overshoot; centripetal ones do not",
         Shape.primitive("tetrahedron"),
     )
@@ -159,7 +185,7 @@ def get(name: str) -> Example:
 
     Raises
     ------
-    ValueError
+    InputError
         For an unknown name; the message lists the known ones.
 
     Examples
@@ -170,5 +196,5 @@ def get(name: str) -> Example:
     (4, 2)
     """
     if name not in _BUILDERS:
-        raise ValueError(f"Unknown example {name!r}; the built-in ones are {', '.join(_BUILDERS)}.")
+        raise InputError(f"Unknown example {name!r}; the built-in ones are {', '.join(_BUILDERS)}.")
     return _BUILDERS[name]()

@@ -57,6 +57,7 @@ from scipy.spatial.transform import Rotation
 
 from ._validation import check_array, check_choice, check_motion_protocol, check_positive_int
 from ._version import __version__
+from .errors import ComputationError, InputError
 from .io import write_atomic, write_atomic_with
 from .motion import AffineSplineMotion
 from .sweep import NurbsCurve, SweepSurface, _lift, as_profile
@@ -118,7 +119,7 @@ def _json_default(value: Any) -> Any:
 def _metadata(info: Info) -> dict[str, Any]:
     """``{"generator": "affmotion X", "affmotion": X, **info}`` in JSON types."""
     if info is not None and not isinstance(info, Mapping):
-        raise ValueError(f"Expected `info` to be a mapping (objective, value, …), got {type(info).__name__}.")
+        raise InputError(f"Expected `info` to be a mapping (objective, value, …), got {type(info).__name__}.")
     return {"generator": f"affmotion {__version__}", "affmotion": __version__, **_jsonable(dict(info or {}))}
 
 
@@ -137,7 +138,7 @@ def _comment_lines(info: Info) -> list[str]:
 def _suffix(path: str | os.PathLike, allowed: tuple[str, ...], what: str) -> str:
     suffix = Path(path).suffix.lower()
     if suffix not in allowed:
-        raise ValueError(f"Cannot write {what} as {suffix or 'a file without suffix'}: use {', '.join(allowed)}.")
+        raise InputError(f"Cannot write {what} as {suffix or 'a file without suffix'}: use {', '.join(allowed)}.")
     return suffix
 
 
@@ -145,20 +146,22 @@ def _check_mesh(vertices: ArrayLike, triangles: ArrayLike) -> tuple[np.ndarray, 
     """Vertices (V, 2 or 3) lifted to (V, 3); triangles (F, 3) of valid indices as int64."""
     v = check_array(vertices, "vertices", ndim=2)
     if v.shape[1] not in (2, 3) or v.shape[0] == 0:
-        raise ValueError(f"Expected `vertices` to have shape (V, 3) or (V, 2) with V >= 1, got {v.shape}.")
+        raise InputError(f"Expected `vertices` to have shape (V, 3) or (V, 2) with V >= 1, got {v.shape}.")
     f = np.asarray(triangles)
     if f.ndim != 2 or f.shape[1] != 3 or not (f.size == 0 or np.issubdtype(f.dtype, np.integer)):
-        raise ValueError(f"Expected `triangles` to be integers of shape (F, 3), got {f.dtype} of shape {f.shape}.")
+        raise InputError(f"Expected `triangles` to be integers of shape (F, 3), got {f.dtype} of shape {f.shape}.")
     f = f.astype(np.int64)
     if f.size and (f.min() < 0 or f.max() >= v.shape[0]):
-        raise ValueError(f"Expected `triangles` to index the {v.shape[0]} vertices, got indices in [{f.min()}, {f.max()}].")
+        raise InputError(
+            f"Expected `triangles` to index the {v.shape[0]} vertices, got indices in [{f.min()}, {f.max()}]."
+        )
     return _lift(v, 3), f
 
 
 def _check_protocol(motion: object) -> object:
     check_motion_protocol(motion, "motion", ("motion",))
     if motion.dim not in (2, 3):
-        raise ValueError(f"Expected `motion` to act in 2 or 3 dimensions, got {motion.dim}.")
+        raise InputError(f"Expected `motion` to act in 2 or 3 dimensions, got {motion.dim}.")
     return motion
 
 
@@ -199,10 +202,12 @@ def frame_times(domain: tuple[float, float], fps: float) -> tuple[np.ndarray, np
     ([0.0, 1.0, 2.0, 2.4], [0.0, 0.041667, 0.083333, 0.1])
     """
     lo, hi = (float(x) for x in domain)
-    if isinstance(fps, bool) or not (isinstance(fps, (int, float, np.integer, np.floating)) and math.isfinite(fps) and fps > 0):
-        raise ValueError(f"Expected a positive, finite `fps`, got {fps!r}.")
+    if isinstance(fps, bool) or not (
+        isinstance(fps, (int, float, np.integer, np.floating)) and math.isfinite(fps) and fps > 0
+    ):
+        raise InputError(f"Expected a positive, finite `fps`, got {fps!r}.")
     span = (hi - lo) * float(fps)
-    whole = int(math.floor(span + 1e-9))
+    whole = math.floor(span + 1e-9)
     frames = np.arange(whole + 1, dtype=float)
     if span - whole > 1e-9:
         frames = np.append(frames, span)
@@ -218,7 +223,7 @@ def _sample(motion: object, fps: float) -> tuple[np.ndarray, np.ndarray, np.ndar
 
 
 def _rigid_matrices(motion: object, times: np.ndarray) -> np.ndarray:
-    """The rigidified motion's homogeneous matrices (m, 4, 4); ValueError where det A(t) <= 0."""
+    """The rigidified motion's homogeneous matrices (m, 4, 4); InputError where det A(t) <= 0."""
     from .rigid import rigidify
 
     return _lift_matrices(np.asarray(rigidify(motion).motion(times), dtype=float))
@@ -244,10 +249,19 @@ def _obj_text(vertices: np.ndarray, triangles: np.ndarray, comments: list[str]) 
 
 
 def _ply_bytes(vertices: np.ndarray, triangles: np.ndarray, comments: list[str]) -> bytes:
-    header = ["ply", "format binary_little_endian 1.0"] + [f"comment {c}" for c in comments] + [
-        f"element vertex {vertices.shape[0]}", "property double x", "property double y", "property double z",
-        f"element face {triangles.shape[0]}", "property list uchar int vertex_indices", "end_header",
-    ]
+    header = (
+        ["ply", "format binary_little_endian 1.0"]
+        + [f"comment {c}" for c in comments]
+        + [
+            f"element vertex {vertices.shape[0]}",
+            "property double x",
+            "property double y",
+            "property double z",
+            f"element face {triangles.shape[0]}",
+            "property list uchar int vertex_indices",
+            "end_header",
+        ]
+    )
     faces = np.zeros(triangles.shape[0], dtype=[("n", "u1"), ("i", "<i4", (3,))])
     faces["n"] = 3
     faces["i"] = triangles
@@ -261,7 +275,9 @@ def _stl_bytes(vertices: np.ndarray, triangles: np.ndarray, comments: list[str])
     normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
     length = np.linalg.norm(normals, axis=1, keepdims=True)
     normals = np.divide(normals, length, out=np.zeros_like(normals), where=length > 0)
-    records = np.zeros(triangles.shape[0], dtype=[("normal", "<f4", (3,)), ("corners", "<f4", (3, 3)), ("attribute", "<u2")])
+    records = np.zeros(
+        triangles.shape[0], dtype=[("normal", "<f4", (3,)), ("corners", "<f4", (3, 3)), ("attribute", "<u2")]
+    )
     records["normal"] = normals
     records["corners"] = corners
     return header + struct.pack("<I", triangles.shape[0]) + records.tobytes()
@@ -302,7 +318,7 @@ def export_mesh(
 
     Raises
     ------
-    ValueError
+    InputError
         For another suffix, bad shapes or indices out of range, or a path
         that is one of ``inputs``.
 
@@ -361,7 +377,7 @@ def export_sweep_mesh(
     Path
     """
     if not isinstance(surface, SweepSurface):
-        raise ValueError(f"Expected `surface` to be a SweepSurface, got {type(surface).__name__}.")
+        raise InputError(f"Expected `surface` to be a SweepSurface, got {type(surface).__name__}.")
     _suffix(path, MESH_SUFFIXES, "a mesh")
     vertices, triangles = surface.mesh(nu, nt)
     return export_mesh(vertices, triangles, path, info=info, inputs=inputs)
@@ -450,11 +466,11 @@ def trajectory_curves(motion: AffineSplineMotion, points: ArrayLike) -> tuple[BS
     array([2., 1.])
     """
     if not isinstance(motion, AffineSplineMotion):
-        raise ValueError(f"Expected `motion` to be an AffineSplineMotion, got {type(motion).__name__}.")
+        raise InputError(f"Expected `motion` to be an AffineSplineMotion, got {type(motion).__name__}.")
     x = check_array(points, "points", ndim=2)
     d = motion.dim
     if x.shape[1] != d and not (x.shape[1] == 2 and d == 3):
-        raise ValueError(f"The `points` have dimension {x.shape[1]} but the `motion` acts in dimension {d}.")
+        raise InputError(f"The `points` have dimension {x.shape[1]} but the `motion` acts in dimension {d}.")
     x = _lift(x, d)
     c = motion.coefficients
     control = np.einsum("kab,nb->nka", c[..., :-1], x) + c[None, :, :, -1]  # (N, n, d)
@@ -532,20 +548,20 @@ def export_3dm(
     ------
     ImportError
         Without rhino3dm; the message names ``pip install 'affmotion[rhino]'``.
-    ValueError
+    InputError
         For another suffix, nothing to write, or geometry of more than three
         dimensions.
     """
     _suffix(path, (".3dm",), "NURBS geometry")
     if surface is not None and not isinstance(surface, SweepSurface):
-        raise ValueError(f"Expected `surface` to be a SweepSurface, got {type(surface).__name__}.")
+        raise InputError(f"Expected `surface` to be a SweepSurface, got {type(surface).__name__}.")
     profiles = [as_profile(c) for c in curves]
     if surface is None and not profiles:
-        raise ValueError("Nothing to write: give a `surface`, `curves`, or both.")
+        raise InputError("Nothing to write: give a `surface`, `curves`, or both.")
     dims = ([("surface", surface.dim)] if surface is not None else []) + [("curves", c.dim) for c in profiles]
     for name, dim in dims:
         if dim > 3:
-            raise ValueError(f"Expected `{name}` in at most 3 dimensions for a .3dm file, got {dim}.")
+            raise InputError(f"Expected `{name}` in at most 3 dimensions for a .3dm file, got {dim}.")
     rhino = _require("rhino3dm", "rhino3dm", "rhino")
     meta = _metadata(info)
     text = json.dumps(meta)
@@ -626,7 +642,7 @@ def export_usd(
     ------
     ImportError
         Without usd-core; the message names ``pip install 'affmotion[usd]'``.
-    ValueError
+    InputError
         For another suffix or bad shapes; with ``rigid=True`` where
         det A(t) <= 0 (no rotation is nearest), naming t.
     """
@@ -634,7 +650,7 @@ def export_usd(
     _check_protocol(motion)
     v, f = _check_mesh(vertices, triangles)
     if not (isinstance(meters_per_unit, (int, float)) and math.isfinite(meters_per_unit) and meters_per_unit > 0):
-        raise ValueError(f"Expected a positive `meters_per_unit`, got {meters_per_unit!r}.")
+        raise InputError(f"Expected a positive `meters_per_unit`, got {meters_per_unit!r}.")
     frames, times, matrices = _sample(motion, fps)
     if rigid:
         matrices = _rigid_matrices(motion, times)
@@ -674,13 +690,17 @@ def export_usd(
     stage.SetEndTimeCode(float(frames[-1]))
     layer = stage.GetRootLayer()
     meta = _metadata(info)
-    layer.documentation = "; ".join(_comment_lines(info)) + f"; {'rigidified' if rigid else 'affine'} motion, time = a + frame / fps"
-    layer.customLayerData = {"affmotion": {
-        "version": __version__,
-        "motion": "rigidified" if rigid else "affine",
-        "domain": f"[{float(times[0])!r}, {float(times[-1])!r}]",
-        "info": json.dumps(meta),
-    }}
+    layer.documentation = (
+        "; ".join(_comment_lines(info)) + f"; {'rigidified' if rigid else 'affine'} motion, time = a + frame / fps"
+    )
+    layer.customLayerData = {
+        "affmotion": {
+            "version": __version__,
+            "motion": "rigidified" if rigid else "affine",
+            "domain": f"[{float(times[0])!r}, {float(times[-1])!r}]",
+            "info": json.dumps(meta),
+        }
+    }
     return write_atomic_with(path, lambda temporary: _usd_export(layer, temporary), inputs=inputs)
 
 
@@ -693,19 +713,19 @@ def _usd_export(layer: Any, temporary: str) -> None:
 
 
 def _scale_decomposition(matrices: np.ndarray, times: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
-    """Rotations (m, 3, 3) and scales (m, 3) with A = R diag(s); ValueError where A(t) shears or is singular."""
+    """Rotations (m, 3, 3) and scales (m, 3) with A = R diag(s); ComputationError where A(t) shears or is singular."""
     a = matrices[:, :3, :3]
     gram = np.einsum("mri,mrj->mij", a, a)
     s = np.sqrt(np.einsum("mii->mi", gram))
     if np.any(s.min(axis=1) <= 0):
         k = int(np.argmax(s.min(axis=1) <= 0))
-        raise ValueError(f"A(t) is singular at t = {times[k]:g}: glTF cannot scale by zero there.")
+        raise ComputationError(f"A(t) is singular at t = {times[k]:g}: glTF cannot scale by zero there.")
     cosines = gram / (s[:, :, None] * s[:, None, :]) - np.eye(3)
     worst = np.abs(cosines).reshape(len(a), -1).max(axis=1)
     if np.any(worst > tol):
         k = int(np.argmax(worst > tol))
         i, j = np.unravel_index(int(np.argmax(np.abs(cosines[k]))), (3, 3))
-        raise ValueError(
+        raise ComputationError(
             f"The motion has shear at t = {times[k]:g}: columns {i} and {j} of A(t) meet at cos = {cosines[k, i, j]:.3g}, "
             f"more than shear_tol = {tol:g}. glTF animates translation, rotation and scale only: export with "
             "mode='rigid' (the rigidified motion), or as USD, which keeps the full matrix."
@@ -764,7 +784,7 @@ def export_gltf(
     ------
     ImportError
         Without pygltflib; the message names ``pip install 'affmotion[gltf]'``.
-    ValueError
+    InputError
         For another suffix or bad shapes; in rigid mode where det A(t) <= 0;
         in affine mode where A(t) shears or is singular — each naming the
         sample time t.
@@ -789,7 +809,10 @@ def export_gltf(
         (v.astype(np.float32), "VEC3", g.FLOAT, g.ARRAY_BUFFER),
         (f.astype(np.uint32).ravel(), "SCALAR", g.UNSIGNED_INT, g.ELEMENT_ARRAY_BUFFER),
         (seconds, "SCALAR", g.FLOAT, None),
-    ] + [(value.astype(np.float32), "VEC4" if name == "rotation" else "VEC3", g.FLOAT, None) for name, value in channels.items()]
+    ] + [
+        (value.astype(np.float32), "VEC4" if name == "rotation" else "VEC3", g.FLOAT, None)
+        for name, value in channels.items()
+    ]
     views, accessors, chunks, offset = [], [], [], 0
     for k, (data, kind, component, target) in enumerate(blocks):
         raw = np.ascontiguousarray(data).tobytes()
@@ -810,7 +833,10 @@ def export_gltf(
     animation = g.Animation(
         name="affmotion",
         samplers=[g.AnimationSampler(input=2, output=3 + i, interpolation="LINEAR") for i in range(len(names))],
-        channels=[g.AnimationChannel(sampler=i, target=g.AnimationChannelTarget(node=0, path=name)) for i, name in enumerate(names)],
+        channels=[
+            g.AnimationChannel(sampler=i, target=g.AnimationChannelTarget(node=0, path=name))
+            for i, name in enumerate(names)
+        ],
     )
     meta = _metadata(info)
     meta["motion"] = "rigidified" if mode == "rigid" else "affine (translation, rotation, scale)"
@@ -820,7 +846,9 @@ def export_gltf(
         scene=0,
         scenes=[g.Scene(nodes=[0])],
         nodes=[g.Node(name="motion", mesh=0, **first)],
-        meshes=[g.Mesh(name="object", primitives=[g.Primitive(attributes=g.Attributes(POSITION=0), indices=1, material=0)])],
+        meshes=[
+            g.Mesh(name="object", primitives=[g.Primitive(attributes=g.Attributes(POSITION=0), indices=1, material=0)])
+        ],
         materials=[g.Material(name="affmotion", doubleSided=True)],
         accessors=accessors,
         bufferViews=views,
@@ -862,7 +890,7 @@ def shape_mesh(shape: Any, width: float | None = None) -> tuple[np.ndarray, np.n
         return np.array(shape.vertices, dtype=float), np.array(shape.triangles, dtype=np.int64)
     lines = getattr(shape, "polylines", None)
     if lines is None:
-        raise ValueError(f"Expected `shape` to be an affmotion.shapes.Shape, got {type(shape).__name__}.")
+        raise InputError(f"Expected `shape` to be an affmotion.shapes.Shape, got {type(shape).__name__}.")
     if width is None:
         box = shape.bounds()
         width = 0.02 * float(np.linalg.norm(box[1] - box[0])) or 0.02
@@ -898,10 +926,10 @@ def shape_profile(shape: Any) -> NurbsCurve:
         line = line[keep]
         s = np.r_[0.0, np.cumsum(steps[steps > 0])]
         if line.shape[0] < 2:
-            raise ValueError("The shape's first polyline has fewer than two distinct points.")
+            raise InputError("The shape's first polyline has fewer than two distinct points.")
         return NurbsCurve(line, None, np.r_[s[0], s, s[-1]], 1)
     if getattr(shape, "vertices", None) is None:
-        raise ValueError(f"Expected `shape` to be an affmotion.shapes.Shape, got {type(shape).__name__}.")
+        raise InputError(f"Expected `shape` to be an affmotion.shapes.Shape, got {type(shape).__name__}.")
     box = shape.bounds()
     center, radii = 0.5 * (box[0] + box[1]), 0.5 * (box[1] - box[0])
     unit = NurbsCurve.circle(1.0, (0.0, 0.0, 0.0))
@@ -964,7 +992,7 @@ def export_file(
 
     Raises
     ------
-    ValueError
+    InputError
         For an unknown suffix (the message lists the known ones), and as
         the writers do.
     ImportError
@@ -976,7 +1004,7 @@ def export_file(
     suffix = Path(path).suffix.lower()
     known = (".3dm",) + MESH_SUFFIXES + USD_SUFFIXES + GLTF_SUFFIXES
     if suffix not in known:
-        raise ValueError(f"Cannot export to {suffix or 'a file without suffix'}: use {', '.join(known)}.")
+        raise InputError(f"Cannot export to {suffix or 'a file without suffix'}: use {', '.join(known)}.")
     if suffix == ".3dm":
         surface = sweep(motion, shape_profile(shape))
         curves = trajectory_curves(motion, _trajectory_points(shape))

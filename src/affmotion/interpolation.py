@@ -14,6 +14,7 @@ from numpy.typing import ArrayLike
 from scipy.interpolate import make_interp_spline
 
 from ._validation import check_array, check_choice, check_positive_int
+from .errors import InputError
 from .keyframes import Keyframes
 from .motion import AffineSplineMotion
 from .parameterization import resolve_times
@@ -27,13 +28,13 @@ def _end_rows(value: ArrayLike, d: int, half: int, name: str) -> np.ndarray:
     if a.ndim == 2:
         a = a[None]
     if a.ndim != 3 or a.shape[0] != half or a.shape[2] != d + 1 or a.shape[1] not in (d, d + 1):
-        raise ValueError(
+        raise InputError(
             f"Expected `{name}` to have shape ({half}, d, d+1) or, for a cubic, (d, d+1) or (d+1, d+1) "
             f"with d = {d}, got {np.shape(value)}."
         )
     if a.shape[1] == d + 1:
         if np.any(a[:, d, :] != 0):
-            raise ValueError(f"`{name}`: the last row of a derivative of a homogeneous matrix must be zero.")
+            raise InputError(f"`{name}`: the last row of a derivative of a homogeneous matrix must be zero.")
         a = a[:, :d, :]
     return a
 
@@ -75,7 +76,7 @@ def interpolate(
 
     Raises
     ------
-    ValueError
+    InputError
         For an even degree, an unknown end condition, too few keyframes for
         the end condition, or ill-shaped end derivatives.
 
@@ -94,14 +95,14 @@ def interpolate(
     """
     p = check_positive_int(degree, "degree", minimum=1)
     if p % 2 == 0:
-        raise ValueError(f"Expected an odd `degree` (1, 3, 5, …) so that the knots sit at the keyframes, got {p}.")
+        raise InputError(f"Expected an odd `degree` (1, 3, 5, …) so that the knots sit at the keyframes, got {p}.")
     check_choice(bc, "bc", END_CONDITIONS)
     t = resolve_times(keyframes, times)
     data = keyframes.coefficients  # (M, d, d+1)
     d = keyframes.dim
     half = (p - 1) // 2
     if end_derivatives is not None and bc != "clamped":
-        raise ValueError('`end_derivatives` goes with bc="clamped".')
+        raise InputError('`end_derivatives` goes with bc="clamped".')
     if p == 1:
         bc_type = None
     elif bc == "not-a-knot":
@@ -115,7 +116,7 @@ def interpolate(
             start = end = np.zeros((half,) + data.shape[1:])
         else:
             if len(end_derivatives) != 2:
-                raise ValueError("Expected `end_derivatives` = (start, end).")
+                raise InputError("Expected `end_derivatives` = (start, end).")
             start = _end_rows(end_derivatives[0], d, half, "end_derivatives[0]")
             end = _end_rows(end_derivatives[1], d, half, "end_derivatives[1]")
         bc_type = (
@@ -125,7 +126,7 @@ def interpolate(
     try:
         spline = make_interp_spline(t, data, k=p, bc_type=bc_type, axis=0)
     except (ValueError, np.linalg.LinAlgError) as error:
-        raise ValueError(
+        raise InputError(
             f"Cannot interpolate {len(keyframes)} keyframes with degree {p} and bc={bc!r}: {error}"
         ) from error
     motion = AffineSplineMotion.construct_fast(spline.t, spline.c, p)

@@ -49,16 +49,13 @@ from typing import Any
 import numpy as np
 
 from ._version import __version__
+from .errors import FileFormatError, InputError
 from .keyframes import Keyframes
 from .motion import AffineSplineMotion
 
 KEYFRAME_FORMAT = "affmotion-keyframes"
 MOTION_FORMAT = "affmotion-motion"
 VERSION = 1
-
-
-class FileFormatError(ValueError):
-    """A file that cannot be read as what it should be; the message names the file and the field."""
 
 
 @dataclass(frozen=True)
@@ -111,7 +108,7 @@ def write_atomic_with(
 
     Raises
     ------
-    ValueError
+    InputError
         When ``path`` is one of ``inputs``.
     FileNotFoundError
         When the folder does not exist.
@@ -164,11 +161,11 @@ def write_atomic(path: str | os.PathLike, data: str | bytes, *, inputs: Iterable
 
 
 def check_not_input(path: str | os.PathLike, inputs: Iterable[str | os.PathLike]) -> None:
-    """Raise ValueError when ``path`` names the same file as one of ``inputs``."""
+    """Raise InputError when ``path`` names the same file as one of ``inputs``."""
     target = Path(path).resolve()
     for given in inputs:
         if Path(given).resolve() == target:
-            raise ValueError(f"Refusing to write {path}: it is an input file; choose another output name.")
+            raise InputError(f"Refusing to write {path}: it is an input file; choose another output name.")
 
 
 def _float_list(array: np.ndarray) -> Any:
@@ -206,7 +203,9 @@ def keyframes_to_json(scene: Scene | Keyframes) -> str:
     return json.dumps(data, indent=1) + "\n"
 
 
-def save_keyframes(scene: Scene | Keyframes, path: str | os.PathLike, *, inputs: Iterable[str | os.PathLike] = ()) -> Path:
+def save_keyframes(
+    scene: Scene | Keyframes, path: str | os.PathLike, *, inputs: Iterable[str | os.PathLike] = ()
+) -> Path:
     """Write keyframes (with a scene's extras) as a JSON keyframe file, or as .npy / .npz.
 
     Parameters
@@ -235,7 +234,9 @@ def save_keyframes(scene: Scene | Keyframes, path: str | os.PathLike, *, inputs:
             arrays["times"] = np.asarray(keys.times)
         np.savez(buffer, **arrays)
     else:
-        raise ValueError(f"Cannot write keyframes as {target.suffix or 'a file without suffix'}: use .json, .npy or .npz.")
+        raise InputError(
+            f"Cannot write keyframes as {target.suffix or 'a file without suffix'}: use .json, .npy or .npz."
+        )
     return write_atomic(target, buffer.getvalue(), inputs=inputs)
 
 
@@ -298,14 +299,14 @@ def sample_times(domain: tuple[float, float], *, fps: float | None = None, count
     """
     lo, hi = domain
     if (fps is None) == (count is None):
-        raise ValueError("Give exactly one of `fps` and `count`.")
+        raise InputError("Give exactly one of `fps` and `count`.")
     if count is not None:
         if isinstance(count, bool) or int(count) != count or count < 2:
-            raise ValueError(f"Expected `count` to be an integer >= 2, got {count!r}.")
+            raise InputError(f"Expected `count` to be an integer >= 2, got {count!r}.")
         return np.linspace(lo, hi, int(count))
     if not (isinstance(fps, (int, float)) and math.isfinite(fps) and fps > 0):
-        raise ValueError(f"Expected a positive `fps`, got {fps!r}.")
-    frames = int(math.floor((hi - lo) * fps + 1e-9)) + 1
+        raise InputError(f"Expected a positive `fps`, got {fps!r}.")
+    frames = math.floor((hi - lo) * fps + 1e-9) + 1
     return lo + np.arange(frames) / fps
 
 
@@ -322,7 +323,7 @@ def samples_to_text(times: np.ndarray, matrices: np.ndarray, suffix: str) -> str
         for k, (t, m) in enumerate(zip(times, matrices)):
             writer.writerow([k, repr(float(t))] + [repr(float(x)) for x in m.ravel()])
         return out.getvalue()
-    raise ValueError(f"Cannot write samples as {suffix or 'a file without suffix'}: use .csv or .json.")
+    raise InputError(f"Cannot write samples as {suffix or 'a file without suffix'}: use .csv or .json.")
 
 
 # --- reading ----------------------------------------------------------------------------
@@ -358,7 +359,9 @@ def _read_json(path: Path) -> dict[str, Any]:
     try:
         data = json.loads(text, parse_constant=lambda name: float("nan"))
     except json.JSONDecodeError as error:
-        raise FileFormatError(f"{path}: not valid JSON: {error.msg} at line {error.lineno} column {error.colno}") from None
+        raise FileFormatError(
+            f"{path}: not valid JSON: {error.msg} at line {error.lineno} column {error.colno}"
+        ) from None
     if not isinstance(data, dict):
         raise FileFormatError(f"{path}: expected a JSON object at the top, got {type(data).__name__}")
     return data
@@ -394,7 +397,7 @@ def load_scene(path: str | os.PathLike) -> Scene:
     Raises
     ------
     FileFormatError
-        (a ValueError) naming the file, the field and what was expected.
+        (an InputError) naming the file, the field and what was expected.
     """
     source = Path(path)
     suffix = source.suffix.lower()
@@ -434,7 +437,9 @@ def load_scene(path: str | os.PathLike) -> Scene:
                 raise _fail(source, f"{where}.time", f"expected a finite number, got {value!r}")
             times.append(float(value))
     if times and len(times) != len(frames):
-        raise _fail(source, "keyframes", f"give a time for every keyframe or for none ({len(times)} of {len(frames)} have one)")
+        raise _fail(
+            source, "keyframes", f"give a time for every keyframe or for none ({len(times)} of {len(frames)} have one)"
+        )
     try:
         keys = Keyframes(linear=np.array(linear), translation=np.array(translation), times=times or None)
     except ValueError as error:
@@ -503,7 +508,7 @@ def load_motion(path: str | os.PathLike) -> AffineSplineMotion:
     Raises
     ------
     FileFormatError
-        (a ValueError) naming the file, the field and what was expected.
+        (an InputError) naming the file, the field and what was expected.
     """
     return _load_motion(Path(path))[0]
 

@@ -6,6 +6,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ._validation import check_array, check_increasing
+from .errors import InputError
 
 
 def homogeneous_rows(rows: np.ndarray, derivative: bool = False) -> np.ndarray:
@@ -67,7 +68,7 @@ class Keyframes:
 
     Raises
     ------
-    ValueError
+    InputError
         On wrong shapes, non-finite entries, fewer than two keyframes, a last
         row other than ``[0, …, 0, 1]``, or times that do not increase.
 
@@ -82,7 +83,7 @@ class Keyframes:
     array([0., 2.])
     """
 
-    __slots__ = ("_linear", "_translation", "_times")
+    __slots__ = ("_linear", "_times", "_translation")
 
     def __init__(
         self,
@@ -94,17 +95,17 @@ class Keyframes:
     ) -> None:
         if matrices is not None:
             if linear is not None or translation is not None:
-                raise ValueError("Give either `matrices` or `linear` (with `translation`), not both.")
+                raise InputError("Give either `matrices` or `linear` (with `translation`), not both.")
             mats = check_array(matrices, "matrices", ndim=3)
             M, rows, cols = mats.shape
             if rows != cols or rows < 2:
-                raise ValueError(f"Expected `matrices` to have shape (M, d+1, d+1), got {mats.shape}.")
+                raise InputError(f"Expected `matrices` to have shape (M, d+1, d+1), got {mats.shape}.")
             d = rows - 1
             last = np.zeros(d + 1)
             last[d] = 1.0
             bad = np.flatnonzero(np.any(mats[:, d, :] != last, axis=1))
             if bad.size:
-                raise ValueError(
+                raise InputError(
                     f"`matrices[{bad[0]}]` is not affine: its last row must be {last.tolist()}, "
                     f"got {mats[bad[0], d].tolist()}."
                 )
@@ -114,7 +115,7 @@ class Keyframes:
             lin = check_array(linear, "linear", ndim=3)
             M, d, d2 = lin.shape
             if d != d2 or d < 1:
-                raise ValueError(f"Expected `linear` to have shape (M, d, d), got {lin.shape}.")
+                raise InputError(f"Expected `linear` to have shape (M, d, d), got {lin.shape}.")
             if translation is None:
                 trans = np.zeros((M, d))
             else:
@@ -122,9 +123,9 @@ class Keyframes:
             lin = lin.copy()
             trans = trans.copy()
         else:
-            raise ValueError("Expected `matrices` of shape (M, d+1, d+1) or `linear` of shape (M, d, d).")
+            raise InputError("Expected `matrices` of shape (M, d+1, d+1) or `linear` of shape (M, d, d).")
         if lin.shape[0] < 2:
-            raise ValueError(f"Expected at least 2 keyframes, got {lin.shape[0]}.")
+            raise InputError(f"Expected at least 2 keyframes, got {lin.shape[0]}.")
         lin.setflags(write=False)
         trans.setflags(write=False)
         self._linear = lin
@@ -171,7 +172,7 @@ class Keyframes:
     def __len__(self) -> int:
         return self._linear.shape[0]
 
-    def with_times(self, times: ArrayLike | None) -> "Keyframes":
+    def with_times(self, times: ArrayLike | None) -> Keyframes:
         """Return the same keyframes with other parameter values.
 
         Parameters

@@ -24,6 +24,7 @@ from numpy.typing import ArrayLike
 from scipy.integrate import IntegrationWarning
 
 from ._validation import check_array, check_choice, check_motion_protocol, check_positive_int
+from .errors import InputError
 from .keyframes import Keyframes
 from .motion import AffineSplineMotion
 from .objectives import Rigidity
@@ -57,7 +58,7 @@ def _test_vectors(test_vectors: ArrayLike | None, dim: int) -> np.ndarray:
         return np.eye(dim)
     q = check_array(test_vectors, "test_vectors", shape=(None, dim))
     if q.shape[0] == 0:
-        raise ValueError("Expected at least one test vector in `test_vectors`.")
+        raise InputError("Expected at least one test vector in `test_vectors`.")
     return q
 
 
@@ -95,7 +96,7 @@ def gram(motion: object, t: ArrayLike, test_vectors: ArrayLike | None = None, *,
 
     Raises
     ------
-    ValueError
+    InputError
         For an object without the motion protocol, test vectors of the wrong
         dimension, t outside the domain, or another nu.
 
@@ -112,7 +113,7 @@ def gram(motion: object, t: ArrayLike, test_vectors: ArrayLike | None = None, *,
     """
     _check_motion(motion)
     if isinstance(nu, bool) or nu not in (0, 1, 2):
-        raise ValueError(f"Expected `nu` to be 0, 1 or 2, got {nu!r}.")
+        raise InputError(f"Expected `nu` to be 0, 1 or 2, got {nu!r}.")
     q = _test_vectors(test_vectors, motion.dim)
     x = check_array(t, "t")
     return _gram(motion, x, q, nu)
@@ -127,30 +128,47 @@ def _gram(motion: object, x: np.ndarray, q: np.ndarray, nu: int) -> np.ndarray:
 # --- adaptive Gauss–Kronrod -------------------------------------------------------------
 
 # The 15-point Kronrod extension of the 7-point Gauss rule (QUADPACK's qk15), on [-1, 1].
-_XK = np.array([
-    0.991455371120812639206854697526329, 0.949107912342758524526189684047851,
-    0.864864423359769072789712788640926, 0.741531185599394439863864773280788,
-    0.586087235467691130294144845693013, 0.405845151377397166906606412076961,
-    0.207784955007898467600689403773245, 0.0,
-])
-_WK = np.array([
-    0.022935322010529224963732008058970, 0.063092092629978553290700663189204,
-    0.104790010322250183839876322541518, 0.140653259715525918745189590510238,
-    0.169004726639267902826583426598550, 0.190350578064785409913256402421014,
-    0.204432940075298892414161999234649, 0.209482141084727828012999174891714,
-])
-_WG = np.array([
-    0.129484966168869693270611432679082, 0.279705391489276667901467771423780,
-    0.381830050505118944950369775488975, 0.417959183673469387755102040816327,
-])
+_XK = np.array(
+    [
+        0.991455371120812639206854697526329,
+        0.949107912342758524526189684047851,
+        0.864864423359769072789712788640926,
+        0.741531185599394439863864773280788,
+        0.586087235467691130294144845693013,
+        0.405845151377397166906606412076961,
+        0.207784955007898467600689403773245,
+        0.0,
+    ]
+)
+_WK = np.array(
+    [
+        0.022935322010529224963732008058970,
+        0.063092092629978553290700663189204,
+        0.104790010322250183839876322541518,
+        0.140653259715525918745189590510238,
+        0.169004726639267902826583426598550,
+        0.190350578064785409913256402421014,
+        0.204432940075298892414161999234649,
+        0.209482141084727828012999174891714,
+    ]
+)
+_WG = np.array(
+    [
+        0.129484966168869693270611432679082,
+        0.279705391489276667901467771423780,
+        0.381830050505118944950369775488975,
+        0.417959183673469387755102040816327,
+    ]
+)
 _KRONROD_NODES = np.concatenate([-_XK[:-1], _XK[::-1]])  # 15 nodes, increasing
 _KRONROD_WEIGHTS = np.concatenate([_WK[:-1], _WK[::-1]])
 _GAUSS_WEIGHTS = np.zeros(15)  # the 7 Gauss nodes are the odd-numbered Kronrod nodes
 _GAUSS_WEIGHTS[1::2] = np.concatenate([_WG[:-1], _WG[::-1]])
 
 
-def integrate(f, breakpoints: np.ndarray, *, epsrel: float = 1e-10, epsabs: float = 0.0,
-              max_intervals: int = 50_000) -> tuple[float, float]:
+def integrate(
+    f, breakpoints: np.ndarray, *, epsrel: float = 1e-10, epsabs: float = 0.0, max_intervals: int = 50_000
+) -> tuple[float, float]:
     """Adaptive Gauss–Kronrod (7/15) quadrature, vectorised over all intervals.
 
     Every round evaluates ``f`` once, on the 15 nodes of every open interval,
@@ -257,7 +275,7 @@ def rigidity(
 
     Raises
     ------
-    ValueError
+    InputError
         For an object without the motion protocol, another order or method,
         ``"exact"`` for a motion that is not an AffineSplineMotion, or bad
         test vectors or weights.
@@ -279,15 +297,15 @@ def rigidity(
     """
     _check_motion(motion)
     if isinstance(order, bool) or order not in (1, 2):
-        raise ValueError(f"Expected `order` 1 (R) or 2 (R*), got {order!r}.")
+        raise InputError(f"Expected `order` 1 (R) or 2 (R*), got {order!r}.")
     check_choice(method, "method", ("auto", "exact", "quadrature"))
     if isinstance(epsrel, bool) or not isinstance(epsrel, (int, float)) or not 0 < epsrel < 1:
-        raise ValueError(f"Expected `epsrel` in (0, 1), got {epsrel!r}.")
+        raise InputError(f"Expected `epsrel` in (0, 1), got {epsrel!r}.")
     objective = Rigidity(test_vectors, weights, order)
     q, w = objective.resolved(motion.dim)
     spline = isinstance(motion, AffineSplineMotion)
     if method == "exact" and not spline:
-        raise ValueError(
+        raise InputError(
             f'`method="exact"` needs an AffineSplineMotion, got {type(motion).__name__}; use "quadrature".'
         )
     if spline and method != "quadrature":
@@ -381,7 +399,7 @@ def report(
 
     Raises
     ------
-    ValueError
+    InputError
         For an object without the motion protocol, keyframes of another
         dimension or with times outside the domain, fewer than 2 samples, or
         bad test vectors or weights.
@@ -406,11 +424,11 @@ def report(
     q = _test_vectors(test_vectors, d)
     if keyframes is not None:
         if not isinstance(keyframes, Keyframes):
-            raise ValueError(f"Expected `keyframes` to be Keyframes or None, got {type(keyframes).__name__}.")
+            raise InputError(f"Expected `keyframes` to be Keyframes or None, got {type(keyframes).__name__}.")
         if keyframes.dim != d:
-            raise ValueError(f"The keyframes are in R^{keyframes.dim}, the motion in R^{d}.")
+            raise InputError(f"The keyframes are in R^{keyframes.dim}, the motion in R^{d}.")
     elif times is not None:
-        raise ValueError("`times` goes with `keyframes`.")
+        raise InputError("`times` goes with `keyframes`.")
     out: dict[str, float | None] = {
         "R": rigidity(motion, 1, q, weights),
         "R*": rigidity(motion, 2, q, weights),
@@ -438,11 +456,13 @@ def report(
         t = resolve_times(keyframes, times)
         slack = 1e-12 * max(1.0, hi - lo, abs(lo), abs(hi))
         if t[0] < lo - slack or t[-1] > hi + slack:
-            raise ValueError(
+            raise InputError(
                 f"The keyframe parameters [{t[0]:g}, {t[-1]:g}] leave the motion's domain [{lo:g}, {hi:g}]; "
                 "give the `times` the motion was made with."
             )
-        out["keyframe_error"] = float(np.max(np.abs(np.asarray(motion.motion(np.clip(t, lo, hi))) - keyframes.matrices)))
+        out["keyframe_error"] = float(
+            np.max(np.abs(np.asarray(motion.motion(np.clip(t, lo, hi))) - keyframes.matrices))
+        )
     return out
 
 

@@ -8,6 +8,7 @@ from scipy.interpolate import BSpline
 
 from . import _bspline
 from ._validation import check_array, check_in_domain, check_positive_int
+from .errors import InputError
 from .keyframes import homogeneous, homogeneous_rows
 
 
@@ -31,7 +32,7 @@ class AffineSplineMotion:
 
     Raises
     ------
-    ValueError
+    InputError
         On a knot vector that is not clamped, decreasing, too repetitive, or
         does not fit the number of coefficients; on non-finite entries.
 
@@ -57,18 +58,18 @@ class AffineSplineMotion:
         c = check_array(coefficients, "coefficients", ndim=3)
         n, d, cols = c.shape
         if cols != d + 1 or d < 1:
-            raise ValueError(f"Expected `coefficients` to have shape (n, d, d+1), got {c.shape}.")
+            raise InputError(f"Expected `coefficients` to have shape (n, d, d+1), got {c.shape}.")
         if n < p + 1:
-            raise ValueError(f"Expected at least degree + 1 = {p + 1} coefficients, got {n}.")
+            raise InputError(f"Expected at least degree + 1 = {p + 1} coefficients, got {n}.")
         if t.size != n + p + 1:
-            raise ValueError(
+            raise InputError(
                 f"Expected `knots` to have n + degree + 1 = {n + p + 1} entries for {n} coefficients "
                 f"of degree {p}, got {t.size}."
             )
         if np.any(np.diff(t) < 0):
-            raise ValueError("Expected `knots` to be non-decreasing.")
+            raise InputError("Expected `knots` to be non-decreasing.")
         if not (np.all(t[: p + 1] == t[0]) and np.all(t[-p - 1 :] == t[-1]) and t[0] < t[-1]):
-            raise ValueError(
+            raise InputError(
                 f"Expected `knots` to be clamped: the first and the last knot repeated degree + 1 = {p + 1} "
                 f"times around a domain of positive length, got {t[: p + 1].tolist()} … {t[-p - 1 :].tolist()}."
             )
@@ -85,14 +86,14 @@ class AffineSplineMotion:
         self._degree = degree
 
     @classmethod
-    def construct_fast(cls, knots: np.ndarray, coefficients: np.ndarray, degree: int) -> "AffineSplineMotion":
+    def construct_fast(cls, knots: np.ndarray, coefficients: np.ndarray, degree: int) -> AffineSplineMotion:
         """Build a motion without validation, for internal calls on checked data."""
         self = cls.__new__(cls)
         self._init_fast(knots, coefficients, degree)
         return self
 
     @classmethod
-    def bezier(cls, control_matrices: ArrayLike, domain: tuple[float, float] = (0.0, 1.0)) -> "AffineSplineMotion":
+    def bezier(cls, control_matrices: ArrayLike, domain: tuple[float, float] = (0.0, 1.0)) -> AffineSplineMotion:
         """A Bézier motion (one polynomial piece) from its control matrices.
 
         Parameters
@@ -114,15 +115,15 @@ class AffineSplineMotion:
             last = np.zeros(cols)
             last[-1] = 1.0
             if not np.all(c[:, d, :] == last):
-                raise ValueError(f"`control_matrices` are not affine: every last row must be {last.tolist()}.")
+                raise InputError(f"`control_matrices` are not affine: every last row must be {last.tolist()}.")
             c = c[:, :d, :]
         elif cols != rows + 1:
-            raise ValueError(f"Expected `control_matrices` to have shape (p+1, d+1, d+1), got {c.shape}.")
+            raise InputError(f"Expected `control_matrices` to have shape (p+1, d+1, d+1), got {c.shape}.")
         if count < 2:
-            raise ValueError(f"Expected at least 2 control matrices, got {count}.")
+            raise InputError(f"Expected at least 2 control matrices, got {count}.")
         lo, hi = (float(x) for x in check_array(domain, "domain", shape=(2,)))
         if not lo < hi:
-            raise ValueError(f"Expected `domain` = (a, b) with a < b, got ({lo}, {hi}).")
+            raise InputError(f"Expected `domain` = (a, b) with a < b, got ({lo}, {hi}).")
         p = count - 1
         knots = np.r_[np.full(p + 1, lo), np.full(p + 1, hi)]
         return cls.construct_fast(knots, c, p)
@@ -268,7 +269,7 @@ class AffineSplineMotion:
 
     # --- refinement -----------------------------------------------------------------
 
-    def insert_knots(self, x: ArrayLike) -> "AffineSplineMotion":
+    def insert_knots(self, x: ArrayLike) -> AffineSplineMotion:
         """Insert knots without changing the motion (Oslo algorithm).
 
         Parameters
@@ -285,7 +286,7 @@ class AffineSplineMotion:
 
         Raises
         ------
-        ValueError
+        InputError
             For knots outside the open domain or a multiplicity above the degree.
         """
         new = check_array(x, "x", ndim=None).ravel()
@@ -293,13 +294,15 @@ class AffineSplineMotion:
             return self
         lo, hi = self.domain
         if np.any(new <= lo) or np.any(new >= hi):
-            raise ValueError(f"Expected the new knots `x` strictly inside the domain ({lo:g}, {hi:g}), got {np.sort(new).tolist()}.")
+            raise InputError(
+                f"Expected the new knots `x` strictly inside the domain ({lo:g}, {hi:g}), got {np.sort(new).tolist()}."
+            )
         p = self._degree
         knots = np.sort(np.concatenate([self._knots, new]))
         _check_interior_multiplicity(knots[p + 1 : -p - 1], p, "x", inserted=True)
         return self.construct_fast(knots, _bspline.refine(self._knots, self._coefficients, p, knots), p)
 
-    def elevate_degree(self, by: int = 1) -> "AffineSplineMotion":
+    def elevate_degree(self, by: int = 1) -> AffineSplineMotion:
         """Raise the degree without changing the motion.
 
         Each distinct knot gains ``by`` in multiplicity, so the continuity
@@ -321,7 +324,7 @@ class AffineSplineMotion:
             p += 1
         return self.construct_fast(knots, coefficients, p)
 
-    def with_coefficients(self, coefficients: np.ndarray) -> "AffineSplineMotion":
+    def with_coefficients(self, coefficients: np.ndarray) -> AffineSplineMotion:
         """The same knots and degree with other control matrices (unchecked shape (n, d, d+1))."""
         return self.construct_fast(self._knots, coefficients, self._degree)
 
@@ -340,7 +343,7 @@ def _check_interior_multiplicity(interior: np.ndarray, degree: int, name: str, i
     worst = int(np.argmax(counts))
     if counts[worst] > degree:
         what = "after insertion " if inserted else ""
-        raise ValueError(
+        raise InputError(
             f"Knot {values[worst]:g} would have multiplicity {counts[worst]} {what}in `{name}`; "
             f"at most the degree ({degree}) keeps the motion continuous."
         )

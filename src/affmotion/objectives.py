@@ -26,11 +26,11 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import ArrayLike
-
 from scipy.interpolate import CubicSpline
 
 from . import _bspline
 from ._validation import check_array
+from .errors import InputError
 from .keyframes import Keyframes
 from .motion import AffineSplineMotion
 from .parameterization import resolve_times
@@ -229,22 +229,22 @@ class Objective:
         raise NotImplementedError
 
     def validate(self, dim: int) -> None:
-        """Raise ValueError when the objective does not fit motions in R^dim."""
+        """Raise InputError when the objective does not fit motions in R^dim."""
 
     # Linear combinations ------------------------------------------------------------
 
-    def __mul__(self, factor: float) -> "Objective":
+    def __mul__(self, factor: float) -> Objective:
         factor = _check_factor(factor)
         return LinearCombination(((factor, self),))
 
     __rmul__ = __mul__
 
-    def __add__(self, other: "Objective") -> "Objective":
+    def __add__(self, other: Objective) -> Objective:
         if not isinstance(other, Objective):
             return NotImplemented
         return LinearCombination(_terms(self) + _terms(other))
 
-    def __radd__(self, other: object) -> "Objective":
+    def __radd__(self, other: object) -> Objective:
         # sum([...]) starts from 0.
         if isinstance(other, (int, float)) and other == 0:
             return self
@@ -256,7 +256,7 @@ def _check_factor(factor: object) -> float:
         raise TypeError(f"Objectives are scaled by real numbers, got {type(factor).__name__}.")
     value = float(factor)
     if not np.isfinite(value) or value < 0:
-        raise ValueError(f"Expected a finite, non-negative weight for an objective, got {factor!r}.")
+        raise InputError(f"Expected a finite, non-negative weight for an objective, got {factor!r}.")
     return value
 
 
@@ -309,7 +309,7 @@ class LinearCombination(Objective):
         for _, objective in self.terms:
             objective.validate(dim)
 
-    def __mul__(self, factor: float) -> "Objective":
+    def __mul__(self, factor: float) -> Objective:
         factor = _check_factor(factor)
         return LinearCombination(tuple((factor * w, o) for w, o in self.terms))
 
@@ -376,7 +376,10 @@ def _span_data(motion: AffineSplineMotion, nodes_per_span: int, order: int, step
         basis = _bspline.basis_derivatives(knots, p, x, np.repeat(s, q), order)
         index = s[:, None] - p + np.arange(p + 1)
         yield _SpanData(
-            s, weights[part], basis.reshape(s.size, q, order + 1, p + 1), coefficients[index],
+            s,
+            weights[part],
+            basis.reshape(s.size, q, order + 1, p + 1),
+            coefficients[index],
             None if step is None else step[index],
         )
 
@@ -410,7 +413,7 @@ class Rigidity(Objective):
 
     Raises
     ------
-    ValueError
+    InputError
         For test vectors that do not span R^d, negative or non-finite
         weights, weights of the wrong shape, or another order.
 
@@ -425,21 +428,21 @@ class Rigidity(Objective):
 
     def __init__(self, test_vectors: ArrayLike | None = None, weights: ArrayLike | None = None, order: int = 2) -> None:
         if order not in (1, 2) or isinstance(order, bool):
-            raise ValueError(f"Expected `order` 1 (R) or 2 (R*), got {order!r}.")
+            raise InputError(f"Expected `order` 1 (R) or 2 (R*), got {order!r}.")
         self.order = int(order)
         self.test_vectors = None if test_vectors is None else check_array(test_vectors, "test_vectors", ndim=2)
         if self.test_vectors is not None:
             T, d = self.test_vectors.shape
             if np.linalg.matrix_rank(self.test_vectors) < d:
-                raise ValueError(f"Expected `test_vectors` to span R^{d}; the {T} given span less.")
+                raise InputError(f"Expected `test_vectors` to span R^{d}; the {T} given span less.")
         self.weights = None if weights is None else check_array(weights, "weights", ndim=2)
         if self.weights is not None:
             if self.weights.shape[0] != self.weights.shape[1]:
-                raise ValueError(f"Expected `weights` to have shape (T, T), got {self.weights.shape}.")
+                raise InputError(f"Expected `weights` to have shape (T, T), got {self.weights.shape}.")
             if np.any(self.weights < 0):
-                raise ValueError("Expected non-negative `weights`.")
+                raise InputError("Expected non-negative `weights`.")
             if self.test_vectors is not None and self.weights.shape[0] != self.test_vectors.shape[0]:
-                raise ValueError(
+                raise InputError(
                     f"Expected `weights` of shape ({self.test_vectors.shape[0]}, {self.test_vectors.shape[0]}) "
                     f"for {self.test_vectors.shape[0]} test vectors, got {self.weights.shape}."
                 )
@@ -453,11 +456,11 @@ class Rigidity(Objective):
 
     def validate(self, dim: int) -> None:
         if self.test_vectors is not None and self.test_vectors.shape[1] != dim:
-            raise ValueError(
+            raise InputError(
                 f"The rigidity's test vectors are in R^{self.test_vectors.shape[1]}, the motion in R^{dim}."
             )
         if self.weights is not None and self.test_vectors is None and self.weights.shape[0] != dim:
-            raise ValueError(
+            raise InputError(
                 f"Expected `weights` of shape ({dim}, {dim}) for the {dim} unit axes, got {self.weights.shape}."
             )
 
@@ -609,7 +612,7 @@ class Rigidity(Objective):
     @staticmethod
     def _gauss_newton(bp, q, w, omega, n_local, d):
         """Σ_ij 2ω w_ij ∇g_ij ∇g_ijᵀ for general test vectors, through the Jacobian of the pairs i <= j."""
-        S, m, T = bp.shape[:3]
+        S, _m, T = bp.shape[:3]
         upper_i, upper_j = np.triu_indices(T)
         jac = (
             q[upper_i][:, None, None, :] * bp[:, :, upper_j, :, :, None]
@@ -654,15 +657,15 @@ class Energy(Objective):
     def __init__(self, points: ArrayLike, masses: ArrayLike | None = None) -> None:
         self.points = check_array(points, "points", ndim=2)
         if self.points.shape[0] == 0:
-            raise ValueError("Expected at least one point in `points`.")
+            raise InputError("Expected at least one point in `points`.")
         count = self.points.shape[0]
         self.masses = np.ones(count) if masses is None else check_array(masses, "masses", shape=(count,))
         if np.any(self.masses < 0):
-            raise ValueError("Expected non-negative `masses`.")
+            raise InputError("Expected non-negative `masses`.")
 
     def validate(self, dim: int) -> None:
         if self.points.shape[1] != dim:
-            raise ValueError(f"The energy's test points are in R^{self.points.shape[1]}, the motion in R^{dim}.")
+            raise InputError(f"The energy's test points are in R^{self.points.shape[1]}, the motion in R^{dim}.")
 
     def continuity(self) -> int:
         # ∫ |x''|² is finite only for C1 trajectories.

@@ -14,13 +14,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg as la
-from scipy.linalg import lapack
 from numpy.typing import ArrayLike
+from scipy.linalg import lapack
 from threadpoolctl import threadpool_limits
 
 from . import _bspline
 from ._validation import check_positive_int
 from .constraints import InterpolationConstraints
+from .errors import InputError
 from .keyframes import Keyframes
 from .motion import AffineSplineMotion
 from .objectives import Assembly, Objective
@@ -75,7 +76,7 @@ def _keyframe_times(keyframes: Keyframes, times: ArrayLike | str | None, motion:
     t = resolve_times(keyframes, times)
     lo, hi = motion.domain
     if t[0] < lo - 1e-12 * max(1, abs(lo)) or t[-1] > hi + 1e-12 * max(1, abs(hi)):
-        raise ValueError(
+        raise InputError(
             f"The keyframe times [{t[0]:g}, {t[-1]:g}] lie outside the motion's domain [{lo:g}, {hi:g}]; "
             "pass the `times` the motion was built with."
         )
@@ -91,7 +92,7 @@ def _check_continuity(motion: AffineSplineMotion, objective: Objective) -> None:
     worst = int(np.argmax(counts))
     smoothness = motion.degree - int(counts[worst])
     if smoothness < needed:
-        raise ValueError(
+        raise InputError(
             f"The objective needs a C{needed} motion, but at the knot {values[worst]:g} (multiplicity "
             f"{counts[worst]}, degree {motion.degree}) the motion is only C{smoothness}: there the integral "
             "has a part the knot spans do not see. Use a higher degree or simpler knots"
@@ -178,7 +179,7 @@ def optimize(
 
     Raises
     ------
-    ValueError
+    InputError
         On mismatched dimensions, times outside the domain, bad ``damping``,
         or keyframe conditions that cannot be eliminated.
 
@@ -195,19 +196,19 @@ def optimize(
     True
     """
     if not isinstance(motion, AffineSplineMotion):
-        raise ValueError(f"Expected `motion` to be an AffineSplineMotion, got {type(motion).__name__}.")
+        raise InputError(f"Expected `motion` to be an AffineSplineMotion, got {type(motion).__name__}.")
     if not isinstance(keyframes, Keyframes):
-        raise ValueError(f"Expected `keyframes` to be Keyframes, got {type(keyframes).__name__}.")
+        raise InputError(f"Expected `keyframes` to be Keyframes, got {type(keyframes).__name__}.")
     if not isinstance(objective, Objective):
-        raise ValueError(f"Expected `objective` to be an Objective, got {type(objective).__name__}.")
+        raise InputError(f"Expected `objective` to be an Objective, got {type(objective).__name__}.")
     if keyframes.dim != motion.dim:
-        raise ValueError(f"The keyframes are in R^{keyframes.dim}, the motion in R^{motion.dim}.")
+        raise InputError(f"The keyframes are in R^{keyframes.dim}, the motion in R^{motion.dim}.")
     objective.validate(motion.dim)
     max_iter = check_positive_int(max_iter, "max_iter")
     if not (0.0 < damping <= 1.0):
-        raise ValueError(f"Expected `damping` in (0, 1], got {damping!r}.")
+        raise InputError(f"Expected `damping` in (0, 1], got {damping!r}.")
     if not (tol >= 0.0):
-        raise ValueError(f"Expected a non-negative `tol`, got {tol!r}.")
+        raise InputError(f"Expected a non-negative `tol`, got {tol!r}.")
     _check_continuity(motion, objective)
     t = _keyframe_times(keyframes, times, motion)
     n, d, cols = motion.coefficients.shape

@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ._validation import check_array, check_choice, check_increasing
+from .errors import InputError
 from .keyframes import Keyframes
 
 METHODS = ("uniform", "chord", "centripetal")
@@ -62,7 +63,7 @@ def frame_distances(keyframes: Keyframes, points: ArrayLike | None = None) -> np
     else:
         pts = check_array(points, "points", shape=(None, d))
         if pts.shape[0] == 0:
-            raise ValueError("Expected `points` to hold at least one point, got none.")
+            raise InputError("Expected `points` to hold at least one point, got none.")
         homog = np.hstack([pts, np.ones((pts.shape[0], 1))])
         moments = homog.T @ homog / pts.shape[0]
     steps = np.diff(keyframes.coefficients, axis=0)  # (M-1, d, d+1)
@@ -92,7 +93,7 @@ def parameterize(keyframes: Keyframes, method: str = "uniform", *, points: Array
 
     Raises
     ------
-    ValueError
+    InputError
         For an unknown method, or, for chord and centripetal, two consecutive
         keyframes that coincide on the object points (zero distance).
 
@@ -115,7 +116,7 @@ def parameterize(keyframes: Keyframes, method: str = "uniform", *, points: Array
     scale = np.max(steps)
     if scale == 0 or np.any(steps <= 1e-14 * scale):
         i = int(np.argmin(steps))
-        raise ValueError(
+        raise InputError(
             f"Keyframes {i} and {i + 1} coincide on the object points, so {method!r} parameters "
             "are undefined; remove the repeat or give `times` explicitly."
         )

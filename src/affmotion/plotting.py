@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ._validation import check_array, check_positive_int
+from .errors import InputError
 from .io import write_atomic_with
 from .keyframes import Keyframes
 from .shapes import Shape
@@ -39,7 +40,17 @@ FFMPEG_MISSING = "MP4 needs imageio-ffmpeg: pip install 'affmotion[mp4]'"
 FIGURE_FORMATS = (".png", ".svg", ".pdf")
 ANIMATION_FORMATS = (".gif", ".mp4")
 
-_KEY_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan")
+_KEY_COLOURS = (
+    "tab:blue",
+    "tab:orange",
+    "tab:green",
+    "tab:red",
+    "tab:purple",
+    "tab:brown",
+    "tab:pink",
+    "tab:olive",
+    "tab:cyan",
+)
 _PAIR_COLOURS = _KEY_COLOURS + ("tab:gray",)
 _STYLES = ("-", "--", "-.", (0, (6, 2, 1, 2, 1, 2)))  # never dotted: dotted marks keyframes
 _TRAJECTORY_COLOUR = "0.1"
@@ -65,36 +76,36 @@ def _check_motion(motion: Any, name: str) -> tuple[float, float, int]:
     missing = [a for a in needs if not hasattr(motion, a)]
     if missing or not callable(motion.linear) or not callable(motion.translation):
         lacking = f" (it lacks {', '.join(missing)})" if missing else ""
-        raise ValueError(
+        raise InputError(
             f"Expected `{name}` to be a motion with linear(t), translation(t), domain and dim, "
             f"got {type(motion).__name__}{lacking}."
         )
     try:
         lo, hi = (float(x) for x in motion.domain)
     except (TypeError, ValueError) as error:
-        raise ValueError(f"Expected `{name}.domain` to be a pair (a, b), got {motion.domain!r}.") from error
+        raise InputError(f"Expected `{name}.domain` to be a pair (a, b), got {motion.domain!r}.") from error
     if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
-        raise ValueError(f"Expected `{name}.domain` = (a, b) with finite a < b, got ({lo}, {hi}).")
+        raise InputError(f"Expected `{name}.domain` = (a, b) with finite a < b, got ({lo}, {hi}).")
     dim = motion.dim
     if isinstance(dim, bool) or not isinstance(dim, (int, np.integer)) or dim < 1:
-        raise ValueError(f"Expected `{name}.dim` to be a positive integer, got {dim!r}.")
+        raise InputError(f"Expected `{name}.dim` to be a positive integer, got {dim!r}.")
     return lo, hi, int(dim)
 
 
 def _check_shape(shape: Any, dim: int) -> Shape:
     if not isinstance(shape, Shape):
-        raise ValueError(f"Expected `shape` to be an affmotion.shapes.Shape, got {type(shape).__name__}.")
+        raise InputError(f"Expected `shape` to be an affmotion.shapes.Shape, got {type(shape).__name__}.")
     if shape.dim != dim:
-        raise ValueError(f"Expected `shape` of dimension {dim} like the motion, got dim={shape.dim}.")
+        raise InputError(f"Expected `shape` of dimension {dim} like the motion, got dim={shape.dim}.")
     return shape
 
 
 def _check_number(value: Any, name: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) or not value > 0:
-        raise ValueError(f"Expected `{name}` to be a positive number, got {value!r}.")
+        raise InputError(f"Expected `{name}` to be a positive number, got {value!r}.")
     x = float(value)
     if not np.isfinite(x):
-        raise ValueError(f"Expected `{name}` to be a positive number, got {x!r}.")
+        raise InputError(f"Expected `{name}` to be a positive number, got {x!r}.")
     return x
 
 
@@ -115,13 +126,15 @@ def _key_poses(
         try:
             keyframes = Keyframes(keyframes)
         except ValueError as error:
-            raise ValueError(f"Expected `keyframes` to be Keyframes or matrices of shape (M, d+1, d+1): {error}") from None
+            raise InputError(
+                f"Expected `keyframes` to be Keyframes or matrices of shape (M, d+1, d+1): {error}"
+            ) from None
     if keyframes.dim != dim:
-        raise ValueError(f"Expected `keyframes` of dimension {dim} like the motion, got dim={keyframes.dim}.")
+        raise InputError(f"Expected `keyframes` of dimension {dim} like the motion, got dim={keyframes.dim}.")
     if times is None:
         times = keyframes.times
     elif times.shape != (len(keyframes),):
-        raise ValueError(f"Expected `times` to have shape ({len(keyframes)},), one per keyframe, got {times.shape}.")
+        raise InputError(f"Expected `times` to have shape ({len(keyframes)},), one per keyframe, got {times.shape}.")
     return np.asarray(keyframes.linear), np.asarray(keyframes.translation), times
 
 
@@ -193,7 +206,7 @@ def _box_limits(points: np.ndarray, margin: float = 0.06, flattest: float = 0.5)
     return np.stack([centre - half, centre + half], axis=1)
 
 
-def _set_box(ax: "Axes", points: np.ndarray) -> None:
+def _set_box(ax: Axes, points: np.ndarray) -> None:
     limits = _box_limits(points)
     ax.set_xlim(*limits[0])
     ax.set_ylim(*limits[1])
@@ -219,7 +232,7 @@ def _time_label(t: float) -> str:
     return f"{t:.3g}"
 
 
-def _new_axes(ax: Any, dim: int, figsize: tuple[float, float]) -> tuple["Figure", "Axes"]:
+def _new_axes(ax: Any, dim: int, figsize: tuple[float, float]) -> tuple[Figure, Axes]:
     import matplotlib.pyplot as plt
 
     is_3d = getattr(ax, "name", None) == "3d"
@@ -227,15 +240,15 @@ def _new_axes(ax: Any, dim: int, figsize: tuple[float, float]) -> tuple["Figure"
         fig = plt.figure(figsize=figsize, layout="constrained")
         return fig, fig.add_subplot(projection="3d" if dim == 3 else None)
     if not hasattr(ax, "figure") or not hasattr(ax, "plot"):
-        raise ValueError(f"Expected `ax` to be matplotlib Axes, got {type(ax).__name__}.")
+        raise InputError(f"Expected `ax` to be matplotlib Axes, got {type(ax).__name__}.")
     if dim == 3 and not is_3d:
-        raise ValueError("Expected `ax` to be 3D axes (projection='3d') for a 3D motion, got 2D axes.")
+        raise InputError("Expected `ax` to be 3D axes (projection='3d') for a 3D motion, got 2D axes.")
     if dim == 2 and is_3d:
-        raise ValueError("Expected `ax` to be 2D axes for a 2D motion, got 3D axes.")
+        raise InputError("Expected `ax` to be 2D axes for a 2D motion, got 3D axes.")
     return ax.figure, ax
 
 
-def _legend_outside(ax: "Axes", handles: list[Any], below: bool = False) -> None:
+def _legend_outside(ax: Axes, handles: list[Any], below: bool = False) -> None:
     if below:
         ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.14), borderaxespad=0.0,
                   fontsize="small", ncols=2)  # fmt: skip
@@ -253,8 +266,8 @@ def inner_products_figure(
     test_vectors: ArrayLike | None = None,
     samples: int = 400,
     title: str | None = None,
-    ax: "Axes | None" = None,
-) -> "Figure":
+    ax: Axes | None = None,
+) -> Figure:
     """Plot the inner products ``g_ij(t) = q_iᵀ A(t)ᵀ A(t) q_j`` over the domain.
 
     The distortion plots of the paper (FIG. 1(d)–4, right): for a rigid
@@ -287,7 +300,7 @@ def inner_products_figure(
     ------
     ImportError
         Without matplotlib.
-    ValueError
+    InputError
         For an object that is not a motion, motions of different
         dimensions, ill-shaped test vectors or times, or ``samples`` < 2.
 
@@ -312,7 +325,7 @@ def inner_products_figure(
 
     if isinstance(motions, Mapping):
         if not motions:
-            raise ValueError("Expected `motions` to hold at least one motion, got an empty mapping.")
+            raise InputError("Expected `motions` to hold at least one motion, got an empty mapping.")
         named = {str(label): m for label, m in motions.items()}
     else:
         named = {"": motions}
@@ -323,11 +336,11 @@ def inner_products_figure(
     d = next(iter(dims.values()))[2]
     for label, (_, _, dim) in dims.items():
         if dim != d:
-            raise ValueError(f"Expected `motions` of one dimension, got d={d} and d={dim} (for {label!r}).")
+            raise InputError(f"Expected `motions` of one dimension, got d={d} and d={dim} (for {label!r}).")
     samples = check_positive_int(samples, "samples", minimum=2)
     q = np.eye(d) if test_vectors is None else check_array(test_vectors, "test_vectors", shape=(None, d))
     if len(q) == 0:
-        raise ValueError(f"Expected `test_vectors` to have shape (K, {d}) with K >= 1, got {q.shape}.")
+        raise InputError(f"Expected `test_vectors` to have shape (K, {d}) with K >= 1, got {q.shape}.")
     keytimes = None if times is None else check_array(times, "times", ndim=1)
 
     fig, ax = _new_axes(ax, 2, (7.5, 4.5))
@@ -382,8 +395,8 @@ def snapshot_figure(
     count: int = 9,
     trajectories: bool = True,
     title: str | None = None,
-    ax: "Axes | None" = None,
-) -> "Figure":
+    ax: Axes | None = None,
+) -> Figure:
     """Draw the shape at several instants along the motion, with keyframes and trajectories.
 
     The paper's pictures: the shape at ``count`` evenly spaced parameters in
@@ -421,7 +434,7 @@ def snapshot_figure(
     ------
     ImportError
         Without matplotlib.
-    ValueError
+    InputError
         For a motion not of dimension 2 or 3, a shape or keyframes of
         another dimension, times not one per keyframe, ``count`` < 1, or
         axes of the wrong kind.
@@ -445,7 +458,7 @@ def snapshot_figure(
     _matplotlib()
     lo, hi, dim = _check_motion(motion, "motion")
     if dim not in (2, 3):
-        raise ValueError(f"Expected `motion` of dimension 2 or 3 to draw, got dim={dim}.")
+        raise InputError(f"Expected `motion` of dimension 2 or 3 to draw, got dim={dim}.")
     shape = _check_shape(shape, dim)
     count = check_positive_int(count, "count", minimum=1)
     keys = _key_poses(motion, keyframes, times, dim)
@@ -494,7 +507,9 @@ def snapshot_figure(
                 fills = _closed_segments(shape, frame[None], splits)
                 if fills:
                     ax.add_collection(PolyCollection(fills, facecolors=colour, alpha=0.15, edgecolors="none", zorder=2))
-                ax.add_collection(LineCollection(_segments(frame[None], splits), colors=colour, linewidths=2.0, zorder=3))
+                ax.add_collection(
+                    LineCollection(_segments(frame[None], splits), colors=colour, linewidths=2.0, zorder=3)
+                )
         if paths is not None:
             ax.plot(paths[..., 0], paths[..., 1], color=_TRAJECTORY_COLOUR, linewidth=0.8, alpha=0.85, zorder=4)
         ax.set_aspect("equal", adjustable="datalim")
@@ -526,13 +541,17 @@ def snapshot_figure(
                 colour = _KEY_COLOURS[k]
                 handles.append(Patch(facecolor=colour, edgecolor=colour, alpha=0.6, label=f"keyframe {k + 1}{when}"))
         else:
-            handles.append(Patch(facecolor="tab:blue", edgecolor="tab:blue", alpha=0.6, label=f"{len(keys[0])} keyframes"))
+            handles.append(
+                Patch(facecolor="tab:blue", edgecolor="tab:blue", alpha=0.6, label=f"{len(keys[0])} keyframes")
+            )
     if paths is not None:
         handles.append(Line2D([], [], color=_TRAJECTORY_COLOUR, linewidth=0.8, label="point trajectories"))
     if title is None:
-        title = f"The shape along the motion ({count} instant{'s' if count != 1 else ''}" + (
-            "" if keys is None else f", {len(keys[0])} keyframe{'s' if len(keys[0]) != 1 else ''}"
-        ) + ")"
+        title = (
+            f"The shape along the motion ({count} instant{'s' if count != 1 else ''}"
+            + ("" if keys is None else f", {len(keys[0])} keyframe{'s' if len(keys[0]) != 1 else ''}")
+            + ")"
+        )
     ax.set_title(title)
     _legend_outside(ax, handles, below=below)
     return fig
@@ -587,7 +606,7 @@ def animate(
 
     Raises
     ------
-    ValueError
+    InputError
         For another suffix, or invalid arguments as in :func:`snapshot_figure`.
     ImportError
         Without matplotlib, or without imageio-ffmpeg for ``.mp4``.
@@ -610,7 +629,7 @@ def animate(
     target = Path(path)
     suffix = target.suffix.lower()
     if suffix not in ANIMATION_FORMATS:
-        raise ValueError(f"Expected `path` to end in .gif or .mp4, got {target.name!r}.")
+        raise InputError(f"Expected `path` to end in .gif or .mp4, got {target.name!r}.")
     mpl = _matplotlib()
     ffmpeg = None
     if suffix == ".mp4":
@@ -621,7 +640,7 @@ def animate(
         ffmpeg = imageio_ffmpeg.get_ffmpeg_exe()
     lo, hi, dim = _check_motion(motion, "motion")
     if dim not in (2, 3):
-        raise ValueError(f"Expected `motion` of dimension 2 or 3 to animate, got dim={dim}.")
+        raise InputError(f"Expected `motion` of dimension 2 or 3 to animate, got dim={dim}.")
     shape = _check_shape(shape, dim)
     fps = _check_number(fps, "fps")
     duration = _check_number(duration, "duration")
@@ -633,7 +652,7 @@ def animate(
     from matplotlib.patches import Patch
 
     dpi = 80
-    count = max(2, int(round(fps * duration)))
+    count = max(2, round(fps * duration))
     steps = 4  # trajectory samples per frame
     dense = np.linspace(lo, hi, (count - 1) * steps + 1)
     vertices, splits = _shape_vertices(shape)
@@ -650,7 +669,7 @@ def animate(
         width, height = _extent(everything)
         left, right, bottom, top = 0.6, 0.15, 0.5, 0.45 if title else 0.15
         axes_height = float(np.clip((6.0 - left - right) * height / width, 1.6, 4.4))
-        pixels = 2 * int(round((axes_height + bottom + top) * dpi / 2))
+        pixels = 2 * round((axes_height + bottom + top) * dpi / 2)
         fig = Figure(figsize=(6.0, pixels / dpi), dpi=dpi)
         h = pixels / dpi
         fig.subplots_adjust(left=left / 6.0, right=1 - right / 6.0, bottom=bottom / h, top=1 - top / h)
@@ -679,7 +698,11 @@ def animate(
                 ghosts.append(ax.add_collection(LineCollection(_segments(frame[None], splits), colors=colour,
                                                                linewidths=1.4, alpha=0.35, zorder=2)))  # fmt: skip
         body = ax.add_collection(LineCollection(_segments(frames[:1], splits), colors="0.15", linewidths=1.8, zorder=4))
-        traces = [] if paths is None else ax.plot(paths[:1, :, 0], paths[:1, :, 1], color=_TRAJECTORY_COLOUR, linewidth=0.8, zorder=3)
+        traces = (
+            []
+            if paths is None
+            else ax.plot(paths[:1, :, 0], paths[:1, :, 1], color=_TRAJECTORY_COLOUR, linewidth=0.8, zorder=3)
+        )
         lo_xy, hi_xy = everything.min(axis=0), everything.max(axis=0)
         pad = 0.06 * max(float(np.max(hi_xy - lo_xy)), 1e-9)
         ax.set_xlim(lo_xy[0] - pad, hi_xy[0] + pad)
@@ -707,7 +730,9 @@ def animate(
                 colour = _KEY_COLOURS[k % len(_KEY_COLOURS)]
                 ghosts.append(ax.add_collection3d(Poly3DCollection(frame[tri], facecolors=_shaded(frame[tri], colour, 0.18),
                                                                    edgecolors="none")))  # fmt: skip
-        body = Poly3DCollection(frames[0][tri], facecolors=_shaded(frames[0][tri], "0.6", 0.9), edgecolors="0.3", linewidths=0.15)
+        body = Poly3DCollection(
+            frames[0][tri], facecolors=_shaded(frames[0][tri], "0.6", 0.9), edgecolors="0.3", linewidths=0.15
+        )
         ax.add_collection3d(body)
         traces = [] if paths is None else [
             ax.plot(paths[:1, p, 0], paths[:1, p, 1], paths[:1, p, 2], color=_TRAJECTORY_COLOUR, linewidth=0.8)[0]
@@ -721,7 +746,9 @@ def animate(
             body.set_verts(polys)
             body.set_facecolor(_shaded(polys, "0.6", 0.9))
             for p, line in enumerate(traces):
-                line.set_data_3d(paths[: i * steps + 1, p, 0], paths[: i * steps + 1, p, 1], paths[: i * steps + 1, p, 2])
+                line.set_data_3d(
+                    paths[: i * steps + 1, p, 0], paths[: i * steps + 1, p, 1], paths[: i * steps + 1, p, 2]
+                )
             _light_ghosts(ghosts, key_times, dense[i * steps], near, three_d=True)
             clock.set_text(f"t = {dense[i * steps]:.2f}")
 
@@ -776,12 +803,14 @@ def _gif_writer(fps: float) -> Any:
 
         def finish(self) -> None:
             self._images[0].save(self.outfile, save_all=True, append_images=self._images[1:],
-                                 duration=int(round(1000 / self.fps)), loop=0)  # fmt: skip
+                                 duration=round(1000 / self.fps), loop=0)  # fmt: skip
 
     return _PalettePillowWriter(fps=fps)
 
 
-def _light_ghosts(ghosts: list[Any], key_times: np.ndarray | None, t: float, near: float, three_d: bool = False) -> None:
+def _light_ghosts(
+    ghosts: list[Any], key_times: np.ndarray | None, t: float, near: float, three_d: bool = False
+) -> None:
     """Brighten the ghost of a keyframe while the current parameter is at its time."""
     if key_times is None:
         return
@@ -799,7 +828,7 @@ def _light_ghosts(ghosts: list[Any], key_times: np.ndarray | None, t: float, nea
 # --- files --------------------------------------------------------------------------------
 
 
-def save_figure(fig: "Figure", path: str | os.PathLike[str]) -> Path:
+def save_figure(fig: Figure, path: str | os.PathLike[str]) -> Path:
     """Save a figure atomically, the format chosen by the suffix.
 
     Parameters
@@ -816,7 +845,7 @@ def save_figure(fig: "Figure", path: str | os.PathLike[str]) -> Path:
 
     Raises
     ------
-    ValueError
+    InputError
         For another suffix, or ``fig`` not a figure.
 
     Examples
@@ -834,9 +863,9 @@ def save_figure(fig: "Figure", path: str | os.PathLike[str]) -> Path:
     target = Path(path)
     suffix = target.suffix.lower()
     if suffix not in FIGURE_FORMATS:
-        raise ValueError(f"Expected `path` to end in .png, .svg or .pdf, got {target.name!r}.")
+        raise InputError(f"Expected `path` to end in .png, .svg or .pdf, got {target.name!r}.")
     if not hasattr(fig, "savefig"):
-        raise ValueError(f"Expected `fig` to be a matplotlib Figure, got {type(fig).__name__}.")
+        raise InputError(f"Expected `fig` to be a matplotlib Figure, got {type(fig).__name__}.")
     _matplotlib()
     fmt = suffix[1:]
     options: dict[str, Any] = {"format": fmt, "bbox_inches": "tight"}

@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ._validation import check_array, check_choice, check_positive_int
+from .errors import InputError
 from .interpolation import interpolate
 from .keyframes import Keyframes
 from .motion import AffineSplineMotion
@@ -122,7 +123,9 @@ def _interval_samples(times: np.ndarray, intervals: np.ndarray) -> np.ndarray:
     return lo[:, None] + (hi - lo)[:, None] * np.linspace(0.0, 1.0, _SAMPLES)
 
 
-def _equidistributed_knots(motion: AffineSplineMotion, objective: Objective, times: np.ndarray, count: int) -> np.ndarray:
+def _equidistributed_knots(
+    motion: AffineSplineMotion, objective: Objective, times: np.ndarray, count: int
+) -> np.ndarray:
     """Knots that split every keyframe interval into parts of equal distortion.
 
     The parts carry equal shares of ∫ sqrt(integrand), so the knots crowd
@@ -136,7 +139,9 @@ def _equidistributed_knots(motion: AffineSplineMotion, objective: Objective, tim
     density = np.sqrt(np.maximum(objective.integrand(motion, x.ravel()).reshape(x.shape), 0.0))
     # A floor keeps flat (rigid) stretches from collapsing the quantiles.
     density += 1e-3 * density.mean(axis=1, keepdims=True) + np.finfo(float).tiny
-    mass = np.concatenate([np.zeros((x.shape[0], 1)), np.cumsum(0.5 * (density[:, 1:] + density[:, :-1]) * np.diff(x), axis=1)], axis=1)
+    mass = np.concatenate(
+        [np.zeros((x.shape[0], 1)), np.cumsum(0.5 * (density[:, 1:] + density[:, :-1]) * np.diff(x), axis=1)], axis=1
+    )
     mass /= mass[:, -1:]
     targets = np.arange(1, count + 1) / (count + 1)
     rows = np.arange(x.shape[0])[:, None]
@@ -146,7 +151,9 @@ def _equidistributed_knots(motion: AffineSplineMotion, objective: Objective, tim
     return x0 + (x1 - x0) * (targets - m0) / np.where(m1 > m0, m1 - m0, 1.0)
 
 
-def _maximum_knots(motion: AffineSplineMotion, objective: Objective, times: np.ndarray, intervals: np.ndarray) -> np.ndarray:
+def _maximum_knots(
+    motion: AffineSplineMotion, objective: Objective, times: np.ndarray, intervals: np.ndarray
+) -> np.ndarray:
     """Where the integrand is largest on each interval (the paper's rule), away from knots.
 
     Samples within a quarter of a knot span of a knot are passed over: a knot
@@ -257,10 +264,10 @@ def minimize_distortion(
     27.22 -> 16.56, bound 16.55
     """
     if not isinstance(keyframes, Keyframes):
-        raise ValueError(f"Expected `keyframes` to be Keyframes, got {type(keyframes).__name__}.")
+        raise InputError(f"Expected `keyframes` to be Keyframes, got {type(keyframes).__name__}.")
     objective = Rigidity(order=2) if objective is None else objective
     if not isinstance(objective, Objective):
-        raise ValueError(f"Expected `objective` to be an Objective, got {type(objective).__name__}.")
+        raise InputError(f"Expected `objective` to be an Objective, got {type(objective).__name__}.")
     objective.validate(keyframes.dim)
     check_choice(refine, "refine", REFINEMENTS)
     check_choice(insert, "insert", INSERTIONS)
@@ -269,10 +276,10 @@ def minimize_distortion(
     elevate = check_positive_int(elevate, "elevate")
     weights = [] if energy is None else [float(w) for w in check_array(energy, "energy", ndim=1)]
     if any(w < 0 for w in weights):
-        raise ValueError("Expected non-negative `energy` weights.")
+        raise InputError("Expected non-negative `energy` weights.")
     t = resolve_times(keyframes, times)
     if len(keyframes) > 2 and degree - 1 < objective.continuity():
-        raise ValueError(
+        raise InputError(
             f"The objective needs a C{objective.continuity()} motion; the degree-{degree} interpolant is only "
             f"C{degree - 1} at the keyframes. Use degree >= {objective.continuity() + 1} (3 is the paper's)."
         )
@@ -289,8 +296,16 @@ def minimize_distortion(
     def run(motion: AffineSplineMotion, action: str, goal: Objective) -> AffineSplineMotion:
         started = time.perf_counter()
         result = optimize(motion, keyframes, goal, **options)
-        stage = Stage(action, _knot_count(result.motion), result.motion.degree, result.value, bound(goal),
-                      result.iterations, result.converged, time.perf_counter() - started)
+        stage = Stage(
+            action,
+            _knot_count(result.motion),
+            result.motion.degree,
+            result.value,
+            bound(goal),
+            result.iterations,
+            result.converged,
+            time.perf_counter() - started,
+        )
         stages.append(stage)
         if callback is not None:
             callback(stage)
@@ -319,7 +334,7 @@ def minimize_distortion(
         if refine == "adaptive" and rounds:
             planned = _equidistributed_knots(initial, objective, t, rounds)  # (M-1, rounds)
         for r in range(rounds):
-            for group in ([intervals] if insert == "all" else [[i] for i in intervals]):
+            for group in [intervals] if insert == "all" else [[i] for i in intervals]:
                 group = np.asarray(group)
                 if refine == "uniform":
                     lo, hi = t[group], t[group + 1]

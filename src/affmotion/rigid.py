@@ -25,6 +25,7 @@ from numpy.typing import ArrayLike
 from scipy.spatial.transform import Rotation
 
 from ._validation import check_array
+from .errors import InputError
 from .keyframes import homogeneous
 from .measures import _check_motion
 
@@ -92,7 +93,7 @@ class RigidMotion:
         bad = np.flatnonzero(~(det > 0) | ~(sigma[:, -1] > 0))
         if bad.size:
             i = int(bad[0])
-            raise ValueError(
+            raise InputError(
                 f"Cannot rigidify at t = {x.ravel()[i]:g}: det A(t) = {det[i]:.6g} <= 0, so the polar factor "
                 "of A(t) is not a rotation."
             )
@@ -129,12 +130,12 @@ class RigidMotion:
 
         Raises
         ------
-        ValueError
+        InputError
             Where det A(t) <= 0: its polar factor is no rotation (a
             reflection, or undefined).
         """
         if isinstance(nu, bool) or nu not in (0, 1, 2):
-            raise ValueError(f"Expected `nu` to be 0, 1 or 2, got {nu!r}.")
+            raise InputError(f"Expected `nu` to be 0, 1 or 2, got {nu!r}.")
         return self._factors(t, int(nu))[-1]
 
     def translation(self, t: ArrayLike, nu: int = 0) -> np.ndarray:
@@ -164,7 +165,7 @@ class RigidMotion:
 
         Raises
         ------
-        ValueError
+        InputError
             In dimensions other than 2 and 3, or (3D) for t with more than one axis.
         """
         d = self.dim
@@ -174,9 +175,9 @@ class RigidMotion:
         if d == 3:
             x = check_array(t, "t")
             if x.ndim > 1:
-                raise ValueError(f"Expected `t` to be a number or 1-D for Rotation, got shape {x.shape}.")
+                raise InputError(f"Expected `t` to be a number or 1-D for Rotation, got shape {x.shape}.")
             return Rotation.from_matrix(self.linear(x))
-        raise ValueError(f"`rotation` is defined in 2D (angle) and 3D (Rotation), not in R^{d}.")
+        raise InputError(f"`rotation` is defined in 2D (angle) and 3D (Rotation), not in R^{d}.")
 
     def __repr__(self) -> str:
         lo, hi = self.domain
@@ -202,12 +203,12 @@ def rigidify(motion: object) -> RigidMotion:
     Returns
     -------
     RigidMotion
-        Evaluating it where det A(t) <= 0 raises ValueError: there the polar
+        Evaluating it where det A(t) <= 0 raises InputError: there the polar
         factor is a reflection (or undefined), not a rotation.
 
     Raises
     ------
-    ValueError
+    InputError
         For an object without the motion protocol.
 
     See Also

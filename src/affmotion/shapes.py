@@ -22,6 +22,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .errors import InputError
+
 __all__ = ["Shape"]
 
 
@@ -32,7 +34,7 @@ def _float_array(value: Any, label: str, what: str) -> np.ndarray:
     try:
         array = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as error:
-        raise ValueError(f"{label}: expected {what}, got {_describe(value)}.") from error
+        raise InputError(f"{label}: expected {what}, got {_describe(value)}.") from error
     return array
 
 
@@ -48,9 +50,9 @@ def _check_points(value: Any, label: str, d: int, minimum: int) -> np.ndarray:
     what = f"an array of shape (N, {d}) with N >= {minimum}"
     array = _float_array(value, label, what)
     if array.ndim != 2 or array.shape[1] != d or array.shape[0] < minimum:
-        raise ValueError(f"{label}: expected {what}, got shape {array.shape}.")
+        raise InputError(f"{label}: expected {what}, got shape {array.shape}.")
     if not np.all(np.isfinite(array)):
-        raise ValueError(f"{label}: expected finite coordinates, got NaN or infinite values.")
+        raise InputError(f"{label}: expected finite coordinates, got NaN or infinite values.")
     return array
 
 
@@ -58,10 +60,10 @@ def _check_polylines(value: Any, label: str) -> tuple[np.ndarray, ...]:
     if isinstance(value, np.ndarray) and value.ndim == 3:
         value = list(value)
     if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, Iterable):
-        raise ValueError(f"{label}: expected a list of polylines, each of shape (N, 2), got {_describe(value)}.")
+        raise InputError(f"{label}: expected a list of polylines, each of shape (N, 2), got {_describe(value)}.")
     lines = tuple(_check_points(line, _item(label, k), 2, 2) for k, line in enumerate(value))
     if not lines:
-        raise ValueError(f"{label}: expected at least one polyline, got none.")
+        raise InputError(f"{label}: expected at least one polyline, got none.")
     return lines
 
 
@@ -75,32 +77,32 @@ def _check_triangles(value: Any, label: str, count: int) -> np.ndarray:
     try:
         raw = np.asarray(value)
     except (TypeError, ValueError) as error:
-        raise ValueError(f"{label}: expected {what}, got {_describe(value)}.") from error
+        raise InputError(f"{label}: expected {what}, got {_describe(value)}.") from error
     if raw.ndim != 2 or raw.shape[1] != 3 or raw.shape[0] < 1:
-        raise ValueError(f"{label}: expected {what}, got shape {raw.shape}.")
+        raise InputError(f"{label}: expected {what}, got shape {raw.shape}.")
     if raw.dtype.kind in "iu":
         tri = raw.astype(np.int64)
     elif raw.dtype.kind == "f" and np.all(np.isfinite(raw)) and np.all(raw == np.round(raw)):
         tri = raw.astype(np.int64)
     else:
-        raise ValueError(f"{label}: expected integer indices, got values of type {raw.dtype}.")
+        raise InputError(f"{label}: expected integer indices, got values of type {raw.dtype}.")
     if np.any(tri < 0):
-        raise ValueError(f"{label}: expected non-negative integer indices, got {int(tri.min())}.")
+        raise InputError(f"{label}: expected non-negative integer indices, got {int(tri.min())}.")
     if np.any(tri >= count):
-        raise ValueError(f"{label}: expected integer indices below {count}, got {int(tri.max())}.")
+        raise InputError(f"{label}: expected integer indices below {count}, got {int(tri.max())}.")
     repeated = np.flatnonzero((tri[:, 0] == tri[:, 1]) | (tri[:, 1] == tri[:, 2]) | (tri[:, 0] == tri[:, 2]))
     if repeated.size:
         k = int(repeated[0])
-        raise ValueError(f"{label}: expected three distinct corners per triangle, got {tri[k].tolist()} at row {k}.")
+        raise InputError(f"{label}: expected three distinct corners per triangle, got {tri[k].tolist()} at row {k}.")
     return tri
 
 
 def _positive(value: Any, label: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{label}: expected a positive number, got {_describe(value)}.")
+        raise InputError(f"{label}: expected a positive number, got {_describe(value)}.")
     x = float(value)
     if not (np.isfinite(x) and x > 0):
-        raise ValueError(f"{label}: expected a positive number, got {x!r}.")
+        raise InputError(f"{label}: expected a positive number, got {x!r}.")
     return x
 
 
@@ -108,11 +110,11 @@ def _positive_vector(length: int) -> Callable[[Any, str], list[float]]:
     def check(value: Any, label: str) -> list[float]:
         what = f"{length} positive numbers"
         if isinstance(value, (str, bytes, bool)):
-            raise ValueError(f"{label}: expected {what}, got {_describe(value)}.")
+            raise InputError(f"{label}: expected {what}, got {_describe(value)}.")
         array = _float_array(value, label, what)
         if array.shape != (length,) or not np.all(np.isfinite(array)) or np.any(array <= 0):
             shown = array.tolist() if array.size <= 6 else f"shape {array.shape}"
-            raise ValueError(f"{label}: expected {what}, got {shown}.")
+            raise InputError(f"{label}: expected {what}, got {shown}.")
         return [float(x) for x in array]
 
     return check
@@ -123,7 +125,7 @@ def _integer(minimum: int) -> Callable[[Any, str], int]:
         if isinstance(value, float) and value.is_integer():
             value = int(value)
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-            raise ValueError(f"{label}: expected an integer >= {minimum}, got {_describe(value)}.")
+            raise InputError(f"{label}: expected an integer >= {minimum}, got {_describe(value)}.")
         return int(value)
 
     return check
@@ -304,7 +306,7 @@ class Shape:
     {'primitive': 'cube', 'size': 2.0}
     """
 
-    __slots__ = ("_dim", "_polylines", "_vertices", "_triangles", "_spec")
+    __slots__ = ("_dim", "_polylines", "_spec", "_triangles", "_vertices")
 
     def __init__(self) -> None:
         raise TypeError("Build a Shape with Shape.from_polylines, Shape.from_mesh, Shape.primitive or Shape.from_dict.")
@@ -316,7 +318,7 @@ class Shape:
         vertices: np.ndarray | None = None,
         triangles: np.ndarray | None = None,
         spec: tuple[str, dict[str, Any]] | None = None,
-    ) -> "Shape":
+    ) -> Shape:
         """A shape from checked data, without validation."""
         self = object.__new__(cls)
         if polylines is not None:
@@ -336,7 +338,7 @@ class Shape:
     # --- constructors -----------------------------------------------------------------
 
     @classmethod
-    def from_polylines(cls, polylines: Iterable[ArrayLike]) -> "Shape":
+    def from_polylines(cls, polylines: Iterable[ArrayLike]) -> Shape:
         """A planar shape from polylines.
 
         Parameters
@@ -351,7 +353,7 @@ class Shape:
 
         Raises
         ------
-        ValueError
+        InputError
             For no polylines, a polyline of the wrong shape or with fewer
             than two points, or non-finite coordinates.
 
@@ -366,7 +368,7 @@ class Shape:
         return cls._fast(polylines=_check_polylines(polylines, "`polylines`"))
 
     @classmethod
-    def from_mesh(cls, vertices: ArrayLike, triangles: ArrayLike) -> "Shape":
+    def from_mesh(cls, vertices: ArrayLike, triangles: ArrayLike) -> Shape:
         """A spatial shape from a triangle mesh.
 
         Parameters
@@ -384,7 +386,7 @@ class Shape:
 
         Raises
         ------
-        ValueError
+        InputError
             For wrong shapes, non-finite vertices, non-integer or
             out-of-range indices, or a triangle repeating a vertex.
 
@@ -398,7 +400,7 @@ class Shape:
         return cls._fast(vertices=v, triangles=_check_triangles(triangles, "`triangles`", len(v)))
 
     @classmethod
-    def primitive(cls, name: str, **params: Any) -> "Shape":
+    def primitive(cls, name: str, **params: Any) -> Shape:
         """A built-in shape, centred at the origin.
 
         Parameters
@@ -425,7 +427,7 @@ class Shape:
 
         Raises
         ------
-        ValueError
+        InputError
             For an unknown name or parameter, or an invalid parameter value.
 
         Examples
@@ -439,16 +441,18 @@ class Shape:
         return cls._primitive(name, params, "`name`", lambda key: f"`{key}`")
 
     @classmethod
-    def _primitive(cls, name: Any, params: Mapping[str, Any], name_label: str, label: Callable[[str], str]) -> "Shape":
+    def _primitive(cls, name: Any, params: Mapping[str, Any], name_label: str, label: Callable[[str], str]) -> Shape:
         if not isinstance(name, str) or name not in _PRIMITIVES:
             options = ", ".join(repr(n) for n in _PRIMITIVES)
-            raise ValueError(f"{name_label}: expected one of {options}, got {_describe(name)}.")
+            raise InputError(f"{name_label}: expected one of {options}, got {_describe(name)}.")
         dim, builder, spec = _PRIMITIVES[name]
         unknown = sorted(set(params) - set(spec), key=str)
         if unknown:
             allowed = ", ".join(repr(p) for p in spec)
-            raise ValueError(f"{label(str(unknown[0]))}: unknown parameter of {name!r}; expected one of {allowed}.")
-        values = {key: check(params[key], label(key)) if key in params else default for key, (default, check) in spec.items()}
+            raise InputError(f"{label(str(unknown[0]))}: unknown parameter of {name!r}; expected one of {allowed}.")
+        values = {
+            key: check(params[key], label(key)) if key in params else default for key, (default, check) in spec.items()
+        }
         values = {key: list(v) if isinstance(v, list) else v for key, v in values.items()}
         geometry = builder(**values)
         if dim == 2:
@@ -474,11 +478,11 @@ class Shape:
         ('cube', 'box', 'sphere', 'ellipsoid', 'tetrahedron')
         """
         if dim is not None and dim not in (2, 3):
-            raise ValueError(f"`dim`: expected 2, 3 or None, got {_describe(dim)}.")
+            raise InputError(f"`dim`: expected 2, 3 or None, got {_describe(dim)}.")
         return tuple(n for n, (d, _, _) in _PRIMITIVES.items() if dim is None or d == dim)
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any], *, name: str = "shape") -> "Shape":
+    def from_dict(cls, data: Mapping[str, Any], *, name: str = "shape") -> Shape:
         """A shape from its JSON form, as written by :meth:`to_dict`.
 
         Parameters
@@ -496,7 +500,7 @@ class Shape:
 
         Raises
         ------
-        ValueError
+        InputError
             Naming the field and what was expected, e.g.
             "shape.triangles: expected integer indices below 8, got 9."
 
@@ -508,10 +512,10 @@ class Shape:
         >>> Shape.from_dict({"vertices": [[0, 0, 0], [1, 0, 0], [0, 1, 0]], "triangles": [[0, 1, 3]]})
         Traceback (most recent call last):
         ...
-        ValueError: shape.triangles: expected integer indices below 3, got 3.
+        affmotion.errors.InputError: shape.triangles: expected integer indices below 3, got 3.
         """
         if not isinstance(data, Mapping):
-            raise ValueError(f"{name}: expected a mapping (JSON object), got {_describe(data)}.")
+            raise InputError(f"{name}: expected a mapping (JSON object), got {_describe(data)}.")
         keys = set(data)
         forms = {"polylines": {"polylines"}, "mesh": {"vertices", "triangles"}}
         if "primitive" in keys:
@@ -524,15 +528,17 @@ class Shape:
             return cls._fast(vertices=v, triangles=_check_triangles(data["triangles"], f"{name}.triangles", len(v)))
         if "polylines" in keys and len(keys) > 1:
             extra = sorted(str(k) for k in keys - forms["polylines"])
-            raise ValueError(f"{name}: unexpected field {extra[0]!r} beside 'polylines'.")
+            raise InputError(f"{name}: unexpected field {extra[0]!r} beside 'polylines'.")
         if keys & forms["mesh"]:
             missing = sorted(forms["mesh"] - keys)
             if missing:
-                raise ValueError(f"{name}: expected 'vertices' together with 'triangles', {missing[0]!r} is missing.")
+                raise InputError(f"{name}: expected 'vertices' together with 'triangles', {missing[0]!r} is missing.")
             extra = sorted(str(k) for k in keys - forms["mesh"])
-            raise ValueError(f"{name}: unexpected field {extra[0]!r} beside 'vertices' and 'triangles'.")
+            raise InputError(f"{name}: unexpected field {extra[0]!r} beside 'vertices' and 'triangles'.")
         got = ", ".join(repr(str(k)) for k in sorted(keys, key=str)) or "no fields"
-        raise ValueError(f"{name}: expected a field 'polylines', 'vertices' with 'triangles', or 'primitive', got {got}.")
+        raise InputError(
+            f"{name}: expected a field 'polylines', 'vertices' with 'triangles', or 'primitive', got {got}."
+        )
 
     # --- properties -------------------------------------------------------------------
 
@@ -629,10 +635,10 @@ class Shape:
     def __reduce__(self) -> tuple[Any, ...]:
         return (Shape._fast, (self._polylines, self._vertices, self._triangles, self._spec))
 
-    def __copy__(self) -> "Shape":
+    def __copy__(self) -> Shape:
         return self  # immutable
 
-    def __deepcopy__(self, memo: dict[int, Any]) -> "Shape":
+    def __deepcopy__(self, memo: dict[int, Any]) -> Shape:
         return self
 
     def __setattr__(self, key: str, value: Any) -> None:

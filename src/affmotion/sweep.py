@@ -25,7 +25,8 @@ from numpy.typing import ArrayLike
 from scipy.interpolate import BSpline
 
 from . import _bspline
-from ._validation import check_array, check_positive_int, check_in_domain
+from ._validation import check_array, check_in_domain, check_positive_int
+from .errors import InputError
 from .motion import AffineSplineMotion
 
 __all__ = ["NurbsCurve", "SweepSurface", "as_profile", "sweep"]
@@ -56,7 +57,13 @@ def _evaluate_curve(knots: np.ndarray, degree: int, net: np.ndarray, x: np.ndarr
 
 
 def _evaluate_surface(
-    knots_u: np.ndarray, degree_u: int, knots_t: np.ndarray, degree_t: int, net: np.ndarray, u: np.ndarray, t: np.ndarray
+    knots_u: np.ndarray,
+    degree_u: int,
+    knots_t: np.ndarray,
+    degree_t: int,
+    net: np.ndarray,
+    u: np.ndarray,
+    t: np.ndarray,
 ) -> np.ndarray:
     """Points (m, d) of the surface with homogeneous net (n_u, n_t, d+1) at the pairs (u, t), each (m,)."""
     iu, bu = _basis(knots_u, degree_u, u)
@@ -88,14 +95,14 @@ def _lift(points: np.ndarray, dim: int) -> np.ndarray:
 def _check_knots(knots: ArrayLike, degree: int, count: int, name: str) -> np.ndarray:
     t = check_array(knots, name, ndim=1)
     if t.size != count + degree + 1:
-        raise ValueError(
+        raise InputError(
             f"Expected `{name}` to have n + degree + 1 = {count + degree + 1} entries for {count} control points "
             f"of degree {degree}, got {t.size}."
         )
     if np.any(np.diff(t) < 0):
-        raise ValueError(f"Expected `{name}` to be non-decreasing.")
+        raise InputError(f"Expected `{name}` to be non-decreasing.")
     if not t[degree] < t[count]:
-        raise ValueError(f"Expected `{name}` to span a domain [knots[degree], knots[n]] of positive length.")
+        raise InputError(f"Expected `{name}` to span a domain [knots[degree], knots[n]] of positive length.")
     return t
 
 
@@ -128,7 +135,7 @@ class NurbsCurve:
 
     Raises
     ------
-    ValueError
+    InputError
         On shapes that do not fit, decreasing knots, an empty domain, or
         weights that are not positive.
 
@@ -148,19 +155,21 @@ class NurbsCurve:
     array([2., 2., 2., 2., 2., 2., 2.])
     """
 
-    __slots__ = ("_control_points", "_weights", "_knots", "_degree")
+    __slots__ = ("_control_points", "_degree", "_knots", "_weights")
 
     def __init__(self, control_points: ArrayLike, weights: ArrayLike | None, knots: ArrayLike, degree: int) -> None:
         p = check_positive_int(degree, "degree", minimum=1)
         c = check_array(control_points, "control_points", ndim=2)
         n, d = c.shape
         if d < 1 or n < p + 1:
-            raise ValueError(f"Expected `control_points` to have shape (n, d) with n >= degree + 1 = {p + 1}, got {c.shape}.")
+            raise InputError(
+                f"Expected `control_points` to have shape (n, d) with n >= degree + 1 = {p + 1}, got {c.shape}."
+            )
         w = None
         if weights is not None:
             w = check_array(weights, "weights", shape=(n,))
             if np.any(w <= 0):
-                raise ValueError(f"Expected positive `weights`, got a minimum of {np.min(w)!r}.")
+                raise InputError(f"Expected positive `weights`, got a minimum of {np.min(w)!r}.")
         t = _check_knots(knots, p, n, "knots")
         self._init(c, w, t, p)
 
@@ -171,31 +180,35 @@ class NurbsCurve:
         object.__setattr__(self, "_degree", int(p))
 
     @classmethod
-    def construct_fast(cls, control_points: np.ndarray, weights: np.ndarray | None, knots: np.ndarray, degree: int) -> "NurbsCurve":
+    def construct_fast(
+        cls, control_points: np.ndarray, weights: np.ndarray | None, knots: np.ndarray, degree: int
+    ) -> NurbsCurve:
         """Build a curve without validation, for internal calls on checked data."""
         self = cls.__new__(cls)
         self._init(control_points, weights, knots, degree)
         return self
 
     @classmethod
-    def from_bspline(cls, spline: BSpline) -> "NurbsCurve":
+    def from_bspline(cls, spline: BSpline) -> NurbsCurve:
         """The (non-rational) curve of a SciPy spline with coefficients of shape (n, d).
 
         Raises
         ------
-        ValueError
+        InputError
             For scalar splines or coefficients of more than two axes.
         """
         if not isinstance(spline, BSpline):
-            raise ValueError(f"Expected a scipy.interpolate.BSpline, got {type(spline).__name__}.")
+            raise InputError(f"Expected a scipy.interpolate.BSpline, got {type(spline).__name__}.")
         t, c, k = np.asarray(spline.t, dtype=float), np.asarray(spline.c, dtype=float), int(spline.k)
         n = t.size - k - 1
         if c.ndim != 2:
-            raise ValueError(f"Expected the profile spline's coefficients to have shape (n, d) of points, got {c.shape}.")
+            raise InputError(
+                f"Expected the profile spline's coefficients to have shape (n, d) of points, got {c.shape}."
+            )
         return cls(c[:n], None, t, k)
 
     @classmethod
-    def circle(cls, radius: float = 1.0, center: ArrayLike = (0.0, 0.0)) -> "NurbsCurve":
+    def circle(cls, radius: float = 1.0, center: ArrayLike = (0.0, 0.0)) -> NurbsCurve:
         """The exact full circle as a rational quadratic NURBS (9 control points, 4 arcs).
 
         Parameters
@@ -213,10 +226,10 @@ class NurbsCurve:
         """
         r = float(radius)
         if not (np.isfinite(r) and r > 0):
-            raise ValueError(f"Expected a positive `radius`, got {radius!r}.")
+            raise InputError(f"Expected a positive `radius`, got {radius!r}.")
         m = check_array(center, "center", ndim=1)
         if m.size not in (2, 3):
-            raise ValueError(f"Expected `center` to have shape (2,) or (3,), got {m.shape}.")
+            raise InputError(f"Expected `center` to have shape (2,) or (3,), got {m.shape}.")
         square = np.array([[1, 0], [1, 1], [0, 1], [-1, 1], [-1, 0], [-1, -1], [0, -1], [1, -1], [1, 0]], dtype=float)
         points = _lift(r * square, m.size) + m
         weights = np.tile([1.0, np.sqrt(0.5)], 5)[:9]
@@ -292,7 +305,7 @@ def as_profile(profile: Any) -> NurbsCurve:
 
     Raises
     ------
-    ValueError
+    InputError
         For anything else; for a tuple, as :class:`NurbsCurve` does.
     """
     if isinstance(profile, NurbsCurve):
@@ -301,7 +314,7 @@ def as_profile(profile: Any) -> NurbsCurve:
         return NurbsCurve.from_bspline(profile)
     if isinstance(profile, (tuple, list)) and len(profile) == 4:
         return NurbsCurve(*profile)
-    raise ValueError(
+    raise InputError(
         "Expected `profile` to be a scipy.interpolate.BSpline, a NurbsCurve or a tuple "
         f"(control_points, weights, knots, degree), got {type(profile).__name__}."
     )
@@ -331,7 +344,7 @@ class SweepSurface:
 
     Raises
     ------
-    ValueError
+    InputError
         On shapes that do not fit, decreasing knots, empty domains or
         weights that are not positive.
 
@@ -358,7 +371,7 @@ class SweepSurface:
     ((6, 3), (4, 3))
     """
 
-    __slots__ = ("_control_points", "_weights", "_knots_u", "_knots_t", "_degree_u", "_degree_t")
+    __slots__ = ("_control_points", "_degree_t", "_degree_u", "_knots_t", "_knots_u", "_weights")
 
     def __init__(
         self,
@@ -374,7 +387,7 @@ class SweepSurface:
         c = check_array(control_points, "control_points", ndim=3)
         n_u, n_t, d = c.shape
         if d < 1 or n_u < p + 1 or n_t < q + 1:
-            raise ValueError(
+            raise InputError(
                 f"Expected `control_points` to have shape (n_u, n_t, d) with n_u >= degree_u + 1 = {p + 1} "
                 f"and n_t >= degree_t + 1 = {q + 1}, got {c.shape}."
             )
@@ -382,22 +395,32 @@ class SweepSurface:
         if weights is not None:
             w = check_array(weights, "weights", shape=(n_u, n_t))
             if np.any(w <= 0):
-                raise ValueError(f"Expected positive `weights`, got a minimum of {np.min(w)!r}.")
+                raise InputError(f"Expected positive `weights`, got a minimum of {np.min(w)!r}.")
         tu = _check_knots(knots_u, p, n_u, "knots_u")
         tt = _check_knots(knots_t, q, n_t, "knots_t")
         self._init(c, w, tu, tt, p, q)
 
     def _init(self, c: np.ndarray, w: np.ndarray | None, tu: np.ndarray, tt: np.ndarray, p: int, q: int) -> None:
-        for name, value in (("_control_points", _frozen(c)), ("_weights", None if w is None else _frozen(w)),
-                            ("_knots_u", _frozen(tu)), ("_knots_t", _frozen(tt)),
-                            ("_degree_u", int(p)), ("_degree_t", int(q))):
+        for name, value in (
+            ("_control_points", _frozen(c)),
+            ("_weights", None if w is None else _frozen(w)),
+            ("_knots_u", _frozen(tu)),
+            ("_knots_t", _frozen(tt)),
+            ("_degree_u", int(p)),
+            ("_degree_t", int(q)),
+        ):
             object.__setattr__(self, name, value)
 
     @classmethod
     def construct_fast(
-        cls, control_points: np.ndarray, weights: np.ndarray | None, knots_u: np.ndarray, knots_t: np.ndarray,
-        degree_u: int, degree_t: int,
-    ) -> "SweepSurface":
+        cls,
+        control_points: np.ndarray,
+        weights: np.ndarray | None,
+        knots_u: np.ndarray,
+        knots_t: np.ndarray,
+        degree_u: int,
+        degree_t: int,
+    ) -> SweepSurface:
         """Build a surface without validation, for internal calls on checked data."""
         self = cls.__new__(cls)
         self._init(control_points, weights, knots_u, knots_t, degree_u, degree_t)
@@ -471,7 +494,7 @@ class SweepSurface:
 
         Raises
         ------
-        ValueError
+        InputError
             For parameters outside the domains or shapes that do not broadcast.
         """
         x = check_in_domain(u, self.domain_u, "u")
@@ -479,7 +502,9 @@ class SweepSurface:
         try:
             x, y = np.broadcast_arrays(x, y)
         except ValueError:
-            raise ValueError(f"Expected `u` and `t` to broadcast together, got shapes {x.shape} and {y.shape}.") from None
+            raise InputError(
+                f"Expected `u` and `t` to broadcast together, got shapes {x.shape} and {y.shape}."
+            ) from None
         net = _homogeneous(self._control_points, self._weights)
         out = _evaluate_surface(self._knots_u, self._degree_u, self._knots_t, self._degree_t, net, x.ravel(), y.ravel())
         return out.reshape(x.shape + (self.dim,))
@@ -510,7 +535,9 @@ class SweepSurface:
         t = np.linspace(*self.domain_t, nt)
         net = _homogeneous(self._control_points, self._weights)
         uu, tt = np.meshgrid(u, t, indexing="ij")
-        points = _evaluate_surface(self._knots_u, self._degree_u, self._knots_t, self._degree_t, net, uu.ravel(), tt.ravel())
+        points = _evaluate_surface(
+            self._knots_u, self._degree_u, self._knots_t, self._degree_t, net, uu.ravel(), tt.ravel()
+        )
         return _lift(points, 3), _grid_triangles(nu, nt)
 
     def __setattr__(self, name: str, value: Any) -> None:
@@ -550,7 +577,7 @@ def sweep(motion: AffineSplineMotion, profile: Any) -> SweepSurface:
 
     Raises
     ------
-    ValueError
+    InputError
         For a profile of another dimension than the motion's (other than a
         planar profile in space), or a profile that is not a curve.
 
@@ -570,11 +597,11 @@ def sweep(motion: AffineSplineMotion, profile: Any) -> SweepSurface:
     (array([1., 1., 1., 1., 1.]), array([1.5, 1.5, 1.5, 1.5, 1.5]))
     """
     if not isinstance(motion, AffineSplineMotion):
-        raise ValueError(f"Expected `motion` to be an AffineSplineMotion, got {type(motion).__name__}.")
+        raise InputError(f"Expected `motion` to be an AffineSplineMotion, got {type(motion).__name__}.")
     curve = as_profile(profile)
     d, dp = motion.dim, curve.dim
     if dp != d and not (dp == 2 and d == 3):
-        raise ValueError(
+        raise InputError(
             f"The `profile` has points of dimension {dp} but the `motion` acts in dimension {d}: "
             "give a profile of the motion's dimension (or a planar one for a spatial motion, lifted to z = 0)."
         )
