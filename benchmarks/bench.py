@@ -281,8 +281,8 @@ def evaluation(samples: int, repeats: int):
         # In chunks of 100 000: one call for all 10^6 would time the page faults
         # of a fresh 128 MB result more than the evaluation.
         chunks = np.array_split(t, max(1, samples // 100_000))
-        motion.motion(chunks[0])
-        seconds, _ = median_time(lambda: [motion.motion(chunk) for chunk in chunks], max(repeats, 5))
+        motion(chunks[0])
+        seconds, _ = median_time(lambda: [motion(chunk) for chunk in chunks], max(repeats, 5))
         fps = samples / seconds
         ours = ours or fps
         rows.append([name, fps, seconds * 1e6 / samples, ours / fps])

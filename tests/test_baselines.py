@@ -66,7 +66,7 @@ def test_every_keyframe_is_met(name, d, times):
         t = given
     assert motion.domain == (t[0], t[-1])
     assert motion.dim == d
-    assert np.max(np.abs(motion.motion(t) - keys.matrices)) <= 1e-10
+    assert np.max(np.abs(motion(t) - keys.matrices)) <= 1e-10
 
 
 @pytest.mark.parametrize("name", ["fig1", "fig2", "fig3", "fig4", "fig5", "fig7"])
@@ -75,7 +75,7 @@ def test_paper_examples_are_met(name, method):
     ex = examples.get(name)
     motion = BUILDERS[method](ex.keyframes)
     t = np.arange(len(ex.keyframes), dtype=float) if ex.keyframes.times is None else ex.keyframes.times
-    assert np.max(np.abs(motion.motion(t) - ex.keyframes.matrices)) <= 1e-10
+    assert np.max(np.abs(motion(t) - ex.keyframes.matrices)) <= 1e-10
 
 
 @pytest.mark.parametrize("name, d", CASES)
@@ -92,7 +92,7 @@ def test_derivatives_match_differences(name, d):
     assert relative_error(second, derivative(lambda x: motion.linear(x, 1), t)) <= 1e-8
     assert relative_error(motion.translation(t, 2), derivative(lambda x: motion.translation(x, 1), t)) <= 1e-8
     # motion() and rows() carry the same derivatives, with a zero last row.
-    m2 = motion.motion(t, 2)
+    m2 = motion(t, 2)
     assert np.allclose(m2[:, :d, :d], second) and np.all(m2[:, d] == 0)
     assert np.allclose(motion.rows(t, 1)[..., :d], first)
 
@@ -127,7 +127,7 @@ def test_componentwise_is_the_cubic_interpolant():
     motion = componentwise(keys, bc="not-a-knot")
     assert isinstance(motion, AffineSplineMotion)
     t = np.linspace(*motion.domain, 41)
-    assert np.allclose(motion.motion(t), interpolate(keys, bc="not-a-knot").motion(t), atol=1e-14)
+    assert np.allclose(motion(t), interpolate(keys, bc="not-a-knot")(t), atol=1e-14)
     pair = Keyframes(linear=[np.eye(2), [[2.0, 1.0], [0.0, 3.0]]], times=[0.0, 2.0])
     s = np.linspace(0.0, 2.0, 9)[:, None, None]
     expected = (1 - s / 2) * np.eye(2) + s / 2 * np.array([[2.0, 1.0], [0.0, 3.0]])
@@ -263,7 +263,7 @@ def test_polar_handles_reflected_keyframes_consistently(d):
     keys = Keyframes(linear=linear, translation=keys.translation, times=keys.times)
     motion = polar(keys)
     assert motion.reflected.tolist() == [False, False, False, True, True]
-    assert np.max(np.abs(motion.motion(keys.times) - keys.matrices)) <= 1e-10
+    assert np.max(np.abs(motion(keys.times) - keys.matrices)) <= 1e-10
     u, _ = motion.factors(np.linspace(*motion.domain, 51))
     assert np.max(np.abs(np.swapaxes(u, 1, 2) @ u - np.eye(d))) <= 1e-12
     assert np.allclose(np.linalg.det(u), 1.0)
@@ -292,7 +292,7 @@ def test_matrix_log_says_when_there_is_no_real_logarithm():
     assert np.allclose(motion.linear(0.5), rot2((np.pi - 1e-3) / 2), atol=1e-12)
     # and in four dimensions
     keys = Keyframes(linear=[np.eye(4), scipy.linalg.expm(0.3 * np.random.default_rng(0).normal(size=(4, 4)))])
-    assert np.max(np.abs(matrix_log(keys).motion([0.0, 1.0]) - keys.matrices)) <= 1e-12
+    assert np.max(np.abs(matrix_log(keys)([0.0, 1.0]) - keys.matrices)) <= 1e-12
 
 
 # --- options and validation ---------------------------------------------------------------------
@@ -312,7 +312,7 @@ def test_end_conditions(name):
     else:
         assert np.allclose(clamped.logarithm([lo, hi], 1), 0.0, atol=1e-12)
     knot = BUILDERS[name](keys, bc="not-a-knot")
-    assert np.max(np.abs(knot.motion(keys.times) - keys.matrices)) <= 1e-10
+    assert np.max(np.abs(knot(keys.times) - keys.matrices)) <= 1e-10
 
 
 @pytest.mark.parametrize("name", list(BUILDERS))
@@ -327,7 +327,7 @@ def test_validation(name):
         build(keys, times=[0.0, 1.0])
     motion = build(keys)
     with pytest.raises(ValueError, match="inside the domain"):
-        motion.motion(keys.times[-1] + 0.1)
+        motion(keys.times[-1] + 0.1)
     with pytest.raises(ValueError, match="contains NaN"):
         motion.linear([np.nan])
 
@@ -337,11 +337,11 @@ def test_shapes_nu_and_immutability(name):
     d = 3
     motion = BUILDERS[name](random_keyframes(16, d))
     lo, hi = motion.domain
-    assert motion.motion(lo).shape == (d + 1, d + 1)
-    assert motion.motion(np.full((2, 3), lo)).shape == (2, 3, d + 1, d + 1)
+    assert motion(lo).shape == (d + 1, d + 1)
+    assert motion(np.full((2, 3), lo)).shape == (2, 3, d + 1, d + 1)
     assert motion.linear(np.empty(0), 2).shape == (0, d, d)
     assert motion.translation([lo, hi]).shape == (2, d)
-    assert motion.motion(lo)[d, d] == 1.0 and motion.motion(lo, 1)[d, d] == 0.0
+    assert motion(lo)[d, d] == 1.0 and motion(lo, 1)[d, d] == 0.0
     with pytest.raises(ValueError, match="Expected `nu` to be 0, 1 or 2"):
         motion.linear(lo, 3)
     with pytest.raises(AttributeError):

@@ -34,7 +34,7 @@ def test_optimize_writes_a_motion_that_meets_the_keyframes(workspace, capsys):
     result = load_motion(out)
     info = load_motion_info(out)
     expected = examples.get("fig3").keyframes.matrices
-    assert np.max(np.abs(result.motion(info["keyframe_times"]) - expected)) < 1e-12
+    assert np.max(np.abs(result(info["keyframe_times"]) - expected)) < 1e-12
     assert info["value"] >= info["lower_bound"] > 0
     assert info["options"]["refine"] == "adaptive"
 

@@ -147,7 +147,7 @@ def test_only_times_and_bc_reach_the_baselines():
     assert np.allclose(table.times, parameterize(keys, "centripetal"))
     expected = polar(keys, times="centripetal", bc="clamped")
     t = np.linspace(*expected.domain, 11)
-    assert np.allclose(table["polar"].motion.motion(t), expected.motion(t))
+    assert np.allclose(table["polar"].motion(t), expected(t))
     assert (table.samples, table.speed_samples) == (101, 100)
 
 

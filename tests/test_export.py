@@ -309,7 +309,7 @@ def test_usd_affine_transform_matches_motion(tmp_path: Path, suffix: str) -> Non
     assert samples == list(range(16))
     for frame in samples:
         theirs = np.array(xform.ComputeLocalToWorldTransform(Usd.TimeCode(frame)))
-        ours = motion.motion(0.5 + frame / fps).T  # USD: row vectors
+        ours = motion(0.5 + frame / fps).T  # USD: row vectors
         assert relative_error(theirs, ours) <= 1e-12, frame
     mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/affmotion/motion/object"))
     np.testing.assert_allclose(np.array(mesh.GetPointsAttr().Get()), vertices, rtol=1e-7)
@@ -335,7 +335,7 @@ def test_usd_fractional_last_frame_and_planar_motion(tmp_path: Path) -> None:
     frames, times = frame_times(motion.domain, 20)
     for frame, t in zip(frames, times):
         m = np.array(xform.ComputeLocalToWorldTransform(Usd.TimeCode(frame))).T
-        h = motion.motion(t)
+        h = motion(t)
         assert relative_error(m[np.ix_([0, 1, 3], [0, 1, 3])], h) <= 1e-12
         np.testing.assert_array_equal(m[2], [0, 0, 1, 0])
         np.testing.assert_array_equal(m[:, 2], [0, 0, 1, 0])
@@ -355,7 +355,7 @@ def test_usd_rigid_translate_orient(tmp_path: Path) -> None:
     frames, times = frame_times(motion.domain, 24)
     for frame, t in zip(frames, times):
         theirs = np.array(xform.ComputeLocalToWorldTransform(Usd.TimeCode(frame)))
-        assert relative_error(theirs, rigid.motion(t).T) <= 1e-12, frame
+        assert relative_error(theirs, rigid(t).T) <= 1e-12, frame
     assert stage.GetRootLayer().customLayerData["affmotion"]["motion"] == "rigidified"
 
 
@@ -377,7 +377,7 @@ def test_usd_errors(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
         export_usd(flip, vertices, triangles, tmp_path / "x.usda", fps=4, rigid=True)
     with pytest.raises(ValueError, match=r"use \.usda, \.usdc, \.usd"):
         export_usd(flip, vertices, triangles, tmp_path / "x.usdz")
-    with pytest.raises(ValueError, match="motion protocol"):
+    with pytest.raises(ValueError, match="to be a motion"):
         export_usd(object(), vertices, triangles, tmp_path / "x.usda")
     monkeypatch.setitem(sys.modules, "pxr.Usd", None)
     with pytest.raises(ImportError, match=r"pip install 'affmotion\[usd\]'"):
@@ -441,7 +441,7 @@ def test_gltf_rigid_animation(tmp_path: Path, suffix: str) -> None:
     frames, t = frame_times(motion.domain, 12)
     np.testing.assert_allclose(times, frames / 12, rtol=1e-7)
     rigid = rigidify(motion)
-    expected = rigid.motion(t)
+    expected = rigid(t)
     np.testing.assert_allclose(
         values["translation"], expected[:, :3, 3], rtol=1e-6, atol=1e-6 * np.abs(expected[:, :3, 3]).max()
     )

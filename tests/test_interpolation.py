@@ -73,7 +73,7 @@ def test_keyframes_met_and_knots(bc, degree):
     times = _random_times(8 + degree, M)
     motion = interpolate(keys, degree, times=times, bc=bc)
     assert motion.degree == degree
-    values = motion.motion(times)
+    values = motion(times)
     assert np.abs(values - keys.matrices).max() <= 1e-12 * _scale(keys)
     # a knot at every parameter value, each interior one simple
     expected_knots = np.r_[[times[0]] * (degree + 1), times[1:-1], [times[-1]] * (degree + 1)]
@@ -93,7 +93,7 @@ def test_interpolates_random(seed, M, d, bc):
     times = _random_times(seed, M)
     motion = interpolate(keys.with_times(times), bc=bc)  # times from the keyframes
     assert motion.domain == (times[0], times[-1])
-    assert np.abs(motion.motion(times) - keys.matrices).max() <= 1e-12 * _scale(keys)
+    assert np.abs(motion(times) - keys.matrices).max() <= 1e-12 * _scale(keys)
     assert np.all(np.isin(times, motion.knots))
 
 
@@ -115,7 +115,7 @@ def test_c2_but_not_c3(bc):
         third_jumps.append(np.abs(left - right).max())
         # central differences agree with the exact limits: the second derivative does not jump
         h = 1e-7
-        assert np.abs(motion.motion(tau - h, 2) - motion.motion(tau + h, 2)).max() <= 1e-5 * sizes[2]
+        assert np.abs(motion(tau - h, 2) - motion(tau + h, 2)).max() <= 1e-5 * sizes[2]
     third_jumps = np.array(third_jumps)
     if bc == "not-a-knot":
         # not-a-knot: the third derivative is continuous at the second and second-last keyframe
@@ -132,10 +132,10 @@ def test_natural_and_clamped_end_conditions_cubic():
     clamped = interpolate(keys, times=times, bc="clamped")
     ends = times[[0, -1]]
     size = _scale(keys)
-    assert np.abs(natural.motion(ends, 2)).max() <= 1e-11 * size
-    assert np.abs(clamped.motion(ends, 1)).max() <= 1e-11 * size
-    assert np.abs(natural.motion(ends, 1)).max() > 1e-3  # so the checks can fail
-    assert np.abs(clamped.motion(ends, 2)).max() > 1e-3
+    assert np.abs(natural(ends, 2)).max() <= 1e-11 * size
+    assert np.abs(clamped(ends, 1)).max() <= 1e-11 * size
+    assert np.abs(natural(ends, 1)).max() > 1e-3  # so the checks can fail
+    assert np.abs(clamped(ends, 2)).max() > 1e-3
 
 
 def test_two_keyframes_natural_is_linear():
@@ -144,7 +144,7 @@ def test_two_keyframes_natural_is_linear():
     x = np.linspace(1, 3, 11)
     s = (x - 1) / 2
     expected = (1 - s)[:, None, None] * keys.matrices[0] + s[:, None, None] * keys.matrices[1]
-    assert np.abs(motion.motion(x) - expected).max() <= 1e-13 * _scale(keys)
+    assert np.abs(motion(x) - expected).max() <= 1e-13 * _scale(keys)
 
 
 # --- other degrees ---------------------------------------------------------------------------
@@ -159,11 +159,11 @@ def test_degree_one_piecewise_linear(M):
     assert np.abs(motion.coefficients - keys.coefficients).max() <= 1e-14 * _scale(keys)
     mids = 0.5 * (times[:-1] + times[1:])
     expected = 0.5 * (keys.matrices[:-1] + keys.matrices[1:])
-    assert np.abs(motion.motion(mids) - expected).max() <= 1e-13 * _scale(keys)
+    assert np.abs(motion(mids) - expected).max() <= 1e-13 * _scale(keys)
     # at a quarter of each interval: 3/4 of the left one and 1/4 of the right one
     quarters = 0.75 * times[:-1] + 0.25 * times[1:]
     expected = 0.75 * keys.matrices[:-1] + 0.25 * keys.matrices[1:]
-    assert np.abs(motion.motion(quarters) - expected).max() <= 1e-13 * _scale(keys)
+    assert np.abs(motion(quarters) - expected).max() <= 1e-13 * _scale(keys)
     for bc in ("natural", "not-a-knot", "clamped"):  # ignored for degree 1
         np.testing.assert_array_equal(interpolate(keys, 1, times=times, bc=bc).coefficients, motion.coefficients)
 
@@ -177,14 +177,14 @@ def test_degree_five(bc, M):
     motion = interpolate(keys, 5, times=times, bc=bc)
     assert motion.degree == 5
     size = _scale(keys)
-    assert np.abs(motion.motion(times) - keys.matrices).max() <= 1e-12 * size
+    assert np.abs(motion(times) - keys.matrices).max() <= 1e-12 * size
     ends = times[[0, -1]]
     orders = (3, 4) if bc == "natural" else (1, 2)
     rng = np.random.default_rng(62)
     x = rng.uniform(times[0], times[-1], 300)
     for nu in orders:
         scale_nu = max(1.0, np.abs(motion.rows(x, nu)).max())
-        assert np.abs(motion.motion(ends, nu)).max() <= 1e-10 * scale_nu
+        assert np.abs(motion(ends, nu)).max() <= 1e-10 * scale_nu
     # per entry, SciPy with the same end conditions
     conditions = [(nu, 0.0) for nu in orders]
     for r in range(d):
@@ -202,7 +202,7 @@ def test_degree_five(bc, M):
 def test_degree_five_not_a_knot():
     keys = _keys(70, 8, 2)
     motion = interpolate(keys, 5, bc="not-a-knot")
-    assert np.abs(motion.motion(np.arange(8.0)) - keys.matrices).max() <= 1e-12 * _scale(keys)
+    assert np.abs(motion(np.arange(8.0)) - keys.matrices).max() <= 1e-12 * _scale(keys)
     np.testing.assert_array_equal(motion.knots, np.r_[[0.0] * 6, np.arange(1.0, 7.0), [7.0] * 6])
 
 
@@ -218,7 +218,7 @@ def test_times_as_method(method):
     np.testing.assert_array_equal(motion.knots, explicit.knots)
     np.testing.assert_array_equal(motion.coefficients, explicit.coefficients)
     assert np.all(np.isin(expected_times, motion.knots))
-    assert np.abs(motion.motion(expected_times) - keys.matrices).max() <= 1e-12 * _scale(keys)
+    assert np.abs(motion(expected_times) - keys.matrices).max() <= 1e-12 * _scale(keys)
     # the string wins over the keyframes' own times
     other = interpolate(keys.with_times(np.arange(6.0) * 10), times=method)
     np.testing.assert_array_equal(other.knots, motion.knots)
@@ -241,7 +241,7 @@ def test_clamped_end_derivatives(d):
     size = max(_scale(keys), np.abs(start).max(), np.abs(end).max())
     assert np.abs(motion.rows(times[0], 1) - start).max() <= 1e-11 * size
     assert np.abs(motion.rows(times[-1], 1) - end).max() <= 1e-11 * size
-    assert np.abs(motion.motion(times) - keys.matrices).max() <= 1e-12 * _scale(keys)
+    assert np.abs(motion(times) - keys.matrices).max() <= 1e-12 * _scale(keys)
     # per entry against SciPy
     x = rng.uniform(times[0], times[-1], 200)
     for r in range(d):
@@ -255,8 +255,8 @@ def test_clamped_end_derivatives(d):
     hom_start[:d], hom_end[:d] = start, end
     homog = interpolate(keys, times=times, bc="clamped", end_derivatives=(hom_start, hom_end))
     np.testing.assert_array_equal(homog.coefficients, motion.coefficients)
-    assert np.abs(homog.motion(times[0], 1) - hom_start).max() <= 1e-11 * size
-    assert np.abs(homog.motion(times[-1], 1) - hom_end).max() <= 1e-11 * size
+    assert np.abs(homog(times[0], 1) - hom_start).max() <= 1e-11 * size
+    assert np.abs(homog(times[-1], 1) - hom_end).max() <= 1e-11 * size
     # zero end derivatives are the default for clamped
     zero = interpolate(keys, times=times, bc="clamped", end_derivatives=(np.zeros((d, d + 1)),) * 2)
     np.testing.assert_allclose(zero.coefficients, interpolate(keys, times=times, bc="clamped").coefficients, atol=1e-14)
@@ -272,7 +272,7 @@ def test_clamped_end_derivatives_degree_five():
     for order in (1, 2):
         assert np.abs(motion.rows(0.0, order) - start[order - 1]).max() <= 1e-10 * size
         assert np.abs(motion.rows(4.0, order) - end[order - 1]).max() <= 1e-10 * size
-    assert np.abs(motion.motion(np.arange(5.0)) - keys.matrices).max() <= 1e-12 * _scale(keys)
+    assert np.abs(motion(np.arange(5.0)) - keys.matrices).max() <= 1e-12 * _scale(keys)
     with pytest.raises(ValueError, match=r"`end_derivatives\[0\]` to have shape \(2, d, d\+1\)"):
         interpolate(keys, 5, bc="clamped", end_derivatives=(start[0], end))
 

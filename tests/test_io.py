@@ -231,10 +231,10 @@ def test_sample_times_and_text():
             sample_times((0.0, 1.0), **bad)
     motion = AffineSplineMotion.bezier([np.eye(3), np.diag([2.0, 1.0, 1.0])])
     t = np.array([0.0, 0.5])
-    csv_text = samples_to_text(t, motion.motion(t), ".csv").splitlines()
+    csv_text = samples_to_text(t, motion(t), ".csv").splitlines()
     assert csv_text[0].startswith("frame,t,m00,m01,m02")
     assert csv_text[2].split(",")[2] == "1.5"
-    data = json.loads(samples_to_text(t, motion.motion(t), ".json"))
-    assert np.array_equal(data["matrices"], motion.motion(t))
+    data = json.loads(samples_to_text(t, motion(t), ".json"))
+    assert np.array_equal(data["matrices"], motion(t))
     with pytest.raises(ValueError, match="use .csv or .json"):
-        samples_to_text(t, motion.motion(t), ".txt")
+        samples_to_text(t, motion(t), ".txt")

@@ -67,7 +67,7 @@ def test_gram_derivatives_match_differences(build):
 
 def test_gram_validation():
     motion = componentwise(random_keyframes(23, 2))
-    with pytest.raises(ValueError, match="motion protocol.*lacks motion, linear, translation, domain, dim"):
+    with pytest.raises(ValueError, match="to be a motion .*lacks __call__, linear, translation, domain, dim"):
         gram(np.eye(3), [0.0])
     with pytest.raises(ValueError, match=r"Expected `test_vectors` to have shape \(…, 2\)"):
         gram(motion, [0.0], np.eye(3))
@@ -111,7 +111,10 @@ class _Generic:
     def __init__(self, motion):
         self._m = motion
         self.domain, self.dim = motion.domain, motion.dim
-        self.motion, self.linear, self.translation = motion.motion, motion.linear, motion.translation
+        self.linear, self.translation = motion.linear, motion.translation
+
+    def __call__(self, t, nu=0):
+        return self._m(t, nu)
 
 
 def test_quadrature_without_breakpoints_still_converges():
@@ -165,7 +168,7 @@ def test_rigidity_validation():
         rigidity(motion, method="simpson")
     with pytest.raises(ValueError, match="test vectors are in R\\^3, the motion in R\\^2"):
         rigidity(motion, test_vectors=np.eye(3))
-    with pytest.raises(ValueError, match="motion protocol"):
+    with pytest.raises(ValueError, match="to be a motion"):
         rigidity("not a motion")
     with pytest.raises(ValueError, match="Expected `epsrel` in"):
         rigidity(motion, epsrel=0.0)
@@ -228,7 +231,7 @@ class _Mirror:
     def translation(self, t, nu=0):
         return np.zeros(np.shape(t) + (2,))
 
-    def motion(self, t, nu=0):
+    def __call__(self, t, nu=0):
         out = np.zeros(np.shape(t) + (3, 3))
         out[..., :2, :2] = self.linear(t, nu)
         out[..., 2, 2] = 1.0 if nu == 0 else 0.0
@@ -291,7 +294,7 @@ def test_report_on_the_paper_examples():
 
 def test_report_validation():
     motion = polar(random_keyframes(37, 2))
-    with pytest.raises(ValueError, match="motion protocol"):
+    with pytest.raises(ValueError, match="to be a motion"):
         report(object())
     with pytest.raises(ValueError, match="keyframes are in R\\^3, the motion in R\\^2"):
         report(motion, random_keyframes(37, 3))

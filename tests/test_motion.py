@@ -127,12 +127,12 @@ def test_immutable_and_copied():
     coefficients = rng.normal(size=(6, 2, 3))
     saved_knots, saved_coefficients = knots.copy(), coefficients.copy()
     motion = AffineSplineMotion(knots, coefficients, 3)
-    values = motion.motion(np.linspace(0, 1, 11))
+    values = motion(np.linspace(0, 1, 11))
     knots[4] = 0.1
     coefficients[...] = 0.0
     np.testing.assert_array_equal(motion.knots, saved_knots)
     np.testing.assert_array_equal(motion.coefficients, saved_coefficients)
-    np.testing.assert_array_equal(motion.motion(np.linspace(0, 1, 11)), values)
+    np.testing.assert_array_equal(motion(np.linspace(0, 1, 11)), values)
     assert not motion.knots.flags.writeable
     assert not motion.coefficients.flags.writeable
     with pytest.raises(ValueError):
@@ -151,7 +151,7 @@ def test_bspline_property():
     np.testing.assert_array_equal(spline.t, knots)
     x = rng.uniform(0, 1, size=50)
     np.testing.assert_allclose(spline(x), motion.rows(x), rtol=0, atol=1e-14)
-    np.testing.assert_allclose(spline(x), motion.motion(x)[:, :3, :], rtol=0, atol=1e-14)
+    np.testing.assert_allclose(spline(x), motion(x)[:, :3, :], rtol=0, atol=1e-14)
 
 
 def test_mutating_bspline_does_not_change_motion():
@@ -160,12 +160,12 @@ def test_mutating_bspline_does_not_change_motion():
     coefficients = rng.normal(size=(5, 2, 3))
     motion = AffineSplineMotion(knots, coefficients, 3)
     x = np.linspace(0, 1, 17)
-    before = [motion.motion(x, nu) for nu in range(3)]
+    before = [motion(x, nu) for nu in range(3)]
     spline = motion.bspline
     spline.c[...] = 0.0
     spline.t[4] = 0.25
     for nu in range(3):
-        np.testing.assert_array_equal(motion.motion(x, nu), before[nu])
+        np.testing.assert_array_equal(motion(x, nu), before[nu])
     np.testing.assert_array_equal(motion.coefficients, coefficients)
     # a fresh access gives the motion's own data again
     np.testing.assert_array_equal(motion.bspline.c, coefficients)
@@ -184,7 +184,7 @@ def test_motion_matches_scipy(spl, seed):
     x = _sample(spl, rng, 200)
     reference = BSpline(spl.knots, spl.coefficients, spl.degree)
     for nu in range(spl.degree + 2):
-        mats = motion.motion(x, nu)
+        mats = motion(x, nu)
         assert mats.shape == (x.size, d + 1, d + 1)
         expected = reference(x, nu) if nu <= spl.degree else np.zeros((x.size, d, d + 1))
         tol = 1e-13 * max(1.0, np.abs(expected).max())
@@ -201,22 +201,22 @@ def test_motion_matches_scipy(spl, seed):
 def test_motion_shapes():
     rng = np.random.default_rng(4)
     motion = AffineSplineMotion.bezier(rng.normal(size=(4, 3, 4)), (1.0, 3.0))
-    assert motion.motion(2.0).shape == (4, 4)
-    assert motion.motion([2.0]).shape == (1, 4, 4)
-    assert motion.motion(np.full((2, 5), 1.5)).shape == (2, 5, 4, 4)
-    assert motion.motion(np.full((2, 5), 1.5), 2).shape == (2, 5, 4, 4)
-    assert motion.motion(np.full((2, 5), 1.5), 7).shape == (2, 5, 4, 4)
+    assert motion(2.0).shape == (4, 4)
+    assert motion([2.0]).shape == (1, 4, 4)
+    assert motion(np.full((2, 5), 1.5)).shape == (2, 5, 4, 4)
+    assert motion(np.full((2, 5), 1.5), 2).shape == (2, 5, 4, 4)
+    assert motion(np.full((2, 5), 1.5), 7).shape == (2, 5, 4, 4)
     assert motion.linear(np.zeros((2, 5)) + 1.5).shape == (2, 5, 3, 3)
     assert motion.translation(np.zeros((2, 5)) + 1.5).shape == (2, 5, 3)
-    np.testing.assert_array_equal(motion.motion(np.full((2, 5), 1.5), 7), 0.0)
+    np.testing.assert_array_equal(motion(np.full((2, 5), 1.5), 7), 0.0)
 
 
 def test_motion_domain_ends_and_slack():
     rng = np.random.default_rng(5)
     motion = AffineSplineMotion(np.r_[0, 0, 0, 0.4, 2, 2, 2.0], rng.normal(size=(4, 2, 3)), 2)
-    inside = motion.motion([0.0, 2.0])
+    inside = motion([0.0, 2.0])
     assert np.all(np.isfinite(inside))
-    np.testing.assert_array_equal(motion.motion([-1e-15, 2.0 + 1e-15]), inside)
+    np.testing.assert_array_equal(motion([-1e-15, 2.0 + 1e-15]), inside)
 
 
 @SETTINGS
@@ -290,15 +290,15 @@ def test_bezier_matches_bernstein(p, d, domain):
         np.testing.assert_array_equal(motion.knots, [domain[0]] * (p + 1) + [domain[1]] * (p + 1))
         np.testing.assert_array_equal(motion.coefficients, rows)
         assert np.abs(motion.rows(x) - expected).max() <= 1e-13 * np.abs(rows).max()
-        np.testing.assert_allclose(motion.motion(domain[0]), homog[0], rtol=0, atol=1e-14)
-        np.testing.assert_allclose(motion.motion(domain[1]), homog[-1], rtol=0, atol=1e-14)
+        np.testing.assert_allclose(motion(domain[0]), homog[0], rtol=0, atol=1e-14)
+        np.testing.assert_allclose(motion(domain[1]), homog[-1], rtol=0, atol=1e-14)
 
 
 def test_bezier_default_domain_and_docstring():
     rot = np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]])
     motion = AffineSplineMotion.bezier([np.eye(3), rot])
     assert motion.domain == (0.0, 1.0)
-    np.testing.assert_allclose(motion.motion(0.5), [[0.5, -0.5, 0], [0.5, 0.5, 0], [0, 0, 1]], atol=1e-15)
+    np.testing.assert_allclose(motion(0.5), [[0.5, -0.5, 0], [0.5, 0.5, 0], [0, 0, 1]], atol=1e-15)
 
 
 def test_bezier_validation():
@@ -341,7 +341,7 @@ def test_insert_knots_keeps_motion(data, seed):
     interior = Counter(refined.knots[p + 1 : -p - 1].tolist())
     assert max(interior.values(), default=0) <= p
     x = _sample(spl, rng)
-    assert np.abs(refined.motion(x) - old.motion(x)).max() <= 1e-12 * spl.scale
+    assert np.abs(refined(x) - old(x)).max() <= 1e-12 * spl.scale
     # the refined motion is a valid motion (passes the public checks)
     AffineSplineMotion(refined.knots, refined.coefficients, p)
 
@@ -408,7 +408,7 @@ def test_elevate_degree(spl, by, seed):
     AffineSplineMotion(high.knots, high.coefficients, q)  # passes the public checks
 
     x = _sample(spl, rng)
-    assert np.abs(high.motion(x) - old.motion(x)).max() <= 1e-12 * spl.scale
+    assert np.abs(high(x) - old(x)).max() <= 1e-12 * spl.scale
 
     # derivatives of every order agree (orders > p vanish for the elevated one too).
     # Rounding in the coefficients is amplified by (q-k)/h per order of derivative,
@@ -542,12 +542,12 @@ def test_validation_evaluation():
     motion = AffineSplineMotion([0, 0, 0, 0.5, 2, 2, 2], _coefficients(4), 2)
     for bad in (-0.01, 2.01, [0.5, 3.0], [[-1.0]]):
         with pytest.raises(ValueError, match=r"`t` inside the domain \[0, 2\]"):
-            motion.motion(bad)
+            motion(bad)
     with pytest.raises(ValueError, match="`t` contains NaN"):
-        motion.motion([np.nan])
+        motion([np.nan])
     for nu in (-1, 0.5, "1"):
         with pytest.raises(ValueError, match="`nu` to be an integer >= 0"):
-            motion.motion(0.5, nu)
+            motion(0.5, nu)
         with pytest.raises(ValueError, match="`nu`"):
             motion.rows(0.5, nu)
     with pytest.raises(ValueError, match="`t` inside the domain"):
@@ -671,10 +671,10 @@ def test_refinement_stable_for_uneven_knots(gap):
         for value in new:
             boehm = boehm.insert_knot(value)
         assert np.abs(refined.coefficients - boehm.c).max() <= 1e-12 * np.abs(coefficients).max()
-        assert np.abs(refined.motion(x) - motion.motion(x)).max() <= 1e-12 * np.abs(coefficients).max()
+        assert np.abs(refined(x) - motion(x)).max() <= 1e-12 * np.abs(coefficients).max()
         for by in (1, 2):
             high = motion.elevate_degree(by)
-            assert np.abs(high.motion(x) - motion.motion(x)).max() <= 1e-12 * np.abs(coefficients).max()
+            assert np.abs(high(x) - motion(x)).max() <= 1e-12 * np.abs(coefficients).max()
 
 
 @pytest.mark.parametrize("p", [2, 3, 4])
@@ -694,3 +694,39 @@ def test_derivatives_at_full_multiplicity(p):
     line = AffineSplineMotion([0, 0, 0.5, 1, 1], coefficients[:3], 1).elevate_degree()
     second = line.rows(np.array([0.25, 0.75]), 2)
     np.testing.assert_allclose(second, 0.0, atol=1e-10)
+
+
+# --- the motion protocol ----------------------------------------------------------------
+
+
+def test_every_motion_has_the_protocol_and_is_immutable():
+    from affmotion import Keyframes, Motion, baselines, interpolate, rigidify
+
+    rng = np.random.default_rng(4)
+    keys = Keyframes(linear=np.eye(3) + 0.2 * rng.normal(size=(4, 3, 3)), translation=rng.normal(size=(4, 3)))
+    spline = interpolate(keys)
+    motions = [spline, baselines.polar(keys), baselines.componentwise(keys), rigidify(spline)]
+    t = np.linspace(0, 3, 7)
+    for motion in motions:
+        assert isinstance(motion, Motion)
+        with pytest.raises(AttributeError, match="immutable"):
+            motion._anything = None
+        # __call__, rows, apply and trajectory agree with linear and translation
+        a, v = motion.linear(t, 1), motion.translation(t, 1)
+        np.testing.assert_array_equal(motion(t, 1)[:, :3, :3], a)
+        np.testing.assert_array_equal(motion(t, 1)[:, 3], 0.0)
+        np.testing.assert_array_equal(motion.rows(t, 1)[..., 3], v)
+        x = np.array([0.3, -1.0, 2.0])
+        expected = motion.linear(t) @ x + motion.translation(t)
+        np.testing.assert_allclose(motion.apply(x[None], t)[:, 0], expected, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(motion.trajectory(x)(t), expected, rtol=0, atol=1e-13)
+    with pytest.raises(AttributeError, match="immutable"):
+        spline._knots = None
+    assert not isinstance(np.eye(3), Motion)
+
+
+def test_motion_method_is_a_deprecated_alias_of_calling():
+    motion = AffineSplineMotion.bezier([np.eye(3), np.diag([2.0, 1.0, 1.0])])
+    with pytest.warns(DeprecationWarning, match="call the motion"):
+        old = motion.motion(0.25, 1)
+    np.testing.assert_array_equal(old, motion(0.25, 1))

@@ -67,8 +67,8 @@ class Protocol:
         self.domain = motion.domain
         self.dim = motion.dim
 
-    def motion(self, t):
-        return self._m.motion(t)
+    def __call__(self, t):
+        return self._m(t)
 
     def linear(self, t):
         self.calls += 1
@@ -159,7 +159,7 @@ def test_inner_products_with_test_vectors_and_axes(motion2):
 def test_inner_products_validation(motion2, motion3):
     with pytest.raises(
         ValueError,
-        match=r"Expected `motions` to be a motion with linear\(t\), translation\(t\), domain and dim, got str",
+        match=r"Expected `motions` to be a motion \(affmotion.Motion.*\), got str",
     ):
         inner_products_figure("motion")
     with pytest.raises(ValueError, match=r"`motions\['b'\]` to be a motion .* got int"):

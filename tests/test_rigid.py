@@ -21,7 +21,7 @@ def test_rigidify_of_rigid_keyframes_is_orthogonal_and_meets_them(d):
     u = rigid.linear(t)
     assert np.max(np.abs(np.swapaxes(u, 1, 2) @ u - np.eye(d))) <= 1e-12
     assert np.allclose(np.linalg.det(u), 1.0, atol=1e-12)
-    assert np.max(np.abs(rigid.motion(keys.times) - keys.matrices)) <= 1e-12
+    assert np.max(np.abs(rigid(keys.times) - keys.matrices)) <= 1e-12
     assert np.array_equal(rigid.translation(t), base.translation(t))
     # the base motion itself is far from rigid between the keyframes
     a = base.linear(t)
@@ -34,7 +34,7 @@ def test_rigidify_of_the_paper_rigid_example():
     rigid = rigidify(result.motion)
     u = rigid.linear(np.linspace(*rigid.domain, 1001))
     assert np.max(np.abs(np.swapaxes(u, 1, 2) @ u - np.eye(3))) <= 1e-12
-    assert np.max(np.abs(rigid.motion(result.times) - ex.keyframes.matrices)) <= 1e-12
+    assert np.max(np.abs(rigid(result.times) - ex.keyframes.matrices)) <= 1e-12
     numbers = report(rigid, ex.keyframes, times=result.times)
     assert numbers["R*"] <= 1e-20 and numbers["rotation_distance"] <= 1e-12
 
@@ -63,7 +63,7 @@ def test_derivatives_match_differences(d):
     omega = np.swapaxes(rigid.linear(t), 1, 2) @ first
     assert np.max(np.abs(omega + np.swapaxes(omega, 1, 2))) <= 1e-12 * max(1.0, np.max(np.abs(omega)))
     assert np.array_equal(rigid.translation(t, 2), motion.translation(t, 2))
-    m1 = rigid.motion(t, 1)
+    m1 = rigid(t, 1)
     assert np.allclose(m1[:, :d, :d], first) and np.all(m1[:, d] == 0)
     assert np.allclose(rigid.rows(t, 2)[..., :d], second)
 
@@ -102,7 +102,7 @@ def test_orientation_reversal_raises_where_it_happens():
     with pytest.raises(ValueError, match="Cannot rigidify at t = 0.75: det A\\(t\\) = -0.5 <= 0"):
         rigid.linear([0.25, 0.75])
     with pytest.raises(ValueError, match="Cannot rigidify at t = 0.5"):
-        rigid.motion(0.5)
+        rigid(0.5)
 
 
 def test_rigid_motion_protocol_and_validation():
@@ -111,11 +111,11 @@ def test_rigid_motion_protocol_and_validation():
     assert isinstance(rigid, RigidMotion) and rigid.base is base
     assert rigid.domain == base.domain and rigid.dim == 2
     assert np.array_equal(rigid.breakpoints, base.times)
-    assert rigid.motion(0.5).shape == (3, 3) and rigid.motion(np.zeros((2, 4))).shape == (2, 4, 3, 3)
+    assert rigid(0.5).shape == (3, 3) and rigid(np.zeros((2, 4))).shape == (2, 4, 3, 3)
     assert repr(rigid).startswith("<RigidMotion (dim=2") and "PolarMotion" in repr(rigid)
     with pytest.raises(AttributeError, match="immutable"):
         rigid._base = None
-    with pytest.raises(ValueError, match="motion protocol"):
+    with pytest.raises(ValueError, match="to be a motion"):
         rigidify(np.eye(3))
     with pytest.raises(ValueError, match="Expected `nu` to be 0, 1 or 2"):
         rigid.linear(0.5, 3)

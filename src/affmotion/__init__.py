@@ -12,7 +12,7 @@ from .comparison import Comparison, compare
 from .errors import AffmotionError, ComputationError, FileFormatError, InputError
 from .interpolation import interpolate
 from .keyframes import Keyframes
-from .motion import AffineSplineMotion
+from .motion import AffineSplineMotion, Motion
 from .objectives import Energy, Objective, Rigidity, rigidity_lower_bound
 from .optimization import OptimizationResult, optimize
 from .parameterization import parameterize
@@ -31,6 +31,7 @@ __all__ = [
     "FileFormatError",
     "InputError",
     "Keyframes",
+    "Motion",
     "NurbsCurve",
     "Objective",
     "OptimizationResult",

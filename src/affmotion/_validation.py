@@ -111,22 +111,51 @@ def check_in_domain(t: ArrayLike, domain: tuple[float, float], name: str = "t") 
     return np.clip(x, lo, hi)
 
 
-def check_motion_protocol(
-    motion: object, name: str = "motion", methods: tuple[str, ...] = ("motion", "linear", "translation")
-) -> object:
-    """Require the motion protocol: the callable ``methods`` (of t, nu), ``domain`` and ``dim``.
+_MOTION_METHODS = ("__call__", "linear", "translation")
+_MOTION_ATTRIBUTES = ("domain", "dim")
+
+
+def check_motion(motion: object, name: str = "motion", *, dims: tuple[int, ...] | None = None) -> object:
+    """Require the motion protocol (:class:`affmotion.Motion`) with a sound domain and dimension.
+
+    Parameters
+    ----------
+    motion : object
+        Needs ``domain`` (finite a < b), ``dim`` (a positive integer) and the
+        callables ``linear(t, nu)`` and ``translation(t, nu)``, and be callable itself
+        (``motion(t, nu)``: homogeneous matrices). A class is not a motion.
+    name : str
+        The argument's name, used in messages.
+    dims : tuple of int, optional
+        The dimensions allowed (e.g. ``(2, 3)`` for the exporters).
+
+    Returns
+    -------
+    motion : object
+        The same object.
 
     Raises
     ------
     InputError
-        Naming what the object lacks.
+        Naming what the object lacks, or what is wrong with its domain or dimension.
     """
-    missing = [a for a in methods if not callable(getattr(motion, a, None))]
-    missing += [a for a in ("domain", "dim") if not hasattr(motion, a)]
+    missing = [a for a in _MOTION_METHODS if isinstance(motion, type) or not callable(getattr(motion, a, None))]
+    missing += [a for a in _MOTION_ATTRIBUTES if not hasattr(motion, a)]
     if missing:
-        wanted = ", ".join(f"{m}(t, nu)" for m in methods)
         raise InputError(
-            f"Expected `{name}` to have the motion protocol ({wanted}, domain, dim); "
-            f"{type(motion).__name__} lacks {', '.join(missing)}."
+            f"Expected `{name}` to be a motion (affmotion.Motion: callable as motion(t, nu), with linear(t, nu), "
+            f"translation(t, nu), domain and dim), got {type(motion).__name__}, which lacks {', '.join(missing)}."
         )
+    try:
+        lo, hi = (float(x) for x in motion.domain)
+    except (TypeError, ValueError) as error:
+        raise InputError(f"Expected `{name}.domain` to be a pair (a, b), got {motion.domain!r}.") from error
+    if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
+        raise InputError(f"Expected `{name}.domain` = (a, b) with finite a < b, got ({lo}, {hi}).")
+    dim = motion.dim
+    if isinstance(dim, bool) or not isinstance(dim, int | np.integer) or dim < 1:
+        raise InputError(f"Expected `{name}.dim` to be a positive integer, got {dim!r}.")
+    if dims is not None and dim not in dims:
+        allowed = " or ".join(str(d) for d in dims)
+        raise InputError(f"Expected `{name}` to act in {allowed} dimensions, got {dim}.")
     return motion

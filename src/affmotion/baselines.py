@@ -60,8 +60,8 @@ from scipy.spatial.transform import Rotation, RotationSpline
 from ._validation import check_choice, check_in_domain
 from .errors import InputError
 from .interpolation import interpolate
-from .keyframes import Keyframes, homogeneous
-from .motion import AffineSplineMotion
+from .keyframes import Keyframes
+from .motion import AffineSplineMotion, MotionBase
 from .parameterization import resolve_times
 
 END_CONDITIONS = ("natural", "not-a-knot", "clamped")
@@ -156,7 +156,7 @@ def _rot2(angle: np.ndarray) -> np.ndarray:
     return np.stack([np.stack([c, -s], axis=-1), np.stack([s, c], axis=-1)], axis=-2)
 
 
-class _KeyframeMotion:
+class _KeyframeMotion(MotionBase):
     """Base of the baselines: a motion over the keyframe parameters, evaluated via ``_linear``."""
 
     __slots__ = ("_dim", "_times", "_translation")
@@ -164,9 +164,7 @@ class _KeyframeMotion:
     def _init_base(self, times: np.ndarray, dim: int, translation: CubicSpline) -> None:
         times = np.array(times, dtype=float)
         times.setflags(write=False)
-        self._times = times
-        self._dim = dim
-        self._translation = translation
+        self._set(_times=times, _dim=dim, _translation=translation)
 
     @property
     def domain(self) -> tuple[float, float]:
@@ -217,26 +215,6 @@ class _KeyframeMotion:
         nu = _check_nu(nu)
         x = self._parameters(t)
         return self._translation(x.ravel(), nu).reshape(x.shape + (self._dim,))
-
-    def rows(self, t: ArrayLike, nu: int = 0) -> np.ndarray:
-        """The top d rows ``[A(t) | v(t)]`` (or their nu-th derivative), shape (..., d, d+1)."""
-        return np.concatenate([self.linear(t, nu), self.translation(t, nu)[..., None]], axis=-1)
-
-    def motion(self, t: ArrayLike, nu: int = 0) -> np.ndarray:
-        """Homogeneous matrices of the motion (or of its nu-th derivative).
-
-        Parameters
-        ----------
-        t : array-like, shape (...)
-            Parameters inside the domain.
-        nu : {0, 1, 2}, default 0
-            Order of derivative; for nu > 0 the last row is zero.
-
-        Returns
-        -------
-        matrices : ndarray, shape (..., d+1, d+1)
-        """
-        return homogeneous(self.linear(t, nu), self.translation(t, nu), derivative=nu > 0)
 
     def __repr__(self) -> str:
         lo, hi = self.domain
@@ -341,11 +319,9 @@ class PolarMotion(_KeyframeMotion):
     def _construct(cls, times, translation, rotation, stretch, reflected, dim) -> PolarMotion:
         self = cls.__new__(cls)
         self._init_base(times, dim, translation)
-        self._rotation = rotation
-        self._stretch = stretch
         reflected = np.array(reflected, dtype=bool)
         reflected.setflags(write=False)
-        self._reflected = reflected
+        self._set(_rotation=rotation, _stretch=stretch, _reflected=reflected)
         return self
 
     @property
@@ -475,7 +451,7 @@ def polar(keyframes: Keyframes, *, times: ArrayLike | str | None = None, bc: str
     >>> motion.linear(0.5).round(6)
     array([[ 0.707107, -0.707107],
            [ 0.707107,  0.707107]])
-    >>> motion.motion([0.0, 1.0]).shape
+    >>> motion([0.0, 1.0]).shape
     (2, 3, 3)
     """
     t, translation = _setup(keyframes, times, bc)
@@ -557,7 +533,7 @@ class MatrixLogMotion(_KeyframeMotion):
     def _construct(cls, times, translation, log, dim) -> MatrixLogMotion:
         self = cls.__new__(cls)
         self._init_base(times, dim, translation)
-        self._log = log
+        self._set(_log=log)
         return self
 
     def logarithm(self, t: ArrayLike, nu: int = 0) -> np.ndarray:

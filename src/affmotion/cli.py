@@ -55,7 +55,7 @@ def _stage_table(stages: tuple[Stage, ...], indent: str = "  ") -> str:
 
 
 def _keyframe_error(result: DistortionResult, scene_keys) -> float:
-    return float(np.max(np.abs(result.motion.motion(result.times) - scene_keys.matrices)))
+    return float(np.max(np.abs(result.motion(result.times) - scene_keys.matrices)))
 
 
 def _motion_info(result: DistortionResult, options: dict[str, Any]) -> dict[str, Any]:
@@ -371,7 +371,7 @@ def _command_sample(args: argparse.Namespace) -> int:
     if args.fps is None and args.count is None:
         raise InputError("give --fps or --count")
     times = sample_times(motion.domain, fps=args.fps, count=args.count)
-    write_atomic(args.output, samples_to_text(times, motion.motion(times), suffix), inputs=[args.motion])
+    write_atomic(args.output, samples_to_text(times, motion(times), suffix), inputs=[args.motion])
     print(f"{times.size} frames written to {args.output}")
     return 0
 

@@ -278,13 +278,13 @@ def _relative(ratio: float | None) -> str:
 
 
 def _speed(motion: object, domain: tuple[float, float], count: int) -> float:
-    """Microseconds per frame of motion.motion(t) over `count` parameters (best of three)."""
+    """Microseconds per frame of motion(t) over `count` parameters (best of three)."""
     t = np.linspace(domain[0], domain[1], count)
-    motion.motion(t[:2])  # warm up caches
+    motion(t[:2])  # warm up caches
     best = math.inf
     for _ in range(3):
         start = time.perf_counter()
-        motion.motion(t)
+        motion(t)
         best = min(best, time.perf_counter() - start)
     return 1e6 * best / count
 

@@ -55,7 +55,7 @@ from numpy.typing import ArrayLike
 from scipy.interpolate import BSpline
 from scipy.spatial.transform import Rotation
 
-from ._validation import check_array, check_choice, check_motion_protocol, check_positive_int
+from ._validation import check_array, check_choice, check_motion, check_positive_int
 from ._version import __version__
 from .errors import ComputationError, InputError
 from .io import write_atomic, write_atomic_with
@@ -158,13 +158,6 @@ def _check_mesh(vertices: ArrayLike, triangles: ArrayLike) -> tuple[np.ndarray, 
     return _lift(v, 3), f
 
 
-def _check_protocol(motion: object) -> object:
-    check_motion_protocol(motion, "motion", ("motion",))
-    if motion.dim not in (2, 3):
-        raise InputError(f"Expected `motion` to act in 2 or 3 dimensions, got {motion.dim}.")
-    return motion
-
-
 def _lift_matrices(matrices: np.ndarray) -> np.ndarray:
     """Homogeneous matrices (m, d+1, d+1), d = 2 or 3, as (m, 4, 4); a planar one keeps z."""
     d = matrices.shape[-1] - 1
@@ -219,14 +212,14 @@ def frame_times(domain: tuple[float, float], fps: float) -> tuple[np.ndarray, np
 
 def _sample(motion: object, fps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     frames, times = frame_times(motion.domain, fps)
-    return frames, times, _lift_matrices(np.asarray(motion.motion(times), dtype=float))
+    return frames, times, _lift_matrices(np.asarray(motion(times), dtype=float))
 
 
 def _rigid_matrices(motion: object, times: np.ndarray) -> np.ndarray:
     """The rigidified motion's homogeneous matrices (m, 4, 4); InputError where det A(t) <= 0."""
     from .rigid import rigidify
 
-    return _lift_matrices(np.asarray(rigidify(motion).motion(times), dtype=float))
+    return _lift_matrices(np.asarray(rigidify(motion)(times), dtype=float))
 
 
 def _quaternions(rotations: np.ndarray) -> np.ndarray:
@@ -422,7 +415,7 @@ def export_frames_mesh(
     -------
     Path
     """
-    _check_protocol(motion)
+    check_motion(motion, dims=(2, 3))
     _suffix(path, MESH_SUFFIXES, "a mesh")
     if times is None:
         count = check_positive_int(count, "count", minimum=1)
@@ -430,7 +423,7 @@ def export_frames_mesh(
     t = check_array(times, "times", ndim=1)
     v, f = _check_mesh(vertices, triangles)
     d = motion.dim
-    m = _lift_matrices(np.asarray(motion.motion(t), dtype=float).reshape(-1, d + 1, d + 1))
+    m = _lift_matrices(np.asarray(motion(t), dtype=float).reshape(-1, d + 1, d + 1))
     moved = np.einsum("krc,nc->knr", m[:, :3, :3], v) + m[:, None, :3, 3]
     faces = (f[None] + v.shape[0] * np.arange(t.size)[:, None, None]).reshape(-1, 3)
     info = {**dict(info or {}), "frame_times": t.tolist()}
@@ -647,7 +640,7 @@ def export_usd(
         det A(t) <= 0 (no rotation is nearest), naming t.
     """
     _suffix(path, USD_SUFFIXES, "a USD stage")
-    _check_protocol(motion)
+    check_motion(motion, dims=(2, 3))
     v, f = _check_mesh(vertices, triangles)
     if not (isinstance(meters_per_unit, (int, float)) and math.isfinite(meters_per_unit) and meters_per_unit > 0):
         raise InputError(f"Expected a positive `meters_per_unit`, got {meters_per_unit!r}.")
@@ -791,7 +784,7 @@ def export_gltf(
     """
     suffix = _suffix(path, GLTF_SUFFIXES, "glTF")
     mode = check_choice(mode, "mode", ("rigid", "affine"))
-    _check_protocol(motion)
+    check_motion(motion, dims=(2, 3))
     v, f = _check_mesh(vertices, triangles)
     frames, times, matrices = _sample(motion, fps)
     if mode == "rigid":

@@ -90,7 +90,7 @@ def interpolate(
     >>> motion = interpolate(keys)
     >>> motion
     <AffineSplineMotion (degree=3, dim=2, coefficients=6, domain=[0, 3])>
-    >>> bool(np.allclose(motion.motion([0, 1, 2, 3]), keys.matrices))
+    >>> bool(np.allclose(motion([0, 1, 2, 3]), keys.matrices))
     True
     """
     p = check_positive_int(degree, "degree", minimum=1)

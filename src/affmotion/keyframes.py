@@ -5,47 +5,9 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ._affine import homogeneous
 from ._validation import check_array, check_increasing
 from .errors import InputError
-
-
-def homogeneous_rows(rows: np.ndarray, derivative: bool = False) -> np.ndarray:
-    """Append the last row of homogeneous matrices to their top rows.
-
-    Parameters
-    ----------
-    rows : ndarray, shape (..., d, d+1)
-        ``[A | v]``.
-    derivative : bool, default False
-        Append ``[0, …, 0]`` (a derivative of a motion) instead of ``[0, …, 0, 1]``.
-
-    Returns
-    -------
-    matrices : ndarray, shape (..., d+1, d+1)
-    """
-    last = np.zeros(rows.shape[-1])
-    if not derivative:
-        last[-1] = 1.0
-    # One concatenation: much faster for many matrices than zero-filling and assigning.
-    return np.concatenate([rows, np.broadcast_to(last, rows.shape[:-2] + (1, rows.shape[-1]))], axis=-2)
-
-
-def homogeneous(linear: np.ndarray, translation: np.ndarray, derivative: bool = False) -> np.ndarray:
-    """Stack linear parts and translations into homogeneous matrices.
-
-    Parameters
-    ----------
-    linear : ndarray, shape (..., d, d)
-    translation : ndarray, shape (..., d)
-    derivative : bool, default False
-        Last row ``[0, …, 0]`` instead of ``[0, …, 0, 1]``.
-
-    Returns
-    -------
-    matrices : ndarray, shape (..., d+1, d+1)
-        ``[[A, v], [0, 1]]``.
-    """
-    return homogeneous_rows(np.concatenate([linear, translation[..., None]], axis=-1), derivative)
 
 
 class Keyframes:

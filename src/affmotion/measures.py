@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.integrate import IntegrationWarning
 
-from ._validation import check_array, check_choice, check_motion_protocol, check_positive_int
+from ._validation import check_array, check_choice, check_motion, check_positive_int
 from .errors import InputError
 from .keyframes import Keyframes
 from .motion import AffineSplineMotion
@@ -44,13 +44,6 @@ REPORT_KEYS = (
     "keyframe_error",
 )
 """The keys of :func:`report`'s dict, in order."""
-
-_PROTOCOL = ("motion", "linear", "translation")
-
-
-def _check_motion(motion: object, name: str = "motion") -> object:
-    """Require the motion protocol (callable motion/linear/translation, domain, dim)."""
-    return check_motion_protocol(motion, name, _PROTOCOL)
 
 
 def _test_vectors(test_vectors: ArrayLike | None, dim: int) -> np.ndarray:
@@ -111,7 +104,7 @@ def gram(motion: object, t: ArrayLike, test_vectors: ArrayLike | None = None, *,
     >>> float(gram(stretch, [0.5], nu=2)[0, 0, 0])   # 2 · |A' e_1|² = 8
     8.0
     """
-    _check_motion(motion)
+    check_motion(motion)
     if isinstance(nu, bool) or nu not in (0, 1, 2):
         raise InputError(f"Expected `nu` to be 0, 1 or 2, got {nu!r}.")
     q = _test_vectors(test_vectors, motion.dim)
@@ -295,7 +288,7 @@ def rigidity(
     >>> round(rigidity(stretch, order=1, method="quadrature"), 12)
     9.333333333333
     """
-    _check_motion(motion)
+    check_motion(motion)
     if isinstance(order, bool) or order not in (1, 2):
         raise InputError(f"Expected `order` 1 (R) or 2 (R*), got {order!r}.")
     check_choice(method, "method", ("auto", "exact", "quadrature"))
@@ -418,7 +411,7 @@ def report(
     >>> {k: round(v, 6) for k, v in numbers.items() if v is not None}
     {'R': 9.333333, 'R*': 4.0, 'orthogonality_error': 0.0, 'identity_deviation': 3.0, 'rotation_distance': 1.0, 'det_min': 1.0, 'det_max': 2.0, 'condition_max': 2.0}
     """
-    _check_motion(motion)
+    check_motion(motion)
     samples = check_positive_int(samples, "samples", minimum=2)
     d = motion.dim
     q = _test_vectors(test_vectors, d)
@@ -460,9 +453,7 @@ def report(
                 f"The keyframe parameters [{t[0]:g}, {t[-1]:g}] leave the motion's domain [{lo:g}, {hi:g}]; "
                 "give the `times` the motion was made with."
             )
-        out["keyframe_error"] = float(
-            np.max(np.abs(np.asarray(motion.motion(np.clip(t, lo, hi))) - keyframes.matrices))
-        )
+        out["keyframe_error"] = float(np.max(np.abs(np.asarray(motion(np.clip(t, lo, hi))) - keyframes.matrices)))
     return out
 
 
@@ -502,7 +493,7 @@ def path_report(
     >>> round(numbers["length_ratio"], 12), round(numbers["overshoot"], 12)
     (1.0, 0.0)
     """
-    _check_motion(motion)
+    check_motion(motion)
     d = keyframes.dim
     p = np.full(d, 0.5) if point is None else check_array(point, "point", shape=(d,))
     lo, hi = motion.domain

@@ -1,18 +1,191 @@
-"""Affine spline motions x ↦ v(t) + A(t) x (paper Section 2.1, eq. 4–7)."""
+"""Motions ``x ↦ v(t) + A(t) x``: the protocol, its base class, and affine spline motions.
+
+Every motion in affmotion — the B-spline motions of the paper (Section 2.1,
+eq. 4–7), the baselines of :mod:`affmotion.baselines`, the rigid projections
+of :func:`affmotion.rigidify` — has the same protocol, :class:`Motion`:
+``domain``, ``dim``, ``linear(t, nu)``, ``translation(t, nu)`` and, as in
+SciPy's ``BSpline(x, nu)``, evaluation by calling: ``motion(t, nu)`` gives the
+homogeneous matrices. :class:`MotionBase` derives ``__call__``, ``rows``,
+``apply`` and ``trajectory`` from ``linear`` and ``translation``, so a new kind
+of motion writes only those two.
+"""
 
 from __future__ import annotations
+
+import warnings
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike
 from scipy.interpolate import BSpline
 
 from . import _bspline
+from ._affine import apply_rows, homogeneous_rows, rows_of
 from ._validation import check_array, check_in_domain, check_positive_int
 from .errors import InputError
-from .keyframes import homogeneous, homogeneous_rows
+
+__all__ = ["AffineSplineMotion", "Motion", "MotionBase", "Trajectory"]
 
 
-class AffineSplineMotion:
+@runtime_checkable
+class Motion(Protocol):
+    """What every motion has; ``isinstance(obj, Motion)`` checks that the members exist.
+
+    Attributes
+    ----------
+    domain : (float, float)
+        The parameter interval [a, b].
+    dim : int
+        The dimension d of the space the object moves in.
+
+    Methods
+    -------
+    __call__(t, nu=0)
+        Homogeneous matrices (..., d+1, d+1) of the motion or of its nu-th
+        derivative (then the last row is zero).
+    linear(t, nu=0)
+        A(t) or its nu-th derivative, shape (..., d, d).
+    translation(t, nu=0)
+        v(t) or its nu-th derivative, shape (..., d).
+    """
+
+    @property
+    def domain(self) -> tuple[float, float]: ...
+
+    @property
+    def dim(self) -> int: ...
+
+    def __call__(self, t: ArrayLike, nu: int = 0) -> np.ndarray: ...
+
+    def linear(self, t: ArrayLike, nu: int = 0) -> np.ndarray: ...
+
+    def translation(self, t: ArrayLike, nu: int = 0) -> np.ndarray: ...
+
+
+class MotionBase:
+    """Base class of immutable motions: everything else from ``linear`` and ``translation``.
+
+    Subclasses define ``domain``, ``dim``, ``linear(t, nu)`` and
+    ``translation(t, nu)`` (and may override :meth:`rows` when they compute
+    both at once). Attributes are set once, in the constructor, through
+    :meth:`_set`; afterwards assignment raises ``AttributeError``.
+    """
+
+    __slots__ = ()
+
+    def _set(self, **values: Any) -> None:
+        for name, value in values.items():
+            object.__setattr__(self, name, value)
+
+    def __setattr__(self, name: str, value: object) -> None:
+        raise AttributeError(f"{type(self).__name__} is immutable.")
+
+    def __delattr__(self, name: str) -> None:
+        raise AttributeError(f"{type(self).__name__} is immutable.")
+
+    @property
+    def breakpoints(self) -> np.ndarray:
+        """ndarray: where the motion may be less smooth; by default the domain's ends."""
+        return np.asarray(self.domain, dtype=float)
+
+    def rows(self, t: ArrayLike, nu: int = 0) -> np.ndarray:
+        """The top d rows ``[A(t) | v(t)]`` (or their nu-th derivative), shape (..., d, d+1)."""
+        return rows_of(self.linear(t, nu), self.translation(t, nu))
+
+    def __call__(self, t: ArrayLike, nu: int = 0) -> np.ndarray:
+        """Homogeneous matrices of the motion (or of its nu-th derivative).
+
+        Parameters
+        ----------
+        t : array-like, shape (...)
+            Parameters inside the domain.
+        nu : int, default 0
+            Order of derivative; for nu > 0 the last row is zero.
+
+        Returns
+        -------
+        matrices : ndarray, shape (..., d+1, d+1)
+        """
+        return homogeneous_rows(self.rows(t, nu), derivative=nu > 0)
+
+    def motion(self, t: ArrayLike, nu: int = 0) -> np.ndarray:
+        """Deprecated alias of calling the motion: use ``motion(t, nu)``."""
+        warnings.warn(
+            "`motion.motion(t)` is deprecated and will be removed in the next release; call the motion: `motion(t)`.",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return self(t, nu)
+
+    def apply(self, points: ArrayLike, t: ArrayLike) -> np.ndarray:
+        """Positions ``v(t) + A(t) x`` of object points.
+
+        Parameters
+        ----------
+        points : array-like, shape (N, d)
+        t : array-like, shape (m,)
+            A number counts as m = 1.
+
+        Returns
+        -------
+        positions : ndarray, shape (m, N, d)
+        """
+        pts = check_array(points, "points", shape=(None, self.dim))
+        return apply_rows(self.rows(np.atleast_1d(check_array(t, "t"))), pts)
+
+    def trajectory(self, point: ArrayLike) -> Trajectory:
+        """The path ``t ↦ v(t) + A(t) x`` of one object point.
+
+        Parameters
+        ----------
+        point : array-like, shape (d,)
+
+        Returns
+        -------
+        Trajectory
+            Callable as ``path(t, nu=0)`` → positions (..., d).
+        """
+        return Trajectory(self, check_array(point, "point", shape=(self.dim,)))
+
+
+class Trajectory:
+    """The path of one object point under a motion, callable as ``path(t, nu=0)``.
+
+    Parameters
+    ----------
+    motion : Motion
+    point : ndarray, shape (d,)
+    """
+
+    __slots__ = ("_motion", "_point")
+
+    def __init__(self, motion: Motion, point: np.ndarray) -> None:
+        object.__setattr__(self, "_motion", motion)
+        object.__setattr__(self, "_point", np.array(point, dtype=float))
+        self._point.setflags(write=False)
+
+    def __setattr__(self, name: str, value: object) -> None:
+        raise AttributeError(f"{type(self).__name__} is immutable.")
+
+    @property
+    def point(self) -> np.ndarray:
+        """ndarray, shape (d,): the object point (read-only)."""
+        return self._point
+
+    @property
+    def domain(self) -> tuple[float, float]:
+        """(float, float): the motion's parameter interval."""
+        return self._motion.domain
+
+    def __call__(self, t: ArrayLike, nu: int = 0) -> np.ndarray:
+        """Position (or its nu-th derivative) at t, shape (..., d)."""
+        return self._motion.linear(t, nu) @ self._point + self._motion.translation(t, nu)
+
+    def __repr__(self) -> str:
+        return f"<Trajectory of {self._point.tolist()} under {type(self._motion).__name__}>"
+
+
+class AffineSplineMotion(MotionBase):
     """An immutable B-spline motion ``x ↦ v(t) + A(t) x``.
 
     ``[A(t) | v(t)] = Σ_k N_k(t) C_k`` with B-splines ``N_k`` of the given
@@ -42,15 +215,17 @@ class AffineSplineMotion:
     >>> from affmotion import AffineSplineMotion
     >>> rot = np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]])
     >>> motion = AffineSplineMotion.bezier([np.eye(3), rot])
-    >>> motion.motion(0.5)
+    >>> motion(0.5)
     array([[ 0.5, -0.5,  0. ],
            [ 0.5,  0.5,  0. ],
            [ 0. ,  0. ,  1. ]])
-    >>> motion.elevate_degree(2).insert_knots([0.25]).motion(0.5).round(12)
+    >>> motion.elevate_degree(2).insert_knots([0.25])(0.5).round(12)
     array([[ 0.5, -0.5,  0. ],
            [ 0.5,  0.5,  0. ],
            [ 0. ,  0. ,  1. ]])
     """
+
+    __slots__ = ("_coefficients", "_degree", "_derivatives", "_knots")
 
     def __init__(self, knots: ArrayLike, coefficients: ArrayLike, degree: int) -> None:
         p = check_positive_int(degree, "degree", minimum=1)
@@ -81,9 +256,8 @@ class AffineSplineMotion:
         coefficients = np.array(coefficients, dtype=float)
         knots.setflags(write=False)
         coefficients.setflags(write=False)
-        self._knots = knots
-        self._coefficients = coefficients
-        self._degree = degree
+        # `_derivatives` caches the derivative splines by order: filled on first use, never changed after.
+        self._set(_knots=knots, _coefficients=coefficients, _degree=degree, _derivatives={})
 
     @classmethod
     def construct_fast(cls, knots: np.ndarray, coefficients: np.ndarray, degree: int) -> AffineSplineMotion:
@@ -174,7 +348,7 @@ class AffineSplineMotion:
         # change). Differentiated by hand: SciPy's BSpline.derivative refuses interior
         # knots of multiplicity >= degree - nu + 2, which a valid motion may have; the
         # terms with a zero knot difference belong to B-splines that vanish, so drop them.
-        cache = self.__dict__.setdefault("_derivatives", {})
+        cache = self._derivatives
         if nu not in cache:
             t, c, k = self._knots, self._coefficients, self._degree
             for _ in range(nu):
@@ -207,22 +381,6 @@ class AffineSplineMotion:
             return np.zeros(x.shape + self._coefficients.shape[1:])
         return self._derivative(nu)(x)
 
-    def motion(self, t: ArrayLike, nu: int = 0) -> np.ndarray:
-        """Homogeneous matrices of the motion (or of its nu-th derivative).
-
-        Parameters
-        ----------
-        t : array-like, shape (...)
-            Parameters inside the domain.
-        nu : int, default 0
-            Order of derivative; for nu > 0 the last row is zero.
-
-        Returns
-        -------
-        matrices : ndarray, shape (..., d+1, d+1)
-        """
-        return homogeneous_rows(self.rows(t, nu), derivative=nu > 0)
-
     def linear(self, t: ArrayLike, nu: int = 0) -> np.ndarray:
         """The linear part A(t) (or its derivative), shape (..., d, d)."""
         return self.rows(t, nu)[..., :-1]
@@ -230,22 +388,6 @@ class AffineSplineMotion:
     def translation(self, t: ArrayLike, nu: int = 0) -> np.ndarray:
         """The translation v(t) (or its derivative), shape (..., d)."""
         return self.rows(t, nu)[..., -1]
-
-    def apply(self, points: ArrayLike, t: ArrayLike) -> np.ndarray:
-        """Positions of object points at the given parameters.
-
-        Parameters
-        ----------
-        points : array-like, shape (N, d)
-        t : array-like, shape (m,)
-
-        Returns
-        -------
-        positions : ndarray, shape (m, N, d)
-        """
-        pts = check_array(points, "points", shape=(None, self.dim))
-        r = self.rows(np.atleast_1d(check_array(t, "t", ndim=None)))
-        return np.einsum("mrc,nc->mnr", r[..., :-1], pts) + r[:, None, :, -1]
 
     def trajectory(self, point: ArrayLike) -> BSpline:
         """The path of one object point as a B-spline curve (paper eq. 7).
@@ -265,7 +407,7 @@ class AffineSplineMotion:
 
     def homogeneous_coefficients(self) -> np.ndarray:
         """Control matrices as homogeneous matrices, shape (n, d+1, d+1)."""
-        return homogeneous(self._coefficients[..., :-1], self._coefficients[..., -1])
+        return homogeneous_rows(self._coefficients)
 
     # --- refinement -----------------------------------------------------------------
 

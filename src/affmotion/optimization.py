@@ -192,7 +192,7 @@ def optimize(
     >>> result = optimize(start, keys, Rigidity(order=1))
     >>> result.converged, result.value < 0.01 * result.initial_value
     (True, True)
-    >>> bool(np.allclose(result.motion.motion([0, 1, 2]), keys.matrices, atol=1e-12))
+    >>> bool(np.allclose(result.motion([0, 1, 2]), keys.matrices, atol=1e-12))
     True
     """
     if not isinstance(motion, AffineSplineMotion):

@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ._validation import check_array, check_positive_int
+from ._validation import check_array, check_motion, check_positive_int
 from .errors import InputError
 from .io import write_atomic_with
 from .keyframes import Keyframes
@@ -72,24 +72,9 @@ def _matplotlib() -> Any:
 
 def _check_motion(motion: Any, name: str) -> tuple[float, float, int]:
     """Check the motion protocol; return the domain ends and the dimension."""
-    needs = ("linear", "translation", "domain", "dim")
-    missing = [a for a in needs if not hasattr(motion, a)]
-    if missing or not callable(motion.linear) or not callable(motion.translation):
-        lacking = f" (it lacks {', '.join(missing)})" if missing else ""
-        raise InputError(
-            f"Expected `{name}` to be a motion with linear(t), translation(t), domain and dim, "
-            f"got {type(motion).__name__}{lacking}."
-        )
-    try:
-        lo, hi = (float(x) for x in motion.domain)
-    except (TypeError, ValueError) as error:
-        raise InputError(f"Expected `{name}.domain` to be a pair (a, b), got {motion.domain!r}.") from error
-    if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
-        raise InputError(f"Expected `{name}.domain` = (a, b) with finite a < b, got ({lo}, {hi}).")
-    dim = motion.dim
-    if isinstance(dim, bool) or not isinstance(dim, (int, np.integer)) or dim < 1:
-        raise InputError(f"Expected `{name}.dim` to be a positive integer, got {dim!r}.")
-    return lo, hi, int(dim)
+    check_motion(motion, name)
+    lo, hi = (float(x) for x in motion.domain)
+    return lo, hi, int(motion.dim)
 
 
 def _check_shape(shape: Any, dim: int) -> Shape:

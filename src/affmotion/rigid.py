@@ -24,10 +24,9 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.spatial.transform import Rotation
 
-from ._validation import check_array
+from ._validation import check_array, check_motion
 from .errors import InputError
-from .keyframes import homogeneous
-from .measures import _check_motion
+from .motion import MotionBase
 
 __all__ = ["RigidMotion", "rigidify"]
 
@@ -38,12 +37,11 @@ def _sylvester(c: np.ndarray, v: np.ndarray, sigma: np.ndarray) -> np.ndarray:
     return v @ ((vt @ c @ v) / (sigma[:, :, None] + sigma[:, None, :])) @ vt
 
 
-class RigidMotion:
+class RigidMotion(MotionBase):
     """The rigid motion ``x ↦ v(t) + U(t) x``, U(t) the orthogonal polar factor of A(t).
 
     Made by :func:`rigidify`. Immutable; has the motion protocol
-    (``motion``, ``linear``, ``translation``, ``rows`` with ``nu`` = 0, 1, 2,
-    ``domain``, ``dim``) and :meth:`rotation`.
+    (:class:`~affmotion.Motion`, with ``nu`` = 0, 1, 2) and :meth:`rotation`.
 
     Attributes
     ----------
@@ -56,10 +54,7 @@ class RigidMotion:
     __slots__ = ("_base",)
 
     def __init__(self, base: object) -> None:
-        object.__setattr__(self, "_base", _check_motion(base, "base"))
-
-    def __setattr__(self, name: str, value: object) -> None:
-        raise AttributeError(f"{type(self).__name__} is immutable.")
+        self._set(_base=check_motion(base, "base"))
 
     @property
     def base(self) -> object:
@@ -141,14 +136,6 @@ class RigidMotion:
     def translation(self, t: ArrayLike, nu: int = 0) -> np.ndarray:
         """The translation v(t) of the base motion (or its nu-th derivative), shape (..., d)."""
         return np.asarray(self._base.translation(t, nu))
-
-    def rows(self, t: ArrayLike, nu: int = 0) -> np.ndarray:
-        """``[U(t) | v(t)]`` (or the nu-th derivative), shape (..., d, d+1)."""
-        return np.concatenate([self.linear(t, nu), self.translation(t, nu)[..., None]], axis=-1)
-
-    def motion(self, t: ArrayLike, nu: int = 0) -> np.ndarray:
-        """Homogeneous matrices ``[[U, v], [0, 1]]`` (for nu > 0 the last row is zero), shape (..., d+1, d+1)."""
-        return homogeneous(self.linear(t, nu), self.translation(t, nu), derivative=nu > 0)
 
     def rotation(self, t: ArrayLike) -> Rotation | np.ndarray:
         """The rotation at t as SciPy's Rotation (3D) or as an angle (2D).
