@@ -24,15 +24,11 @@ import numpy as np
 import scipy
 import scipy.linalg as la
 import scipy.optimize as so
-import scipy.sparse as sp
 from scipy.spatial.transform import Rotation
 from threadpoolctl import threadpool_limits
 
 import affmotion
-from affmotion import Keyframes, Rigidity, examples, interpolate, minimize_distortion, optimize
-from affmotion.constraints import InterpolationConstraints
-from affmotion.objectives import Assembly
-from affmotion.optimization import _entry_mask
+from affmotion import Keyframes, ReducedProblem, Rigidity, examples, interpolate, minimize_distortion, optimize
 
 
 def median_time(function, repeats: int) -> tuple[float, object]:
@@ -132,59 +128,19 @@ def scaling(sizes: list[int], repeats: int):
 # --- 3. peers -----------------------------------------------------------------------------
 
 
-class ReducedProblem:
-    """The same problem as ours, on the free unknowns, for scipy.optimize."""
-
-    def __init__(self, keys: Keyframes, objective):
-        self.keys = keys
-        self.objective = objective
-        start = interpolate(keys)
-        self.motion = start.insert_knots(np.arange(len(keys) - 1) + 0.5)
-        n, d, cols = self.motion.coefficients.shape
-        self.shape = (n, d, cols)
-        times = np.arange(len(keys), dtype=float)
-        self.constraints = InterpolationConstraints(
-            self.motion.knots,
-            self.motion.degree,
-            times,
-            keys.coefficients.reshape(len(keys), -1),
-            _entry_mask(objective, d),
-        )
-        self.base = self.constraints.project(self.motion.coefficients.reshape(n, -1))
-        self.x0 = self.constraints.free_values(self.base).ravel()
-        self.free_shape = self.constraints.free_values(self.base).shape
-
-    def at(self, x):
-        return self.motion.with_coefficients(
-            self.constraints.coefficients(x.reshape(self.free_shape), self.base).reshape(self.shape)
-        )
-
-    def value(self, x):
-        return self.objective.value(self.at(x))
-
-    def gradient(self, x):
-        acc = Assembly(self.at(x), gradient=True, hessian=False)
-        self.objective.assemble(acc, 1.0)
-        return self.constraints.reduce_gradient(acc.gradient.reshape(self.shape[0], -1)).ravel()
-
-    def hessian(self, x):
-        acc = Assembly(self.at(x), gradient=False, hessian=True)
-        self.objective.assemble(acc, 1.0)
-        banded, u = self.constraints.reduce_hessian(acc.blocks)
-        size = banded.shape[1]
-        lower = sp.dia_array((banded, -np.arange(u + 1)), shape=(size, size))
-        return (lower + lower.T - sp.diags_array(banded[0])).tocsr()
+def reduced_problem(keys: Keyframes, objective) -> tuple[affmotion.AffineSplineMotion, ReducedProblem]:
+    """Our start (one knot per interval) and the reduced problem on it, which scipy.optimize gets too."""
+    start = interpolate(keys).insert_knots(np.arange(len(keys) - 1) + 0.5)
+    return start, ReducedProblem(start, keys, objective)
 
 
 def peers(sizes: list[int], repeats: int, budget: float):
     rows = []
     objective = Rigidity(order=2)
     for count in sizes:
-        keys = smooth_keyframes(count, seed=1)
-        problem = ReducedProblem(keys, objective)
-        ours_time, ours = median_time(
-            lambda: optimize(problem.motion, keys, objective, times=np.arange(count, dtype=float)), repeats
-        )
+        keys = smooth_keyframes(count, seed=1).with_times("uniform")
+        start, problem = reduced_problem(keys, objective)
+        ours_time, ours = median_time(lambda: optimize(start, keys, objective), repeats)
         target = ours.value * (1 + 1e-8)
         row = [count, ours_time * 1e3, ours.iterations]
         for method in ("L-BFGS-B", "trust-constr"):
@@ -230,17 +186,14 @@ def floor(sizes: list[int], repeats: int):
     rows = []
     objective = Rigidity(order=2)
     for count in sizes:
-        keys = smooth_keyframes(count, seed=2)
-        problem = ReducedProblem(keys, objective)
-        result = optimize(problem.motion, keys, objective, times=np.arange(count, dtype=float), max_iter=3)
+        keys = smooth_keyframes(count, seed=2).with_times("uniform")
+        start, _ = reduced_problem(keys, objective)
         # One Newton iteration = assembly + reduction + factor + solve + line search: time three, divide.
-        per_iteration, _ = median_time(
-            lambda: optimize(problem.motion, keys, objective, times=np.arange(count, dtype=float), max_iter=3, tol=0.0),
-            repeats,
-        )
-        acc = Assembly(result.motion)
-        objective.assemble(acc, 1.0)
-        banded, u = problem.constraints.reduce_hessian(acc.blocks)
+        per_iteration, _ = median_time(lambda: optimize(start, keys, objective, max_iter=3, tol=0.0), repeats)
+        # The Hessian after three steps, where it is positive definite, as in the iterations that count.
+        near = ReducedProblem(optimize(start, keys, objective, max_iter=3).motion, keys, objective)
+        banded = near.banded_hessian(near.x0)
+        u = banded.shape[0] - 1
         rhs = np.ones(banded.shape[1])
 
         def solve():

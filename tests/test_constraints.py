@@ -17,8 +17,8 @@ from hypothesis import strategies as st
 from scipy.interpolate import BSpline
 
 from affmotion import AffineSplineMotion, ComputationError, Energy, InputError, Keyframes, Rigidity, interpolate
+from affmotion._assembly import Assembly
 from affmotion.constraints import InterpolationConstraints
-from affmotion.objectives import Assembly
 
 
 def amax(x):

@@ -335,5 +335,5 @@ def test_bad_times():
         interpolate(keys, times=[0, 1, 1, 2])
     with pytest.raises(ValueError, match=r"`times` to have shape \(4,\)"):
         interpolate(keys, times=[0, 1, 2])
-    with pytest.raises(ValueError, match="`method`"):
+    with pytest.raises(ValueError, match="`times` to be an array or one of"):
         interpolate(keys, times="arc-length")

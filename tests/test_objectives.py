@@ -20,8 +20,9 @@ from scipy import integrate
 from scipy.interpolate import CubicSpline
 
 from affmotion import AffineSplineMotion, Energy, Keyframes, Objective, Rigidity, interpolate, minimize_distortion
+from affmotion.certificate import holladay_bound
 from affmotion.constraints import InterpolationConstraints
-from affmotion.objectives import LinearCombination, holladay_bound
+from affmotion.objectives import LinearCombination
 
 SETTINGS = settings(max_examples=12, deadline=None)
 
@@ -551,7 +552,7 @@ def test_rigidity_lower_bound_formula_with_custom_vectors():
                     integrate.quad(lambda x: s(x, 2) ** 2, a, b, epsrel=1e-13)[0] for a, b in zip(times[:-1], times[1:])
                 )
             expected += w.ravel()[k] * bound
-        got = Rigidity(q, w, order=order).lower_bound(keys, times)
+        got = Rigidity(q, w, order=order).lower_bound(keys.with_times(times))
         assert abs(got - expected) <= 1e-10 * expected
         # keyframes' own times are the default
         assert Rigidity(q, w, order=order).lower_bound(keys.with_times(times)) == got
@@ -606,19 +607,19 @@ def test_lower_bounds_hold_for_interpolating_motions(dim):
     objectives = [Rigidity(order=1), Rigidity(q, w, order=1)]
     smooth_objectives = [Rigidity(order=2), Rigidity(q, w, order=2), Energy(points)]
     for objective in objectives:
-        bound = objective.lower_bound(keys, times)
+        bound = objective.lower_bound(keys.with_times(times))
         assert bound > 0
         for motion in interpolating_motions(rng, keys, times, 6, continuity=0):
             assert objective(motion) >= bound
     # R* and E need g (and the paths) to be C1 for the Holladay bound.
     for objective in smooth_objectives:
-        bound = objective.lower_bound(keys, times)
+        bound = objective.lower_bound(keys.with_times(times))
         assert bound > 0
         for motion in interpolating_motions(rng, keys, times, 6, continuity=1):
             assert objective(motion) >= bound
     # The bounds are attained in the limit: not far below the interpolant's value.
     start = interpolate(keys, times=times)
-    assert Rigidity().lower_bound(keys, times) <= Rigidity()(start)
+    assert Rigidity().lower_bound(keys.with_times(times)) <= Rigidity()(start)
 
 
 def test_energy_lower_bound_formula():
@@ -635,7 +636,7 @@ def test_energy_lower_bound_formula():
             expected += masses[i] * sum(
                 integrate.quad(lambda x: s(x, 2) ** 2, a, b, epsrel=1e-13)[0] for a, b in zip(times[:-1], times[1:])
             )
-    assert abs(Energy(points, masses).lower_bound(keys, times) - expected) <= 1e-10 * expected
+    assert abs(Energy(points, masses).lower_bound(keys.with_times(times)) - expected) <= 1e-10 * expected
 
 
 @pytest.mark.parametrize("dim", [2, 3])
@@ -730,6 +731,6 @@ def test_rigidity_lower_bound_function_matches_the_method():
     keys = Keyframes(linear=rng.normal(size=(5, 3, 3)) + 2 * np.eye(3), translation=rng.normal(size=(5, 3)))
     vectors, weights = rng.normal(size=(4, 3)), rng.uniform(size=(4, 4))
     for order in (1, 2):
-        expected = Rigidity(vectors, weights, order=order).lower_bound(keys, "chord")
+        expected = Rigidity(vectors, weights, order=order).lower_bound(keys.with_times("chord"))
         assert rigidity_lower_bound(keys, vectors, weights, order=order, times="chord") == expected
     assert rigidity_lower_bound(keys) == minimize_distortion(keys, refine="none").lower_bound

@@ -1,4 +1,4 @@
-"""Tests for affmotion.optimization.optimize and affmotion.refinement.minimize_distortion.
+"""Tests for affmotion.optimization.optimize and affmotion.pipeline.minimize_distortion.
 
 Oracles: dense null-space algebra on SciPy's collocation matrix for the reduced
 gradient, scipy.optimize.minimize (BFGS) for local optimality, the Holladay
@@ -14,7 +14,7 @@ from scipy import integrate
 from scipy.interpolate import BSpline
 from scipy.spatial.transform import Rotation
 
-import affmotion.refinement as refinement
+import affmotion.pipeline as refinement
 from affmotion import (
     DistortionResult,
     Energy,

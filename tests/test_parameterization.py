@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from affmotion import Keyframes, parameterize
-from affmotion.parameterization import frame_distances, resolve_times
+from affmotion.parameterization import frame_distances
 
 
 def _cube_corners(d):
@@ -173,7 +173,17 @@ def test_points_validation():
         frame_distances(keys, [[np.nan, 0.0]])
 
 
-# --- resolve_times ---------------------------------------------------------------------
+# --- Keyframes.resolved: the times travel with the keyframes -------------------------------
+
+
+def resolve_times(keys, times):
+    return keys.resolved(times).times
+
+
+def test_resolved_keeps_the_same_object_when_times_are_set():
+    keys = _random_keys(45, 4, 2).with_times([0.0, 0.5, 3.0, 3.5])
+    assert keys.resolved() is keys
+    assert keys.resolved().times.flags.writeable is False
 
 
 def test_resolve_none_uses_keyframe_times():
@@ -195,7 +205,7 @@ def test_resolve_string_is_method(method):
 
 def test_resolve_bad_string():
     keys = _random_keys(43, 3, 2)
-    with pytest.raises(ValueError, match="`method`"):
+    with pytest.raises(ValueError, match="`times` to be an array or one of 'uniform', 'chord', 'centripetal'"):
         resolve_times(keys, "arc")
 
 

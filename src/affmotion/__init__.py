@@ -9,15 +9,18 @@ rigidity and energy objectives while every keyframe stays interpolated.
 from . import baselines, measures
 from ._version import __version__
 from .comparison import Comparison, compare
+from .energy import Energy
 from .errors import AffmotionError, ComputationError, FileFormatError, InputError
 from .interpolation import interpolate
 from .keyframes import Keyframes
 from .motion import AffineSplineMotion, Motion
-from .objectives import Energy, Objective, Rigidity, rigidity_lower_bound
+from .objectives import Objective
 from .optimization import OptimizationResult, optimize
 from .parameterization import parameterize
-from .refinement import DistortionResult, Stage, minimize_distortion
+from .pipeline import DistortionResult, Stage, minimize_distortion
+from .problem import ReducedProblem
 from .rigid import rigidify
+from .rigidity import Rigidity, rigidity_lower_bound
 from .shapes import Shape
 from .sweep import NurbsCurve, SweepSurface
 
@@ -35,6 +38,7 @@ __all__ = [
     "NurbsCurve",
     "Objective",
     "OptimizationResult",
+    "ReducedProblem",
     "Rigidity",
     "Shape",
     "Stage",

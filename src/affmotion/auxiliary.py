@@ -15,7 +15,6 @@ from scipy.interpolate import BarycentricInterpolator
 from ._validation import check_array
 from .errors import InputError
 from .keyframes import Keyframes
-from .parameterization import resolve_times
 
 
 def insert_keyframes(
@@ -63,7 +62,7 @@ def insert_keyframes(
     array([[ 1., -1.],
            [ 1.,  1.]])
     """
-    t = resolve_times(keyframes, times)
+    t = keyframes.resolved(times).times
     M = len(keyframes)
     per = np.asarray(counts)
     if per.ndim > 1 or (per.ndim == 1 and per.size != M - 1):

@@ -62,7 +62,6 @@ from .errors import InputError
 from .interpolation import interpolate
 from .keyframes import Keyframes
 from .motion import AffineSplineMotion, MotionBase
-from .parameterization import resolve_times
 
 END_CONDITIONS = ("natural", "not-a-knot", "clamped")
 
@@ -224,7 +223,7 @@ class _KeyframeMotion(MotionBase):
 def _setup(keyframes: Keyframes, times: ArrayLike | str | None, bc: str) -> tuple[np.ndarray, CubicSpline]:
     _check_keyframes(keyframes)
     check_choice(bc, "bc", END_CONDITIONS)
-    t = resolve_times(keyframes, times)
+    t = keyframes.resolved(times).times
     return t, CubicSpline(t, keyframes.translation, bc_type=bc, axis=0)
 
 

@@ -31,8 +31,9 @@ from .io import (
     save_motion,
     write_atomic,
 )
-from .objectives import Objective, Rigidity
-from .refinement import INSERTIONS, REFINEMENTS, DistortionResult, Stage, minimize_distortion
+from .objectives import Objective
+from .pipeline import INSERTIONS, REFINEMENTS, DistortionResult, Stage, minimize_distortion
+from .rigidity import Rigidity
 
 # Above this many keyframes `optimize` shows a progress bar (unless --quiet).
 _PROGRESS_FROM = 200

@@ -20,11 +20,11 @@ import numpy as np
 
 from . import baselines, measures
 from ._validation import check_positive_int
-from .errors import InputError
+from .errors import AffmotionError, InputError
 from .keyframes import Keyframes
-from .objectives import Objective, Rigidity
-from .parameterization import resolve_times
-from .refinement import DistortionResult, minimize_distortion
+from .objectives import Objective
+from .pipeline import DistortionResult, minimize_distortion
+from .rigidity import Rigidity
 
 __all__ = ["METHODS", "Comparison", "ComparisonRow", "compare"]
 
@@ -376,16 +376,16 @@ def compare(
     bc = options.get("bc", "natural")
     if bc not in baselines.END_CONDITIONS:
         raise InputError(f"Expected `bc` to be one of {', '.join(map(repr, baselines.END_CONDITIONS))}, got {bc!r}.")
-    times = resolve_times(keyframes, options.get("times"))
-    options = {**options, "times": times}
+    keyframes = keyframes.resolved(options.pop("times", None))
+    times = keyframes.times
     test_vectors = weights = None
     if isinstance(objective, Rigidity):
         objective.validate(keyframes.dim)
         test_vectors, weights = objective.test_vectors, objective.weights
     bound_vectors = Rigidity(test_vectors, weights, 1).resolved(keyframes.dim)
     lower_bounds = {
-        "R": Rigidity(*bound_vectors, order=1).lower_bound(keyframes, times),
-        "R*": Rigidity(*bound_vectors, order=2).lower_bound(keyframes, times),
+        "R": Rigidity(*bound_vectors, order=1).lower_bound(keyframes),
+        "R*": Rigidity(*bound_vectors, order=2).lower_bound(keyframes),
     }
 
     rows = []
@@ -397,13 +397,11 @@ def compare(
                 result = minimize_distortion(keyframes, objective, **options)
                 motion = result.motion
             else:
-                motion = _BASELINES[name](keyframes, times=times, bc=bc)
+                motion = _BASELINES[name](keyframes, bc=bc)
             build = time.perf_counter() - start
-            numbers = measures.report(
-                motion, keyframes, samples=samples, times=times, test_vectors=test_vectors, weights=weights
-            )
+            numbers = measures.report(motion, keyframes, samples=samples, test_vectors=test_vectors, weights=weights)
             speed = _speed(motion, motion.domain, speed_samples)
-        except ValueError as error:
+        except AffmotionError as error:  # a method that cannot handle these keyframes says why in its row
             rows.append(ComparisonRow(name, error=str(error)))
             continue
         rows.append(ComparisonRow(name, motion, MappingProxyType(numbers), speed, build, None, result))

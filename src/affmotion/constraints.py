@@ -255,7 +255,7 @@ class InterpolationConstraints:
         Parameters
         ----------
         blocks : ndarray, shape (n, p+1, E, E)
-            Block-banded upper storage of H (see :class:`~affmotion.objectives.Assembly`),
+            Block-banded upper storage of H (see :class:`affmotion._assembly.Assembly`),
             over the active entries (E = Da) or over all D entries.
 
         Returns

@@ -19,7 +19,8 @@ from scipy.spatial.transform import Rotation
 
 from .errors import InputError
 from .keyframes import Keyframes
-from .objectives import Objective, Rigidity
+from .objectives import Objective
+from .rigidity import Rigidity
 from .shapes import Shape
 
 

@@ -17,7 +17,6 @@ from ._validation import check_array, check_choice, check_positive_int
 from .errors import InputError
 from .keyframes import Keyframes
 from .motion import AffineSplineMotion
-from .parameterization import resolve_times
 
 END_CONDITIONS = ("natural", "not-a-knot", "clamped")
 
@@ -97,7 +96,7 @@ def interpolate(
     if p % 2 == 0:
         raise InputError(f"Expected an odd `degree` (1, 3, 5, …) so that the knots sit at the keyframes, got {p}.")
     check_choice(bc, "bc", END_CONDITIONS)
-    t = resolve_times(keyframes, times)
+    t = keyframes.resolved(times).times
     data = keyframes.coefficients  # (M, d, d+1)
     d = keyframes.dim
     half = (p - 1) // 2

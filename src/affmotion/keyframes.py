@@ -1,13 +1,26 @@
-"""Affine keyframes: the poses a motion has to pass through (paper eq. 8)."""
+"""Affine keyframes: the poses a motion has to pass through, and their parameters (paper eq. 8–10).
+
+A :class:`Keyframes` carries its parameter values t_i once they are known:
+``keys.with_times("centripetal")`` resolves them (by
+:func:`~affmotion.parameterize`) and every function downstream reads
+``keys.times``, so the parameters travel with the keyframes instead of being
+passed, and resolved, again at every call.
+"""
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import numpy as np
 from numpy.typing import ArrayLike
+from scipy.spatial.transform import Rotation
 
 from ._affine import homogeneous
 from ._validation import check_array, check_increasing
 from .errors import InputError
+from .parameterization import METHODS, parameterize
+
+__all__ = ["Keyframes"]
 
 
 class Keyframes:
@@ -20,13 +33,15 @@ class Keyframes:
     matrices : array-like, shape (M, d+1, d+1), optional
         Homogeneous matrices ``[[A_i, v_i], [0, 1]]``. Give either these or
         ``linear`` with ``translation``.
-    linear : array-like, shape (M, d, d), optional
-        The linear ('rotational') parts A_i.
+    linear : array-like, shape (M, d, d), or scipy.spatial.transform.Rotation, optional
+        The linear ('rotational') parts A_i; a ``Rotation`` holding M
+        rotations gives their matrices (d = 3).
     translation : array-like, shape (M, d), optional
         The translations v_i; zero when ``linear`` is given alone.
-    times : array-like, shape (M,), optional
-        Strictly increasing parameter values t_i. ``None`` leaves the choice to
-        :func:`~affmotion.parameterize` or :func:`~affmotion.interpolate`.
+    times : array-like, shape (M,), or {"uniform", "chord", "centripetal"}, optional
+        Strictly increasing parameter values t_i, or the method that computes
+        them (:func:`~affmotion.parameterize`). ``None`` leaves them open:
+        whatever needs them then takes uniform ones (t_i = i) unless told otherwise.
 
     Raises
     ------
@@ -43,6 +58,16 @@ class Keyframes:
     (2, 2, (2, 3, 3))
     >>> keys.with_times([0.0, 2.0]).times
     array([0., 2.])
+    >>> keys.with_times("chord").times
+    array([0., 1.])
+
+    Keyframes index and slice like a sequence, keeping their times:
+
+    >>> three = Keyframes(linear=[np.eye(2)] * 3, translation=[[0, 0], [3, 4], [3, 5]], times="chord")
+    >>> three[1:].times
+    array([1.66666667, 2.        ])
+    >>> three[-1].shape
+    (3, 3)
     """
 
     __slots__ = ("_linear", "_times", "_translation")
@@ -74,6 +99,10 @@ class Keyframes:
             lin = mats[:, :d, :d].copy()
             trans = mats[:, :d, d].copy()
         elif linear is not None:
+            if isinstance(linear, Rotation):
+                if linear.single:
+                    raise InputError("Expected `linear` to hold M >= 2 rotations, got a single Rotation.")
+                linear = linear.as_matrix()
             lin = check_array(linear, "linear", ndim=3)
             M, d, d2 = lin.shape
             if d != d2 or d < 1:
@@ -90,14 +119,28 @@ class Keyframes:
             raise InputError(f"Expected at least 2 keyframes, got {lin.shape[0]}.")
         lin.setflags(write=False)
         trans.setflags(write=False)
-        self._linear = lin
-        self._translation = trans
-        self._times = None if times is None else self._check_times(times, lin.shape[0])
+        self._set(lin, trans, None)
+        self._set(lin, trans, self._check_times(times))
 
-    @staticmethod
-    def _check_times(times: ArrayLike, count: int) -> np.ndarray:
-        values = check_array(times, "times", shape=(count,)).copy()
-        check_increasing(values, "times")
+    def _set(self, linear: np.ndarray, translation: np.ndarray, times: np.ndarray | None) -> None:
+        object.__setattr__(self, "_linear", linear)
+        object.__setattr__(self, "_translation", translation)
+        object.__setattr__(self, "_times", times)
+
+    def __setattr__(self, name: str, value: object) -> None:
+        raise AttributeError(f"{type(self).__name__} is immutable.")
+
+    def _check_times(self, times: ArrayLike | str | None) -> np.ndarray | None:
+        if times is None:
+            return None
+        if isinstance(times, str):
+            if times not in METHODS:
+                options = ", ".join(repr(m) for m in METHODS)
+                raise InputError(f"Expected `times` to be an array or one of {options}, got {times!r}.")
+            values = parameterize(self, times)
+        else:
+            values = check_array(times, "times", shape=(len(self),)).copy()
+            check_increasing(values, "times")
         values.setflags(write=False)
         return values
 
@@ -134,18 +177,67 @@ class Keyframes:
     def __len__(self) -> int:
         return self._linear.shape[0]
 
-    def with_times(self, times: ArrayLike | None) -> Keyframes:
-        """Return the same keyframes with other parameter values.
+    def with_times(self, times: ArrayLike | str | None) -> Keyframes:
+        """The same keyframes with other parameter values.
 
         Parameters
         ----------
-        times : array-like, shape (M,), or None
+        times : array-like, shape (M,), or {"uniform", "chord", "centripetal"}, or None
+            The values, the method that computes them, or None to leave them open.
 
         Returns
         -------
         Keyframes
         """
-        return Keyframes(linear=self._linear, translation=self._translation, times=times)
+        return self._fast(self._linear, self._translation, self._check_times(times))
+
+    def resolved(self, times: ArrayLike | str | None = None) -> Keyframes:
+        """These keyframes with definite times: ``times`` if given, else their own, else uniform.
+
+        What the public entry points do once with their ``times=`` argument;
+        everything they call then reads ``keys.times``.
+
+        Parameters
+        ----------
+        times : array-like, shape (M,), or {"uniform", "chord", "centripetal"}, optional
+
+        Returns
+        -------
+        Keyframes
+            With ``times`` set (the same object when nothing changes).
+        """
+        if times is None:
+            return self if self._times is not None else self.with_times("uniform")
+        return self.with_times(times)
+
+    @classmethod
+    def _fast(cls, linear: np.ndarray, translation: np.ndarray, times: np.ndarray | None) -> Keyframes:
+        # Read-only arrays that were checked already: shared, not copied.
+        self = cls.__new__(cls)
+        self._set(linear, translation, times)
+        return self
+
+    def __getitem__(self, index: int | slice | ArrayLike) -> Keyframes | np.ndarray:
+        """One keyframe's homogeneous matrix (d+1, d+1), or a selection as Keyframes.
+
+        A slice, boolean mask or integer array selects keyframes (at least
+        two, in increasing order) and keeps their times.
+        """
+        if isinstance(index, int | np.integer):
+            return homogeneous(self._linear[index], self._translation[index])
+        picked = np.arange(len(self))[index]
+        if picked.ndim != 1 or picked.size < 2 or np.any(np.diff(picked) <= 0):
+            raise InputError(
+                f"Expected a selection of at least 2 keyframes in increasing order, got indices {picked.tolist()}."
+            )
+        parts = [self._linear[picked], self._translation[picked], None if self._times is None else self._times[picked]]
+        for part in parts:
+            if part is not None:
+                part.setflags(write=False)
+        return self._fast(*parts)
+
+    def __iter__(self) -> Iterator[np.ndarray]:
+        return (self[i] for i in range(len(self)))
 
     def __repr__(self) -> str:
         span = "" if self._times is None else f", times=[{self._times[0]:g}, {self._times[-1]:g}]"

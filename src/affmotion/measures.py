@@ -27,8 +27,7 @@ from ._validation import check_array, check_choice, check_motion, check_positive
 from .errors import InputError
 from .keyframes import Keyframes
 from .motion import AffineSplineMotion
-from .objectives import Rigidity
-from .parameterization import resolve_times
+from .rigidity import Rigidity
 
 __all__ = ["REPORT_KEYS", "gram", "integrate", "path_report", "report", "rigidity"]
 
@@ -446,7 +445,7 @@ def report(
     out["condition_max"] = float(np.max(condition))
     out["keyframe_error"] = None
     if keyframes is not None:
-        t = resolve_times(keyframes, times)
+        t = keyframes.resolved(times).times
         slack = 1e-12 * max(1.0, hi - lo, abs(lo), abs(hi))
         if t[0] < lo - slack or t[-1] > hi + slack:
             raise InputError(

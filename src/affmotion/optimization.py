@@ -1,16 +1,23 @@
 """Constraint-keeping Newton iteration (paper Section 4.3–4.4).
 
-The interpolation conditions are eliminated (:mod:`affmotion.constraints`), so
-every iterate meets the keyframes to rounding error. On the free unknowns the
-exact Hessian gives Newton's quadratic convergence near the optimum; away from
-it the Hessian may be indefinite and is shifted by a multiple of the identity
-until its banded Cholesky factorisation succeeds (Levenberg–Marquardt), and a
-backtracking line search makes sure the value never increases.
+The interpolation conditions are eliminated (:class:`~affmotion.ReducedProblem`),
+so every iterate meets the keyframes to rounding error. On the free unknowns
+the exact Hessian gives Newton's quadratic convergence near the optimum. Away
+from it the Hessian may be indefinite; its banded Cholesky factorisation then
+raises the diagonal only in a window around each failed pivot (a local
+Levenberg–Marquardt shift), so that regions where the Hessian is positive
+definite keep the exact Newton model. Along the step the objective is a known
+quartic, so the line search is exact: it takes the damped Newton step, a
+stationary point of the quartic or a halving, whichever decreases most (by
+Armijo's rule); when a few regions want a much shorter step than the rest,
+each control point takes the step length its own spans accept. The value
+never increases.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 import scipy.linalg as la
@@ -20,12 +27,13 @@ from threadpoolctl import threadpool_limits
 
 from . import _bspline
 from ._validation import check_positive_int
-from .constraints import InterpolationConstraints
 from .errors import InputError
 from .keyframes import Keyframes
 from .motion import AffineSplineMotion
-from .objectives import Assembly, Objective
-from .parameterization import resolve_times
+from .objectives import Objective
+from .problem import ReducedProblem
+
+__all__ = ["OptimizationResult", "optimize"]
 
 
 @dataclass(frozen=True)
@@ -65,39 +73,6 @@ class OptimizationResult:
     message: str
     history: tuple[float, ...] = field(repr=False)
     gradient_history: tuple[float, ...] = field(repr=False)
-
-
-def _entry_mask(objective: Objective, dim: int) -> np.ndarray:
-    columns = objective.active_columns(dim)
-    return np.tile(columns, dim)  # entries (r, c) in C order
-
-
-def _keyframe_times(keyframes: Keyframes, times: ArrayLike | str | None, motion: AffineSplineMotion) -> np.ndarray:
-    t = resolve_times(keyframes, times)
-    lo, hi = motion.domain
-    if t[0] < lo - 1e-12 * max(1, abs(lo)) or t[-1] > hi + 1e-12 * max(1, abs(hi)):
-        raise InputError(
-            f"The keyframe times [{t[0]:g}, {t[-1]:g}] lie outside the motion's domain [{lo:g}, {hi:g}]; "
-            "pass the `times` the motion was built with."
-        )
-    return np.clip(t, lo, hi)
-
-
-def _check_continuity(motion: AffineSplineMotion, objective: Objective) -> None:
-    needed = objective.continuity()
-    interior = motion.knots[motion.degree + 1 : -motion.degree - 1]
-    if interior.size == 0:
-        return
-    values, counts = np.unique(interior, return_counts=True)
-    worst = int(np.argmax(counts))
-    smoothness = motion.degree - int(counts[worst])
-    if smoothness < needed:
-        raise InputError(
-            f"The objective needs a C{needed} motion, but at the knot {values[worst]:g} (multiplicity "
-            f"{counts[worst]}, degree {motion.degree}) the motion is only C{smoothness}: there the integral "
-            "has a part the knot spans do not see. Use a higher degree or simpler knots"
-            + (" (degree 1 suits R, order=1, only)." if motion.degree == 1 else ".")
-        )
 
 
 def _locally_shifted_cholesky(banded: np.ndarray, max_attempts: int = 100_000):
@@ -180,8 +155,9 @@ def optimize(
     Raises
     ------
     InputError
-        On mismatched dimensions, times outside the domain, bad ``damping``,
-        or keyframe conditions that cannot be eliminated.
+        On mismatched dimensions, times outside the domain, or bad ``damping``.
+    ComputationError
+        When the keyframe conditions cannot be eliminated.
 
     Examples
     --------
@@ -195,30 +171,16 @@ def optimize(
     >>> bool(np.allclose(result.motion([0, 1, 2]), keys.matrices, atol=1e-12))
     True
     """
-    if not isinstance(motion, AffineSplineMotion):
-        raise InputError(f"Expected `motion` to be an AffineSplineMotion, got {type(motion).__name__}.")
-    if not isinstance(keyframes, Keyframes):
-        raise InputError(f"Expected `keyframes` to be Keyframes, got {type(keyframes).__name__}.")
-    if not isinstance(objective, Objective):
-        raise InputError(f"Expected `objective` to be an Objective, got {type(objective).__name__}.")
-    if keyframes.dim != motion.dim:
-        raise InputError(f"The keyframes are in R^{keyframes.dim}, the motion in R^{motion.dim}.")
-    objective.validate(motion.dim)
     max_iter = check_positive_int(max_iter, "max_iter")
     if not (0.0 < damping <= 1.0):
         raise InputError(f"Expected `damping` in (0, 1], got {damping!r}.")
     if not (tol >= 0.0):
         raise InputError(f"Expected a non-negative `tol`, got {tol!r}.")
-    _check_continuity(motion, objective)
-    t = _keyframe_times(keyframes, times, motion)
-    n, d, cols = motion.coefficients.shape
-    D = d * cols
-    targets = keyframes.coefficients.reshape(len(keyframes), D)
-    constraints = InterpolationConstraints(motion.knots, motion.degree, t, targets, _entry_mask(objective, d))
-    base = constraints.project(motion.coefficients.reshape(n, D))
-
+    if not isinstance(keyframes, Keyframes):
+        raise InputError(f"Expected `keyframes` to be Keyframes, got {type(keyframes).__name__}.")
+    problem = ReducedProblem(motion, keyframes.resolved(times), objective)
     with threadpool_limits(limits=1, user_api="blas"):
-        return _newton(motion, constraints, base, objective, max_iter, tol, damping)
+        return _newton(problem, max_iter, tol, damping)
 
 
 def _polyval(c: np.ndarray, alpha):
@@ -260,7 +222,7 @@ def _line_search(line: np.ndarray, slope: float, damping: float, extrapolate: bo
     return candidates[best], values[best]
 
 
-def _regional_step(current, objective, constraints, spans_poly, direction, gradient, damping):
+def _regional_step(problem, current, spans_poly, direction, gradient, damping):
     """A step whose length varies along the motion, or None.
 
     Each span takes the longest of damping·2^-k that gives it an Armijo
@@ -275,94 +237,52 @@ def _regional_step(current, objective, constraints, spans_poly, direction, gradi
     fine = (values <= 1e-4 * grid * slope) | (slope >= 0)
     first = np.where(fine.any(axis=1), np.argmax(fine, axis=1), grid.size - 1)
     span_alpha = grid[first]
-    motion = current
-    p = motion.degree
-    spans = _bspline.nonempty_spans(motion.knots, motion.degree)
-    control_alpha = np.full(constraints.n, damping)
+    p = current.degree
+    spans = _bspline.nonempty_spans(current.knots, p)
+    control_alpha = np.full(current.coefficients.shape[0], damping)
     for a in range(p + 1):
         np.minimum.at(control_alpha, spans - p + a, span_alpha)
     if np.all(control_alpha == control_alpha[0]):
         return None  # no better than one shared step length
-    step = control_alpha[constraints.free][:, None] * direction
-    slope_total = float(gradient.ravel() @ step.ravel())
+    step = control_alpha[problem.control_points()] * direction
+    slope_total = float(gradient @ step)
     if slope_total >= 0:
         return None
-    n, d, cols = motion.coefficients.shape
-    full = constraints.step(step).reshape(n, d, cols)
-    decrease = objective.change(motion, full)
+    decrease = problem.objective.change(current, problem.full_step(step))
     if decrease <= 1e-4 * slope_total:
         return step, decrease
     return None
 
 
-def _newton(start, constraints, base, objective, max_iter, tol, damping) -> OptimizationResult:
-    n, d, cols = start.coefficients.shape
-    free = constraints.free_values(base)
-    current = start.with_coefficients(constraints.coefficients(free, base).reshape(n, d, cols))
-    entries = np.flatnonzero(constraints.active)
-    acc = Assembly(current, entries=entries)
-    objective.assemble(acc, 1.0)
-    value = acc.value
-    history = [value]
+def _newton(problem: ReducedProblem, max_iter: int, tol: float, damping: float) -> OptimizationResult:
+    x = problem.x0.copy()
+    evaluation = problem.evaluate(x)
+    history = [evaluation.value]
     grad_history: list[float] = []
-    message = "reached max_iter"
-    converged = False
-    iterations = 0
+    message, converged, iterations = "reached max_iter", False, 0
     while True:
-        gradient = constraints.reduce_gradient(acc.gradient.reshape(n, -1))
-        gnorm = float(np.linalg.norm(gradient))
-        grad_history.append(gnorm)
-        if gradient.size == 0 or gnorm <= tol * grad_history[0] or gnorm == 0.0:
-            converged, message = True, "reduced gradient below tolerance"
-            break
-        banded, _ = constraints.reduce_hessian(acc.blocks)
-        # What rounding alone leaves in a gradient of this size of problem:
-        # the Hessian's scale times the unknowns' scale times a few eps.
-        noise = 100 * np.finfo(float).eps * float(np.max(np.abs(banded[0]))) * max(1.0, float(np.max(np.abs(free))))
-        if gnorm <= noise:
-            converged, message = True, "reduced gradient at rounding level"
+        gradient = evaluation.gradient
+        grad_history.append(float(np.linalg.norm(gradient)))
+        stop = _stopping_rule(problem, x, gradient, grad_history, tol)
+        if stop is not None:
+            converged, message = True, stop
             break
         if iterations >= max_iter:
             break
-        try:
-            factor, shifted = _locally_shifted_cholesky(banded)
-        except la.LinAlgError:
-            message = "the Hessian could not be made positive definite"
+        # At the rounding floor of the line search, call it converged if the gradient fell far enough.
+        found = _newton_step(problem, x, evaluation, damping, near=grad_history[-1] <= 1e-6 * grad_history[0])
+        if isinstance(found, _Stop):
+            converged, message = found.converged, found.message
             break
-        g = gradient.ravel()
-        direction = -la.cho_solve_banded((factor, True), g, check_finite=False).reshape(free.shape)
-        slope = float(g @ direction.ravel())
-        if -slope <= np.finfo(float).eps * abs(value):
-            # The Newton decrement: the decrease still to be had is below the
-            # rounding of the value itself.
-            converged, message = True, "Newton decrement at rounding level"
-            break
-        full_step = constraints.step(direction).reshape(n, d, cols)
-        spans_poly = objective.step_polynomial(current, full_step)
-        line = spans_poly.sum(axis=0)
-        alpha, decrease = _line_search(line, slope, damping, extrapolate=shifted > 0)
-        step = None if alpha is None else alpha * direction
-        if alpha is None or alpha < damping:
-            # Some region wants a shorter step than the others: try damping
-            # region by region before settling for the shared step length.
-            regional = _regional_step(current, objective, constraints, spans_poly, direction, gradient, damping)
-            if regional is not None and (decrease is None or regional[1] < decrease):
-                step, decrease = regional
-        if step is None:
-            message = "line search found no decrease (rounding floor)"
-            converged = gnorm <= 1e-6 * grad_history[0]
-            break
-        free = free + step
+        step, decrease = found
+        x = x + step
         iterations += 1
-        current = start.with_coefficients(constraints.coefficients(free, base).reshape(n, d, cols))
-        acc = Assembly(current, entries=entries)
-        objective.assemble(acc, 1.0)
+        evaluation = problem.evaluate(x)
         # The accumulated changes are more accurate than a fresh evaluation near the optimum.
-        value = float(history[-1] + decrease)
-        history.append(value)
+        history.append(float(history[-1] + decrease))
     return OptimizationResult(
-        motion=current,
-        value=value,
+        motion=evaluation.motion,
+        value=history[-1],
         initial_value=history[0],
         iterations=iterations,
         gradient_norm=grad_history[-1],
@@ -372,3 +292,49 @@ def _newton(start, constraints, base, objective, max_iter, tol, damping) -> Opti
         history=tuple(history),
         gradient_history=tuple(grad_history),
     )
+
+
+def _stopping_rule(problem, x, gradient, grad_history, tol) -> str | None:
+    """Why to stop before the next step (converged), or None to go on."""
+    gnorm = grad_history[-1]
+    if gradient.size == 0 or gnorm <= tol * grad_history[0] or gnorm == 0.0:
+        return "reduced gradient below tolerance"
+    # What rounding alone leaves in a gradient of this size of problem:
+    # the Hessian's scale times the unknowns' scale times a few eps.
+    banded = problem.banded_hessian(x)
+    noise = 100 * np.finfo(float).eps * float(np.max(np.abs(banded[0]))) * max(1.0, float(np.max(np.abs(x))))
+    if gnorm <= noise:
+        return "reduced gradient at rounding level"
+    return None
+
+
+class _Stop(NamedTuple):
+    message: str
+    converged: bool
+
+
+def _newton_step(problem, x, evaluation, damping, near: bool) -> tuple[np.ndarray, float] | _Stop:
+    """(step, decrease) of one damped Newton step, or why there is none."""
+    try:
+        factor, shifted = _locally_shifted_cholesky(problem.banded_hessian(x))
+    except la.LinAlgError:
+        return _Stop("the Hessian could not be made positive definite", False)
+    gradient = evaluation.gradient
+    direction = -la.cho_solve_banded((factor, True), gradient, check_finite=False)
+    slope = float(gradient @ direction)
+    if -slope <= np.finfo(float).eps * abs(evaluation.value):
+        # The decrease still to be had is below the rounding of the value itself.
+        return _Stop("Newton decrement at rounding level", True)
+    current = evaluation.motion
+    spans_poly = problem.objective.step_polynomial(current, problem.full_step(direction))
+    alpha, decrease = _line_search(spans_poly.sum(axis=0), slope, damping, extrapolate=shifted > 0)
+    step = None if alpha is None else alpha * direction
+    if alpha is None or alpha < damping:
+        # Some region wants a shorter step than the others: try damping
+        # region by region before settling for the shared step length.
+        regional = _regional_step(problem, current, spans_poly, direction, gradient, damping)
+        if regional is not None and (decrease is None or regional[1] < decrease):
+            step, decrease = regional
+    if step is None:
+        return _Stop("line search found no decrease (rounding floor)", near)
+    return step, decrease

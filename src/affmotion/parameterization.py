@@ -13,12 +13,18 @@ has to be enumerated.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ._validation import check_array, check_choice, check_increasing
+from ._validation import check_array, check_choice
 from .errors import InputError
-from .keyframes import Keyframes
+
+if TYPE_CHECKING:  # Keyframes use `parameterize` to resolve their times; no import cycle at run time
+    from .keyframes import Keyframes
+
+__all__ = ["METHODS", "frame_distances", "parameterize"]
 
 METHODS = ("uniform", "chord", "centripetal")
 
@@ -122,26 +128,3 @@ def parameterize(keyframes: Keyframes, method: str = "uniform", *, points: Array
         )
     times = np.concatenate([[0.0], np.cumsum(steps)])
     return times * ((count - 1) / times[-1])
-
-
-def resolve_times(keyframes: Keyframes, times: ArrayLike | str | None) -> np.ndarray:
-    """The parameter values to use: given ones, a method's, the keyframes' own, or uniform.
-
-    Parameters
-    ----------
-    keyframes : Keyframes
-    times : array-like, shape (M,), or str, or None
-        An explicit array; a method name for :func:`parameterize`; or None for
-        ``keyframes.times`` when set, else uniform.
-
-    Returns
-    -------
-    times : ndarray, shape (M,)
-        Strictly increasing.
-    """
-    if times is None:
-        return keyframes.times if keyframes.times is not None else parameterize(keyframes)
-    if isinstance(times, str):
-        return parameterize(keyframes, times)
-    values = check_array(times, "times", shape=(len(keyframes),))
-    return check_increasing(values, "times")

@@ -17,13 +17,16 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ._validation import check_array, check_choice, check_positive_int
+from .energy import Energy, unit_cube_corners
 from .errors import InputError
 from .interpolation import interpolate
 from .keyframes import Keyframes
 from .motion import AffineSplineMotion
-from .objectives import Energy, Objective, Rigidity
+from .objectives import Objective
 from .optimization import optimize
-from .parameterization import resolve_times
+from .rigidity import Rigidity
+
+__all__ = ["INSERTIONS", "REFINEMENTS", "DistortionResult", "Stage", "minimize_distortion"]
 
 REFINEMENTS = ("uniform", "adaptive", "maximum", "none")
 INSERTIONS = ("all", "one")
@@ -82,8 +85,8 @@ class DistortionResult:
     stages : tuple of Stage
     objective : Objective
         The final objective.
-    times : ndarray, shape (M,)
-        The keyframe parameters used.
+    keyframes : Keyframes
+        The keyframes, with the parameters (``times``) that were used.
     """
 
     motion: AffineSplineMotion
@@ -93,7 +96,12 @@ class DistortionResult:
     lower_bound: float
     stages: tuple[Stage, ...]
     objective: Objective = field(repr=False)
-    times: np.ndarray = field(repr=False)
+    keyframes: Keyframes = field(repr=False)
+
+    @property
+    def times(self) -> np.ndarray:
+        """ndarray, shape (M,): the keyframe parameters used (``keyframes.times``)."""
+        return self.keyframes.times
 
     @property
     def ratio(self) -> float:
@@ -263,6 +271,45 @@ def minimize_distortion(
     >>> print(f"{result.initial_value:.2f} -> {result.value:.2f}, bound {result.lower_bound:.2f}")
     27.22 -> 16.56, bound 16.55
     """
+    objective, keys, weights = _checked(keyframes, objective, degree, times, refine, insert, energy)
+    degree = check_positive_int(degree, "degree", minimum=1)
+    rounds = check_positive_int(knots_per_interval, "knots_per_interval") if refine != "none" else 0
+    elevate = check_positive_int(elevate, "elevate")
+    runner = _Stages(keys, callback, dict(max_iter=max_iter, tol=tol, damping=damping))
+    started = time.perf_counter()
+    if len(keys) == 2:
+        initial = AffineSplineMotion.bezier(keys.coefficients, domain=(keys.times[0], keys.times[1]))
+        runner.record_start(initial, "linear", objective, started)
+        motion = initial
+        for p in range(2, degree + 1):
+            motion = runner.run(motion.elevate_degree(), f"elevate to degree {p}", objective)
+    else:
+        initial = interpolate(keys, degree, bc=bc)
+        runner.record_start(initial, "interpolate", objective, started)
+        motion = _insert_knots(runner, initial, objective, refine, rounds, insert)
+    for _ in range(elevate):
+        motion = runner.run(motion.elevate_degree(), f"elevate to degree {motion.degree + 1}", objective)
+    final = objective
+    if weights:
+        term = Energy(unit_cube_corners(keys.dim) if energy_points is None else energy_points, energy_masses)
+        term.validate(keys.dim)
+        for w in weights:
+            final = objective + w * term
+            motion = runner.run(motion, f"energy weight {w:g}", final)
+    return DistortionResult(
+        motion=motion,
+        value=float(runner.stages[-1].value),
+        initial=initial,
+        initial_value=float(final(initial)),
+        lower_bound=runner.bound(final),
+        stages=tuple(runner.stages),
+        objective=final,
+        keyframes=keys,
+    )
+
+
+def _checked(keyframes, objective, degree, times, refine, insert, energy):
+    """The objective (default R*), the keyframes with their times, and the energy weights; checked."""
     if not isinstance(keyframes, Keyframes):
         raise InputError(f"Expected `keyframes` to be Keyframes, got {type(keyframes).__name__}.")
     objective = Rigidity(order=2) if objective is None else objective
@@ -272,101 +319,70 @@ def minimize_distortion(
     check_choice(refine, "refine", REFINEMENTS)
     check_choice(insert, "insert", INSERTIONS)
     degree = check_positive_int(degree, "degree", minimum=1)
-    knots_per_interval = check_positive_int(knots_per_interval, "knots_per_interval")
-    elevate = check_positive_int(elevate, "elevate")
     weights = [] if energy is None else [float(w) for w in check_array(energy, "energy", ndim=1)]
     if any(w < 0 for w in weights):
         raise InputError("Expected non-negative `energy` weights.")
-    t = resolve_times(keyframes, times)
     if len(keyframes) > 2 and degree - 1 < objective.continuity():
         raise InputError(
             f"The objective needs a C{objective.continuity()} motion; the degree-{degree} interpolant is only "
             f"C{degree - 1} at the keyframes. Use degree >= {objective.continuity() + 1} (3 is the paper's)."
         )
-    options = dict(times=t, max_iter=max_iter, tol=tol, damping=damping)
-    stages: list[Stage] = []
+    return objective, keyframes.resolved(times), weights
 
-    bounds: dict[int, float] = {}
 
-    def bound(goal: Objective) -> float:
-        if id(goal) not in bounds:
-            bounds[id(goal)] = goal.lower_bound(keyframes, t)
-        return bounds[id(goal)]
+class _Stages:
+    """Runs the Newton stages of one pipeline and records them (with each objective's bound, computed once)."""
 
-    def run(motion: AffineSplineMotion, action: str, goal: Objective) -> AffineSplineMotion:
+    def __init__(self, keyframes: Keyframes, callback: Callable[[Stage], None] | None, options: dict) -> None:
+        self.keyframes = keyframes
+        self.callback = callback
+        self.options = options
+        self.stages: list[Stage] = []
+        self._bounds: dict[int, tuple[Objective, float]] = {}
+
+    def bound(self, goal: Objective) -> float:
+        if id(goal) not in self._bounds:
+            self._bounds[id(goal)] = (goal, goal.lower_bound(self.keyframes))
+        return self._bounds[id(goal)][1]
+
+    def _record(self, stage: Stage) -> None:
+        self.stages.append(stage)
+        if self.callback is not None:
+            self.callback(stage)
+
+    def record_start(self, motion: AffineSplineMotion, action: str, goal: Objective, started: float) -> None:
+        """The start as a stage of no Newton steps; its time counts from ``started`` (perf_counter)."""
+        value, bound = goal(motion), self.bound(goal)
+        seconds = time.perf_counter() - started
+        self._record(Stage(action, _knot_count(motion), motion.degree, value, bound, 0, True, seconds))
+
+    def run(self, motion: AffineSplineMotion, action: str, goal: Objective) -> AffineSplineMotion:
         started = time.perf_counter()
-        result = optimize(motion, keyframes, goal, **options)
-        stage = Stage(
-            action,
-            _knot_count(result.motion),
-            result.motion.degree,
-            result.value,
-            bound(goal),
-            result.iterations,
-            result.converged,
-            time.perf_counter() - started,
-        )
-        stages.append(stage)
-        if callback is not None:
-            callback(stage)
+        result = optimize(motion, self.keyframes, goal, **self.options)
+        knots, degree = _knot_count(result.motion), result.motion.degree
+        seconds = time.perf_counter() - started
+        bound = self.bound(goal)
+        self._record(Stage(action, knots, degree, result.value, bound, result.iterations, result.converged, seconds))
         return result.motion
 
-    def record_start(motion: AffineSplineMotion, action: str, seconds: float) -> None:
-        stage = Stage(action, _knot_count(motion), motion.degree, objective(motion), bound(objective), 0, True, seconds)
-        stages.append(stage)
-        if callback is not None:
-            callback(stage)
 
-    started = time.perf_counter()
-    if len(keyframes) == 2:
-        initial = AffineSplineMotion.bezier(keyframes.coefficients, domain=(t[0], t[1]))
-        record_start(initial, "linear", time.perf_counter() - started)
-        motion = initial
-        for p in range(2, degree + 1):
-            motion = run(motion.elevate_degree(), f"elevate to degree {p}", objective)
-    else:
-        initial = interpolate(keyframes, degree, times=t, bc=bc)
-        record_start(initial, "interpolate", time.perf_counter() - started)
-        motion = initial
-        rounds = knots_per_interval if refine != "none" else 0
-        order = _bisection_order(rounds)
-        intervals = np.arange(len(keyframes) - 1)
-        if refine == "adaptive" and rounds:
-            planned = _equidistributed_knots(initial, objective, t, rounds)  # (M-1, rounds)
-        for r in range(rounds):
-            for group in [intervals] if insert == "all" else [[i] for i in intervals]:
-                group = np.asarray(group)
-                if refine == "uniform":
-                    lo, hi = t[group], t[group + 1]
-                    new = lo + (hi - lo) * (order[r] / (rounds + 1))
-                elif refine == "adaptive":
-                    new = planned[group, order[r] - 1]
-                else:
-                    new = _maximum_knots(motion, objective, t, group)
-                action = f"insert {new.size} knots" if insert == "all" else f"insert knot {new[0]:.6g}"
-                motion = run(motion.insert_knots(new), action, objective)
-    for _ in range(elevate):
-        motion = run(motion.elevate_degree(), f"elevate to degree {motion.degree + 1}", objective)
-    final = objective
-    if weights:
-        points = _default_corners(keyframes.dim) if energy_points is None else energy_points
-        term = Energy(points, energy_masses)
-        term.validate(keyframes.dim)
-        for w in weights:
-            final = objective + w * term
-            motion = run(motion, f"energy weight {w:g}", final)
-    return DistortionResult(
-        motion=motion,
-        value=float(stages[-1].value),
-        initial=initial,
-        initial_value=float(final(initial)),
-        lower_bound=bound(final),
-        stages=tuple(stages),
-        objective=final,
-        times=t,
-    )
-
-
-def _default_corners(dim: int) -> np.ndarray:
-    """The 2^d corners of the unit cube, shape (2^d, d)."""
-    return np.array(np.meshgrid(*[[0.0, 1.0]] * dim, indexing="ij")).reshape(dim, -1).T
+def _insert_knots(
+    runner: _Stages, initial: AffineSplineMotion, objective: Objective, refine: str, rounds: int, insert: str
+) -> AffineSplineMotion:
+    """The rounds of knot insertion, Newton after each group of knots."""
+    t = runner.keyframes.times
+    order = _bisection_order(rounds)
+    intervals = np.arange(t.size - 1)
+    planned = _equidistributed_knots(initial, objective, t, rounds) if refine == "adaptive" and rounds else None
+    motion = initial
+    for r in range(rounds):
+        for group in [intervals] if insert == "all" else [np.array([i]) for i in intervals]:
+            if refine == "uniform":
+                new = t[group] + (t[group + 1] - t[group]) * (order[r] / (rounds + 1))
+            elif refine == "adaptive":
+                new = planned[group, order[r] - 1]
+            else:
+                new = _maximum_knots(motion, objective, t, group)
+            action = f"insert {new.size} knots" if insert == "all" else f"insert knot {new[0]:.6g}"
+            motion = runner.run(motion.insert_knots(new), action, objective)
+    return motion

@@ -1,0 +1,131 @@
+"""Energy of test-point trajectories: E (paper Section 3, eq. 14)."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from . import _bspline
+from ._assembly import Assembly, span_data
+from ._validation import check_array
+from .certificate import energy_lower_bound
+from .errors import InputError
+from .keyframes import Keyframes
+from .motion import AffineSplineMotion
+from .objectives import Objective
+
+__all__ = ["Energy", "unit_cube_corners"]
+
+
+class Energy(Objective):
+    """Energy of test-point trajectories, E = Σ_i m_i ∫ |x_i''(t)|² dt (eq. 14).
+
+    Quadratic in the coefficients: with p̃_i = (p_i, 1) and
+    P = Σ_i m_i p̃_i p̃_iᵀ, E = Σ_kl G_kl trace(C_k P C_lᵀ), where
+    G_kl = ∫ N_k'' N_l'' dt, taken span by span (the whole integral for C1
+    motions, which :func:`~affmotion.optimize` requires).
+
+    Parameters
+    ----------
+    points : array-like, shape (P, d)
+        Test points in the moving object.
+    masses : array-like, shape (P,), optional
+        Non-negative masses; default ones.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from affmotion import AffineSplineMotion, Energy
+    >>> # the origin moves along x(t) = t² on [0, 1]: ∫ |x''|² = 4
+    >>> c = np.zeros((3, 2, 3)); c[:, :, :2] = np.eye(2); c[2, 0, 2] = 1.0
+    >>> round(Energy([[0.0, 0.0]])(AffineSplineMotion.bezier(c)), 12)
+    4.0
+    """
+
+    def __init__(self, points: ArrayLike, masses: ArrayLike | None = None) -> None:
+        self.points = check_array(points, "points", ndim=2)
+        if self.points.shape[0] == 0:
+            raise InputError("Expected at least one point in `points`.")
+        count = self.points.shape[0]
+        self.masses = np.ones(count) if masses is None else check_array(masses, "masses", shape=(count,))
+        if np.any(self.masses < 0):
+            raise InputError("Expected non-negative `masses`.")
+
+    def validate(self, dim: int) -> None:
+        if self.points.shape[1] != dim:
+            raise InputError(f"The energy's test points are in R^{self.points.shape[1]}, the motion in R^{dim}.")
+
+    def continuity(self) -> int:
+        # ∫ |x''|² is finite only for C1 trajectories.
+        return 1
+
+    def moments(self) -> np.ndarray:
+        """P = Σ_i m_i p̃_i p̃_iᵀ, shape (d+1, d+1)."""
+        homog = np.hstack([self.points, np.ones((self.points.shape[0], 1))])
+        return np.einsum("i,ic,ie->ce", self.masses, homog, homog)
+
+    def lower_bound(self, keyframes: Keyframes) -> float:
+        """No motion through the keyframes (at their ``times``, uniform when unset) has a lower E than this.
+
+        Each test point must pass through its keyframe positions; the natural
+        cubic spline through them has the least ∫ |x''|² (Holladay). See
+        :mod:`affmotion.certificate`.
+        """
+        self.validate(keyframes.dim)
+        return energy_lower_bound(keyframes, self.points, self.masses)
+
+    def nodes_per_span(self, degree: int) -> int:
+        """Gauss nodes that integrate the degree-(2p − 4) integrand exactly."""
+        return max(1, degree - 1)
+
+    def integrand(self, motion: AffineSplineMotion, t: ArrayLike) -> np.ndarray:
+        self.validate(motion.dim)
+        second = motion.rows(np.ravel(t), 2)  # (len(t), d, d+1)
+        homog = np.hstack([self.points, np.ones((self.points.shape[0], 1))])
+        accel = np.einsum("src,ic->sir", second, homog)
+        return np.einsum("i,sir->s", self.masses, accel**2)
+
+    def step_polynomial(self, motion: AffineSplineMotion, step: np.ndarray) -> np.ndarray:
+        self.validate(motion.dim)
+        spans = _bspline.nonempty_spans(motion.knots, motion.degree).size
+        if motion.degree < 2:
+            return np.zeros((spans, 4))
+        moments = self.moments()
+        parts = []
+        for data in span_data(motion, self.nodes_per_span(motion.degree), 2, step):
+            curvature = data.basis[:, :, 2]
+            gram = np.einsum("sm,sma,smb->sab", data.weights, curvature, curvature)
+            # E(C + αδ) − E(C) = 2α Σ G_ab tr(C_a P δ_bᵀ) + α² Σ G_ab tr(δ_a P δ_bᵀ)
+            weighted = np.einsum("sab,sbrc,ce->sare", gram, data.step, moments, optimize=True)
+            linear = 2.0 * np.einsum("sare,sare->s", weighted, data.local)
+            quadratic = np.einsum("sare,sare->s", weighted, data.step)
+            parts.append(np.stack([linear, quadratic, np.zeros_like(linear), np.zeros_like(linear)], axis=1))
+        return np.concatenate(parts)
+
+    def assemble(self, acc: Assembly, scale: float) -> None:
+        motion = acc.motion
+        self.validate(motion.dim)
+        if motion.degree < 2:
+            return  # piecewise linear trajectories have no acceleration inside spans
+        d = motion.dim
+        moments = scale * self.moments()
+        for data in span_data(motion, self.nodes_per_span(motion.degree), 2):
+            curvature = data.basis[:, :, 2]  # (S, m, a)
+            gram = np.einsum("sm,sma,smb->sab", data.weights, curvature, curvature)
+            weighted = np.einsum("sab,sbrc,ce->sare", gram, data.local, moments, optimize=True)
+            acc.value += float(np.einsum("sare,sare->", weighted, data.local))
+            if acc.gradient is not None:
+                acc.add_gradient(data.spans, 2.0 * weighted)
+            if acc.blocks is not None:
+                local = 2.0 * np.einsum("sab,rt,ce->sarcbte", gram, np.eye(d), moments)
+                n_local = gram.shape[1]
+                D = d * (d + 1)
+                acc.add_hessian(data.spans, local.reshape(gram.shape[0], n_local, D, n_local, D))
+
+    def __repr__(self) -> str:
+        return f"Energy(points={self.points.shape[0]})"
+
+
+def unit_cube_corners(dim: int) -> np.ndarray:
+    """The 2^d corners of the unit cube [0, 1]^d, the default test points, shape (2^d, d)."""
+    return np.array(np.meshgrid(*[[0.0, 1.0]] * dim, indexing="ij")).reshape(dim, -1).T
