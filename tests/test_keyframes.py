@@ -310,3 +310,70 @@ def test_neither_given():
         Keyframes()
     with pytest.raises(ValueError, match="`matrices`.*`linear`"):
         Keyframes(translation=np.zeros((3, 2)))
+
+
+# --- times that travel with the keyframes; sequence behaviour ------------------------------
+
+
+def test_times_by_method_name_and_resolved():
+    from affmotion import parameterize
+
+    rng = np.random.default_rng(7)
+    keys = Keyframes(linear=np.eye(2) + 0.2 * rng.normal(size=(5, 2, 2)), translation=rng.normal(size=(5, 2)))
+    assert keys.times is None
+    np.testing.assert_array_equal(keys.with_times("centripetal").times, parameterize(keys, "centripetal"))
+    np.testing.assert_array_equal(Keyframes(keys.matrices, times="chord").times, parameterize(keys, "chord"))
+    np.testing.assert_array_equal(keys.resolved().times, np.arange(5.0))
+    timed = keys.with_times([0, 1, 3, 4, 9])
+    assert timed.resolved() is timed
+    np.testing.assert_array_equal(timed.resolved("uniform").times, np.arange(5.0))
+    with pytest.raises(ValueError, match="one of 'uniform', 'chord', 'centripetal', got 'arc'"):
+        keys.with_times("arc")
+
+
+def test_indexing_and_slicing_keep_times():
+    keys = Keyframes(linear=[np.eye(2) * (1 + k) for k in range(5)], translation=np.arange(10.0).reshape(5, 2))
+    keys = keys.with_times([0.0, 1.0, 3.0, 4.0, 9.0])
+    np.testing.assert_array_equal(keys[2], keys.matrices[2])
+    np.testing.assert_array_equal(keys[-1], keys.matrices[4])
+    part = keys[1:4]
+    assert isinstance(part, Keyframes) and len(part) == 3
+    np.testing.assert_array_equal(part.times, [1.0, 3.0, 4.0])
+    np.testing.assert_array_equal(part.matrices, keys.matrices[1:4])
+    np.testing.assert_array_equal(keys[[0, 2, 4]].times, [0.0, 3.0, 9.0])
+    np.testing.assert_array_equal(keys[::2].linear, keys.linear[::2])
+    assert [m.shape for m in keys] == [(3, 3)] * 5
+    with pytest.raises(ValueError, match="at least 2 keyframes in increasing order"):
+        keys[3:4]
+    with pytest.raises(ValueError, match="increasing order"):
+        keys[::-1]
+    with pytest.raises(AttributeError, match="immutable"):
+        keys._times = None
+
+
+def test_scipy_rotations_as_linear_parts():
+    from scipy.spatial.transform import Rotation
+
+    rotations = Rotation.from_rotvec([[0, 0, 0], [0.3, 0, 0], [0, 0.5, 0.1]])
+    keys = Keyframes(linear=rotations, translation=np.zeros((3, 3)))
+    np.testing.assert_allclose(keys.linear, rotations.as_matrix(), rtol=0, atol=0)
+    with pytest.raises(ValueError, match="single Rotation"):
+        Keyframes(linear=Rotation.identity())
+
+
+def test_the_pipeline_resolves_times_once(monkeypatch):
+    import affmotion.keyframes as module
+    from affmotion import examples, minimize_distortion
+
+    calls = []
+    original = module.parameterize
+
+    def counting(*args, **kwargs):
+        calls.append(args[1] if len(args) > 1 else kwargs.get("method"))
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(module, "parameterize", counting)
+    ex = examples.get("fig5")
+    result = minimize_distortion(ex.keyframes, ex.objective, **{**ex.options, "times": "centripetal"})
+    assert calls == ["centripetal"]
+    np.testing.assert_array_equal(result.times, result.keyframes.times)
