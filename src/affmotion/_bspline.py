@@ -8,11 +8,18 @@ Conventions: ``knots`` has length ``n + degree + 1`` for ``n`` coefficients,
 stored on axis 0 of ``coefficients`` (any trailing shape). A *span* is an index
 ``mu`` with ``knots[mu] < knots[mu + 1]``; on it the nonzero B-splines are
 ``N_{mu-degree}, …, N_mu``.
+
+References
+----------
+.. [1] L. Piegl, W. Tiller, *The NURBS Book*, 2nd ed., Springer, 1997.
+   https://doi.org/10.1007/978-3-642-59223-2
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+__all__ = ["basis_derivatives", "blossom", "elevate", "find_spans", "nonempty_spans", "refine", "span_quadrature"]
 
 
 def find_spans(knots: np.ndarray, degree: int, x: np.ndarray) -> np.ndarray:

@@ -4,6 +4,11 @@ When keyframes are too far apart for the optimisation, extra ones are put
 between them: for a general affine motion, the cubic through the four
 neighbouring keyframes evaluated at the new parameter; for a motion meant to
 be rigid, that cubic's rotation (the orthogonal polar factor).
+
+References
+----------
+.. [1] D.-E. Hyun, B. Jüttler, M.-S. Kim, "Minimizing the distortion of affine spline motions", 2002
+   (Sections 2–5, eq. 4–14; the docstrings call it "the paper").
 """
 
 from __future__ import annotations
@@ -15,6 +20,8 @@ from scipy.interpolate import BarycentricInterpolator
 from ._validation import check_array
 from .errors import InputError
 from .keyframes import Keyframes
+
+__all__ = ["insert_keyframes"]
 
 
 def insert_keyframes(

@@ -1,4 +1,4 @@
-"""The methods a user already knows, to compare the optimised motion with (math.md §8).
+"""The methods a user already knows, to compare the optimised motion with (``docs/math.md`` §8).
 
 Three interpolants of affine keyframes, all C2 and all meeting every keyframe:
 
@@ -47,6 +47,13 @@ scale ε, chosen per parameter so that the derivative blocks are no larger than
 ``L``, keeps the scaling-and-squaring accurate for the small blocks. The tests
 check the identity against ``scipy.linalg.expm_frechet`` and against
 Richardson-extrapolated difference quotients.
+
+References
+----------
+.. [1] K. Shoemake, T. Duff, "Matrix animation and polar decomposition", Proceedings of
+   Graphics Interface '92 (1992), 258–264.
+.. [2] M. Alexa, "Linear combination of transformations", ACM Transactions on Graphics 21(3)
+   (2002), 380–387. https://doi.org/10.1145/566654.566592
 """
 
 from __future__ import annotations

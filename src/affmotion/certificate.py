@@ -14,8 +14,8 @@ to optimal a result is.
 
 References
 ----------
-.. [1] J. C. Holladay, "A smoothest curve approximation", Mathematical Tables
-   and Other Aids to Computation 11 (1957), 233–243. :doi:`10.2307/2001941`
+.. [1] J. C. Holladay, "A smoothest curve approximation", Mathematical Tables and Other Aids to
+   Computation 11 (1957), 233–243. https://doi.org/10.1090/S0025-5718-1957-0093894-6
 """
 
 from __future__ import annotations

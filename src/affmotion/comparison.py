@@ -1,10 +1,19 @@
-"""The optimised motion side by side with the baselines, in one table (math.md §8–9).
+"""The optimised motion side by side with the baselines, in one table (``docs/math.md`` §8–9).
 
 :func:`compare` builds every method's motion through the same keyframes, with
 the same parameters and end conditions, and measures each with
 :func:`~affmotion.measures.report` and a timing of its evaluation. The
 :class:`Comparison` it returns prints as an aligned table and exports to a
 dict or Markdown.
+
+References
+----------
+.. [1] D.-E. Hyun, B. Jüttler, M.-S. Kim, "Minimizing the distortion of affine spline motions", 2002
+   (Sections 2–5, eq. 4–14; the docstrings call it "the paper").
+.. [2] K. Shoemake, T. Duff, "Matrix animation and polar decomposition", Proceedings of
+   Graphics Interface '92 (1992), 258–264.
+.. [3] M. Alexa, "Linear combination of transformations", ACM Transactions on Graphics 21(3)
+   (2002), 380–387. https://doi.org/10.1145/566654.566592
 """
 
 from __future__ import annotations

@@ -16,6 +16,11 @@ instance while knots are inserted one at a time) are solved jointly by a
 column-pivoted QR factorisation of their rows; their pivot rows of Z are then
 dense over the control points those conditions touch, which is fine for the
 handful of keyframes this is meant for.
+
+References
+----------
+.. [1] D.-E. Hyun, B. Jüttler, M.-S. Kim, "Minimizing the distortion of affine spline motions", 2002
+   (Sections 2–5, eq. 4–14; the docstrings call it "the paper").
 """
 
 from __future__ import annotations
@@ -26,6 +31,8 @@ import scipy.sparse as sp
 from scipy.interpolate import BSpline
 
 from .errors import ComputationError, InputError
+
+__all__ = ["InterpolationConstraints"]
 
 # Above this many block products the reduction of a non-decoupled problem
 # would cost more than the problem is worth; refuse with advice instead.
@@ -87,72 +94,25 @@ class InterpolationConstraints:
 
     @staticmethod
     def _pivots(design: sp.csr_array):
+        """Pivot control points, and the rows and weights expressing them (see the module docstring)."""
         M, n = design.shape
         coo = design.tocoo()
-        column_count = np.bincount(coo.col, minlength=n)
-        own = column_count[coo.col] == 1
-        magnitude = np.where(own, np.abs(coo.data), -1.0)
-        best = np.full(M, -1.0)
-        np.maximum.at(best, coo.row, magnitude)
-        choice = np.full(M, -1)
-        pick = own & (magnitude == best[coo.row]) & (best[coo.row] > 0)
-        choice[coo.row[pick]] = coo.col[pick]  # ties: any of them will do
+        choice = _own_control_points(coo, M, n)
         decoupled = np.flatnonzero(choice >= 0)
         coupled = np.flatnonzero(choice < 0)
-        pivots = choice[decoupled]
-        dense = design.toarray() if coupled.size else None
-        rows_list, weight_list, pivot_list = [], [], []
-        # Decoupled rows: C_π = (K_i − Σ_{k≠π} B_ik C_k) / B_iπ.
+        parts = []
         if decoupled.size:
-            row_of = np.full(M, -1)
-            row_of[decoupled] = np.arange(decoupled.size)
-            mine = row_of[coo.row] >= 0
-            at_pivot = mine & (coo.col == choice[coo.row])
-            diag = np.empty(decoupled.size)
-            diag[row_of[coo.row[at_pivot]]] = coo.data[at_pivot]
-            others = mine & ~at_pivot
-            r = row_of[coo.row[others]]
-            rows_list.append(
-                sp.csr_array((-coo.data[others] / diag[r], (r, coo.col[others])), shape=(decoupled.size, n))
-            )
-            weight_list.append(
-                sp.csr_array((1.0 / diag, (np.arange(decoupled.size), decoupled)), shape=(decoupled.size, M))
-            )
-            pivot_list.append(pivots)
+            parts.append(_solve_decoupled(coo, choice, decoupled, M, n))
         if coupled.size:
-            block = dense[coupled]
-            taken = np.zeros(n, dtype=bool)
-            taken[pivots] = True
-            columns = np.flatnonzero(np.any(block != 0, axis=0) & ~taken)
-            if columns.size < coupled.size:
-                raise ComputationError(
-                    f"The {coupled.size} keyframe conditions at parameters that share control points "
-                    f"have only {columns.size} control points to satisfy them; insert knots."
-                )
-            sub = block[:, columns]
-            _, r, perm = la.qr(sub, mode="economic", pivoting=True)
-            scale = np.abs(r[0, 0])
-            if np.abs(r[coupled.size - 1, coupled.size - 1]) <= 1e-12 * scale:
-                raise ComputationError("The keyframe conditions are dependent: two keyframes share a parameter value.")
-            chosen = columns[perm[: coupled.size]]
-            basis = block[:, chosen]
-            rest = block.copy()
-            rest[:, chosen] = 0.0
-            solve = la.lu_factor(basis)
-            rows_dense = -la.lu_solve(solve, rest)
-            weights_dense = np.zeros((coupled.size, M))
-            weights_dense[:, coupled] = la.lu_solve(solve, np.eye(coupled.size))
-            rows_list.append(sp.csr_array(rows_dense))
-            weight_list.append(sp.csr_array(weights_dense))
-            pivot_list.append(chosen)
-        pivots = np.concatenate(pivot_list)
+            parts.append(_solve_coupled(design.toarray()[coupled], coupled, choice[decoupled], M, n))
+        pivots = np.concatenate([p for p, _, _ in parts])
         free = np.setdiff1d(np.arange(n), pivots)
-        rows = [r[:, free] for r in rows_list]
-        weights = weight_list
+        rows = [r[:, free] for _, r, _ in parts]
+        weights = [w for _, _, w in parts]
         if decoupled.size and coupled.size:
             # A decoupled condition may touch a control point chosen as pivot by
             # the coupled ones; substitute that pivot's own expression.
-            via = rows_list[0][:, pivot_list[1]]
+            via = parts[0][1][:, parts[1][0]]
             rows[0] = rows[0] + via @ rows[1]
             weights[0] = weights[0] + via @ weights[1]
         rows = sp.vstack(rows).tocsr()
@@ -297,3 +257,56 @@ def _upper_blocks_to_lower_banded(reduced: np.ndarray) -> tuple[np.ndarray, int]
     keep = (i >= j) & (np.broadcast_to(f + delta, i.shape) < nb)
     ab[(i - j)[keep], j[keep]] = vals[keep]
     return ab, u
+
+
+def _own_control_points(coo: sp.coo_array, M: int, n: int) -> np.ndarray:
+    """For each condition the control point it alone touches, with the largest coefficient; -1 where none."""
+    column_count = np.bincount(coo.col, minlength=n)
+    own = column_count[coo.col] == 1
+    magnitude = np.where(own, np.abs(coo.data), -1.0)
+    best = np.full(M, -1.0)
+    np.maximum.at(best, coo.row, magnitude)
+    choice = np.full(M, -1)
+    pick = own & (magnitude == best[coo.row]) & (best[coo.row] > 0)
+    choice[coo.row[pick]] = coo.col[pick]  # ties: any of them will do
+    return choice
+
+
+def _solve_decoupled(coo: sp.coo_array, choice: np.ndarray, decoupled: np.ndarray, M: int, n: int):
+    """Decoupled rows: C_π = (K_i − Σ_{k≠π} B_ik C_k) / B_iπ, as (pivots, rows (·, n), weights (·, M))."""
+    row_of = np.full(M, -1)
+    row_of[decoupled] = np.arange(decoupled.size)
+    mine = row_of[coo.row] >= 0
+    at_pivot = mine & (coo.col == choice[coo.row])
+    diag = np.empty(decoupled.size)
+    diag[row_of[coo.row[at_pivot]]] = coo.data[at_pivot]
+    others = mine & ~at_pivot
+    r = row_of[coo.row[others]]
+    rows = sp.csr_array((-coo.data[others] / diag[r], (r, coo.col[others])), shape=(decoupled.size, n))
+    weights = sp.csr_array((1.0 / diag, (np.arange(decoupled.size), decoupled)), shape=(decoupled.size, M))
+    return choice[decoupled], rows, weights
+
+
+def _solve_coupled(block: np.ndarray, coupled: np.ndarray, taken_pivots: np.ndarray, M: int, n: int):
+    """Coupled rows (block: their dense collocation rows), solved jointly by column-pivoted QR.
+
+    Returns (pivots, rows (·, n), weights (·, M)) like :func:`_solve_decoupled`.
+    """
+    taken = np.zeros(n, dtype=bool)
+    taken[taken_pivots] = True
+    columns = np.flatnonzero(np.any(block != 0, axis=0) & ~taken)
+    if columns.size < coupled.size:
+        raise ComputationError(
+            f"The {coupled.size} keyframe conditions at parameters that share control points "
+            f"have only {columns.size} control points to satisfy them; insert knots."
+        )
+    _, r, perm = la.qr(block[:, columns], mode="economic", pivoting=True)
+    if np.abs(r[coupled.size - 1, coupled.size - 1]) <= 1e-12 * np.abs(r[0, 0]):
+        raise ComputationError("The keyframe conditions are dependent: two keyframes share a parameter value.")
+    chosen = columns[perm[: coupled.size]]
+    rest = block.copy()
+    rest[:, chosen] = 0.0
+    solve = la.lu_factor(block[:, chosen])
+    weights = np.zeros((coupled.size, M))
+    weights[:, coupled] = la.lu_solve(solve, np.eye(coupled.size))
+    return chosen, sp.csr_array(-la.lu_solve(solve, rest)), sp.csr_array(weights)

@@ -1,4 +1,10 @@
-"""Energy of test-point trajectories: E (paper Section 3, eq. 14)."""
+"""Energy of test-point trajectories: E (paper Section 3, eq. 14).
+
+References
+----------
+.. [1] D.-E. Hyun, B. Jüttler, M.-S. Kim, "Minimizing the distortion of affine spline motions", 2002
+   (Sections 2–5, eq. 4–14; the docstrings call it "the paper").
+"""
 
 from __future__ import annotations
 

@@ -5,6 +5,13 @@ at the parameter values. SciPy's ``make_interp_spline`` solves the banded
 collocation system for all d(d+1) entries at once, in time linear in M.
 This per-entry interpolant is the start of the optimisation and also the
 "naive" baseline of Shoemake and Duff.
+
+References
+----------
+.. [1] D.-E. Hyun, B. Jüttler, M.-S. Kim, "Minimizing the distortion of affine spline motions", 2002
+   (Sections 2–5, eq. 4–14; the docstrings call it "the paper").
+.. [2] K. Shoemake, T. Duff, "Matrix animation and polar decomposition", Proceedings of
+   Graphics Interface '92 (1992), 258–264.
 """
 
 from __future__ import annotations
@@ -17,6 +24,8 @@ from ._validation import check_array, check_choice, check_positive_int
 from .errors import InputError
 from .keyframes import Keyframes
 from .motion import AffineSplineMotion
+
+__all__ = ["END_CONDITIONS", "interpolate"]
 
 END_CONDITIONS = ("natural", "not-a-knot", "clamped")
 

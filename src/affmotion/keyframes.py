@@ -5,6 +5,11 @@ A :class:`Keyframes` carries its parameter values t_i once they are known:
 :func:`~affmotion.parameterize`) and every function downstream reads
 ``keys.times``, so the parameters travel with the keyframes instead of being
 passed, and resolved, again at every call.
+
+References
+----------
+.. [1] D.-E. Hyun, B. Jüttler, M.-S. Kim, "Minimizing the distortion of affine spline motions", 2002
+   (Sections 2–5, eq. 4–14; the docstrings call it "the paper").
 """
 
 from __future__ import annotations

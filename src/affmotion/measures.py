@@ -1,4 +1,4 @@
-"""How much a motion distorts the moving object (math.md §4, §9).
+"""How much a motion distorts the moving object (``docs/math.md`` §4, §9).
 
 Every function here takes any object with the package's motion protocol:
 ``linear(t, nu)`` of shape (..., d, d), ``translation(t, nu)``, ``motion(t, nu)``,
@@ -12,6 +12,11 @@ a user's own.
   adaptive Gauss–Kronrod quadrature of the analytic derivatives otherwise;
 - :func:`report`: R, R*, and sampled measures of how far A(t) is from a
   rotation, in one dict.
+
+References
+----------
+.. [1] D.-E. Hyun, B. Jüttler, M.-S. Kim, "Minimizing the distortion of affine spline motions", 2002
+   (Sections 2–5, eq. 4–14; the docstrings call it "the paper").
 """
 
 from __future__ import annotations

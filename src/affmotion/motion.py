@@ -8,6 +8,13 @@ SciPy's ``BSpline(x, nu)``, evaluation by calling: ``motion(t, nu)`` gives the
 homogeneous matrices. :class:`MotionBase` derives ``__call__``, ``rows``,
 ``apply`` and ``trajectory`` from ``linear`` and ``translation``, so a new kind
 of motion writes only those two.
+
+References
+----------
+.. [1] D.-E. Hyun, B. Jüttler, M.-S. Kim, "Minimizing the distortion of affine spline motions", 2002
+   (Sections 2–5, eq. 4–14; the docstrings call it "the paper").
+.. [2] L. Piegl, W. Tiller, *The NURBS Book*, 2nd ed., Springer, 1997.
+   https://doi.org/10.1007/978-3-642-59223-2
 """
 
 from __future__ import annotations

@@ -18,6 +18,11 @@ E         2p − 4               max(1, p − 1)
 Derivatives are analytic. A coefficient touches only the spans under its
 B-spline, so the Hessian is block banded: its blocks couple control points
 k and l only for |k − l| <= p (see :mod:`affmotion._assembly`).
+
+References
+----------
+.. [1] D.-E. Hyun, B. Jüttler, M.-S. Kim, "Minimizing the distortion of affine spline motions", 2002
+   (Sections 2–5, eq. 4–14; the docstrings call it "the paper").
 """
 
 from __future__ import annotations

@@ -12,6 +12,11 @@ stationary point of the quartic or a halving, whichever decreases most (by
 Armijo's rule); when a few regions want a much shorter step than the rest,
 each control point takes the step length its own spans accept. The value
 never increases.
+
+References
+----------
+.. [1] D.-E. Hyun, B. Jüttler, M.-S. Kim, "Minimizing the distortion of affine spline motions", 2002
+   (Sections 2–5, eq. 4–14; the docstrings call it "the paper").
 """
 
 from __future__ import annotations

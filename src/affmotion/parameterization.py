@@ -9,6 +9,11 @@ With homogeneous points p̃ = (p, 1) and their second-moment matrix
 S = mean p̃ p̃ᵀ this is ``trace(ΔC S ΔCᵀ)`` for ΔC = [ΔA | Δv], which is how it
 is computed: the default object, the corners of the unit cube [0, 1]^d, never
 has to be enumerated.
+
+References
+----------
+.. [1] D.-E. Hyun, B. Jüttler, M.-S. Kim, "Minimizing the distortion of affine spline motions", 2002
+   (Sections 2–5, eq. 4–14; the docstrings call it "the paper").
 """
 
 from __future__ import annotations

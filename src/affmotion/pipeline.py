@@ -5,6 +5,11 @@ motion), add freedom step by step — knots into every keyframe interval, then
 degrees — and re-optimise after each step from where the last one ended.
 Raising the energy weight gradually afterwards is the paper's continuation
 for FIG. 5.
+
+References
+----------
+.. [1] D.-E. Hyun, B. Jüttler, M.-S. Kim, "Minimizing the distortion of affine spline motions", 2002
+   (Sections 2–5, eq. 4–14; the docstrings call it "the paper").
 """
 
 from __future__ import annotations

@@ -6,6 +6,11 @@ of the free unknowns ``x`` — the entries of the free control points that the
 objective depends on. :class:`ReducedProblem` exposes it with exact value,
 gradient and banded sparse Hessian, for :func:`~affmotion.optimize` and for
 any other optimiser (SciPy's, say) to work on.
+
+References
+----------
+.. [1] D.-E. Hyun, B. Jüttler, M.-S. Kim, "Minimizing the distortion of affine spline motions", 2002
+   (Sections 2–5, eq. 4–14; the docstrings call it "the paper").
 """
 
 from __future__ import annotations

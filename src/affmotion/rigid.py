@@ -1,4 +1,4 @@
-"""Rigid projection of an affine motion (math.md §10).
+"""Rigid projection of an affine motion (``docs/math.md`` §10).
 
 With the polar decomposition ``A(t) = U(t) P(t)`` (U orthogonal, P symmetric
 positive definite), ``x ↦ v(t) + U(t) x`` is a rigid motion that agrees with the
@@ -16,6 +16,11 @@ which the eigenbasis of P diagonalises: ``(Vᵀ Ω V)_ij = (Vᵀ C V)_ij / (σ_i
 Then ``P' = Uᵀ A' − Ω P``, ``U' = U Ω``. Once more,
 ``Uᵀ A'' − Ω² P − 2 Ω P' = Ω' P + P''`` gives Ω' from the same equation, and
 ``U'' = U (Ω² + Ω')``. All batched over the parameters.
+
+References
+----------
+.. [1] K. Shoemake, T. Duff, "Matrix animation and polar decomposition", Proceedings of
+   Graphics Interface '92 (1992), 258–264.
 """
 
 from __future__ import annotations

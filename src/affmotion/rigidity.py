@@ -1,4 +1,10 @@
-"""Rigidity of a motion: R and R* (paper Section 3, eq. 12 and 13)."""
+"""Rigidity of a motion: R and R* (paper Section 3, eq. 12 and 13).
+
+References
+----------
+.. [1] D.-E. Hyun, B. Jüttler, M.-S. Kim, "Minimizing the distortion of affine spline motions", 2002
+   (Sections 2–5, eq. 4–14; the docstrings call it "the paper").
+"""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Sweep surfaces: a profile curve carried along by an affine spline motion (math.md §10).
+"""Sweep surfaces: a profile curve carried along by an affine spline motion (``docs/math.md`` §10).
 
 For a profile ``C(u) = Σ_j R_j(u) c_j`` — a B-spline, or a NURBS with weights
 ``w_j`` and rational basis ``R_j = w_j N_j / Σ_i w_i N_i`` — and a motion
@@ -14,6 +14,13 @@ reading the net evaluates the very same surface.
 
 A planar profile under a spatial motion is lifted to the plane z = 0;
 otherwise the profile's dimension must be the motion's.
+
+References
+----------
+.. [1] D.-E. Hyun, B. Jüttler, M.-S. Kim, "Minimizing the distortion of affine spline motions", 2002
+   (Sections 2–5, eq. 4–14; the docstrings call it "the paper").
+.. [2] L. Piegl, W. Tiller, *The NURBS Book*, 2nd ed., Springer, 1997.
+   https://doi.org/10.1007/978-3-642-59223-2
 """
 
 from __future__ import annotations
