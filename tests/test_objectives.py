@@ -734,3 +734,43 @@ def test_rigidity_lower_bound_function_matches_the_method():
         expected = Rigidity(vectors, weights, order=order).lower_bound(keys.with_times("chord"))
         assert rigidity_lower_bound(keys, vectors, weights, order=order, times="chord") == expected
     assert rigidity_lower_bound(keys) == minimize_distortion(keys, refine="none").lower_bound
+
+
+# --- the energy from differences: translation-invariant, never negative ---------------------
+
+
+@pytest.mark.parametrize("degree", [2, 3, 5])
+@pytest.mark.parametrize("length", [1e-4, 1.0, 1e4])
+def test_energy_of_a_constant_speed_line_is_zero(degree, length):
+    c = np.zeros((degree + 1, 2, 3))
+    c[:, :, :2] = np.eye(2)
+    c[:, 0, 2] = np.linspace(0, 1, degree + 1)  # v(t) = t / length: constant speed
+    motion = AffineSplineMotion.bezier(c, domain=(0, length)).insert_knots(length * np.array([0.3, 0.6]))
+    value = Energy([[0, 0], [1, 1]])(motion)
+    # exact: 0; the scale of one unit of acceleration over the domain is 1 / length³
+    assert 0.0 <= value <= 1e-24 / length**3
+
+
+def test_energy_of_a_quadratic_against_its_closed_form():
+    # the origin moves along v(t) = (a t², b t) on [0, h]: ∫ |v''|² = 4 a² h; a point x adds A''x = 0
+    a, b, h = 3.0, -2.0, 0.7
+    c = np.zeros((3, 2, 3))
+    c[:, :, :2] = np.eye(2)
+    c[:, :, 2] = [[0, 0], [0, b * h / 2], [a * h**2, b * h]]
+    motion = AffineSplineMotion.bezier(c, domain=(0, h)).elevate_degree(2).insert_knots([0.2, 0.5])
+    assert Energy([[0.0, 0.0], [5.0, -1.0]], [2.0, 0.5])(motion) == pytest.approx(2.5 * 4 * a**2 * h, rel=1e-13)
+
+
+@pytest.mark.parametrize("offset", [1e3, 1e6, 1e9])
+def test_energy_is_translation_invariant(offset):
+    rng = np.random.default_rng(11)
+    keys = Keyframes(linear=np.eye(3) + 0.2 * rng.normal(size=(6, 3, 3)), translation=rng.normal(size=(6, 3)))
+    motion = interpolate(keys).insert_knots(np.arange(5) + 0.5)
+    far = motion.with_coefficients(motion.coefficients + np.r_[np.zeros(3), offset][None, None, :])
+    energy = Energy(rng.normal(size=(4, 3)))
+    near_value, far_value = energy(motion), energy(far)
+    assert far_value == pytest.approx(near_value, rel=1e-16 * offset * 100)
+    step = rng.normal(size=motion.coefficients.shape)
+    np.testing.assert_allclose(
+        energy.step_polynomial(far, step), energy.step_polynomial(motion, step), rtol=1e-14 * offset * 100, atol=0
+    )

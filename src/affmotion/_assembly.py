@@ -137,6 +137,7 @@ def chunks(count: int, size: int) -> Iterator[slice]:
 @dataclass(frozen=True)
 class SpanData:
     spans: np.ndarray  # (S,)
+    nodes: np.ndarray  # (S, q)
     weights: np.ndarray  # (S, q)
     basis: np.ndarray  # (S, q, order+1, p+1)
     local: np.ndarray  # (S, p+1, d, d+1)
@@ -155,6 +156,7 @@ def span_data(motion: AffineSplineMotion, nodes_per_span: int, order: int, step:
         index = s[:, None] - p + np.arange(p + 1)
         yield SpanData(
             s,
+            nodes[part],
             weights[part],
             basis.reshape(s.size, q, order + 1, p + 1),
             coefficients[index],
@@ -169,4 +171,4 @@ def point_basis(motion: AffineSplineMotion, t: ArrayLike, order: int) -> SpanDat
     spans = _bspline.find_spans(motion.knots, p, x)
     basis = _bspline.basis_derivatives(motion.knots, p, x, spans, order)
     local = motion.coefficients[spans[:, None] - p + np.arange(p + 1)]
-    return SpanData(spans, np.ones((x.size, 1)), basis[:, None], local)
+    return SpanData(spans, x[:, None], np.ones((x.size, 1)), basis[:, None], local)

@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import _bspline
-from ._assembly import Assembly, span_data
+from ._assembly import Assembly, SpanData, span_data
 from ._validation import check_array
 from .certificate import energy_lower_bound
 from .errors import InputError
@@ -91,6 +91,14 @@ class Energy(Objective):
         accel = np.einsum("src,ic->sir", second, homog)
         return np.einsum("i,sir->s", self.masses, accel**2)
 
+    def _homogeneous_points(self) -> np.ndarray:
+        return np.hstack([self.points, np.ones((self.points.shape[0], 1))])
+
+    def _sum_of_squares(self, weights: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """Σ_m ω_m Σ_i m_i |rows(t_m) p̃_i|² per span: (S, q) weights, (S, q, d, d+1) rows → (S,), never negative."""
+        accel = np.einsum("smrc,ic->smir", rows, self._homogeneous_points())
+        return np.einsum("sm,i,smir->s", weights, self.masses, accel**2)
+
     def step_polynomial(self, motion: AffineSplineMotion, step: np.ndarray) -> np.ndarray:
         self.validate(motion.dim)
         spans = _bspline.nonempty_spans(motion.knots, motion.degree).size
@@ -99,12 +107,11 @@ class Energy(Objective):
         moments = self.moments()
         parts = []
         for data in span_data(motion, self.nodes_per_span(motion.degree), 2, step):
-            curvature = data.basis[:, :, 2]
-            gram = np.einsum("sm,sma,smb->sab", data.weights, curvature, curvature)
-            # E(C + αδ) − E(C) = 2α Σ G_ab tr(C_a P δ_bᵀ) + α² Σ G_ab tr(δ_a P δ_bᵀ)
-            weighted = np.einsum("sab,sbrc,ce->sare", gram, data.step, moments, optimize=True)
-            linear = 2.0 * np.einsum("sare,sare->s", weighted, data.local)
-            quadratic = np.einsum("sare,sare->s", weighted, data.step)
+            accel = _accelerations(motion.knots, motion.degree, data)
+            accel_step = np.einsum("sma,sarc->smrc", data.basis[:, :, 2], data.step)
+            # E(C + αδ) − E(C) = 2α Σ ω tr(C'' P δ''ᵀ) + α² Σ ω tr(δ'' P δ''ᵀ)
+            linear = 2.0 * np.einsum("sm,smrc,ce,smre->s", data.weights, accel, moments, accel_step, optimize=True)
+            quadratic = self._sum_of_squares(data.weights, accel_step)
             parts.append(np.stack([linear, quadratic, np.zeros_like(linear), np.zeros_like(linear)], axis=1))
         return np.concatenate(parts)
 
@@ -116,13 +123,14 @@ class Energy(Objective):
         d = motion.dim
         moments = scale * self.moments()
         for data in span_data(motion, self.nodes_per_span(motion.degree), 2):
+            accel = _accelerations(motion.knots, motion.degree, data)  # (S, m, d, d+1)
+            acc.value += scale * float(self._sum_of_squares(data.weights, accel).sum())
             curvature = data.basis[:, :, 2]  # (S, m, a)
-            gram = np.einsum("sm,sma,smb->sab", data.weights, curvature, curvature)
-            weighted = np.einsum("sab,sbrc,ce->sare", gram, data.local, moments, optimize=True)
-            acc.value += float(np.einsum("sare,sare->", weighted, data.local))
             if acc.gradient is not None:
-                acc.add_gradient(data.spans, 2.0 * weighted)
+                local = 2.0 * np.einsum("sm,sma,smrc,ce->sare", data.weights, curvature, accel, moments, optimize=True)
+                acc.add_gradient(data.spans, local)
             if acc.blocks is not None:
+                gram = np.einsum("sm,sma,smb->sab", data.weights, curvature, curvature)
                 local = 2.0 * np.einsum("sab,rt,ce->sarcbte", gram, np.eye(d), moments)
                 n_local = gram.shape[1]
                 D = d * (d + 1)
@@ -130,6 +138,30 @@ class Energy(Objective):
 
     def __repr__(self) -> str:
         return f"Energy(points={self.points.shape[0]})"
+
+
+def _accelerations(knots: np.ndarray, degree: int, data: SpanData) -> np.ndarray:
+    """[A'' | v''] at the quadrature nodes, from the spans' second-derivative control points.
+
+    Differences of control points, not the second derivatives of the basis
+    against the control points themselves: a translation of the whole motion
+    cancels exactly in the differences, where Σ_a N_a'' C_a would lose the
+    digits of |C| (E of a motion far from the origin, or on a short domain).
+
+    Returns
+    -------
+    rows : ndarray, shape (S, q, d, d+1)
+    """
+    p, s, c = degree, data.spans[:, None], data.local
+    a = np.arange(1, p + 1)
+    # c'_a = p (C_a − C_{a−1}) / (t_{s+a} − t_{s−p+a}),  a = 1..p   (degree p − 1)
+    first = p * np.diff(c, axis=1) / (knots[s + a] - knots[s - p + a])[:, :, None, None]
+    # c''_a = (p − 1)(c'_a − c'_{a−1}) / (t_{s+a−1} − t_{s−p+a}),  a = 2..p   (degree p − 2)
+    a = np.arange(2, p + 1)
+    second = (p - 1) * np.diff(first, axis=1) / (knots[s + a - 1] - knots[s - p + a])[:, :, None, None]
+    q = data.nodes.shape[1]
+    basis = _bspline.basis_derivatives(knots, p - 2, data.nodes.ravel(), np.repeat(data.spans, q), 0)
+    return np.einsum("sma,sarc->smrc", basis.reshape(data.spans.size, q, p - 1), second)
 
 
 def unit_cube_corners(dim: int) -> np.ndarray:
