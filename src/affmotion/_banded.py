@@ -1,0 +1,131 @@
+"""A banded Cholesky factorisation that shifts the diagonal where the matrix is indefinite (private kernel).
+
+LAPACK's ``dpbtrf`` stops at the first pivot that is not positive. Starting
+again from column 0 after each raise of the diagonal costs O(failures · N u²),
+quadratic in the size for a Hessian with indefinite regions all along it. Here
+the matrix is factored in segments of columns: a segment starts from the
+Schur complement its predecessor leaves (only the top-left u × u block
+changes), so a failed pivot costs one more factorisation of its own segment,
+and the whole costs O(N u²) plus O(failures · segment · u²).
+
+No API promise: shapes as documented.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg as la
+from scipy.linalg import lapack
+
+__all__ = ["shifted_cholesky"]
+
+
+def shifted_cholesky(
+    banded: np.ndarray,
+    shift: np.ndarray,
+    floor: np.ndarray,
+    *,
+    segment: int | None = None,
+    max_failures: int = 1_000_000,
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """Lower banded Cholesky factor of H + diag(τ), τ raised only where a pivot fails.
+
+    Parameters
+    ----------
+    banded : ndarray, shape (u + 1, N)
+        H in LAPACK lower banded storage, ``banded[i - j, j] = H[i, j]``.
+    shift : ndarray, shape (N,)
+        The starting τ (not changed).
+    floor : ndarray, shape (N,)
+        Positive: where pivot k fails, τ on the window [k − u, k + u] (as far
+        as it is not factored yet) becomes max(4 τ, floor).
+    segment : int, optional
+        Columns per segment (at least u + 1 are used); default max(8 (u + 1), 256).
+    max_failures : int
+        Give up (``LinAlgError``) after this many failed pivots.
+
+    Returns
+    -------
+    factor : ndarray, shape (u + 1, N)
+        L in lower banded storage, H + diag(τ) = L Lᵀ.
+    shift : ndarray, shape (N,)
+        The τ used.
+    failures : int
+        How many pivots failed.
+    """
+    u1, size = banded.shape
+    u = u1 - 1
+    # A segment must hold at least u columns: the rows below it couple to its last u columns only.
+    width = max(segment or max(8 * u1, 256), u1)
+    tau = np.array(shift, dtype=float)
+    factor = np.zeros_like(banded)
+    failures = 0
+    carry = None  # Schur correction (u × u) of the next segment's top-left block
+    start = 0
+    while start < size:
+        stop = min(size, start + width)
+        while True:
+            trial = banded[:, start:stop].copy()
+            trial[0] += tau[start:stop]
+            if carry is not None:
+                _subtract_lower(trial, carry)
+            lower, info = lapack.dpbtrf(trial, lower=1)
+            if info == 0:
+                break
+            if info < 0:  # pragma: no cover - argument error, cannot happen for these arrays
+                raise la.LinAlgError(f"dpbtrf argument {-info} is invalid")
+            failures += 1
+            if failures > max_failures:
+                raise la.LinAlgError("The shifted Hessian stayed indefinite.")
+            k = start + info - 1
+            window = slice(max(start, k - u), min(size, k + u + 1))
+            tau[window] = np.maximum(4.0 * tau[window], floor[window])
+        factor[:, start:stop] = lower
+        if stop < size:
+            carry = _coupling(banded, lower, stop, u, factor)
+        start = stop
+    return factor, tau, failures
+
+
+def _dense_lower(band: np.ndarray, first: int, count: int) -> np.ndarray:
+    """The dense (count × count) lower triangle of band storage, columns first .. first + count − 1."""
+    out = np.zeros((count, count))
+    for offset in range(min(band.shape[0], count)):
+        j = np.arange(count - offset)
+        out[j + offset, j] = band[offset, first + j]
+    return out
+
+
+def _subtract_lower(trial: np.ndarray, block: np.ndarray) -> None:
+    """trial's top-left block (lower storage) −= block (dense, symmetric, u × u), in place."""
+    count = min(block.shape[0], trial.shape[1])
+    for offset in range(min(trial.shape[0], count)):
+        j = np.arange(count - offset)
+        trial[offset, j] -= block[j + offset, j]
+
+
+def _coupling(banded: np.ndarray, lower: np.ndarray, stop: int, u: int, factor: np.ndarray) -> np.ndarray:
+    """L21 (rows stop .. stop + u − 1, the segment's last u columns) into ``factor``; returns L21 L21ᵀ.
+
+    H21 L11ᵀ = L21 with L11 the segment factor's last u × u block: the rows
+    below the segment touch no earlier column.
+    """
+    size = banded.shape[1]
+    rows = min(u, size - stop)
+    cols = min(u, lower.shape[1])
+    first = lower.shape[1] - cols
+    l11 = _dense_lower(lower, first, cols)
+    # H21[i, j] = H[stop + i, stop − cols + j], inside the band when (cols + i − j) <= u
+    h21 = np.zeros((rows, cols))
+    for i in range(rows):
+        j = np.arange(cols)
+        offset = cols + i - j
+        keep = offset <= u
+        h21[i, keep] = banded[offset[keep], stop - cols + j[keep]]
+    l21 = la.solve_triangular(l11, h21.T, lower=True, check_finite=False).T
+    for i in range(rows):
+        j = np.arange(cols)
+        offset = cols + i - j
+        keep = offset <= u
+        factor[offset[keep], stop - cols + j[keep]] = l21[i, keep]
+    return l21 @ l21.T
