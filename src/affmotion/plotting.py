@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ._affine import apply_rows, rows_of
 from ._validation import check_array, check_motion, check_positive_int
 from .errors import InputError
 from .io import write_atomic_with
@@ -124,15 +125,15 @@ def _key_poses(
 
 
 def _positions(motion: Any, points: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """Positions ``v(t) + A(t) x`` of points (N, d) at parameters (m,): shape (m, N, d)."""
+    """Positions ``v(t) + A(t) x`` of points (N, d) at parameters (m,): shape (m, N, d).
+
+    Built from ``linear`` and ``translation`` rather than ``motion.apply``:
+    the motion protocol promises only those two, and plotting takes any
+    object of the protocol, not just subclasses of ``MotionBase``.
+    """
     linear = np.asarray(motion.linear(t), dtype=float)
     translation = np.asarray(motion.translation(t), dtype=float)
-    return translation[:, None, :] + np.einsum("mij,nj->mni", linear, points)
-
-
-def _pose(linear: np.ndarray, translation: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """Points (N, d) under the affine maps (M, d, d), (M, d): shape (M, N, d)."""
-    return translation[:, None, :] + np.einsum("mij,nj->mni", linear, points)
+    return apply_rows(rows_of(linear, translation), points)
 
 
 def _spread_points(points: np.ndarray, count: int) -> np.ndarray:
@@ -452,7 +453,7 @@ def snapshot_figure(
     instants = np.linspace(lo, hi, count)
     frames = _positions(motion, vertices, instants)  # (count, V, d)
     greys = [str(g) for g in np.linspace(0.78, 0.38, count)] if count > 1 else ["0.5"]
-    key_frames = None if keys is None else _pose(keys[0], keys[1], vertices)
+    key_frames = None if keys is None else apply_rows(rows_of(keys[0], keys[1]), vertices)
     paths = None
     if trajectories:
         chosen = _spread_points(shape.points(), 5 if dim == 2 else 4)
@@ -642,7 +643,7 @@ def animate(
     dense = np.linspace(lo, hi, (count - 1) * steps + 1)
     vertices, splits = _shape_vertices(shape)
     frames = _positions(motion, vertices, dense[::steps])  # (count, V, d)
-    key_frames = None if keys is None else _pose(keys[0], keys[1], vertices)
+    key_frames = None if keys is None else apply_rows(rows_of(keys[0], keys[1]), vertices)
     paths = _positions(motion, _spread_points(shape.points(), 5 if dim == 2 else 4), dense) if trajectories else None
 
     everything = [frames.reshape(-1, dim)] + ([] if key_frames is None else [key_frames.reshape(-1, dim)])
