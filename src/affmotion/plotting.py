@@ -54,6 +54,7 @@ _KEY_COLOURS = (
 )
 _PAIR_COLOURS = _KEY_COLOURS + ("tab:gray",)
 _STYLES = ("-", "--", "-.", (0, (6, 2, 1, 2, 1, 2)))  # never dotted: dotted marks keyframes
+_KEYFRAME_STYLE = (0, (1, 2))
 _TRAJECTORY_COLOUR = "0.1"
 _TRAJECTORY_SAMPLES = 400
 _LIGHT = np.array([-0.35, -0.55, 0.75]) / np.linalg.norm([-0.35, -0.55, 0.75])
@@ -307,8 +308,6 @@ def inner_products_figure(
     ('t', 6)
     """
     _matplotlib()
-    from matplotlib.lines import Line2D
-
     if isinstance(motions, Mapping):
         if not motions:
             raise InputError("Expected `motions` to hold at least one motion, got an empty mapping.")
@@ -328,48 +327,103 @@ def inner_products_figure(
     if len(q) == 0:
         raise InputError(f"Expected `test_vectors` to have shape (K, {d}) with K >= 1, got {q.shape}.")
     keytimes = None if times is None else check_array(times, "times", ndim=1)
+    if keytimes is not None and not keytimes.size:
+        keytimes = None  # nothing to mark
 
     fig, ax = _new_axes(ax, 2, (7.5, 4.5))
     pairs = [(i, j) for i in range(len(q)) for j in range(i, len(q))]
-    if np.allclose(np.linalg.norm(q, axis=1), 1.0):  # the values of a rigid motion
-        for level in (0.0, 1.0):
-            ax.axhline(level, color="0.8", linewidth=0.8, zorder=0)
+    if np.allclose(np.linalg.norm(q, axis=1), 1.0):
+        _draw_rigid_levels(ax)
     for k, (label, m) in enumerate(named.items()):
         lo, hi, _ = dims[label]
         t = np.linspace(lo, hi, samples)
-        aq = np.einsum("mij,kj->mki", np.asarray(m.linear(t), float), q)
-        g = np.einsum("mki,mli->mkl", aq, aq)
-        style = _STYLES[k % len(_STYLES)]
-        for p, (i, j) in enumerate(pairs):
-            ax.plot(t, g[:, i, j], color=_PAIR_COLOURS[p % len(_PAIR_COLOURS)], linestyle=style,
-                    linewidth=1.8 if k == 0 else 1.4, label=f"_{label}:{i}{j}")  # fmt: skip
-    handles = [
-        Line2D([], [], color=_PAIR_COLOURS[p % len(_PAIR_COLOURS)], linewidth=2,
-               label=f"q{str(i + 1).translate(_SUBSCRIPTS)}ᵀAᵀAq{str(j + 1).translate(_SUBSCRIPTS)}")
-        for p, (i, j) in enumerate(pairs)
-    ]  # fmt: skip
-    if len(named) > 1:
-        handles += [
-            Line2D([], [], color="0.25", linestyle=_STYLES[k % len(_STYLES)], linewidth=1.5, label=label)
-            for k, label in enumerate(named)
-        ]
-    if keytimes is not None and keytimes.size:
-        for t in keytimes:
-            ax.axvline(t, color="0.4", linestyle=(0, (1, 2)), linewidth=1.2, zorder=1, gid="keyframe")
-        handles.append(Line2D([], [], color="0.4", linestyle=(0, (1, 2)), linewidth=1.2, label="keyframes"))
-    lo = min(v[0] for v in dims.values())
-    hi = max(v[1] for v in dims.values())
-    if keytimes is not None and keytimes.size:
-        lo, hi = min(lo, float(keytimes.min())), max(hi, float(keytimes.max()))
-    pad = 0.012 * (hi - lo)  # keyframe lines at the ends stay visible
-    ax.set_xlim(lo - pad, hi + pad)
+        _draw_inner_products(ax, t, _inner_products(m, t, q), pairs, label, k)
+    if keytimes is not None:
+        _draw_keyframe_lines(ax, keytimes)
+    ax.set_xlim(*_parameter_limits([dims[label][:2] for label in named], keytimes))
     ax.set_xlabel("t")
     ax.set_ylabel("inner product qᵢᵀ A(t)ᵀ A(t) qⱼ")
     what = "unit axes" if test_vectors is None else "test vectors"
     ax.set_title(f"Inner products of the {what} under A(t)" if title is None else title)
     ax.grid(True, alpha=0.25)
-    _legend_outside(ax, handles)
+    _legend_outside(ax, _inner_product_handles(pairs, list(named), keytimes is not None))
     return fig
+
+
+def _inner_products(motion: Any, t: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """The Gram matrices ``g[m, i, j] = q_iᵀ A(t_m)ᵀ A(t_m) q_j`` of test vectors q (K, d): shape (m, K, K)."""
+    aq = np.einsum("mij,kj->mki", np.asarray(motion.linear(t), float), q)
+    return np.einsum("mki,mli->mkl", aq, aq)
+
+
+def _parameter_limits(domains: list[tuple[float, float]], keytimes: np.ndarray | None) -> tuple[float, float]:
+    """The t-axis limits: all domains and keyframe times, padded so that lines at the ends stay visible."""
+    lo = min(a for a, _ in domains)
+    hi = max(b for _, b in domains)
+    if keytimes is not None:
+        lo, hi = min(lo, float(keytimes.min())), max(hi, float(keytimes.max()))
+    pad = 0.012 * (hi - lo)
+    return lo - pad, hi + pad
+
+
+def _pair_colour(p: int) -> str:
+    return _PAIR_COLOURS[p % len(_PAIR_COLOURS)]
+
+
+def _motion_style(k: int) -> Any:
+    return _STYLES[k % len(_STYLES)]
+
+
+def _pair_label(i: int, j: int) -> str:
+    """``q₁ᵀAᵀAq₂`` for the 0-based pair (0, 1)."""
+    return f"q{str(i + 1).translate(_SUBSCRIPTS)}ᵀAᵀAq{str(j + 1).translate(_SUBSCRIPTS)}"
+
+
+def _draw_rigid_levels(ax: Axes) -> None:
+    """Faint lines at 0 and 1: the values a rigid motion gives for unit test vectors."""
+    for level in (0.0, 1.0):
+        ax.axhline(level, color="0.8", linewidth=0.8, zorder=0)
+
+
+def _draw_inner_products(
+    ax: Axes, t: np.ndarray, g: np.ndarray, pairs: list[tuple[int, int]], label: str, k: int
+) -> None:
+    """The curves of the k-th motion: colour by pair, line style by motion, the first a little bolder.
+
+    Each curve's label ``_<motion>:<i><j>`` starts with an underscore, which
+    keeps it out of automatic legends while naming it for tests and readers.
+    """
+    for p, (i, j) in enumerate(pairs):
+        ax.plot(
+            t,
+            g[:, i, j],
+            color=_pair_colour(p),
+            linestyle=_motion_style(k),
+            linewidth=1.8 if k == 0 else 1.4,
+            label=f"_{label}:{i}{j}",
+        )
+
+
+def _draw_keyframe_lines(ax: Axes, keytimes: np.ndarray) -> None:
+    for t in keytimes:
+        ax.axvline(t, color="0.4", linestyle=_KEYFRAME_STYLE, linewidth=1.2, zorder=1, gid="keyframe")
+
+
+def _inner_product_handles(pairs: list[tuple[int, int]], labels: list[str], keyframes: bool) -> list[Any]:
+    """Legend entries: one per pair (its colour), one per motion when several (its style), the keyframes."""
+    from matplotlib.lines import Line2D
+
+    handles = [
+        Line2D([], [], color=_pair_colour(p), linewidth=2, label=_pair_label(i, j)) for p, (i, j) in enumerate(pairs)
+    ]
+    if len(labels) > 1:
+        handles += [
+            Line2D([], [], color="0.25", linestyle=_motion_style(k), linewidth=1.5, label=label)
+            for k, label in enumerate(labels)
+        ]
+    if keyframes:
+        handles.append(Line2D([], [], color="0.4", linestyle=_KEYFRAME_STYLE, linewidth=1.2, label="keyframes"))
+    return handles
 
 
 def snapshot_figure(
