@@ -17,6 +17,7 @@ from __future__ import annotations
 import contextlib
 import os
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -241,6 +242,107 @@ def _legend_outside(ax: Axes, handles: list[Any], below: bool = False) -> None:
                   fontsize="small", ncols=2)  # fmt: skip
     else:
         ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0, fontsize="small")
+
+
+# --- what snapshots and animations draw ---------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Scene:
+    """The positions a snapshot or an animation draws, computed before any drawing.
+
+    Attributes
+    ----------
+    frames : ndarray, shape (m, V, d)
+        The shape's vertices at each instant drawn.
+    splits : list of int
+        Where the polylines of a 2D shape split the vertex list (empty in 3D).
+    key_frames : ndarray, shape (M, V, d), or None
+        The vertices under each keyframe pose.
+    key_times : ndarray, shape (M,), or None
+        The keyframes' parameters, when known.
+    paths : ndarray, shape (S, k, d), or None
+        The trajectories of k tracked points, S samples each.
+    all_points : ndarray, shape (P, d)
+        Every point above: what the axes must hold.
+    """
+
+    frames: np.ndarray
+    splits: list[int]
+    key_frames: np.ndarray | None
+    key_times: np.ndarray | None
+    paths: np.ndarray | None
+    all_points: np.ndarray
+
+
+def _scene(
+    motion: Any,
+    shape: Shape,
+    keys: tuple[np.ndarray, np.ndarray, np.ndarray | None] | None,
+    instants: np.ndarray,
+    path_times: np.ndarray | None,
+) -> _Scene:
+    """Poses of the shape at the instants (m,) and under the keyframes, and trajectories sampled at path_times.
+
+    ``keys`` as from :func:`_key_poses`; ``path_times`` None for no trajectories.
+    Up to five (2D) or four (3D) tracked points: enough to show how the shape
+    turns, few enough to keep the picture readable.
+    """
+    vertices, splits = _shape_vertices(shape)
+    frames = _positions(motion, vertices, instants)
+    key_frames = key_times = paths = None
+    if keys is not None:
+        linear, translation, key_times = keys
+        key_frames = apply_rows(rows_of(linear, translation), vertices)
+    if path_times is not None:
+        tracked = _spread_points(shape.points(), 5 if shape.dim == 2 else 4)
+        paths = _positions(motion, tracked, path_times)
+    drawn = [a.reshape(-1, shape.dim) for a in (frames, key_frames, paths) if a is not None]
+    return _Scene(frames, splits, key_frames, key_times, paths, np.concatenate(drawn))
+
+
+def _key_colour(k: int) -> str:
+    return _KEY_COLOURS[k % len(_KEY_COLOURS)]
+
+
+def _draw_key_poses_2d(
+    ax: Axes, shape: Shape, scene: _Scene, *, fill_alpha: float, linewidth: float, alpha: float | None, zorder: int
+) -> list[Any]:
+    """Each keyframe pose in its colour, closed polylines faintly filled; returns the outlines, one per pose."""
+    from matplotlib.collections import LineCollection, PolyCollection
+
+    outlines = []
+    for k, frame in enumerate(scene.key_frames):
+        colour = _key_colour(k)
+        fills = _closed_segments(shape, frame[None], scene.splits)
+        if fills:
+            ax.add_collection(
+                PolyCollection(fills, facecolors=colour, alpha=fill_alpha, edgecolors="none", zorder=zorder)
+            )
+        segments = _segments(frame[None], scene.splits)
+        outline = LineCollection(segments, colors=colour, linewidths=linewidth, alpha=alpha, zorder=zorder + 1)
+        outlines.append(ax.add_collection(outline))
+    return outlines
+
+
+def _draw_key_poses_3d(ax: Axes, triangles: np.ndarray, scene: _Scene, *, alpha: float, edges: bool) -> list[Any]:
+    """Each keyframe pose as a shaded mesh in its colour, with thin edges of that colour or none; returns the meshes."""
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    meshes = []
+    for k, frame in enumerate(scene.key_frames):
+        colour = _key_colour(k)
+        edge_style = {"edgecolors": colour, "linewidths": 0.2} if edges else {"edgecolors": "none"}
+        faces = frame[triangles]
+        meshes.append(
+            ax.add_collection3d(Poly3DCollection(faces, facecolors=_shaded(faces, colour, alpha), **edge_style))
+        )
+    return meshes
+
+
+def _draw_paths_3d(ax: Axes, paths: np.ndarray) -> list[Any]:
+    """One line per tracked point of paths (S, k, 3); returns the lines."""
+    return [ax.plot(*paths[:, p].T, color=_TRAJECTORY_COLOUR, linewidth=0.8)[0] for p in range(paths.shape[1])]
 
 
 # --- figures ------------------------------------------------------------------------------
@@ -503,98 +605,99 @@ def snapshot_figure(
     count = check_positive_int(count, "count", minimum=1)
     keys = _key_poses(motion, keyframes, times, dim)
 
-    vertices, splits = _shape_vertices(shape)
-    instants = np.linspace(lo, hi, count)
-    frames = _positions(motion, vertices, instants)  # (count, V, d)
-    greys = [str(g) for g in np.linspace(0.78, 0.38, count)] if count > 1 else ["0.5"]
-    key_frames = None if keys is None else apply_rows(rows_of(keys[0], keys[1]), vertices)
-    paths = None
-    if trajectories:
-        chosen = _spread_points(shape.points(), 5 if dim == 2 else 4)
-        paths = _positions(motion, chosen, np.linspace(lo, hi, _TRAJECTORY_SAMPLES))  # (S, k, d)
-    everything = [frames.reshape(-1, dim)]
-    everything += [] if key_frames is None else [key_frames.reshape(-1, dim)]
-    everything += [] if paths is None else [paths.reshape(-1, dim)]
-    everything = np.concatenate(everything)
-    below = False
-    if dim == 2:
-        width, height = _extent(everything)
-        below = width > 1.3 * height  # a wide picture: legend underneath, the axes get the full width
-        if below:
-            size = (8.0, float(np.clip(7.2 * height / width, 2.2, 6.0)) + 2.0)
-        else:
-            size = (3.2 + float(np.clip(5.0 * width / height, 2.5, 5.0)), 5.5)
-    else:
-        size = (8.0, 5.5)
+    path_times = np.linspace(lo, hi, _TRAJECTORY_SAMPLES) if trajectories else None
+    scene = _scene(motion, shape, keys, np.linspace(lo, hi, count), path_times)
+    size, below = _snapshot_layout(scene.all_points) if dim == 2 else ((8.0, 5.5), False)
     fig, ax = _new_axes(ax, dim, size)
+    greys = [str(g) for g in np.linspace(0.78, 0.38, count)] if count > 1 else ["0.5"]
+    if dim == 2:
+        _draw_snapshot_2d(ax, shape, scene, greys)
+    else:
+        _draw_snapshot_3d(ax, shape, scene, greys)
+    ax.set_title(_snapshot_title(scene) if title is None else title)
+    _legend_outside(ax, _snapshot_handles(scene, lo, hi), below=below)
+    return fig
 
+
+def _snapshot_layout(points: np.ndarray) -> tuple[tuple[float, float], bool]:
+    """Figure size (inches) for a 2D snapshot of the points (P, 2), and whether the legend goes below the axes.
+
+    A wide picture gets the legend underneath, so that the axes keep the full
+    width; otherwise the legend sits at the right and the width follows the
+    picture's aspect.
+    """
+    width, height = _extent(points)
+    if width > 1.3 * height:
+        return (8.0, float(np.clip(7.2 * height / width, 2.2, 6.0)) + 2.0), True
+    return (3.2 + float(np.clip(5.0 * width / height, 2.5, 5.0)), 5.5), False
+
+
+def _draw_snapshot_2d(ax: Axes, shape: Shape, scene: _Scene, greys: list[str]) -> None:
+    """Instants in grey below the keyframe poses, trajectories on top; equal scales on both axes."""
+    from matplotlib.collections import LineCollection
+
+    colours = [g for g in greys for _ in shape.polylines]
+    ax.add_collection(LineCollection(_segments(scene.frames, scene.splits), colors=colours, linewidths=0.9, zorder=1))
+    if scene.key_frames is not None:
+        _draw_key_poses_2d(ax, shape, scene, fill_alpha=0.15, linewidth=2.0, alpha=None, zorder=2)
+    if scene.paths is not None:
+        paths = scene.paths
+        ax.plot(paths[..., 0], paths[..., 1], color=_TRAJECTORY_COLOUR, linewidth=0.8, alpha=0.85, zorder=4)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.autoscale_view()  # collections do not update the data limits by themselves
+    ax.margins(0.05)
+    ax.set_xlabel("x")
+    ax.set_ylabel("y")
+
+
+def _draw_snapshot_3d(ax: Axes, shape: Shape, scene: _Scene, greys: list[str]) -> None:
+    """All instants as one faint mesh (one collection sorts its faces in depth together), keyframes opaquer."""
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    triangles = np.asarray(shape.triangles)
+    polys = scene.frames[:, triangles].reshape(-1, 3, 3)
+    faces = np.concatenate([_shaded(frame[triangles], grey, 0.2) for frame, grey in zip(scene.frames, greys)])
+    ax.add_collection3d(Poly3DCollection(polys, facecolors=faces, edgecolors="none"))
+    if scene.key_frames is not None:
+        _draw_key_poses_3d(ax, triangles, scene, alpha=0.55, edges=True)
+    if scene.paths is not None:
+        _draw_paths_3d(ax, scene.paths)
+    _set_box(ax, scene.all_points)
+
+
+def _snapshot_title(scene: _Scene) -> str:
+    """``The shape along the motion (9 instants, 3 keyframes)``."""
+    count = len(scene.frames)
+    what = f"{count} instant{'s' if count != 1 else ''}"
+    if scene.key_frames is not None:
+        keys = len(scene.key_frames)
+        what += f", {keys} keyframe{'s' if keys != 1 else ''}"
+    return f"The shape along the motion ({what})"
+
+
+def _snapshot_handles(scene: _Scene, lo: float, hi: float) -> list[Any]:
+    """Legend entries: the grey instants, each keyframe (or their number when colours would repeat), trajectories."""
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
-    handles: list[Any] = [
-        Line2D([], [], color="0.55", linewidth=1.2,
-               label=f"{count} instants, t = {_time_label(lo)} (light) … {_time_label(hi)} (dark)"
-               if count > 1 else f"t = {_time_label(lo)}")
-    ]  # fmt: skip
-    if dim == 2:
-        from matplotlib.collections import LineCollection, PolyCollection
-
-        colours = [g for g in greys for _ in shape.polylines]
-        ax.add_collection(LineCollection(_segments(frames, splits), colors=colours, linewidths=0.9, zorder=1))
-        if key_frames is not None:
-            for k, frame in enumerate(key_frames):
-                colour = _KEY_COLOURS[k % len(_KEY_COLOURS)]
-                fills = _closed_segments(shape, frame[None], splits)
-                if fills:
-                    ax.add_collection(PolyCollection(fills, facecolors=colour, alpha=0.15, edgecolors="none", zorder=2))
-                ax.add_collection(
-                    LineCollection(_segments(frame[None], splits), colors=colour, linewidths=2.0, zorder=3)
-                )
-        if paths is not None:
-            ax.plot(paths[..., 0], paths[..., 1], color=_TRAJECTORY_COLOUR, linewidth=0.8, alpha=0.85, zorder=4)
-        ax.set_aspect("equal", adjustable="datalim")
-        ax.autoscale_view()
-        ax.margins(0.05)
-        ax.set_xlabel("x")
-        ax.set_ylabel("y")
+    count = len(scene.frames)
+    if count > 1:
+        instants = f"{count} instants, t = {_time_label(lo)} (light) … {_time_label(hi)} (dark)"
     else:
-        from mpl_toolkits.mplot3d.art3d import Poly3DCollection
-
-        tri = np.asarray(shape.triangles)
-        polys = frames[:, tri].reshape(-1, 3, 3)
-        faces = np.concatenate([_shaded(frames[i][tri], greys[i], 0.2) for i in range(count)])
-        ax.add_collection3d(Poly3DCollection(polys, facecolors=faces, edgecolors="none"))
-        if key_frames is not None:
-            for k, frame in enumerate(key_frames):
-                colour = _KEY_COLOURS[k % len(_KEY_COLOURS)]
-                ax.add_collection3d(Poly3DCollection(frame[tri], facecolors=_shaded(frame[tri], colour, 0.55),
-                                                     edgecolors=colour, linewidths=0.2))  # fmt: skip
-        if paths is not None:
-            for p in range(paths.shape[1]):
-                ax.plot(paths[:, p, 0], paths[:, p, 1], paths[:, p, 2], color=_TRAJECTORY_COLOUR, linewidth=0.8)
-        _set_box(ax, everything)
-    if keys is not None:
-        key_times = keys[2]
-        if len(keys[0]) <= len(_KEY_COLOURS):
-            for k in range(len(keys[0])):
-                when = "" if key_times is None else f" (t = {_time_label(key_times[k])})"
+        instants = f"t = {_time_label(lo)}"
+    handles: list[Any] = [Line2D([], [], color="0.55", linewidth=1.2, label=instants)]
+    if scene.key_frames is not None:
+        keys = len(scene.key_frames)
+        if keys <= len(_KEY_COLOURS):
+            for k in range(keys):
+                when = "" if scene.key_times is None else f" (t = {_time_label(scene.key_times[k])})"
                 colour = _KEY_COLOURS[k]
                 handles.append(Patch(facecolor=colour, edgecolor=colour, alpha=0.6, label=f"keyframe {k + 1}{when}"))
         else:
-            handles.append(
-                Patch(facecolor="tab:blue", edgecolor="tab:blue", alpha=0.6, label=f"{len(keys[0])} keyframes")
-            )
-    if paths is not None:
+            handles.append(Patch(facecolor="tab:blue", edgecolor="tab:blue", alpha=0.6, label=f"{keys} keyframes"))
+    if scene.paths is not None:
         handles.append(Line2D([], [], color=_TRAJECTORY_COLOUR, linewidth=0.8, label="point trajectories"))
-    if title is None:
-        title = (
-            f"The shape along the motion ({count} instant{'s' if count != 1 else ''}"
-            + ("" if keys is None else f", {len(keys[0])} keyframe{'s' if len(keys[0]) != 1 else ''}")
-            + ")"
-        )
-    ax.set_title(title)
-    _legend_outside(ax, handles, below=below)
-    return fig
+    return handles
 
 
 # --- animation ----------------------------------------------------------------------------
