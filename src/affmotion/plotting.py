@@ -16,10 +16,10 @@ from __future__ import annotations
 
 import contextlib
 import os
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -58,6 +58,8 @@ _STYLES = ("-", "--", "-.", (0, (6, 2, 1, 2, 1, 2)))  # never dotted: dotted mar
 _KEYFRAME_STYLE = (0, (1, 2))
 _TRAJECTORY_COLOUR = "0.1"
 _TRAJECTORY_SAMPLES = 400
+_TRACE_STEPS = 4  # trajectory samples per animation frame
+_ANIMATION_DPI = 80
 _LIGHT = np.array([-0.35, -0.55, 0.75]) / np.linalg.norm([-0.35, -0.55, 0.75])
 _SUBSCRIPTS = str.maketrans("0123456789", "₀₁₂₃₄₅₆₇₈₉")
 
@@ -773,7 +775,7 @@ def animate(
     suffix = target.suffix.lower()
     if suffix not in ANIMATION_FORMATS:
         raise InputError(f"Expected `path` to end in .gif or .mp4, got {target.name!r}.")
-    mpl = _matplotlib()
+    _matplotlib()
     ffmpeg = None
     if suffix == ".mp4":
         try:
@@ -789,124 +791,155 @@ def animate(
     duration = _check_number(duration, "duration")
     keys = _key_poses(motion, keyframes, times, dim)
 
-    from matplotlib import animation
+    count = max(2, round(fps * duration))
+    # Several trajectory samples per frame, so that the traces stay smooth at a low frame rate.
+    dense = np.linspace(lo, hi, (count - 1) * _TRACE_STEPS + 1)
+    scene = _scene(motion, shape, keys, dense[::_TRACE_STEPS], dense if trajectories else None)
+    fig = _animation_figure(scene.all_points, dim, titled=bool(title))
+    ax = fig.add_subplot(projection="3d" if dim == 3 else None)
+    moving = _draw_animation_2d(ax, shape, scene) if dim == 2 else _draw_animation_3d(ax, shape, scene)
+    ax.legend(handles=_animation_handles(scene), loc="upper left", fontsize="x-small", framealpha=0.8)
+    if title is not None:
+        ax.set_title(title)
+    near = 0.5 * (hi - lo) / (count - 1)  # half a frame: a keyframe lights up in the frame nearest its time
+
+    def update(i: int) -> None:
+        t = dense[i * _TRACE_STEPS]
+        moving.move(i, i * _TRACE_STEPS + 1)
+        _light_ghosts(moving.ghosts, scene.key_times, t, near, three_d=dim == 3)
+        moving.clock.set_text(f"t = {t:.2f}")
+
+    return _write_animation(target, fig, update, count, fps, ffmpeg)
+
+
+class _Moving(NamedTuple):
+    """What changes from frame to frame of an animation.
+
+    Attributes
+    ----------
+    move : callable
+        ``move(i, shown)`` puts the shape at frame i and draws the first
+        ``shown`` samples of each trajectory.
+    ghosts : list of matplotlib artists
+        One per keyframe, brightened while t is at the keyframe's parameter.
+    clock : matplotlib Text
+        Shows the current t.
+    """
+
+    move: Callable[[int, int], None]
+    ghosts: list[Any]
+    clock: Any
+
+
+def _animation_figure(points: np.ndarray, dim: int, titled: bool) -> Figure:
+    """A figure 6 inches (480 pixels) wide whose axes hold the points (P, d), with room for a title if titled.
+
+    Made without pyplot (no window, nothing to close) and without a layout
+    engine (which would lay out every frame again): margins are fixed in
+    inches. A 2D figure's height follows the picture's aspect, rounded to an
+    even number of pixels, which H.264 needs.
+    """
     from matplotlib.figure import Figure
+
+    if dim == 3:
+        fig = Figure(figsize=(6.0, 4.5), dpi=_ANIMATION_DPI)
+        fig.subplots_adjust(left=0.0, right=0.96, bottom=0.03, top=0.93 if titled else 1.0)
+        return fig
+    width, height = _extent(points)
+    left, right, bottom, top = 0.6, 0.15, 0.5, 0.45 if titled else 0.15
+    axes_height = float(np.clip((6.0 - left - right) * height / width, 1.6, 4.4))
+    inches = 2 * round((axes_height + bottom + top) * _ANIMATION_DPI / 2) / _ANIMATION_DPI
+    fig = Figure(figsize=(6.0, inches), dpi=_ANIMATION_DPI)
+    fig.subplots_adjust(left=left / 6.0, right=1 - right / 6.0, bottom=bottom / inches, top=1 - top / inches)
+    return fig
+
+
+def _draw_animation_2d(ax: Axes, shape: Shape, scene: _Scene) -> _Moving:
+    """The first frame: keyframe ghosts under the trajectories under the shape, in limits fixed for all frames."""
+    from matplotlib.collections import LineCollection
+
+    ghosts = []
+    if scene.key_frames is not None:
+        ghosts = _draw_key_poses_2d(ax, shape, scene, fill_alpha=0.08, linewidth=1.4, alpha=0.35, zorder=1)
+    first = _segments(scene.frames[:1], scene.splits)
+    body = ax.add_collection(LineCollection(first, colors="0.15", linewidths=1.8, zorder=4))
+    paths = scene.paths
+    traces = []
+    if paths is not None:
+        traces = ax.plot(paths[:1, :, 0], paths[:1, :, 1], color=_TRAJECTORY_COLOUR, linewidth=0.8, zorder=3)
+    _fix_limits_2d(ax, scene.all_points)
+    clock = ax.text(0.98, 0.03, "", transform=ax.transAxes, ha="right", va="bottom", fontsize="medium")
+
+    def move(i: int, shown: int) -> None:
+        body.set_segments(_segments(scene.frames[i : i + 1], scene.splits))
+        for p, line in enumerate(traces):
+            line.set_data(paths[:shown, p, 0], paths[:shown, p, 1])
+
+    return _Moving(move, ghosts, clock)
+
+
+def _fix_limits_2d(ax: Axes, points: np.ndarray) -> None:
+    """Equal scales and limits holding the points (P, 2) with a margin: fixed, so that the frames do not jump."""
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    pad = 0.06 * max(float(np.max(hi - lo)), 1e-9)
+    ax.set_xlim(lo[0] - pad, hi[0] + pad)
+    ax.set_ylim(lo[1] - pad, hi[1] + pad)
+    ax.set_aspect("equal", adjustable="box")
+    ax.set_xlabel("x")
+    ax.set_ylabel("y")
+
+
+def _draw_animation_3d(ax: Axes, shape: Shape, scene: _Scene) -> _Moving:
+    """The first frame: faint keyframe ghosts, the shaded shape, trajectories; the box fixed for all frames."""
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    triangles = np.asarray(shape.triangles)
+    ghosts = []
+    if scene.key_frames is not None:
+        ghosts = _draw_key_poses_3d(ax, triangles, scene, alpha=0.18, edges=False)
+    first = scene.frames[0][triangles]
+    body = Poly3DCollection(first, facecolors=_shaded(first, "0.6", 0.9), edgecolors="0.3", linewidths=0.15)
+    ax.add_collection3d(body)
+    paths = scene.paths
+    traces = [] if paths is None else _draw_paths_3d(ax, paths[:1])
+    _set_box(ax, scene.all_points)
+    clock = ax.text2D(0.98, 0.97, "", transform=ax.transAxes, ha="right", va="top", fontsize="medium")
+
+    def move(i: int, shown: int) -> None:
+        faces = scene.frames[i][triangles]
+        body.set_verts(faces)
+        body.set_facecolor(_shaded(faces, "0.6", 0.9))  # the light stays put while the faces turn
+        for p, line in enumerate(traces):
+            line.set_data_3d(*paths[:shown, p].T)
+
+    return _Moving(move, ghosts, clock)
+
+
+def _animation_handles(scene: _Scene) -> list[Any]:
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
-    dpi = 80
-    count = max(2, round(fps * duration))
-    steps = 4  # trajectory samples per frame
-    dense = np.linspace(lo, hi, (count - 1) * steps + 1)
-    vertices, splits = _shape_vertices(shape)
-    frames = _positions(motion, vertices, dense[::steps])  # (count, V, d)
-    key_frames = None if keys is None else apply_rows(rows_of(keys[0], keys[1]), vertices)
-    paths = _positions(motion, _spread_points(shape.points(), 5 if dim == 2 else 4), dense) if trajectories else None
-
-    everything = [frames.reshape(-1, dim)] + ([] if key_frames is None else [key_frames.reshape(-1, dim)])
-    everything += [] if paths is None else [paths.reshape(-1, dim)]
-    everything = np.concatenate(everything)
-    # No pyplot (no window, nothing to close) and no layout engine (which would lay out every frame);
-    # even pixel sizes for H.264.
-    if dim == 2:
-        width, height = _extent(everything)
-        left, right, bottom, top = 0.6, 0.15, 0.5, 0.45 if title else 0.15
-        axes_height = float(np.clip((6.0 - left - right) * height / width, 1.6, 4.4))
-        pixels = 2 * round((axes_height + bottom + top) * dpi / 2)
-        fig = Figure(figsize=(6.0, pixels / dpi), dpi=dpi)
-        h = pixels / dpi
-        fig.subplots_adjust(left=left / 6.0, right=1 - right / 6.0, bottom=bottom / h, top=1 - top / h)
-    else:
-        fig = Figure(figsize=(6.0, 4.5), dpi=dpi)
-        fig.subplots_adjust(left=0.0, right=0.96, bottom=0.03, top=0.93 if title else 1.0)
     handles: list[Any] = [Line2D([], [], color="0.15", linewidth=1.8, label="shape")]
-    if key_frames is not None:
+    if scene.key_frames is not None:
         handles.append(Patch(facecolor="tab:blue", alpha=0.3, label="keyframes"))
-    if paths is not None:
+    if scene.paths is not None:
         handles.append(Line2D([], [], color=_TRAJECTORY_COLOUR, linewidth=0.8, label="trajectories"))
-    key_times = None if keys is None else keys[2]
-    near = 0.5 * (hi - lo) / (count - 1) if count > 1 else 0.0
+    return handles
 
-    if dim == 2:
-        from matplotlib.collections import LineCollection, PolyCollection
 
-        ax = fig.add_subplot()
-        ghosts = []
-        if key_frames is not None:
-            for k, frame in enumerate(key_frames):
-                colour = _KEY_COLOURS[k % len(_KEY_COLOURS)]
-                fills = _closed_segments(shape, frame[None], splits)
-                if fills:
-                    ax.add_collection(PolyCollection(fills, facecolors=colour, alpha=0.08, edgecolors="none", zorder=1))
-                ghosts.append(ax.add_collection(LineCollection(_segments(frame[None], splits), colors=colour,
-                                                               linewidths=1.4, alpha=0.35, zorder=2)))  # fmt: skip
-        body = ax.add_collection(LineCollection(_segments(frames[:1], splits), colors="0.15", linewidths=1.8, zorder=4))
-        traces = (
-            []
-            if paths is None
-            else ax.plot(paths[:1, :, 0], paths[:1, :, 1], color=_TRAJECTORY_COLOUR, linewidth=0.8, zorder=3)
-        )
-        lo_xy, hi_xy = everything.min(axis=0), everything.max(axis=0)
-        pad = 0.06 * max(float(np.max(hi_xy - lo_xy)), 1e-9)
-        ax.set_xlim(lo_xy[0] - pad, hi_xy[0] + pad)
-        ax.set_ylim(lo_xy[1] - pad, hi_xy[1] + pad)
-        ax.set_aspect("equal", adjustable="box")
-        ax.set_xlabel("x")
-        ax.set_ylabel("y")
-        clock = ax.text(0.98, 0.03, "", transform=ax.transAxes, ha="right", va="bottom", fontsize="medium")
+def _write_animation(
+    target: Path, fig: Figure, update: Callable[[int], None], count: int, fps: float, ffmpeg: str | None
+) -> Path:
+    """Write frames 0 … count-1 atomically: a GIF through Pillow, or H.264 MP4 through the ffmpeg binary given."""
+    from matplotlib import animation, rc_context
 
-        def update(i: int) -> None:
-            body.set_segments(_segments(frames[i : i + 1], splits))
-            for p, line in enumerate(traces):
-                line.set_data(paths[: i * steps + 1, p, 0], paths[: i * steps + 1, p, 1])
-            _light_ghosts(ghosts, key_times, dense[i * steps], near)
-            clock.set_text(f"t = {dense[i * steps]:.2f}")
-
-    else:
-        from mpl_toolkits.mplot3d.art3d import Poly3DCollection
-
-        ax = fig.add_subplot(projection="3d")
-        tri = np.asarray(shape.triangles)
-        ghosts = []
-        if key_frames is not None:
-            for k, frame in enumerate(key_frames):
-                colour = _KEY_COLOURS[k % len(_KEY_COLOURS)]
-                ghosts.append(ax.add_collection3d(Poly3DCollection(frame[tri], facecolors=_shaded(frame[tri], colour, 0.18),
-                                                                   edgecolors="none")))  # fmt: skip
-        body = Poly3DCollection(
-            frames[0][tri], facecolors=_shaded(frames[0][tri], "0.6", 0.9), edgecolors="0.3", linewidths=0.15
-        )
-        ax.add_collection3d(body)
-        traces = [] if paths is None else [
-            ax.plot(paths[:1, p, 0], paths[:1, p, 1], paths[:1, p, 2], color=_TRAJECTORY_COLOUR, linewidth=0.8)[0]
-            for p in range(paths.shape[1])
-        ]  # fmt: skip
-        _set_box(ax, everything)
-        clock = ax.text2D(0.98, 0.97, "", transform=ax.transAxes, ha="right", va="top", fontsize="medium")
-
-        def update(i: int) -> None:
-            polys = frames[i][tri]
-            body.set_verts(polys)
-            body.set_facecolor(_shaded(polys, "0.6", 0.9))
-            for p, line in enumerate(traces):
-                line.set_data_3d(
-                    paths[: i * steps + 1, p, 0], paths[: i * steps + 1, p, 1], paths[: i * steps + 1, p, 2]
-                )
-            _light_ghosts(ghosts, key_times, dense[i * steps], near, three_d=True)
-            clock.set_text(f"t = {dense[i * steps]:.2f}")
-
-    ax.legend(handles=handles, loc="upper left", fontsize="x-small", framealpha=0.8)
-    if title is not None:
-        ax.set_title(title)
-
-    if ffmpeg is None:
-        writer: Any = _gif_writer(fps)
-    else:
-        writer = animation.FFMpegWriter(fps=fps, codec="h264")
+    writer: Any = _gif_writer(fps) if ffmpeg is None else animation.FFMpegWriter(fps=fps, codec="h264")
+    # A user's savefig.bbox = "tight" would crop every frame differently.
+    settings = {"savefig.bbox": None, **({} if ffmpeg is None else {"animation.ffmpeg_path": ffmpeg})}
 
     def write(temporary: str) -> None:
-        with mpl.rc_context({"savefig.bbox": None, **({} if ffmpeg is None else {"animation.ffmpeg_path": ffmpeg})}):
-            writer.setup(fig, temporary, dpi=dpi)
+        with rc_context(settings):
+            writer.setup(fig, temporary, dpi=_ANIMATION_DPI)
             try:
                 for i in range(count):
                     update(i)
