@@ -1,8 +1,9 @@
 """Pictures of motions: distortion plots, snapshots along the path, animations.
 
-Every function takes any object of the *motion protocol*: ``linear(t)`` of
-shape (..., d, d), ``translation(t)`` of shape (..., d), ``domain`` (a, b)
-and ``dim`` — an :class:`~affmotion.AffineSplineMotion` or a baseline motion
+Every function takes any object of the motion protocol
+(:class:`affmotion.Motion`), of which it uses ``linear(t)`` of shape
+(..., d, d), ``translation(t)`` of shape (..., d), ``domain`` (a, b) and
+``dim`` — an :class:`~affmotion.AffineSplineMotion` or a baseline motion
 alike. Object points move as ``x ↦ v(t) + A(t) x``.
 
 matplotlib is optional (``pip install 'affmotion[plot]'``) and imported only
@@ -166,6 +167,7 @@ def _segments(frames: np.ndarray, splits: list[int]) -> list[np.ndarray]:
 
 
 def _closed_segments(shape: Shape, frames: np.ndarray, splits: list[int]) -> list[np.ndarray]:
+    """The closed polylines (a polygon, not a segment) of every frame (m, V, 2): the ones that get a fill."""
     closed = [np.array_equal(line[0], line[-1]) and len(line) > 3 for line in shape.polylines]
     return [line for frame in frames for line, c in zip(np.split(frame, splits), closed) if c]
 
@@ -197,13 +199,14 @@ def _box_limits(points: np.ndarray, margin: float = 0.06, flattest: float = 0.5)
 
 
 def _set_box(ax: Axes, points: np.ndarray) -> None:
+    """Fit 3D axes to the points (P, 3): limits from :func:`_box_limits`, one scale on all axes, labels."""
+    from matplotlib.ticker import MaxNLocator
+
     limits = _box_limits(points)
     ax.set_xlim(*limits[0])
     ax.set_ylim(*limits[1])
     ax.set_zlim(*limits[2])
     ax.set_box_aspect(tuple(limits[:, 1] - limits[:, 0]))
-    from matplotlib.ticker import MaxNLocator
-
     for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
         axis.set_major_locator(MaxNLocator(5))
     ax.set_xlabel("x")
@@ -219,10 +222,16 @@ def _extent(points: np.ndarray) -> tuple[float, float]:
 
 
 def _time_label(t: float) -> str:
+    """A parameter as legends show it: ``0``, ``2.5``, ``0.333``."""
     return f"{t:.3g}"
 
 
 def _new_axes(ax: Any, dim: int, figsize: tuple[float, float]) -> tuple[Figure, Axes]:
+    """The given axes, checked against the dimension, or new ones in a new pyplot figure.
+
+    A new figure uses the constrained layout, which makes room for a legend
+    outside the axes.
+    """
     import matplotlib.pyplot as plt
 
     is_3d = getattr(ax, "name", None) == "3d"
@@ -239,14 +248,17 @@ def _new_axes(ax: Any, dim: int, figsize: tuple[float, float]) -> tuple[Figure, 
 
 
 def _legend_outside(ax: Axes, handles: list[Any], below: bool = False) -> None:
+    """The legend beside the axes, or in two columns below them (a wide picture keeps its width)."""
     if below:
-        ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.14), borderaxespad=0.0,
-                  fontsize="small", ncols=2)  # fmt: skip
+        place = {"loc": "upper center", "bbox_to_anchor": (0.5, -0.14), "ncols": 2}
     else:
-        ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0, fontsize="small")
+        place = {"loc": "upper left", "bbox_to_anchor": (1.02, 1.0)}
+    ax.legend(handles=handles, borderaxespad=0.0, fontsize="small", **place)
 
 
 # --- what snapshots and animations draw ---------------------------------------------------
+# A picture is computed first, as positions only (a _Scene), then drawn by small helpers: one for 2D
+# and one for 3D where they differ. Snapshots and animations share the scene and the keyframe drawing.
 
 
 @dataclass(frozen=True)
@@ -284,11 +296,11 @@ def _scene(
     instants: np.ndarray,
     path_times: np.ndarray | None,
 ) -> _Scene:
-    """Poses of the shape at the instants (m,) and under the keyframes, and trajectories sampled at path_times.
+    """The shape at the instants (m,) and under the keyframe poses, and trajectories sampled at path_times.
 
-    ``keys`` as from :func:`_key_poses`; ``path_times`` None for no trajectories.
-    Up to five (2D) or four (3D) tracked points: enough to show how the shape
-    turns, few enough to keep the picture readable.
+    ``keys`` as from :func:`_key_poses`; ``path_times`` None for no
+    trajectories. The trajectories follow up to five (2D) or four (3D) well
+    spread points of ``shape.points()``.
     """
     vertices, splits = _shape_vertices(shape)
     frames = _positions(motion, vertices, instants)
@@ -328,7 +340,7 @@ def _draw_key_poses_2d(
 
 
 def _draw_key_poses_3d(ax: Axes, triangles: np.ndarray, scene: _Scene, *, alpha: float, edges: bool) -> list[Any]:
-    """Each keyframe pose as a shaded mesh in its colour, with thin edges of that colour or none; returns the meshes."""
+    """Each keyframe pose as a shaded mesh in its colour, with thin edges or none; returns the meshes."""
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
     meshes = []
@@ -432,7 +444,7 @@ def inner_products_figure(
         raise InputError(f"Expected `test_vectors` to have shape (K, {d}) with K >= 1, got {q.shape}.")
     keytimes = None if times is None else check_array(times, "times", ndim=1)
     if keytimes is not None and not keytimes.size:
-        keytimes = None  # nothing to mark
+        keytimes = None  # no lines and no legend entry, as without times
 
     fig, ax = _new_axes(ax, 2, (7.5, 4.5))
     pairs = [(i, j) for i in range(len(q)) for j in range(i, len(q))]
@@ -509,6 +521,7 @@ def _draw_inner_products(
 
 
 def _draw_keyframe_lines(ax: Axes, keytimes: np.ndarray) -> None:
+    """Dotted vertical lines at the keyframes' parameters, with gid "keyframe" to find them again."""
     for t in keytimes:
         ax.axvline(t, color="0.4", linestyle=_KEYFRAME_STYLE, linewidth=1.2, zorder=1, gid="keyframe")
 
@@ -567,12 +580,15 @@ def snapshot_figure(
         Draw the paths of up to five (2D) or four (3D) well spread points of
         ``shape.points()``, each sampled at 400 parameters.
     title : str, optional
+        Default "The shape along the motion (9 instants, 3 keyframes)" with
+        the numbers drawn.
     ax : matplotlib Axes, optional
         2D axes for a 2D motion, 3D axes (``projection="3d"``) for a 3D one.
 
     Returns
     -------
     matplotlib.figure.Figure
+        The figure drawn on (that of ``ax`` when given).
 
     Raises
     ------
@@ -646,14 +662,14 @@ def _draw_snapshot_2d(ax: Axes, shape: Shape, scene: _Scene, greys: list[str]) -
         paths = scene.paths
         ax.plot(paths[..., 0], paths[..., 1], color=_TRAJECTORY_COLOUR, linewidth=0.8, alpha=0.85, zorder=4)
     ax.set_aspect("equal", adjustable="datalim")
-    ax.autoscale_view()  # collections do not update the data limits by themselves
+    ax.autoscale_view()  # before matplotlib 3.11, adding a collection did not rescale the view
     ax.margins(0.05)
     ax.set_xlabel("x")
     ax.set_ylabel("y")
 
 
 def _draw_snapshot_3d(ax: Axes, shape: Shape, scene: _Scene, greys: list[str]) -> None:
-    """All instants as one faint mesh (one collection sorts its faces in depth together), keyframes opaquer."""
+    """All instants as one faint mesh, so that mplot3d sorts all their faces by depth; keyframes opaquer."""
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
     triangles = np.asarray(shape.triangles)
@@ -742,7 +758,10 @@ def animate(
     duration : float, default 4.0
         Seconds; the animation has ``max(2, round(fps * duration))`` frames.
     trajectories : bool, default True
+        Trace the paths of up to five (2D) or four (3D) well spread points of
+        ``shape.points()`` up to the current parameter.
     title : str, optional
+        Drawn above the axes; none by default.
 
     Returns
     -------
@@ -934,7 +953,7 @@ def _write_animation(
     from matplotlib import animation, rc_context
 
     writer: Any = _gif_writer(fps) if ffmpeg is None else animation.FFMpegWriter(fps=fps, codec="h264")
-    # A user's savefig.bbox = "tight" would crop every frame differently.
+    # As in Animation.save: savefig.bbox = "tight" (a user's style) would vary the frame size.
     settings = {"savefig.bbox": None, **({} if ffmpeg is None else {"animation.ffmpeg_path": ffmpeg})}
 
     def write(temporary: str) -> None:
@@ -978,8 +997,9 @@ def _gif_writer(fps: float) -> Any:
             self._images.append(frame.convert("RGB").quantize(256, method=Image.Quantize.FASTOCTREE))
 
         def finish(self) -> None:
-            self._images[0].save(self.outfile, save_all=True, append_images=self._images[1:],
-                                 duration=round(1000 / self.fps), loop=0)  # fmt: skip
+            self._images[0].save(
+                self.outfile, save_all=True, append_images=self._images[1:], duration=round(1000 / self.fps), loop=0
+            )
 
     return _PalettePillowWriter(fps=fps)
 
@@ -987,7 +1007,11 @@ def _gif_writer(fps: float) -> Any:
 def _light_ghosts(
     ghosts: list[Any], key_times: np.ndarray | None, t: float, near: float, three_d: bool = False
 ) -> None:
-    """Brighten the ghost of a keyframe while the current parameter is at its time."""
+    """Brighten the ghost of each keyframe while t is within ``near`` of its time; dim it again after.
+
+    2D ghosts are outlines (alpha and width change), 3D ghosts meshes (the
+    faces' alpha changes, keeping their shading).
+    """
     if key_times is None:
         return
     for ghost, when in zip(ghosts, key_times):
