@@ -90,6 +90,17 @@ def test_plot_snapshot_animate_sample(workspace):
     assert np.allclose(np.diff(data["times"]), 0.1) and len(data["matrices"]) == 31
 
 
+def test_sample_ends_on_the_domain_end(workspace):
+    folder, _, motion = workspace
+    lo, hi = load_motion(motion).domain
+    fps = 2.5 / (hi - lo) * 3  # (b - a) * fps = 7.5: a shorter last frame
+    path = folder / "fractional.json"
+    assert main(["sample", str(motion), "-o", str(path), "--fps", repr(fps)]) == 0
+    times = json.loads(path.read_text())["times"]
+    assert len(times) == 9 and times[0] == lo and times[-1] == hi
+    assert np.allclose(np.diff(times[:-1]), 1 / fps) and np.isclose(times[-1] - times[-2], 0.5 / fps)
+
+
 def test_compare_prints_table_and_markdown(workspace, capsys):
     folder, keys, _ = workspace
     md = folder / "table.md"

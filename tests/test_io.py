@@ -9,11 +9,11 @@ from affmotion import AffineSplineMotion, Keyframes, interpolate
 from affmotion.io import (
     FileFormatError,
     Scene,
+    frame_times,
     load_keyframes,
     load_motion,
     load_motion_info,
     load_scene,
-    sample_times,
     samples_to_text,
     save_keyframes,
     save_motion,
@@ -222,13 +222,28 @@ def test_atomic_write_leaves_old_file_on_failure(tmp_path, monkeypatch):
     assert [p.name for p in tmp_path.iterdir()] == ["out.json"]
 
 
-def test_sample_times_and_text():
-    assert np.allclose(sample_times((0.0, 1.0), fps=4), [0, 0.25, 0.5, 0.75, 1.0])
-    assert np.allclose(sample_times((0.0, 1.1), fps=4), [0, 0.25, 0.5, 0.75, 1.0])
-    assert np.allclose(sample_times((1.0, 2.0), count=3), [1.0, 1.5, 2.0])
-    for bad in (dict(fps=0), dict(count=1), dict(), dict(fps=2, count=3)):
+def test_frame_times_and_text():
+    assert np.allclose(frame_times((0.0, 1.0), fps=4)[1], [0, 0.25, 0.5, 0.75, 1.0])
+    # The end is always the last sample: a shorter last frame where (b - a) * fps is not whole.
+    frames, times = frame_times((0.0, 1.1), fps=4)
+    assert np.allclose(times, [0, 0.25, 0.5, 0.75, 1.0, 1.1]) and times[-1] == 1.1
+    assert np.allclose(frames, [0, 1, 2, 3, 4, 4.4])
+    frames, times = frame_times((1.0, 2.0), count=3)
+    assert np.allclose(times, [1.0, 1.5, 2.0]) and np.array_equal(frames, [0, 1, 2])
+    assert frame_times((0.0, 1.0), count=3.0)[1].size == 3
+    for bad in (
+        dict(fps=0),
+        dict(fps=True),
+        dict(fps=np.inf),
+        dict(count=1),
+        dict(count=2.5),
+        dict(),
+        dict(fps=2, count=3),
+    ):
         with pytest.raises(ValueError):
-            sample_times((0.0, 1.0), **bad)
+            frame_times((0.0, 1.0), **bad)
+    with pytest.raises(ValueError, match="`domain`"):
+        frame_times((1.0, 0.0), fps=2)
     motion = AffineSplineMotion.bezier([np.eye(3), np.diag([2.0, 1.0, 1.0])])
     t = np.array([0.0, 0.5])
     csv_text = samples_to_text(t, motion(t), ".csv").splitlines()

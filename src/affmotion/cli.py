@@ -22,10 +22,10 @@ from .errors import ComputationError, InputError
 from .io import (
     Scene,
     check_not_input,
+    frame_times,
     load_motion,
     load_motion_with_info,
     load_scene,
-    sample_times,
     samples_to_text,
     save_keyframes,
     save_motion,
@@ -370,7 +370,7 @@ def _command_sample(args: argparse.Namespace) -> int:
     motion = load_motion(args.motion)
     if args.fps is None and args.count is None:
         raise InputError("give --fps or --count")
-    times = sample_times(motion.domain, fps=args.fps, count=args.count)
+    _, times = frame_times(motion.domain, args.fps, count=args.count)
     write_atomic(args.output, samples_to_text(times, motion(times), suffix), inputs=[args.motion])
     print(f"{times.size} frames written to {args.output}")
     return 0

@@ -58,7 +58,7 @@ from scipy.spatial.transform import Rotation
 from ._validation import check_array, check_choice, check_motion, check_positive_int
 from ._version import __version__
 from .errors import ComputationError, InputError
-from .io import write_atomic, write_atomic_with
+from .io import frame_times, write_atomic, write_atomic_with
 from .motion import AffineSplineMotion
 from .sweep import NurbsCurve, SweepSurface, _lift, as_profile
 
@@ -168,46 +168,6 @@ def _lift_matrices(matrices: np.ndarray) -> np.ndarray:
     out[..., :2, 3] = matrices[..., :2, 2]
     out[..., 2, 2] = out[..., 3, 3] = 1.0
     return out
-
-
-def frame_times(domain: tuple[float, float], fps: float) -> tuple[np.ndarray, np.ndarray]:
-    """The animation samples of a motion on ``domain`` at ``fps`` frames per second.
-
-    Parameters
-    ----------
-    domain : (float, float)
-        The parameter interval [a, b], in seconds.
-    fps : float
-        Frames per second, > 0.
-
-    Returns
-    -------
-    frames : ndarray, shape (F,)
-        Frame numbers 0, 1, …, and (b − a) · fps last when it is not whole.
-    times : ndarray, shape (F,)
-        ``a + frames / fps``; the last one is b.
-
-    Examples
-    --------
-    >>> from affmotion.export import frame_times
-    >>> frames, times = frame_times((0.0, 0.1), 24)
-    >>> frames.round(6).tolist(), times.round(6).tolist()
-    ([0.0, 1.0, 2.0, 2.4], [0.0, 0.041667, 0.083333, 0.1])
-    """
-    lo, hi = (float(x) for x in domain)
-    if isinstance(fps, bool) or not (
-        isinstance(fps, (int, float, np.integer, np.floating)) and math.isfinite(fps) and fps > 0
-    ):
-        raise InputError(f"Expected a positive, finite `fps`, got {fps!r}.")
-    span = (hi - lo) * float(fps)
-    whole = math.floor(span + 1e-9)
-    frames = np.arange(whole + 1, dtype=float)
-    if span - whole > 1e-9:
-        frames = np.append(frames, span)
-    times = np.minimum(lo + frames / float(fps), hi)
-    if span - whole > 1e-9:
-        times[-1] = hi
-    return frames, times
 
 
 def _sample(motion: object, fps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
