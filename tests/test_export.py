@@ -345,7 +345,7 @@ def test_usd_rigid_translate_orient(tmp_path: Path) -> None:
     pytest.importorskip("pxr.Usd")
     ex = examples.get("fig7")
     motion = minimize_distortion(ex.keyframes, ex.objective, **ex.options).motion
-    vertices, triangles = shape_mesh(ex.shape)
+    vertices, triangles = ex.shape.mesh()
     path = export_usd(motion, vertices, triangles, tmp_path / "rigid.usdc", fps=24, rigid=True, info=INFO)
     Usd, UsdGeom, stage = open_usd(path)
     xform = UsdGeom.Xformable(stage.GetPrimAtPath("/affmotion/motion"))
@@ -517,22 +517,17 @@ def test_gltf_errors(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
 # --- shapes and the demo's set of files ---------------------------------------------------
 
 
-def test_shape_mesh_and_profile() -> None:
+def test_deprecated_shape_adapters() -> None:
+    # Moved to affmotion.shapes.Shape.mesh and .profile (tests in test_shapes.py).
     k = Shape.primitive("letter_k")
-    vertices, triangles = shape_mesh(k)
-    segments = sum(len(line) - 1 for line in k.polylines)
-    assert vertices.shape == (4 * segments, 3) and triangles.shape == (2 * segments, 3) and np.all(vertices[:, 2] == 0)
-    corners = vertices[triangles]
-    area_z = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])[:, 2]
-    assert np.all(area_z > 0)  # counter-clockwise from +z
-    profile = shape_profile(k)
-    assert profile.degree == 1 and not profile.rational
-    np.testing.assert_allclose(profile(np.array(profile.domain)), k.polylines[0][[0, -1]])
-    ellipsoid = Shape.primitive("ellipsoid", radii=(0.8, 0.5, 0.3))
-    equator = shape_profile(ellipsoid)(np.linspace(0, 1, 50))
-    np.testing.assert_allclose((equator[:, 0] / 0.8) ** 2 + (equator[:, 1] / 0.5) ** 2, 1.0, atol=1e-12)
-    np.testing.assert_allclose(equator[:, 2], 0.0, atol=1e-15)
-    with pytest.raises(ValueError, match="`shape`"):
+    with pytest.warns(DeprecationWarning, match=r"shape\.mesh\(width\)"):
+        vertices, triangles = shape_mesh(k)
+    np.testing.assert_array_equal(vertices, k.mesh()[0])
+    np.testing.assert_array_equal(triangles, k.mesh()[1])
+    with pytest.warns(DeprecationWarning, match=r"shape\.profile\(\)"):
+        profile = shape_profile(k)
+    np.testing.assert_array_equal(profile.control_points, k.profile().control_points)
+    with pytest.warns(DeprecationWarning), pytest.raises(ValueError, match="`shape`"):
         shape_mesh("cube")
 
 
@@ -550,7 +545,7 @@ def test_export_bundle_writes_one_of_each(tmp_path: Path, name: str) -> None:
     )
     _, model, objects = read_3dm(written["3dm"])
     assert "sweep surface" in objects and json.loads(model.Strings["affmotion"])["value"] == result.value
-    surface = sweep(result.motion, shape_profile(ex.shape))
+    surface = sweep(result.motion, ex.shape.profile())
     srf = objects["sweep surface"].Geometry
     u, t = np.linspace(*surface.domain_u, 7), np.linspace(*surface.domain_t, 7)
     theirs = np.array([[p.X, p.Y, p.Z] for p in (srf.PointAt(a, b) for a, b in zip(u, t))])
@@ -566,10 +561,10 @@ def test_export_bundle_writes_one_of_each(tmp_path: Path, name: str) -> None:
 def test_export_file_chooses_by_suffix(tmp_path: Path) -> None:
     ex = examples.get("fig5")
     motion = minimize_distortion(ex.keyframes, ex.objective, **ex.options).motion
-    surface = sweep(motion, shape_profile(ex.shape))
+    surface = sweep(motion, ex.shape.profile())
     _, v, _ = parse_obj(export_file(motion, ex.shape, tmp_path / "s.obj", nu=5, nt=4))
     np.testing.assert_array_equal(v, surface.mesh(5, 4)[0])
-    vertices, _ = shape_mesh(ex.shape)
+    vertices, _ = ex.shape.mesh()
     _, v, _ = parse_obj(export_file(motion, ex.shape, tmp_path / "f.obj", content="frames", count=3))
     np.testing.assert_allclose(v.reshape(3, -1, 3), motion.apply(vertices, np.linspace(*motion.domain, 3)), atol=1e-14)
     with pytest.raises(ValueError, match=r"Cannot export to \.fbx: use \.3dm, \.obj"):

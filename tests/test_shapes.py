@@ -338,3 +338,57 @@ def test_constructor_errors_name_the_argument():
         Shape.primitive("cube", radius=1)
     with pytest.raises(ValueError, match=r"`resolution`: expected an integer >= 3, got 2"):
         Shape.primitive("sphere", resolution=2)
+
+
+# --- what sweeps and exports make of a shape (moved from test_export) ---------------------
+
+
+def test_mesh_and_profile():
+    k = Shape.primitive("letter_k")
+    vertices, triangles = k.mesh()
+    segments = sum(len(line) - 1 for line in k.polylines)
+    assert vertices.shape == (4 * segments, 3) and triangles.shape == (2 * segments, 3) and np.all(vertices[:, 2] == 0)
+    corners = vertices[triangles]
+    area_z = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])[:, 2]
+    assert np.all(area_z > 0)  # counter-clockwise from +z
+    profile = k.profile()
+    assert profile.degree == 1 and not profile.rational
+    np.testing.assert_allclose(profile(np.array(profile.domain)), k.polylines[0][[0, -1]])
+    ellipsoid = Shape.primitive("ellipsoid", radii=(0.8, 0.5, 0.3))
+    equator = ellipsoid.profile()(np.linspace(0, 1, 50))
+    np.testing.assert_allclose((equator[:, 0] / 0.8) ** 2 + (equator[:, 1] / 0.5) ** 2, 1.0, atol=1e-12)
+    np.testing.assert_allclose(equator[:, 2], 0.0, atol=1e-15)
+
+
+def test_mesh_of_a_3d_shape_is_a_writable_copy():
+    cube = Shape.primitive("cube")
+    vertices, triangles = cube.mesh(width=123.0)  # the width is for strips only
+    np.testing.assert_array_equal(vertices, cube.vertices)
+    np.testing.assert_array_equal(triangles, cube.triangles)
+    vertices[0] = 7.0
+    assert cube.vertices[0, 0] != 7.0 and triangles.dtype == np.int64
+
+
+def test_strip_width_and_degenerate_profile():
+    line = Shape.from_polylines([[[0, 0], [2, 0]]])
+    vertices, _ = line.mesh(width=0.5)
+    np.testing.assert_allclose(np.ptp(vertices[:, 1]), 0.5)
+    default, _ = line.mesh()
+    np.testing.assert_allclose(np.ptp(default[:, 1]), 0.02 * 2.0)
+    for bad in (0, -1.0, np.nan, "wide"):
+        with pytest.raises(ValueError, match="`width`"):
+            line.mesh(width=bad)
+    with pytest.raises(ValueError, match="fewer than two distinct points"):
+        Shape.from_polylines([[[1, 1], [1, 1]], [[0, 0], [1, 0]]]).profile()
+
+
+def test_trajectory_points_are_spread_over_the_points():
+    ring = Shape.primitive("ellipses")
+    points = ring.points()
+    chosen = ring.trajectory_points()
+    assert len(points) == 256 and chosen.shape == (64, 2)
+    np.testing.assert_array_equal(chosen[[0, -1]], points[[0, -1]])
+    assert {tuple(p) for p in chosen} <= {tuple(p) for p in points}
+    np.testing.assert_array_equal(Shape.primitive("cube").trajectory_points(100), Shape.primitive("cube").points())
+    with pytest.raises(ValueError, match="`limit`"):
+        ring.trajectory_points(0)

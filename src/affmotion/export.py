@@ -45,6 +45,7 @@ import json
 import math
 import os
 import struct
+import warnings
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from types import ModuleType
@@ -60,6 +61,7 @@ from ._version import __version__
 from .errors import ComputationError, InputError
 from .io import frame_times, write_atomic, write_atomic_with
 from .motion import AffineSplineMotion
+from .shapes import Shape
 from .sweep import NurbsCurve, SweepSurface, _lift, as_profile
 
 __all__ = [
@@ -821,80 +823,30 @@ def export_gltf(
 
 
 def shape_mesh(shape: Any, width: float | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """A triangle mesh of an :class:`affmotion.shapes.Shape` for mesh, USD and glTF files.
-
-    A 3D shape gives its own mesh. A planar one (polylines) gives flat strips
-    in z = 0, one quad of the given width centred on each segment, so that
-    viewers show the lines.
-
-    Parameters
-    ----------
-    shape : affmotion.shapes.Shape
-    width : float, optional
-        Strip width; default 2 % of the bounding box diagonal.
-
-    Returns
-    -------
-    vertices : ndarray, shape (V, 3)
-    triangles : ndarray of int, shape (F, 3)
-        Counter-clockwise seen from +z for the strips.
-    """
-    if getattr(shape, "dim", None) == 3 and shape.vertices is not None:
-        return np.array(shape.vertices, dtype=float), np.array(shape.triangles, dtype=np.int64)
-    lines = getattr(shape, "polylines", None)
-    if lines is None:
-        raise InputError(f"Expected `shape` to be an affmotion.shapes.Shape, got {type(shape).__name__}.")
-    if width is None:
-        box = shape.bounds()
-        width = 0.02 * float(np.linalg.norm(box[1] - box[0])) or 0.02
-    starts = np.concatenate([line[:-1] for line in lines])
-    ends = np.concatenate([line[1:] for line in lines])
-    direction = ends - starts
-    length = np.linalg.norm(direction, axis=1, keepdims=True)
-    normal = np.divide(direction[:, ::-1] * [-1.0, 1.0], length, out=np.zeros_like(direction), where=length > 0)
-    half = 0.5 * float(width) * normal
-    quads = np.stack([starts - half, ends - half, ends + half, starts + half], axis=1)  # (S, 4, 2), counter-clockwise
-    base = 4 * np.arange(len(quads))[:, None]
-    triangles = np.concatenate([base + [0, 1, 2], base + [0, 2, 3]], axis=1).reshape(-1, 3)
-    return _lift(quads.reshape(-1, 2), 3), triangles
+    """Deprecated: use :meth:`affmotion.shapes.Shape.mesh`."""
+    _deprecated("shape_mesh(shape, width)", "shape.mesh(width)")
+    return _check_shape(shape).mesh(width)
 
 
 def shape_profile(shape: Any) -> NurbsCurve:
-    """A profile curve for sweeping a built-in shape.
+    """Deprecated: use :meth:`affmotion.shapes.Shape.profile`."""
+    _deprecated("shape_profile(shape)", "shape.profile()")
+    return _check_shape(shape).profile()
 
-    A planar shape gives its first polyline as a degree-1 B-spline curve
-    (parameter: chord length); a 3D shape the exact ellipse (rational
-    quadratic NURBS) through the middle of its bounding box, parallel to the
-    xy-plane, with the box's half extents as radii — the equator of an
-    ellipsoid, the inscribed circle of a cube's middle section.
 
-    Returns
-    -------
-    NurbsCurve
-    """
-    if getattr(shape, "polylines", None) is not None:
-        line = np.asarray(shape.polylines[0], dtype=float)
-        steps = np.linalg.norm(np.diff(line, axis=0), axis=1)
-        keep = np.r_[True, steps > 0]
-        line = line[keep]
-        s = np.r_[0.0, np.cumsum(steps[steps > 0])]
-        if line.shape[0] < 2:
-            raise InputError("The shape's first polyline has fewer than two distinct points.")
-        return NurbsCurve(line, None, np.r_[s[0], s, s[-1]], 1)
-    if getattr(shape, "vertices", None) is None:
+def _deprecated(old: str, new: str) -> None:
+    warnings.warn(
+        f"affmotion.export.{old} is deprecated and will be removed in the next release; use {new} "
+        "(affmotion.shapes.Shape).",
+        DeprecationWarning,
+        stacklevel=3,
+    )
+
+
+def _check_shape(shape: Any) -> Shape:
+    if not isinstance(shape, Shape):
         raise InputError(f"Expected `shape` to be an affmotion.shapes.Shape, got {type(shape).__name__}.")
-    box = shape.bounds()
-    center, radii = 0.5 * (box[0] + box[1]), 0.5 * (box[1] - box[0])
-    unit = NurbsCurve.circle(1.0, (0.0, 0.0, 0.0))
-    points = unit.control_points * np.r_[radii[:2], 0.0] + center
-    return NurbsCurve.construct_fast(points, unit.weights, unit.knots, 2)
-
-
-def _trajectory_points(shape: Any, limit: int = 64) -> np.ndarray:
-    points = np.asarray(shape.points(), dtype=float)
-    if len(points) > limit:
-        points = points[np.linspace(0, len(points) - 1, limit).round().astype(int)]
-    return points
+    return shape
 
 
 def export_file(
@@ -914,7 +866,7 @@ def export_file(
 ) -> Path:
     """Write a motion moving a shape to one file, its kind chosen by the suffix (``affmotion export``).
 
-    - ``.3dm``: the sweep of :func:`shape_profile` as an exact NURBS surface
+    - ``.3dm``: the sweep of :meth:`Shape.profile <affmotion.shapes.Shape.profile>` as an exact NURBS surface
       and the exact trajectories of (up to 64 of) the shape's points;
     - ``.obj``, ``.ply``, ``.stl``: ``content="sweep"``, that sweep surface
       sampled nu × nt; ``content="frames"``, the object at ``count`` instants;
@@ -925,7 +877,7 @@ def export_file(
     ----------
     motion : AffineSplineMotion
     shape : affmotion.shapes.Shape
-        The moving object (:func:`shape_mesh` makes its mesh).
+        The moving object (:meth:`~affmotion.shapes.Shape.mesh` makes its mesh).
     path : path-like
     content : {"sweep", "frames"}, default "sweep"
         What a mesh file holds.
@@ -954,17 +906,18 @@ def export_file(
     from .sweep import sweep
 
     content = check_choice(content, "content", ("sweep", "frames"))
+    shape = _check_shape(shape)
     suffix = Path(path).suffix.lower()
     known = (".3dm",) + MESH_SUFFIXES + USD_SUFFIXES + GLTF_SUFFIXES
     if suffix not in known:
         raise InputError(f"Cannot export to {suffix or 'a file without suffix'}: use {', '.join(known)}.")
     if suffix == ".3dm":
-        surface = sweep(motion, shape_profile(shape))
-        curves = trajectory_curves(motion, _trajectory_points(shape))
+        surface = sweep(motion, shape.profile())
+        curves = trajectory_curves(motion, shape.trajectory_points())
         return export_3dm(path, surface=surface, curves=curves, info=info, inputs=inputs)
     if suffix in MESH_SUFFIXES and content == "sweep":
-        return export_sweep_mesh(sweep(motion, shape_profile(shape)), path, nu=nu, nt=nt, info=info, inputs=inputs)
-    vertices, triangles = shape_mesh(shape)
+        return export_sweep_mesh(sweep(motion, shape.profile()), path, nu=nu, nt=nt, info=info, inputs=inputs)
+    vertices, triangles = shape.mesh()
     if suffix in MESH_SUFFIXES:
         return export_frames_mesh(motion, vertices, triangles, path, count=count, info=info, inputs=inputs)
     if suffix in USD_SUFFIXES:

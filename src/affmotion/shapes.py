@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .errors import InputError
+from .sweep import NurbsCurve
 
 __all__ = ["Shape"]
 
@@ -589,6 +590,152 @@ class Shape:
         """
         everything = self._all_vertices()
         return np.stack([everything.min(axis=0), everything.max(axis=0)])
+
+    # --- what sweeps and exports make of a shape ---------------------------------------
+
+    def mesh(self, width: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """A triangle mesh of the shape, for mesh, USD and glTF files.
+
+        A 3D shape gives its own mesh. A planar one gives flat strips in
+        z = 0, one quad of the given width centred on each segment of its
+        polylines, so that viewers show the lines.
+
+        Parameters
+        ----------
+        width : float, optional
+            Strip width of a planar shape (ignored for a 3D one); default 2 %
+            of the bounding box diagonal.
+
+        Returns
+        -------
+        vertices : ndarray, shape (V, 3)
+            New arrays; for a planar shape four corners per segment (V = 4 S).
+        triangles : ndarray of int, shape (F, 3)
+            Counter-clockwise seen from +z for the strips (F = 2 S).
+
+        Raises
+        ------
+        InputError
+            For a width that is not a positive number.
+
+        Examples
+        --------
+        >>> from affmotion.shapes import Shape
+        >>> vertices, triangles = Shape.from_polylines([[[0, 0], [1, 0]]]).mesh(width=0.2)
+        >>> vertices
+        array([[ 0. , -0.1,  0. ],
+               [ 1. , -0.1,  0. ],
+               [ 1. ,  0.1,  0. ],
+               [ 0. ,  0.1,  0. ]])
+        >>> triangles
+        array([[0, 1, 2],
+               [0, 2, 3]])
+        >>> [a.shape for a in Shape.primitive("cube").mesh()]
+        [(8, 3), (12, 3)]
+        """
+        if self._dim == 3:
+            return np.array(self._vertices, dtype=float), np.array(self._triangles, dtype=np.int64)
+        if width is None:
+            box = self.bounds()
+            width = 0.02 * float(np.linalg.norm(box[1] - box[0])) or 0.02
+        half_width = 0.5 * _positive(width, "`width`")
+        starts = np.concatenate([line[:-1] for line in self._polylines])
+        ends = np.concatenate([line[1:] for line in self._polylines])
+        direction = ends - starts
+        length = np.linalg.norm(direction, axis=1, keepdims=True)
+        normal = np.divide(direction[:, ::-1] * [-1.0, 1.0], length, out=np.zeros_like(direction), where=length > 0)
+        half = half_width * normal
+        quads = np.stack(
+            [starts - half, ends - half, ends + half, starts + half], axis=1
+        )  # (S, 4, 2), counter-clockwise
+        base = 4 * np.arange(len(quads))[:, None]
+        triangles = np.concatenate([base + [0, 1, 2], base + [0, 2, 3]], axis=1).reshape(-1, 3)
+        flat = quads.reshape(-1, 2)
+        return np.concatenate([flat, np.zeros((len(flat), 1))], axis=1), triangles
+
+    def profile(self) -> NurbsCurve:
+        """A profile curve for sweeping the shape (:func:`affmotion.sweep.sweep`).
+
+        A planar shape gives its first polyline as a degree-1 B-spline curve
+        (parameter: chord length; repeated points dropped); a 3D shape the
+        exact ellipse (rational quadratic NURBS) through the middle of its
+        bounding box, parallel to the xy-plane, with the box's half extents
+        as radii — the equator of an ellipsoid, the inscribed circle of a
+        cube's middle section.
+
+        Returns
+        -------
+        NurbsCurve
+            Control points of shape (n, 2) for a planar shape, (9, 3) for a
+            3D one.
+
+        Raises
+        ------
+        InputError
+            If the first polyline has fewer than two distinct points.
+
+        Examples
+        --------
+        >>> from affmotion.shapes import Shape
+        >>> line = Shape.from_polylines([[[0, 0], [3, 0], [3, 4]]]).profile()
+        >>> line.degree, line.domain
+        (1, (0.0, 7.0))
+        >>> line([1.5, 5.0])
+        array([[1.5, 0. ],
+               [3. , 2. ]])
+        >>> Shape.primitive("sphere", radius=2.0).profile()(0.0).round(12)
+        array([2., 0., 0.])
+        """
+        if self._dim == 2:
+            line = self._polylines[0]
+            steps = np.linalg.norm(np.diff(line, axis=0), axis=1)
+            line = line[np.r_[True, steps > 0]]
+            if line.shape[0] < 2:
+                raise InputError("The shape's first polyline has fewer than two distinct points.")
+            s = np.r_[0.0, np.cumsum(steps[steps > 0])]
+            return NurbsCurve(line, None, np.r_[s[0], s, s[-1]], 1)
+        box = self.bounds()
+        center, radii = 0.5 * (box[0] + box[1]), 0.5 * (box[1] - box[0])
+        unit = NurbsCurve.circle(1.0, (0.0, 0.0, 0.0))
+        points = unit.control_points * np.r_[radii[:2], 0.0] + center
+        return NurbsCurve.construct_fast(points, unit.weights, unit.knots, 2)
+
+    def trajectory_points(self, limit: int = 64) -> np.ndarray:
+        """At most ``limit`` of the shape's :meth:`points`, evenly spread over their order.
+
+        The points whose trajectories a ``.3dm`` export writes as exact curves.
+
+        Parameters
+        ----------
+        limit : int, default 64
+            The most points to return, >= 1.
+
+        Returns
+        -------
+        points : ndarray, shape (min(N, limit), d)
+            All N points when there are at most ``limit``; otherwise the ones
+            at evenly spaced positions in :meth:`points`, first and last included.
+
+        Raises
+        ------
+        InputError
+            For a limit that is not an integer >= 1.
+
+        Examples
+        --------
+        >>> from affmotion.shapes import Shape
+        >>> Shape.primitive("square").trajectory_points(limit=3)
+        array([[-0.5, -0.5],
+               [ 0.5,  0.5],
+               [-0.5,  0.5]])
+        >>> Shape.primitive("cube").trajectory_points().shape
+        (8, 3)
+        """
+        limit = _integer(1)(limit, "`limit`")
+        points = self.points()
+        if len(points) > limit:
+            points = points[np.linspace(0, len(points) - 1, limit).round().astype(int)]
+        return points
 
     def to_dict(self, *, explicit: bool = False) -> dict[str, Any]:
         """The JSON form of the shape, read back by :meth:`from_dict`.
