@@ -56,6 +56,7 @@ from numpy.typing import ArrayLike
 from scipy.interpolate import BSpline
 from scipy.spatial.transform import Rotation
 
+from ._affine import apply_rows
 from ._validation import check_array, check_choice, check_motion, check_positive_int
 from ._version import __version__
 from .errors import ComputationError, InputError
@@ -175,6 +176,13 @@ def _lift_matrices(matrices: np.ndarray) -> np.ndarray:
 def _sample(motion: object, fps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     frames, times = frame_times(motion.domain, fps)
     return frames, times, _lift_matrices(np.asarray(motion(times), dtype=float))
+
+
+def _move(motion: object, vertices: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """Positions ``v(t) + A(t) x`` (m, V, 3) of vertices (V, 3); a planar motion keeps z."""
+    d = motion.dim
+    matrices = _lift_matrices(np.asarray(motion(times), dtype=float).reshape(-1, d + 1, d + 1))
+    return apply_rows(matrices[:, :3, :], vertices)
 
 
 def _rigid_matrices(motion: object, times: np.ndarray) -> np.ndarray:
@@ -384,9 +392,7 @@ def export_frames_mesh(
         times = np.linspace(*motion.domain, count)
     t = check_array(times, "times", ndim=1)
     v, f = _check_mesh(vertices, triangles)
-    d = motion.dim
-    m = _lift_matrices(np.asarray(motion(t), dtype=float).reshape(-1, d + 1, d + 1))
-    moved = np.einsum("krc,nc->knr", m[:, :3, :3], v) + m[:, None, :3, 3]
+    moved = _move(motion, v, t)
     faces = (f[None] + v.shape[0] * np.arange(t.size)[:, None, None]).reshape(-1, 3)
     info = {**dict(info or {}), "frame_times": t.tolist()}
     return export_mesh(moved.reshape(-1, 3), faces, path, info=info, inputs=inputs)
@@ -408,7 +414,8 @@ def trajectory_curves(motion: AffineSplineMotion, points: ArrayLike) -> tuple[BS
     Returns
     -------
     tuple of scipy.interpolate.BSpline
-        The motion's knots and degree, control points ``v_k + A_k x`` (n, d).
+        ``motion.trajectory(x)`` for each point x: the motion's knots and
+        degree, control points ``v_k + A_k x`` (n, d).
 
     Examples
     --------
@@ -426,10 +433,7 @@ def trajectory_curves(motion: AffineSplineMotion, points: ArrayLike) -> tuple[BS
     d = motion.dim
     if x.shape[1] != d and not (x.shape[1] == 2 and d == 3):
         raise InputError(f"The `points` have dimension {x.shape[1]} but the `motion` acts in dimension {d}.")
-    x = _lift(x, d)
-    c = motion.coefficients
-    control = np.einsum("kab,nb->nka", c[..., :-1], x) + c[None, :, :, -1]  # (N, n, d)
-    return tuple(BSpline(motion.knots.copy(), net, motion.degree, extrapolate=False) for net in control)
+    return tuple(motion.trajectory(point) for point in _lift(x, d))
 
 
 def _rhino_curve(rhino: ModuleType, curve: NurbsCurve) -> Any:
