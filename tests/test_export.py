@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import struct
+import subprocess
 import sys
 from pathlib import Path
 
@@ -11,8 +12,17 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from affmotion import AffineSplineMotion, ComputationError, __version__, examples, minimize_distortion, rigidify
+from affmotion import (
+    AffineSplineMotion,
+    ComputationError,
+    InputError,
+    __version__,
+    examples,
+    minimize_distortion,
+    rigidify,
+)
 from affmotion.export import (
+    EXPORT_SUFFIXES,
     export_3dm,
     export_bundle,
     export_file,
@@ -22,6 +32,7 @@ from affmotion.export import (
     export_sweep_mesh,
     export_usd,
     frame_times,
+    rigidifiable,
     shape_mesh,
     shape_profile,
     trajectory_curves,
@@ -582,3 +593,44 @@ def test_glb_read_by_trimesh(tmp_path: Path) -> None:
     (mesh,) = scene.geometry.values()
     np.testing.assert_array_equal(mesh.vertices, vertices.astype(np.float32))
     np.testing.assert_array_equal(mesh.faces, triangles)
+
+
+# --- the package --------------------------------------------------------------------------
+
+
+def test_importing_export_imports_no_optional_package() -> None:
+    code = (
+        "import sys, affmotion.export; "
+        "print([m for m in ('rhino3dm', 'pxr', 'pygltflib') if any(k.split('.')[0] == m for k in sys.modules)])"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
+
+
+def test_export_file_knows_every_writer_suffix(tmp_path: Path) -> None:
+    import affmotion.export as export
+
+    assert EXPORT_SUFFIXES == (".3dm", *export.MESH_SUFFIXES, *export.USD_SUFFIXES, *export.GLTF_SUFFIXES)
+    assert set(export.__all__) >= {"export_file", "export_mesh", "export_3dm", "export_usd", "export_gltf"}
+    ex = examples.get("fig1")
+    motion = minimize_distortion(ex.keyframes, ex.objective, **ex.options).motion
+    with pytest.raises(ValueError, match="`shape` to be an affmotion.shapes.Shape"):
+        export_file(motion, "letter_k", tmp_path / "x.obj")
+    with pytest.raises(ValueError, match="Cannot export to a file without suffix"):
+        export_file(motion, ex.shape, tmp_path / "x")
+
+
+def test_rigidifiable_says_whether_the_rigid_exports_can_sample() -> None:
+    flip = AffineSplineMotion.bezier([np.eye(4)[:3], np.diag([1.0, -1.0, 1.0, 1.0])[:3]])  # det A(t) <= 0 from t = 1/2
+    assert not rigidifiable(flip, fps=2) and not rigidifiable(flip, fps=3)
+    half_turn = AffineSplineMotion.bezier([np.eye(4)[:3], np.diag([-1.0, -1.0, 1.0, 1.0])[:3]])  # det A(1/2) = 0
+    assert not rigidifiable(half_turn, fps=2) and rigidifiable(half_turn, fps=3)
+    for motion, fps in ((flip, 3), (half_turn, 2), (half_turn, 3), (random_motion(14), 24)):
+        try:
+            rigidify(motion)(frame_times(motion.domain, fps)[1])
+        except InputError:
+            assert not rigidifiable(motion, fps)
+        else:
+            assert rigidifiable(motion, fps)
+    with pytest.raises(ValueError, match="to be a motion"):
+        rigidifiable(object())

@@ -1,0 +1,195 @@
+"""What the exporters share: optional imports, provenance, checks, lifting to 3D, sampling.
+
+A private kernel of :mod:`affmotion.export` (no API promise): the writer
+modules import from here, and only from here, across the package.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy.spatial.transform import Rotation
+
+from .._affine import apply_rows
+from .._validation import check_array, check_motion
+from .._version import __version__
+from ..errors import InputError
+from ..io import frame_times
+
+__all__ = [
+    "Info",
+    "check_mesh",
+    "check_suffix",
+    "comment_lines",
+    "lift",
+    "lift_matrices",
+    "metadata",
+    "move",
+    "quaternions",
+    "require",
+    "rigid_matrices",
+    "rigidifiable",
+    "sample",
+]
+
+Info = Mapping[str, Any] | None
+
+
+def require(module: str, package: str, extra: str) -> ModuleType:
+    """Import an optional dependency, or say which ``pip install`` brings it."""
+    try:
+        return importlib.import_module(module)
+    except ImportError as error:
+        raise ImportError(
+            f"This export needs the optional package {package!r}: pip install 'affmotion[{extra}]'"
+        ) from error
+
+
+def _jsonable(value: Any) -> Any:
+    """A copy made of JSON types only (numpy scalars and arrays become numbers and lists)."""
+    return json.loads(json.dumps(value, default=_json_default))
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, (np.floating, np.integer, np.bool_)):
+        return value.item()
+    if isinstance(value, (tuple, set, frozenset)):
+        return list(value)
+    return repr(value)
+
+
+def metadata(info: Info) -> dict[str, Any]:
+    """``{"generator": "affmotion X", "affmotion": X, **info}`` in JSON types."""
+    if info is not None and not isinstance(info, Mapping):
+        raise InputError(f"Expected `info` to be a mapping (objective, value, …), got {type(info).__name__}.")
+    return {"generator": f"affmotion {__version__}", "affmotion": __version__, **_jsonable(dict(info or {}))}
+
+
+def comment_lines(info: Info) -> list[str]:
+    """One-line comments: who made the file, then ``key: value`` for each entry of ``info``."""
+    meta = metadata(info)
+    lines = [f"made by affmotion {__version__}"]
+    for key, value in meta.items():
+        if key in ("generator", "affmotion"):
+            continue
+        text = value if isinstance(value, str) else json.dumps(value)
+        lines.append(" ".join(f"{key}: {text}".split()))  # no newlines inside a comment
+    return lines
+
+
+def check_suffix(path: str | os.PathLike, allowed: tuple[str, ...], what: str) -> str:
+    """The lower-case suffix of ``path``; InputError naming the allowed ones when it is not one of them."""
+    suffix = Path(path).suffix.lower()
+    if suffix not in allowed:
+        raise InputError(f"Cannot write {what} as {suffix or 'a file without suffix'}: use {', '.join(allowed)}.")
+    return suffix
+
+
+def lift(points: np.ndarray, dim: int) -> np.ndarray:
+    """Points (..., d) padded with zeros to (..., dim); unchanged when d >= dim."""
+    extra = dim - points.shape[-1]
+    if extra <= 0:
+        return points
+    return np.concatenate([points, np.zeros(points.shape[:-1] + (extra,))], axis=-1)
+
+
+def check_mesh(vertices: ArrayLike, triangles: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices (V, 2 or 3) lifted to (V, 3); triangles (F, 3) of valid indices as int64."""
+    v = check_array(vertices, "vertices", ndim=2)
+    if v.shape[1] not in (2, 3) or v.shape[0] == 0:
+        raise InputError(f"Expected `vertices` to have shape (V, 3) or (V, 2) with V >= 1, got {v.shape}.")
+    f = np.asarray(triangles)
+    if f.ndim != 2 or f.shape[1] != 3 or not (f.size == 0 or np.issubdtype(f.dtype, np.integer)):
+        raise InputError(f"Expected `triangles` to be integers of shape (F, 3), got {f.dtype} of shape {f.shape}.")
+    f = f.astype(np.int64)
+    if f.size and (f.min() < 0 or f.max() >= v.shape[0]):
+        raise InputError(
+            f"Expected `triangles` to index the {v.shape[0]} vertices, got indices in [{f.min()}, {f.max()}]."
+        )
+    return lift(v, 3), f
+
+
+def lift_matrices(matrices: np.ndarray) -> np.ndarray:
+    """Homogeneous matrices (m, d+1, d+1), d = 2 or 3, as (m, 4, 4); a planar one keeps z."""
+    d = matrices.shape[-1] - 1
+    if d == 3:
+        return matrices
+    out = np.zeros(matrices.shape[:-2] + (4, 4))
+    out[..., :2, :2] = matrices[..., :2, :2]
+    out[..., :2, 3] = matrices[..., :2, 2]
+    out[..., 2, 2] = out[..., 3, 3] = 1.0
+    return out
+
+
+def sample(motion: object, fps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Frame numbers (F,), times (F,) (:func:`affmotion.io.frame_times`) and the motion's matrices (F, 4, 4)."""
+    frames, times = frame_times(motion.domain, fps)
+    return frames, times, lift_matrices(np.asarray(motion(times), dtype=float))
+
+
+def move(motion: object, vertices: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """Positions ``v(t) + A(t) x`` (m, V, 3) of vertices (V, 3); a planar motion keeps z."""
+    d = motion.dim
+    matrices = lift_matrices(np.asarray(motion(times), dtype=float).reshape(-1, d + 1, d + 1))
+    return apply_rows(matrices[:, :3, :], vertices)
+
+
+def rigid_matrices(motion: object, times: np.ndarray) -> np.ndarray:
+    """The rigidified motion's homogeneous matrices (m, 4, 4); InputError where det A(t) <= 0."""
+    from ..rigid import rigidify
+
+    return lift_matrices(np.asarray(rigidify(motion)(times), dtype=float))
+
+
+def quaternions(rotations: np.ndarray) -> np.ndarray:
+    """Unit quaternions (x, y, z, w) of rotation matrices (m, 3, 3), signs chosen so neighbours are close."""
+    q = Rotation.from_matrix(rotations).as_quat()
+    if q.shape[0] > 1:
+        flips = np.cumprod(np.where(np.einsum("ij,ij->i", q[1:], q[:-1]) < 0, -1.0, 1.0))
+        q[1:] *= flips[:, None]
+    return q
+
+
+def rigidifiable(motion: object, fps: float = 24.0) -> bool:
+    """Whether the rigidified motion exists at every animation sample (det A(t) > 0 there).
+
+    :func:`affmotion.rigidify` needs det A(t) > 0; the rigid USD and glTF
+    exports evaluate it at the samples of :func:`affmotion.io.frame_times`
+    (``motion.domain``, ``fps``). Ask this first instead of catching the
+    error of the export.
+
+    Parameters
+    ----------
+    motion : object with the motion protocol
+    fps : float, default 24
+
+    Returns
+    -------
+    bool
+        True where every sample has det A(t) > 0 (and no zero singular value).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from affmotion import AffineSplineMotion
+    >>> from affmotion.export import rigidifiable
+    >>> half_turn = AffineSplineMotion.bezier([np.eye(3)[:2], np.diag([-1.0, -1.0, 1.0])[:2]])  # A(1/2) = 0
+    >>> rigidifiable(half_turn, fps=4), rigidifiable(half_turn, fps=3)
+    (False, True)
+    """
+    check_motion(motion, dims=(2, 3))
+    _, times = frame_times(motion.domain, fps)
+    d = motion.dim
+    a = np.asarray(motion.linear(times), dtype=float).reshape(-1, d, d)
+    smallest = np.linalg.svd(a, compute_uv=False)[:, -1]
+    return bool(np.all(np.linalg.det(a) > 0) and np.all(smallest > 0))

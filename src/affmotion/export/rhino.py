@@ -1,0 +1,179 @@
+"""Exact NURBS geometry as a Rhino / OpenNURBS ``.3dm`` file (needs ``affmotion[rhino]``: rhino3dm).
+
+The sweep surface becomes a ``NurbsSurface`` and point trajectories
+(:meth:`AffineSplineMotion.trajectory <affmotion.AffineSplineMotion.trajectory>`)
+``NurbsCurve``\\ s with the very same control points, weights and knots.
+rhino3dm is imported only when a file is written.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Iterable
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy.interpolate import BSpline
+
+from .._validation import check_array
+from ..errors import InputError
+from ..io import write_atomic_with
+from ..motion import AffineSplineMotion
+from ..sweep import NurbsCurve, SweepSurface, as_profile
+from ._common import Info, check_suffix, comment_lines, lift, metadata, require
+
+__all__ = ["RHINO_SUFFIXES", "export_3dm", "trajectory_curves"]
+
+RHINO_SUFFIXES = (".3dm",)
+_RHINO_VERSION = 7  # the .3dm archive version written: Rhino 7 and later open it
+
+
+def trajectory_curves(motion: AffineSplineMotion, points: ArrayLike) -> tuple[BSpline, ...]:
+    """The exact trajectories of object points (paper eq. 7): one B-spline curve per point.
+
+    Parameters
+    ----------
+    motion : AffineSplineMotion
+    points : array-like, shape (N, d)
+        In the motion's dimension (planar points under a spatial motion are
+        lifted to z = 0).
+
+    Returns
+    -------
+    tuple of scipy.interpolate.BSpline
+        ``motion.trajectory(x)`` for each point x: the motion's knots and
+        degree, control points ``v_k + A_k x`` (n, d).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from affmotion import AffineSplineMotion
+    >>> from affmotion.export import trajectory_curves
+    >>> shift = np.array([[1.0, 0, 2], [0, 1, 0]])
+    >>> (curve,) = trajectory_curves(AffineSplineMotion.bezier([np.eye(3)[:2], shift]), [[1.0, 1.0]])
+    >>> curve(0.5)
+    array([2., 1.])
+    """
+    if not isinstance(motion, AffineSplineMotion):
+        raise InputError(f"Expected `motion` to be an AffineSplineMotion, got {type(motion).__name__}.")
+    x = check_array(points, "points", ndim=2)
+    d = motion.dim
+    if x.shape[1] != d and not (x.shape[1] == 2 and d == 3):
+        raise InputError(f"The `points` have dimension {x.shape[1]} but the `motion` acts in dimension {d}.")
+    return tuple(motion.trajectory(point) for point in lift(x, d))
+
+
+def _rhino_curve(rhino: ModuleType, curve: NurbsCurve) -> Any:
+    n, p = curve.control_points.shape[0], curve.degree
+    out = rhino.NurbsCurve(3, curve.rational, p + 1, n)
+    points = lift(curve.control_points, 3)
+    weights = np.ones(n) if curve.weights is None else curve.weights
+    for i, ((x, y, z), w) in enumerate(zip((points * weights[:, None]).tolist(), weights.tolist())):
+        out.Points[i] = rhino.Point4d(x, y, z, w)  # homogeneous (w x, w y, w z, w)
+    for i, k in enumerate(curve.knots[1:-1].tolist()):  # OpenNURBS keeps n + degree - 1 knots
+        out.Knots[i] = k
+    return out
+
+
+def _rhino_surface(rhino: ModuleType, surface: SweepSurface) -> Any:
+    n_u, n_t, _ = surface.control_points.shape
+    p, q = surface.degree_u, surface.degree_t
+    out = rhino.NurbsSurface.Create(3, surface.rational, p + 1, q + 1, n_u, n_t)
+    points = lift(surface.control_points, 3)
+    weights = np.ones((n_u, n_t)) if surface.weights is None else surface.weights
+    homogeneous = (points * weights[..., None]).tolist()
+    w = weights.tolist()
+    for i in range(n_u):
+        for j in range(n_t):
+            x, y, z = homogeneous[i][j]
+            out.Points[i, j] = rhino.Point4d(x, y, z, w[i][j])
+    for i, k in enumerate(surface.knots_u[1:-1].tolist()):
+        out.KnotsU[i] = k
+    for j, k in enumerate(surface.knots_t[1:-1].tolist()):
+        out.KnotsV[j] = k
+    return out
+
+
+def export_3dm(
+    path: str | os.PathLike,
+    *,
+    surface: SweepSurface | None = None,
+    curves: Iterable[Any] = (),
+    info: Info = None,
+    inputs: Iterable[str | os.PathLike] = (),
+) -> Path:
+    """Write exact NURBS geometry as a Rhino / OpenNURBS ``.3dm`` file (needs ``affmotion[rhino]``).
+
+    The sweep surface becomes a ``NurbsSurface`` (u the profile's parameter,
+    v = t), each curve a ``NurbsCurve``: the same control points, weights
+    and knots, so Rhino evaluates the very same geometry. OpenNURBS keeps
+    n + degree − 1 knots, the full vector without its first and last entry.
+    Planar geometry is lifted to z = 0. The file is a version-7 archive.
+
+    Parameters
+    ----------
+    path : path-like
+        ``.3dm``.
+    surface : SweepSurface, optional
+        Named ``"sweep surface"``.
+    curves : iterable
+        Each a scipy.interpolate.BSpline (points (n, d)), a NurbsCurve or a
+        tuple ``(control_points, weights, knots, degree)`` — e.g. from
+        :func:`trajectory_curves`; named ``"trajectory k"``.
+    info : mapping, optional
+        Stored as JSON in the document user text ``"affmotion"`` and each
+        object's user string ``"affmotion"``, and summarised in the file's
+        application details.
+    inputs : iterable of path-like
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    ImportError
+        Without rhino3dm; the message names ``pip install 'affmotion[rhino]'``.
+    InputError
+        For another suffix, nothing to write, or geometry of more than three
+        dimensions.
+    """
+    check_suffix(path, RHINO_SUFFIXES, "NURBS geometry")
+    if surface is not None and not isinstance(surface, SweepSurface):
+        raise InputError(f"Expected `surface` to be a SweepSurface, got {type(surface).__name__}.")
+    profiles = [as_profile(c) for c in curves]
+    if surface is None and not profiles:
+        raise InputError("Nothing to write: give a `surface`, `curves`, or both.")
+    dims = ([("surface", surface.dim)] if surface is not None else []) + [("curves", c.dim) for c in profiles]
+    for name, dim in dims:
+        if dim > 3:
+            raise InputError(f"Expected `{name}` in at most 3 dimensions for a .3dm file, got {dim}.")
+    rhino = require("rhino3dm", "rhino3dm", "rhino")
+    meta = metadata(info)
+    text = json.dumps(meta)
+    model = rhino.File3dm()
+    model.ApplicationName = "affmotion"
+    model.ApplicationDetails = "; ".join(comment_lines(info))
+    model.ApplicationUrl = "https://pypi.org/project/affmotion/"
+    model.Strings["affmotion"] = text
+
+    def attributes(name: str) -> Any:
+        a = rhino.ObjectAttributes()
+        a.Name = name
+        a.SetUserString("affmotion", text)
+        return a
+
+    if surface is not None:
+        model.Objects.AddSurface(_rhino_surface(rhino, surface), attributes("sweep surface"))
+    for k, curve in enumerate(profiles):
+        model.Objects.AddCurve(_rhino_curve(rhino, curve), attributes(f"trajectory {k}"))
+
+    def write(temporary: str) -> None:
+        if not model.Write(temporary, _RHINO_VERSION):
+            raise OSError(f"rhino3dm could not write {path}.")
+
+    return write_atomic_with(path, write, inputs=inputs)
