@@ -21,10 +21,10 @@ from affmotion import (
     minimize_distortion,
     rigidify,
 )
+from affmotion.demo import export_bundle
 from affmotion.export import (
     EXPORT_SUFFIXES,
     export_3dm,
-    export_bundle,
     export_file,
     export_frames_mesh,
     export_gltf,
@@ -525,7 +525,7 @@ def test_gltf_errors(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
         export_gltf(motion, *cube(), tmp_path / "x.glb")
 
 
-# --- shapes and the demo's set of files ---------------------------------------------------
+# --- deprecated shape adapters and the demo's set of files -------------------------------
 
 
 def test_deprecated_shape_adapters() -> None:
@@ -540,6 +540,16 @@ def test_deprecated_shape_adapters() -> None:
     np.testing.assert_array_equal(profile.control_points, k.profile().control_points)
     with pytest.warns(DeprecationWarning), pytest.raises(ValueError, match="`shape`"):
         shape_mesh("cube")
+
+
+def test_deprecated_export_bundle_is_the_demo_one() -> None:
+    import affmotion.export
+
+    with pytest.warns(DeprecationWarning, match=r"affmotion\.demo\.export_bundle"):
+        moved = affmotion.export.export_bundle
+    assert moved is export_bundle
+    with pytest.raises(AttributeError, match="no attribute 'export_bundles'"):
+        affmotion.export.export_bundles
 
 
 @pytest.mark.parametrize("name", ["fig1", "fig4"])

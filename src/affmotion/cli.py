@@ -10,7 +10,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
@@ -27,59 +26,15 @@ from .io import (
     load_motion_with_info,
     load_scene,
     samples_to_text,
-    save_keyframes,
     save_motion,
     write_atomic,
 )
 from .objectives import Objective, Rigidity
-from .refinement import INSERTIONS, REFINEMENTS, DistortionResult, Stage, minimize_distortion
+from .refinement import INSERTIONS, REFINEMENTS, Stage, minimize_distortion
+from .results import keyframe_error, motion_info, stage_table
 
 # Above this many keyframes `optimize` shows a progress bar (unless --quiet).
 _PROGRESS_FROM = 200
-
-
-def _ratio(value: float, bound: float) -> str:
-    return f"{value / bound:.4f}" if bound > 0 else "— (bound 0)"
-
-
-def _stage_table(stages: tuple[Stage, ...], indent: str = "  ") -> str:
-    lines = [
-        f"{indent}{'stage':<24} {'knots':>5} {'deg':>3} {'value':>12} {'bound':>12} {'ratio':>12} {'newton':>6} {'ms':>7}"
-    ]
-    for s in stages:
-        lines.append(
-            f"{indent}{s.action:<24} {s.knots:>5} {s.degree:>3} {s.value:>12.6g} {s.lower_bound:>12.6g} "
-            f"{_ratio(s.value, s.lower_bound):>12} {s.iterations:>6} {s.seconds * 1e3:>7.1f}"
-        )
-    return "\n".join(lines)
-
-
-def _keyframe_error(result: DistortionResult, scene_keys) -> float:
-    return float(np.max(np.abs(result.motion(result.times) - scene_keys.matrices)))
-
-
-def _motion_info(result: DistortionResult, options: dict[str, Any]) -> dict[str, Any]:
-    return {
-        "objective": repr(result.objective),
-        "options": options,
-        "value": result.value,
-        "initial_value": result.initial_value,
-        "lower_bound": result.lower_bound,
-        "keyframe_times": result.times.tolist(),
-        "stages": [
-            dict(
-                action=s.action,
-                knots=s.knots,
-                degree=s.degree,
-                value=s.value,
-                lower_bound=s.lower_bound,
-                iterations=s.iterations,
-                converged=s.converged,
-                seconds=s.seconds,
-            )
-            for s in result.stages
-        ],
-    }
 
 
 # --- shared option groups ---------------------------------------------------------------
@@ -207,16 +162,14 @@ def _command_optimize(args: argparse.Namespace) -> int:
     )
     result = minimize_distortion(scene.keyframes, _objective(args, scene), callback=progress, **options)
     recorded = {k: v for k, v in options.items() if k not in ("energy_points", "energy_masses")}
-    save_motion(result.motion, args.output, info=_motion_info(result, recorded), inputs=[args.keyframes])
-    error = _keyframe_error(result, scene.keyframes)
+    save_motion(result.motion, args.output, info=motion_info(result, recorded), inputs=[args.keyframes])
+    error = keyframe_error(result, scene.keyframes)
     if args.json:
         print(
-            json.dumps(
-                {"output": str(args.output), "keyframe_error": error, **_motion_info(result, recorded)}, indent=1
-            )
+            json.dumps({"output": str(args.output), "keyframe_error": error, **motion_info(result, recorded)}, indent=1)
         )
     elif not args.quiet:
-        print(_stage_table(result.stages, ""))
+        print(stage_table(result.stages, ""))
         print(f"keyframes met to {error:.1e}; motion written to {args.output}")
     return 0
 
@@ -382,84 +335,10 @@ def _command_examples(args: argparse.Namespace) -> int:
     return 0
 
 
-def _parameterization_report(ex: examples.Example) -> str:
-    """The path of the shape's centre under uniform and under centripetal parameters."""
-    from .measures import path_report
-
-    centre = ex.shape.points().mean(axis=0)
-    parts = []
-    for times in ("uniform", "centripetal"):
-        motion = minimize_distortion(ex.keyframes, ex.objective, **{**ex.options, "times": times}).motion
-        numbers = path_report(motion, ex.keyframes, centre)
-        parts.append(
-            f"{times}: path {numbers['length_ratio']:.3f}× the keyframe polygon, overshoot {numbers['overshoot']:.3f}"
-        )
-    return "; ".join(parts)
-
-
 def _command_demo(args: argparse.Namespace) -> int:
-    from . import baselines
-    from .export import export_bundle
-    from .plotting import animate, inner_products_figure, save_figure, snapshot_figure
+    from .demo import run
 
-    out = Path(args.output)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"--output {out} exists and is not a folder")
-    out.mkdir(parents=True, exist_ok=True)
-    names = args.examples or list(examples.names())
-    rows = []
-    for name in names:
-        ex = examples.get(name)
-        started = time.perf_counter()
-        result = minimize_distortion(ex.keyframes, ex.objective, **ex.options)
-        seconds = time.perf_counter() - started
-        error = _keyframe_error(result, ex.keyframes)
-        keys = ex.keyframes.with_times(result.times)
-        save_keyframes(Scene(keys, shape=ex.shape), out / f"{name}-keyframes.json")
-        options = {k: v for k, v in ex.options.items() if k != "energy_points"}
-        save_motion(result.motion, out / f"{name}-motion.json", info=_motion_info(result, options))
-        compared = {"optimised": result.motion, "initial": result.initial}
-        try:
-            compared["polar (Shoemake–Duff)"] = baselines.polar(keys)
-        except ValueError:
-            pass
-        save_figure(
-            inner_products_figure(compared, times=result.times, title=f"{name}: inner products of the unit axes"),
-            out / f"{name}-inner-products.png",
-        )
-        save_figure(
-            snapshot_figure(result.motion, ex.shape, keyframes=keys, times=result.times, title=f"{name}: {ex.title}"),
-            out / f"{name}-snapshot.png",
-        )
-        if not args.no_export:
-            export_bundle(result.motion, ex.shape, out, name, info=_motion_info(result, options))
-        if name in args.animate:
-            animate(
-                result.motion,
-                ex.shape,
-                out / f"{name}.gif",
-                keyframes=keys,
-                times=result.times,
-                title=f"{name}: optimised motion",
-            )
-        rows.append((ex, result, seconds, error))
-        if not args.quiet:
-            print(f"\n{ex.name}: {ex.title}")
-            print(_stage_table(result.stages))
-            print(f"  keyframes met to {error:.1e}; {seconds * 1e3:.0f} ms; paper: {ex.claim}")
-            if ex.options.get("times") == "centripetal":
-                print("  " + _parameterization_report(ex))
-    lines = [
-        "| example | keyframes | dim | initial | optimised | lower bound | ratio | keyframe error | time (ms) |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
-    ]
-    for ex, result, seconds, error in rows:
-        lines.append(
-            f"| {ex.name} | {len(ex.keyframes)} | {ex.keyframes.dim} | {result.initial_value:.6g} | {result.value:.6g} "
-            f"| {result.lower_bound:.6g} | {_ratio(result.value, result.lower_bound)} | {error:.1e} | {seconds * 1e3:.0f} |"
-        )
-    summary = write_atomic(out / "summary.md", "\n".join(lines) + "\n")
-    print(f"\nFigures, motions and the summary table ({summary}) written to {out}/")
+    run(args.output, args.examples or None, animate=args.animate, export=not args.no_export, quiet=args.quiet)
     return 0
 
 

@@ -73,7 +73,6 @@ __all__ = [
     "RHINO_SUFFIXES",
     "USD_SUFFIXES",
     "export_3dm",
-    "export_bundle",
     "export_file",
     "export_frames_mesh",
     "export_gltf",
@@ -207,66 +206,6 @@ def export_file(
     return _WRITERS[suffix](job)
 
 
-def export_bundle(
-    motion: AffineSplineMotion,
-    shape: Any,
-    folder: str | os.PathLike,
-    name: str,
-    *,
-    info: Info = None,
-    fps: float = 24.0,
-    inputs: Iterable[str | os.PathLike] = (),
-) -> dict[str, Path]:
-    """One file of each kind for a motion moving a shape: what the demo writes per example.
-
-    - ``{name}-sweep.3dm``: exact sweep surface and trajectories (rhino3dm);
-    - ``{name}-sweep.obj``: the same sweep surface as a mesh;
-    - ``{name}-frames.obj``: the object at nine instants;
-    - ``{name}.usda``: the object animated by the full affine matrix (usd-core);
-    - ``{name}.glb``: the object animated by the rigidified motion (pygltflib).
-
-    See :func:`export_file`. A kind whose optional package is missing is
-    skipped, as is the glTF file where det A(t) <= 0 (no rigidification).
-
-    Parameters
-    ----------
-    motion : AffineSplineMotion
-    shape : affmotion.shapes.Shape
-    folder : path-like
-        An existing folder.
-    name : str
-        File stem.
-    info : mapping, optional
-    fps : float, default 24
-    inputs : iterable of path-like
-
-    Returns
-    -------
-    dict of str to Path
-        The files written, keyed by kind: ``"3dm"``, ``"sweep"``, ``"frames"``,
-        ``"usd"``, ``"gltf"``.
-    """
-    out = Path(folder)
-    jobs = {
-        "3dm": (f"{name}-sweep.3dm", {}),
-        "sweep": (f"{name}-sweep.obj", {"content": "sweep"}),
-        "frames": (f"{name}-frames.obj", {"content": "frames"}),
-        "usd": (f"{name}.usda", {}),
-        "gltf": (f"{name}.glb", {}),
-    }
-    written: dict[str, Path] = {}
-    for kind, (filename, options) in jobs.items():
-        try:
-            written[kind] = export_file(motion, shape, out / filename, fps=fps, info=info, inputs=inputs, **options)
-        except ImportError:
-            continue
-        except ValueError as error:
-            if kind == "gltf" and "rigidify" in str(error):
-                continue
-            raise
-    return written
-
-
 # --- deprecated names ---------------------------------------------------------------------
 
 
@@ -280,6 +219,15 @@ def shape_profile(shape: Any) -> NurbsCurve:
     """Deprecated: use :meth:`affmotion.shapes.Shape.profile`."""
     _deprecated("shape_profile(shape)", "shape.profile() (affmotion.shapes.Shape)")
     return _check_shape(shape).profile()
+
+
+def __getattr__(name: str) -> Any:
+    if name == "export_bundle":  # moved to the demo, imported on first use (the demo imports this package)
+        _deprecated("export_bundle", "affmotion.demo.export_bundle")
+        from ..demo import export_bundle
+
+        return export_bundle
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def _deprecated(old: str, new: str, stacklevel: int = 3) -> None:

@@ -1,0 +1,253 @@
+"""The demo: the paper's experiments on the built-in examples, end to end (``affmotion demo``, ``make demo``).
+
+For each example (:mod:`affmotion.examples`) :func:`run` minimises the
+distortion, prints every stage's value next to the lower bound no
+interpolating motion can beat, and writes into one folder:
+
+- ``{name}-keyframes.json`` and ``{name}-motion.json``;
+- ``{name}-inner-products.png`` (optimised, initial and — where the
+  keyframes allow it — the polar baseline) and ``{name}-snapshot.png``;
+- one file of each export kind (:func:`export_bundle`);
+- ``{name}.gif`` for the examples to animate;
+
+and ``summary.md``, one table row per example. Figures need
+``affmotion[plot]`` (matplotlib); an export whose optional package is
+missing is skipped.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import time
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from . import baselines, examples
+from .errors import InputError
+from .export import export_file, rigidifiable
+from .io import Scene, save_keyframes, save_motion, write_atomic
+from .keyframes import Keyframes
+from .motion import AffineSplineMotion
+from .refinement import DistortionResult, minimize_distortion
+from .results import keyframe_error, motion_info, ratio_text, stage_table
+from .shapes import Shape
+
+__all__ = ["export_bundle", "run"]
+
+_SUMMARY_HEADER = (
+    "| example | keyframes | dim | initial | optimised | lower bound | ratio | keyframe error | time (ms) |",
+    "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+)
+
+
+@dataclass(frozen=True)
+class _Row:
+    """One example's outcome: a line of the summary table."""
+
+    example: examples.Example
+    result: DistortionResult
+    seconds: float
+    error: float
+
+
+def run(
+    output: str | os.PathLike = "affmotion-demo",
+    names: Iterable[str] | None = None,
+    *,
+    animate: Iterable[str] = ("fig3", "fig4"),
+    export: bool = True,
+    quiet: bool = False,
+) -> Path:
+    """Run the built-in examples and write their keyframes, motions, figures, exports and a summary.
+
+    Parameters
+    ----------
+    output : path-like, default "affmotion-demo"
+        The folder to write into; made (with its parents) if missing.
+    names : iterable of str, optional
+        Examples to run, in order (default: all of :func:`affmotion.examples.names`).
+    animate : iterable of str, default ("fig3", "fig4")
+        Examples also written as a GIF animation.
+    export : bool, default True
+        Write :func:`export_bundle` for each example.
+    quiet : bool, default False
+        Print only where the output went, not each example's stages.
+
+    Returns
+    -------
+    Path
+        The summary table ``summary.md``.
+
+    Raises
+    ------
+    InputError
+        For an unknown example, or an ``output`` that exists and is not a folder.
+    ImportError
+        Without matplotlib.
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> import tempfile
+    >>> from affmotion import demo
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     summary = demo.run(folder, ["fig1"], animate=(), export=False, quiet=True)  # doctest: +ELLIPSIS
+    ...     print(summary.read_text().splitlines()[2][:24])
+    <BLANKLINE>
+    Figures, motions and the summary table (...summary.md) written to .../
+    | fig1 | 2 | 2 | 2.66667
+    """
+    out = Path(output)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"Cannot write the demo to {out}: it exists and is not a folder.")
+    chosen = list(examples.names() if names is None else names)
+    for name in chosen:
+        examples.get(name)  # InputError for an unknown name, before any work
+    out.mkdir(parents=True, exist_ok=True)
+    animated = set(animate)
+    rows = [
+        _run_example(examples.get(name), out, animate=name in animated, export=export, quiet=quiet) for name in chosen
+    ]
+    summary = write_atomic(out / "summary.md", _summary(rows))
+    print(f"\nFigures, motions and the summary table ({summary}) written to {out}/")
+    return summary
+
+
+def _run_example(ex: examples.Example, out: Path, *, animate: bool, export: bool, quiet: bool) -> _Row:
+    """Optimise one example, write its files, print its stages (unless quiet)."""
+    started = time.perf_counter()
+    result = minimize_distortion(ex.keyframes, ex.objective, **ex.options)
+    seconds = time.perf_counter() - started
+    error = keyframe_error(result, ex.keyframes)
+    keys = ex.keyframes.with_times(result.times)
+    save_keyframes(Scene(keys, shape=ex.shape), out / f"{ex.name}-keyframes.json")
+    info = motion_info(result, {k: v for k, v in ex.options.items() if k != "energy_points"})
+    save_motion(result.motion, out / f"{ex.name}-motion.json", info=info)
+    _figures(ex, result, keys, out)
+    if export:
+        export_bundle(result.motion, ex.shape, out, ex.name, info=info)
+    if animate:
+        from .plotting import animate as write_animation
+
+        write_animation(
+            result.motion,
+            ex.shape,
+            out / f"{ex.name}.gif",
+            keyframes=keys,
+            times=result.times,
+            title=f"{ex.name}: optimised motion",
+        )
+    if not quiet:
+        print(f"\n{ex.name}: {ex.title}")
+        print(stage_table(result.stages))
+        print(f"  keyframes met to {error:.1e}; {seconds * 1e3:.0f} ms; paper: {ex.claim}")
+        if ex.options.get("times") == "centripetal":
+            print("  " + _parameterization_report(ex))
+    return _Row(ex, result, seconds, error)
+
+
+def _figures(ex: examples.Example, result: DistortionResult, keys: Keyframes, out: Path) -> None:
+    """The inner-product plot (optimised, initial, polar where it exists) and the snapshot figure."""
+    from .plotting import inner_products_figure, save_figure, snapshot_figure
+
+    compared: dict[str, Any] = {"optimised": result.motion, "initial": result.initial}
+    with contextlib.suppress(InputError):  # keyframes without a polar decomposition: no polar curve
+        compared["polar (Shoemake–Duff)"] = baselines.polar(keys)
+    save_figure(
+        inner_products_figure(compared, times=result.times, title=f"{ex.name}: inner products of the unit axes"),
+        out / f"{ex.name}-inner-products.png",
+    )
+    save_figure(
+        snapshot_figure(result.motion, ex.shape, keyframes=keys, times=result.times, title=f"{ex.name}: {ex.title}"),
+        out / f"{ex.name}-snapshot.png",
+    )
+
+
+def _parameterization_report(ex: examples.Example) -> str:
+    """The path of the shape's centre under uniform and under centripetal parameters."""
+    from .measures import path_report
+
+    centre = ex.shape.points().mean(axis=0)
+    parts = []
+    for times in ("uniform", "centripetal"):
+        motion = minimize_distortion(ex.keyframes, ex.objective, **{**ex.options, "times": times}).motion
+        numbers = path_report(motion, ex.keyframes, centre)
+        parts.append(
+            f"{times}: path {numbers['length_ratio']:.3f}× the keyframe polygon, overshoot {numbers['overshoot']:.3f}"
+        )
+    return "; ".join(parts)
+
+
+def _summary(rows: Sequence[_Row]) -> str:
+    """The Markdown table of ``summary.md``: one row per example."""
+    lines = list(_SUMMARY_HEADER)
+    for row in rows:
+        ex, result = row.example, row.result
+        lines.append(
+            f"| {ex.name} | {len(ex.keyframes)} | {ex.keyframes.dim} | {result.initial_value:.6g} | {result.value:.6g} "
+            f"| {result.lower_bound:.6g} | {ratio_text(result.value, result.lower_bound)} | {row.error:.1e} "
+            f"| {row.seconds * 1e3:.0f} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def export_bundle(
+    motion: AffineSplineMotion,
+    shape: Shape,
+    folder: str | os.PathLike,
+    name: str,
+    *,
+    info: dict[str, Any] | None = None,
+    fps: float = 24.0,
+    inputs: Iterable[str | os.PathLike] = (),
+) -> dict[str, Path]:
+    """One file of each kind for a motion moving a shape: what the demo writes per example.
+
+    - ``{name}-sweep.3dm``: exact sweep surface and trajectories (rhino3dm);
+    - ``{name}-sweep.obj``: the same sweep surface as a mesh;
+    - ``{name}-frames.obj``: the object at nine instants;
+    - ``{name}.usda``: the object animated by the full affine matrix (usd-core);
+    - ``{name}.glb``: the object animated by the rigidified motion (pygltflib).
+
+    See :func:`affmotion.export.export_file`. A kind whose optional package
+    is missing is skipped, as is the glTF file where the motion cannot be
+    rigidified at its samples (:func:`affmotion.export.rigidifiable`: some
+    det A(t) <= 0).
+
+    Parameters
+    ----------
+    motion : AffineSplineMotion
+    shape : affmotion.shapes.Shape
+    folder : path-like
+        An existing folder.
+    name : str
+        File stem.
+    info : mapping, optional
+    fps : float, default 24
+    inputs : iterable of path-like
+
+    Returns
+    -------
+    dict of str to Path
+        The files written, keyed by kind: ``"3dm"``, ``"sweep"``, ``"frames"``,
+        ``"usd"``, ``"gltf"``.
+    """
+    out = Path(folder)
+    inputs = tuple(inputs)
+    jobs = {
+        "3dm": (f"{name}-sweep.3dm", {}),
+        "sweep": (f"{name}-sweep.obj", {"content": "sweep"}),
+        "frames": (f"{name}-frames.obj", {"content": "frames"}),
+        "usd": (f"{name}.usda", {}),
+        "gltf": (f"{name}.glb", {}),
+    }
+    if not rigidifiable(motion, fps):
+        del jobs["gltf"]
+    written: dict[str, Path] = {}
+    for kind, (filename, options) in jobs.items():
+        with contextlib.suppress(ImportError):  # the optional package of this kind is missing
+            written[kind] = export_file(motion, shape, out / filename, fps=fps, info=info, inputs=inputs, **options)
+    return written
