@@ -33,6 +33,8 @@ from .objectives import Objective, Rigidity
 from .refinement import INSERTIONS, REFINEMENTS, Stage, minimize_distortion
 from .results import keyframe_error, motion_info, stage_table
 
+__all__ = ["build_parser", "main"]
+
 # Above this many keyframes `optimize` shows a progress bar (unless --quiet).
 _PROGRESS_FROM = 200
 
@@ -353,17 +355,8 @@ def _add_figure_options(p: argparse.ArgumentParser, motion_help: str) -> None:
     p.add_argument("--title", help="figure title")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of the ``affmotion`` command."""
-    parser = argparse.ArgumentParser(
-        prog="affmotion",
-        description="Smooth, low-distortion affine spline motions through keyframes (Hyun, Jüttler, Kim 2002).",
-    )
-    parser.add_argument("--version", action="version", version=f"affmotion {__version__}")
-    parser.add_argument("--debug", action="store_true", help="show the full traceback of an error")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    sub.required = True
-
+def _add_optimize_parser(sub: argparse._SubParsersAction) -> None:
+    """The ``optimize`` subcommand."""
     p = sub.add_parser(
         "optimize",
         help="optimise a motion through keyframes",
@@ -376,6 +369,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the stages and values as JSON")
     p.set_defaults(run=_command_optimize)
 
+
+def _add_compare_parser(sub: argparse._SubParsersAction) -> None:
+    """The ``compare`` subcommand."""
     p = sub.add_parser(
         "compare",
         help="compare the optimised motion with the baselines",
@@ -387,6 +383,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_method_options(p)
     p.set_defaults(run=_command_compare)
 
+
+def _add_plot_parser(sub: argparse._SubParsersAction) -> None:
+    """The ``plot`` subcommand."""
     p = sub.add_parser(
         "plot",
         help="plot the inner products of the test vectors (paper FIG. 1(d)–4)",
@@ -410,17 +409,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--title", help="figure title")
     p.set_defaults(run=_command_plot)
 
+
+def _add_snapshot_parser(sub: argparse._SubParsersAction) -> None:
+    """The ``snapshot`` subcommand."""
     p = sub.add_parser("snapshot", help="the object at several instants along its path (paper style)")
     _add_figure_options(p, "motion file")
     p.add_argument("--count", type=int, default=9, help="instants to draw (default 9)")
     p.set_defaults(run=_command_snapshot)
 
+
+def _add_animate_parser(sub: argparse._SubParsersAction) -> None:
+    """The ``animate`` subcommand."""
     p = sub.add_parser("animate", help="an animation of the object moving (.gif, or .mp4 with affmotion[mp4])")
     _add_figure_options(p, "motion file")
     p.add_argument("--fps", type=float, default=24.0, help="frames per second (default 24)")
     p.add_argument("--duration", type=float, default=4.0, help="seconds (default 4)")
     p.set_defaults(run=_command_animate)
 
+
+def _add_export_parser(sub: argparse._SubParsersAction) -> None:
+    """The ``export`` subcommand."""
     p = sub.add_parser(
         "export",
         help="export for other tools: .3dm (exact NURBS), .obj/.ply/.stl, .usda/.usdc/.usd, .glb/.gltf",
@@ -448,6 +456,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(run=_command_export)
 
+
+def _add_sample_parser(sub: argparse._SubParsersAction) -> None:
+    """The ``sample`` subcommand."""
     p = sub.add_parser("sample", help="write per-frame homogeneous matrices as CSV or JSON")
     p.add_argument("motion", help="motion file")
     p.add_argument("-o", "--output", required=True, help="file to write: .csv or .json")
@@ -456,9 +467,15 @@ def build_parser() -> argparse.ArgumentParser:
     how.add_argument("--count", type=int, help="this many frames, evenly spaced, ends included")
     p.set_defaults(run=_command_sample)
 
+
+def _add_examples_parser(sub: argparse._SubParsersAction) -> None:
+    """The ``examples`` subcommand."""
     p = sub.add_parser("examples", help="list the built-in examples")
     p.set_defaults(run=_command_examples)
 
+
+def _add_demo_parser(sub: argparse._SubParsersAction) -> None:
+    """The ``demo`` subcommand."""
     p = sub.add_parser(
         "demo",
         help="optimise the built-in examples; write figures, motions and a summary",
@@ -479,6 +496,27 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("-q", "--quiet", action="store_true", help="print only where the output went")
     p.set_defaults(run=_command_demo)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``affmotion`` command."""
+    parser = argparse.ArgumentParser(
+        prog="affmotion",
+        description="Smooth, low-distortion affine spline motions through keyframes (Hyun, Jüttler, Kim 2002).",
+    )
+    parser.add_argument("--version", action="version", version=f"affmotion {__version__}")
+    parser.add_argument("--debug", action="store_true", help="show the full traceback of an error")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    _add_optimize_parser(sub)
+    _add_compare_parser(sub)
+    _add_plot_parser(sub)
+    _add_snapshot_parser(sub)
+    _add_animate_parser(sub)
+    _add_export_parser(sub)
+    _add_sample_parser(sub)
+    _add_examples_parser(sub)
+    _add_demo_parser(sub)
     return parser
 
 
