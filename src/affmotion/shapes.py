@@ -6,6 +6,11 @@ in space. Built-in primitives echo the paper's figures: a block letter K
 (FIG. 5). Every primitive is centred at the origin, about unit size, so that
 the linear part of a keyframe acts about the object's centre.
 
+For sweeps and exports a shape gives a triangle mesh (:meth:`Shape.mesh`:
+flat strips along the polylines of a planar shape), a profile curve
+(:meth:`Shape.profile`) and the points whose exact trajectories a ``.3dm``
+file holds (:meth:`Shape.trajectory_points`).
+
 A shape can be written to and read from a JSON object (:meth:`Shape.to_dict`,
 :meth:`Shape.from_dict`) in one of three forms::
 
