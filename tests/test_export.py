@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import struct
+import subprocess
 import sys
 from pathlib import Path
 
@@ -11,10 +12,19 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from affmotion import AffineSplineMotion, ComputationError, __version__, examples, minimize_distortion, rigidify
+from affmotion import (
+    AffineSplineMotion,
+    ComputationError,
+    InputError,
+    __version__,
+    examples,
+    minimize_distortion,
+    rigidify,
+)
+from affmotion.demo import export_bundle
 from affmotion.export import (
+    EXPORT_SUFFIXES,
     export_3dm,
-    export_bundle,
     export_file,
     export_frames_mesh,
     export_gltf,
@@ -22,6 +32,7 @@ from affmotion.export import (
     export_sweep_mesh,
     export_usd,
     frame_times,
+    rigidifiable,
     shape_mesh,
     shape_profile,
     trajectory_curves,
@@ -345,7 +356,7 @@ def test_usd_rigid_translate_orient(tmp_path: Path) -> None:
     pytest.importorskip("pxr.Usd")
     ex = examples.get("fig7")
     motion = minimize_distortion(ex.keyframes, ex.objective, **ex.options).motion
-    vertices, triangles = shape_mesh(ex.shape)
+    vertices, triangles = ex.shape.mesh()
     path = export_usd(motion, vertices, triangles, tmp_path / "rigid.usdc", fps=24, rigid=True, info=INFO)
     Usd, UsdGeom, stage = open_usd(path)
     xform = UsdGeom.Xformable(stage.GetPrimAtPath("/affmotion/motion"))
@@ -514,26 +525,31 @@ def test_gltf_errors(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
         export_gltf(motion, *cube(), tmp_path / "x.glb")
 
 
-# --- shapes and the demo's set of files ---------------------------------------------------
+# --- deprecated shape adapters and the demo's set of files -------------------------------
 
 
-def test_shape_mesh_and_profile() -> None:
+def test_deprecated_shape_adapters() -> None:
+    # Moved to affmotion.shapes.Shape.mesh and .profile (tests in test_shapes.py).
     k = Shape.primitive("letter_k")
-    vertices, triangles = shape_mesh(k)
-    segments = sum(len(line) - 1 for line in k.polylines)
-    assert vertices.shape == (4 * segments, 3) and triangles.shape == (2 * segments, 3) and np.all(vertices[:, 2] == 0)
-    corners = vertices[triangles]
-    area_z = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])[:, 2]
-    assert np.all(area_z > 0)  # counter-clockwise from +z
-    profile = shape_profile(k)
-    assert profile.degree == 1 and not profile.rational
-    np.testing.assert_allclose(profile(np.array(profile.domain)), k.polylines[0][[0, -1]])
-    ellipsoid = Shape.primitive("ellipsoid", radii=(0.8, 0.5, 0.3))
-    equator = shape_profile(ellipsoid)(np.linspace(0, 1, 50))
-    np.testing.assert_allclose((equator[:, 0] / 0.8) ** 2 + (equator[:, 1] / 0.5) ** 2, 1.0, atol=1e-12)
-    np.testing.assert_allclose(equator[:, 2], 0.0, atol=1e-15)
-    with pytest.raises(ValueError, match="`shape`"):
+    with pytest.warns(DeprecationWarning, match=r"shape\.mesh\(width\)"):
+        vertices, triangles = shape_mesh(k)
+    np.testing.assert_array_equal(vertices, k.mesh()[0])
+    np.testing.assert_array_equal(triangles, k.mesh()[1])
+    with pytest.warns(DeprecationWarning, match=r"shape\.profile\(\)"):
+        profile = shape_profile(k)
+    np.testing.assert_array_equal(profile.control_points, k.profile().control_points)
+    with pytest.warns(DeprecationWarning), pytest.raises(ValueError, match="`shape`"):
         shape_mesh("cube")
+
+
+def test_deprecated_export_bundle_is_the_demo_one() -> None:
+    import affmotion.export
+
+    with pytest.warns(DeprecationWarning, match=r"affmotion\.demo\.export_bundle"):
+        moved = affmotion.export.export_bundle
+    assert moved is export_bundle
+    with pytest.raises(AttributeError, match="no attribute 'export_bundles'"):
+        affmotion.export.export_bundles
 
 
 @pytest.mark.parametrize("name", ["fig1", "fig4"])
@@ -550,7 +566,7 @@ def test_export_bundle_writes_one_of_each(tmp_path: Path, name: str) -> None:
     )
     _, model, objects = read_3dm(written["3dm"])
     assert "sweep surface" in objects and json.loads(model.Strings["affmotion"])["value"] == result.value
-    surface = sweep(result.motion, shape_profile(ex.shape))
+    surface = sweep(result.motion, ex.shape.profile())
     srf = objects["sweep surface"].Geometry
     u, t = np.linspace(*surface.domain_u, 7), np.linspace(*surface.domain_t, 7)
     theirs = np.array([[p.X, p.Y, p.Z] for p in (srf.PointAt(a, b) for a, b in zip(u, t))])
@@ -566,10 +582,10 @@ def test_export_bundle_writes_one_of_each(tmp_path: Path, name: str) -> None:
 def test_export_file_chooses_by_suffix(tmp_path: Path) -> None:
     ex = examples.get("fig5")
     motion = minimize_distortion(ex.keyframes, ex.objective, **ex.options).motion
-    surface = sweep(motion, shape_profile(ex.shape))
+    surface = sweep(motion, ex.shape.profile())
     _, v, _ = parse_obj(export_file(motion, ex.shape, tmp_path / "s.obj", nu=5, nt=4))
     np.testing.assert_array_equal(v, surface.mesh(5, 4)[0])
-    vertices, _ = shape_mesh(ex.shape)
+    vertices, _ = ex.shape.mesh()
     _, v, _ = parse_obj(export_file(motion, ex.shape, tmp_path / "f.obj", content="frames", count=3))
     np.testing.assert_allclose(v.reshape(3, -1, 3), motion.apply(vertices, np.linspace(*motion.domain, 3)), atol=1e-14)
     with pytest.raises(ValueError, match=r"Cannot export to \.fbx: use \.3dm, \.obj"):
@@ -587,3 +603,44 @@ def test_glb_read_by_trimesh(tmp_path: Path) -> None:
     (mesh,) = scene.geometry.values()
     np.testing.assert_array_equal(mesh.vertices, vertices.astype(np.float32))
     np.testing.assert_array_equal(mesh.faces, triangles)
+
+
+# --- the package --------------------------------------------------------------------------
+
+
+def test_importing_export_imports_no_optional_package() -> None:
+    code = (
+        "import sys, affmotion.export; "
+        "print([m for m in ('rhino3dm', 'pxr', 'pygltflib') if any(k.split('.')[0] == m for k in sys.modules)])"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
+
+
+def test_export_file_knows_every_writer_suffix(tmp_path: Path) -> None:
+    import affmotion.export as export
+
+    assert EXPORT_SUFFIXES == (".3dm", *export.MESH_SUFFIXES, *export.USD_SUFFIXES, *export.GLTF_SUFFIXES)
+    assert set(export.__all__) >= {"export_file", "export_mesh", "export_3dm", "export_usd", "export_gltf"}
+    ex = examples.get("fig1")
+    motion = minimize_distortion(ex.keyframes, ex.objective, **ex.options).motion
+    with pytest.raises(ValueError, match="`shape` to be an affmotion.shapes.Shape"):
+        export_file(motion, "letter_k", tmp_path / "x.obj")
+    with pytest.raises(ValueError, match="Cannot export to a file without suffix"):
+        export_file(motion, ex.shape, tmp_path / "x")
+
+
+def test_rigidifiable_says_whether_the_rigid_exports_can_sample() -> None:
+    flip = AffineSplineMotion.bezier([np.eye(4)[:3], np.diag([1.0, -1.0, 1.0, 1.0])[:3]])  # det A(t) <= 0 from t = 1/2
+    assert not rigidifiable(flip, fps=2) and not rigidifiable(flip, fps=3)
+    half_turn = AffineSplineMotion.bezier([np.eye(4)[:3], np.diag([-1.0, -1.0, 1.0, 1.0])[:3]])  # det A(1/2) = 0
+    assert not rigidifiable(half_turn, fps=2) and rigidifiable(half_turn, fps=3)
+    for motion, fps in ((flip, 3), (half_turn, 2), (half_turn, 3), (random_motion(14), 24)):
+        try:
+            rigidify(motion)(frame_times(motion.domain, fps)[1])
+        except InputError:
+            assert not rigidifiable(motion, fps)
+        else:
+            assert rigidifiable(motion, fps)
+    with pytest.raises(ValueError, match="to be a motion"):
+        rigidifiable(object())

@@ -10,7 +10,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
@@ -22,65 +21,23 @@ from .errors import ComputationError, InputError
 from .io import (
     Scene,
     check_not_input,
+    frame_times,
     load_motion,
     load_motion_with_info,
     load_scene,
-    sample_times,
     samples_to_text,
-    save_keyframes,
     save_motion,
     write_atomic,
 )
 from .objectives import Objective
-from .pipeline import INSERTIONS, REFINEMENTS, DistortionResult, Stage, minimize_distortion
+from .pipeline import INSERTIONS, REFINEMENTS, Stage, minimize_distortion
+from .results import keyframe_error, motion_info, stage_table
 from .rigidity import Rigidity
+
+__all__ = ["build_parser", "main"]
 
 # Above this many keyframes `optimize` shows a progress bar (unless --quiet).
 _PROGRESS_FROM = 200
-
-
-def _ratio(value: float, bound: float) -> str:
-    return f"{value / bound:.4f}" if bound > 0 else "— (bound 0)"
-
-
-def _stage_table(stages: tuple[Stage, ...], indent: str = "  ") -> str:
-    lines = [
-        f"{indent}{'stage':<24} {'knots':>5} {'deg':>3} {'value':>12} {'bound':>12} {'ratio':>12} {'newton':>6} {'ms':>7}"
-    ]
-    for s in stages:
-        lines.append(
-            f"{indent}{s.action:<24} {s.knots:>5} {s.degree:>3} {s.value:>12.6g} {s.lower_bound:>12.6g} "
-            f"{_ratio(s.value, s.lower_bound):>12} {s.iterations:>6} {s.seconds * 1e3:>7.1f}"
-        )
-    return "\n".join(lines)
-
-
-def _keyframe_error(result: DistortionResult, scene_keys) -> float:
-    return float(np.max(np.abs(result.motion(result.times) - scene_keys.matrices)))
-
-
-def _motion_info(result: DistortionResult, options: dict[str, Any]) -> dict[str, Any]:
-    return {
-        "objective": repr(result.objective),
-        "options": options,
-        "value": result.value,
-        "initial_value": result.initial_value,
-        "lower_bound": result.lower_bound,
-        "keyframe_times": result.times.tolist(),
-        "stages": [
-            dict(
-                action=s.action,
-                knots=s.knots,
-                degree=s.degree,
-                value=s.value,
-                lower_bound=s.lower_bound,
-                iterations=s.iterations,
-                converged=s.converged,
-                seconds=s.seconds,
-            )
-            for s in result.stages
-        ],
-    }
 
 
 # --- shared option groups ---------------------------------------------------------------
@@ -208,16 +165,14 @@ def _command_optimize(args: argparse.Namespace) -> int:
     )
     result = minimize_distortion(scene.keyframes, _objective(args, scene), callback=progress, **options)
     recorded = {k: v for k, v in options.items() if k not in ("energy_points", "energy_masses")}
-    save_motion(result.motion, args.output, info=_motion_info(result, recorded), inputs=[args.keyframes])
-    error = _keyframe_error(result, scene.keyframes)
+    save_motion(result.motion, args.output, info=motion_info(result, recorded), inputs=[args.keyframes])
+    error = keyframe_error(result, scene.keyframes)
     if args.json:
         print(
-            json.dumps(
-                {"output": str(args.output), "keyframe_error": error, **_motion_info(result, recorded)}, indent=1
-            )
+            json.dumps({"output": str(args.output), "keyframe_error": error, **motion_info(result, recorded)}, indent=1)
         )
     elif not args.quiet:
-        print(_stage_table(result.stages, ""))
+        print(stage_table(result.stages, ""))
         print(f"keyframes met to {error:.1e}; motion written to {args.output}")
     return 0
 
@@ -371,7 +326,7 @@ def _command_sample(args: argparse.Namespace) -> int:
     motion = load_motion(args.motion)
     if args.fps is None and args.count is None:
         raise InputError("give --fps or --count")
-    times = sample_times(motion.domain, fps=args.fps, count=args.count)
+    _, times = frame_times(motion.domain, args.fps, count=args.count)
     write_atomic(args.output, samples_to_text(times, motion(times), suffix), inputs=[args.motion])
     print(f"{times.size} frames written to {args.output}")
     return 0
@@ -383,84 +338,10 @@ def _command_examples(args: argparse.Namespace) -> int:
     return 0
 
 
-def _parameterization_report(ex: examples.Example) -> str:
-    """The path of the shape's centre under uniform and under centripetal parameters."""
-    from .measures import path_report
-
-    centre = ex.shape.points().mean(axis=0)
-    parts = []
-    for times in ("uniform", "centripetal"):
-        motion = minimize_distortion(ex.keyframes, ex.objective, **{**ex.options, "times": times}).motion
-        numbers = path_report(motion, ex.keyframes, centre)
-        parts.append(
-            f"{times}: path {numbers['length_ratio']:.3f}× the keyframe polygon, overshoot {numbers['overshoot']:.3f}"
-        )
-    return "; ".join(parts)
-
-
 def _command_demo(args: argparse.Namespace) -> int:
-    from . import baselines
-    from .export import export_bundle
-    from .plotting import animate, inner_products_figure, save_figure, snapshot_figure
+    from .demo import run
 
-    out = Path(args.output)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"--output {out} exists and is not a folder")
-    out.mkdir(parents=True, exist_ok=True)
-    names = args.examples or list(examples.names())
-    rows = []
-    for name in names:
-        ex = examples.get(name)
-        started = time.perf_counter()
-        result = minimize_distortion(ex.keyframes, ex.objective, **ex.options)
-        seconds = time.perf_counter() - started
-        error = _keyframe_error(result, ex.keyframes)
-        keys = ex.keyframes.with_times(result.times)
-        save_keyframes(Scene(keys, shape=ex.shape), out / f"{name}-keyframes.json")
-        options = {k: v for k, v in ex.options.items() if k != "energy_points"}
-        save_motion(result.motion, out / f"{name}-motion.json", info=_motion_info(result, options))
-        compared = {"optimised": result.motion, "initial": result.initial}
-        try:
-            compared["polar (Shoemake–Duff)"] = baselines.polar(keys)
-        except ValueError:
-            pass
-        save_figure(
-            inner_products_figure(compared, times=result.times, title=f"{name}: inner products of the unit axes"),
-            out / f"{name}-inner-products.png",
-        )
-        save_figure(
-            snapshot_figure(result.motion, ex.shape, keyframes=keys, times=result.times, title=f"{name}: {ex.title}"),
-            out / f"{name}-snapshot.png",
-        )
-        if not args.no_export:
-            export_bundle(result.motion, ex.shape, out, name, info=_motion_info(result, options))
-        if name in args.animate:
-            animate(
-                result.motion,
-                ex.shape,
-                out / f"{name}.gif",
-                keyframes=keys,
-                times=result.times,
-                title=f"{name}: optimised motion",
-            )
-        rows.append((ex, result, seconds, error))
-        if not args.quiet:
-            print(f"\n{ex.name}: {ex.title}")
-            print(_stage_table(result.stages))
-            print(f"  keyframes met to {error:.1e}; {seconds * 1e3:.0f} ms; paper: {ex.claim}")
-            if ex.options.get("times") == "centripetal":
-                print("  " + _parameterization_report(ex))
-    lines = [
-        "| example | keyframes | dim | initial | optimised | lower bound | ratio | keyframe error | time (ms) |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
-    ]
-    for ex, result, seconds, error in rows:
-        lines.append(
-            f"| {ex.name} | {len(ex.keyframes)} | {ex.keyframes.dim} | {result.initial_value:.6g} | {result.value:.6g} "
-            f"| {result.lower_bound:.6g} | {_ratio(result.value, result.lower_bound)} | {error:.1e} | {seconds * 1e3:.0f} |"
-        )
-    summary = write_atomic(out / "summary.md", "\n".join(lines) + "\n")
-    print(f"\nFigures, motions and the summary table ({summary}) written to {out}/")
+    run(args.output, args.examples or None, animate=args.animate, export=not args.no_export, quiet=args.quiet)
     return 0
 
 
@@ -475,17 +356,8 @@ def _add_figure_options(p: argparse.ArgumentParser, motion_help: str) -> None:
     p.add_argument("--title", help="figure title")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of the ``affmotion`` command."""
-    parser = argparse.ArgumentParser(
-        prog="affmotion",
-        description="Smooth, low-distortion affine spline motions through keyframes (Hyun, Jüttler, Kim 2002).",
-    )
-    parser.add_argument("--version", action="version", version=f"affmotion {__version__}")
-    parser.add_argument("--debug", action="store_true", help="show the full traceback of an error")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    sub.required = True
-
+def _add_optimize_parser(sub: argparse._SubParsersAction) -> None:
+    """The ``optimize`` subcommand."""
     p = sub.add_parser(
         "optimize",
         help="optimise a motion through keyframes",
@@ -498,6 +370,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the stages and values as JSON")
     p.set_defaults(run=_command_optimize)
 
+
+def _add_compare_parser(sub: argparse._SubParsersAction) -> None:
+    """The ``compare`` subcommand."""
     p = sub.add_parser(
         "compare",
         help="compare the optimised motion with the baselines",
@@ -509,6 +384,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_method_options(p)
     p.set_defaults(run=_command_compare)
 
+
+def _add_plot_parser(sub: argparse._SubParsersAction) -> None:
+    """The ``plot`` subcommand."""
     p = sub.add_parser(
         "plot",
         help="plot the inner products of the test vectors (paper FIG. 1(d)–4)",
@@ -532,17 +410,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--title", help="figure title")
     p.set_defaults(run=_command_plot)
 
+
+def _add_snapshot_parser(sub: argparse._SubParsersAction) -> None:
+    """The ``snapshot`` subcommand."""
     p = sub.add_parser("snapshot", help="the object at several instants along its path (paper style)")
     _add_figure_options(p, "motion file")
     p.add_argument("--count", type=int, default=9, help="instants to draw (default 9)")
     p.set_defaults(run=_command_snapshot)
 
+
+def _add_animate_parser(sub: argparse._SubParsersAction) -> None:
+    """The ``animate`` subcommand."""
     p = sub.add_parser("animate", help="an animation of the object moving (.gif, or .mp4 with affmotion[mp4])")
     _add_figure_options(p, "motion file")
     p.add_argument("--fps", type=float, default=24.0, help="frames per second (default 24)")
     p.add_argument("--duration", type=float, default=4.0, help="seconds (default 4)")
     p.set_defaults(run=_command_animate)
 
+
+def _add_export_parser(sub: argparse._SubParsersAction) -> None:
+    """The ``export`` subcommand."""
     p = sub.add_parser(
         "export",
         help="export for other tools: .3dm (exact NURBS), .obj/.ply/.stl, .usda/.usdc/.usd, .glb/.gltf",
@@ -570,6 +457,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(run=_command_export)
 
+
+def _add_sample_parser(sub: argparse._SubParsersAction) -> None:
+    """The ``sample`` subcommand."""
     p = sub.add_parser("sample", help="write per-frame homogeneous matrices as CSV or JSON")
     p.add_argument("motion", help="motion file")
     p.add_argument("-o", "--output", required=True, help="file to write: .csv or .json")
@@ -578,9 +468,15 @@ def build_parser() -> argparse.ArgumentParser:
     how.add_argument("--count", type=int, help="this many frames, evenly spaced, ends included")
     p.set_defaults(run=_command_sample)
 
+
+def _add_examples_parser(sub: argparse._SubParsersAction) -> None:
+    """The ``examples`` subcommand."""
     p = sub.add_parser("examples", help="list the built-in examples")
     p.set_defaults(run=_command_examples)
 
+
+def _add_demo_parser(sub: argparse._SubParsersAction) -> None:
+    """The ``demo`` subcommand."""
     p = sub.add_parser(
         "demo",
         help="optimise the built-in examples; write figures, motions and a summary",
@@ -601,6 +497,27 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("-q", "--quiet", action="store_true", help="print only where the output went")
     p.set_defaults(run=_command_demo)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``affmotion`` command."""
+    parser = argparse.ArgumentParser(
+        prog="affmotion",
+        description="Smooth, low-distortion affine spline motions through keyframes (Hyun, Jüttler, Kim 2002).",
+    )
+    parser.add_argument("--version", action="version", version=f"affmotion {__version__}")
+    parser.add_argument("--debug", action="store_true", help="show the full traceback of an error")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    _add_optimize_parser(sub)
+    _add_compare_parser(sub)
+    _add_plot_parser(sub)
+    _add_snapshot_parser(sub)
+    _add_animate_parser(sub)
+    _add_export_parser(sub)
+    _add_sample_parser(sub)
+    _add_examples_parser(sub)
+    _add_demo_parser(sub)
     return parser
 
 
