@@ -35,6 +35,9 @@ class Assembly:
         What to accumulate besides the value.
     entries : array-like of int, optional
         Sorted entries to keep in the Hessian blocks (default all D).
+    gauss_newton : bool, default False
+        Objectives that are sums of squares of residuals r leave out the
+        part Σ r ∇²r of their Hessians: a positive semidefinite Hessian.
 
     Attributes
     ----------
@@ -54,8 +57,10 @@ class Assembly:
         gradient: bool = True,
         hessian: bool = True,
         entries: np.ndarray | None = None,
+        gauss_newton: bool = False,
     ) -> None:
         n, d, cols = motion.coefficients.shape
+        self.gauss_newton = gauss_newton
         p = motion.degree
         self.motion = motion
         self.entries = np.arange(d * cols) if entries is None else np.asarray(entries)

@@ -13,6 +13,8 @@ No API promise: shapes as documented.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import scipy.linalg as la
 from scipy.linalg import lapack
@@ -37,8 +39,10 @@ def shifted_cholesky(
     shift : ndarray, shape (N,)
         The starting τ (not changed).
     floor : ndarray, shape (N,)
-        Positive: where pivot k fails, τ on the window [k − u, k + u] (as far
-        as it is not factored yet) becomes max(4 τ, floor).
+        Positive: where pivot k fails for the j-th time, τ on the window
+        [k − u, k + u] (as far as it is not factored yet) becomes at least
+        4^(j−1) · floor. Counting per pivot keeps the failures of neighbouring
+        pivots, whose windows overlap, from multiplying each other's shifts.
     segment : int, optional
         Columns per segment (at least u + 1 are used); default max(8 (u + 1), 256).
     max_failures : int
@@ -58,6 +62,7 @@ def shifted_cholesky(
     # A segment must hold at least u columns: the rows below it couple to its last u columns only.
     width = max(segment or max(8 * u1, 256), u1)
     tau = np.array(shift, dtype=float)
+    tries = np.zeros(size, dtype=int)
     factor = np.zeros_like(banded)
     failures = 0
     carry = None  # Schur correction (u × u) of the next segment's top-left block
@@ -79,7 +84,8 @@ def shifted_cholesky(
                 raise la.LinAlgError("The shifted Hessian stayed indefinite.")
             k = start + info - 1
             window = slice(max(start, k - u), min(size, k + u + 1))
-            tau[window] = np.maximum(4.0 * tau[window], floor[window])
+            tau[window] = np.maximum(tau[window], floor[window] * 4.0 ** tries[k])
+            tries[k] += 1
         factor[:, start:stop] = lower
         if stop < size:
             carry = _coupling(banded, lower, stop, u, factor)
@@ -87,21 +93,29 @@ def shifted_cholesky(
     return factor, tau, failures
 
 
+@functools.lru_cache(maxsize=64)
+def _triangle(count: int, u1: int) -> tuple[np.ndarray, np.ndarray]:
+    """Offsets and columns (offset, j) of the lower band entries of a count × count block (cached: read-only)."""
+    offset, j = np.meshgrid(np.arange(min(u1, count)), np.arange(count), indexing="ij")
+    keep = offset + j < count
+    offset, j = offset[keep], j[keep]
+    offset.setflags(write=False)
+    j.setflags(write=False)
+    return offset, j
+
+
 def _dense_lower(band: np.ndarray, first: int, count: int) -> np.ndarray:
     """The dense (count × count) lower triangle of band storage, columns first .. first + count − 1."""
+    offset, j = _triangle(count, band.shape[0])
     out = np.zeros((count, count))
-    for offset in range(min(band.shape[0], count)):
-        j = np.arange(count - offset)
-        out[j + offset, j] = band[offset, first + j]
+    out[j + offset, j] = band[offset, first + j]
     return out
 
 
 def _subtract_lower(trial: np.ndarray, block: np.ndarray) -> None:
-    """trial's top-left block (lower storage) −= block (dense, symmetric, u × u), in place."""
-    count = min(block.shape[0], trial.shape[1])
-    for offset in range(min(trial.shape[0], count)):
-        j = np.arange(count - offset)
-        trial[offset, j] -= block[j + offset, j]
+    """trial's top-left block (lower storage) −= block (dense, symmetric, c × c), in place."""
+    offset, j = _triangle(min(block.shape[0], trial.shape[1]), trial.shape[0])
+    trial[offset, j] -= block[j + offset, j]
 
 
 def _coupling(banded: np.ndarray, lower: np.ndarray, stop: int, u: int, factor: np.ndarray) -> np.ndarray:
@@ -110,22 +124,15 @@ def _coupling(banded: np.ndarray, lower: np.ndarray, stop: int, u: int, factor: 
     H21 L11ᵀ = L21 with L11 the segment factor's last u × u block: the rows
     below the segment touch no earlier column.
     """
-    size = banded.shape[1]
-    rows = min(u, size - stop)
+    rows = min(u, banded.shape[1] - stop)
     cols = min(u, lower.shape[1])
-    first = lower.shape[1] - cols
-    l11 = _dense_lower(lower, first, cols)
-    # H21[i, j] = H[stop + i, stop − cols + j], inside the band when (cols + i − j) <= u
+    l11 = _dense_lower(lower, lower.shape[1] - cols, cols)
+    # H21[i, j] = H[stop + i, stop − cols + j], inside the band where cols + i − j <= u
+    i, j = np.meshgrid(np.arange(rows), np.arange(cols), indexing="ij")
+    offset = cols + i - j
+    keep = offset <= u
     h21 = np.zeros((rows, cols))
-    for i in range(rows):
-        j = np.arange(cols)
-        offset = cols + i - j
-        keep = offset <= u
-        h21[i, keep] = banded[offset[keep], stop - cols + j[keep]]
+    h21[keep] = banded[offset[keep], stop - cols + j[keep]]
     l21 = la.solve_triangular(l11, h21.T, lower=True, check_finite=False).T
-    for i in range(rows):
-        j = np.arange(cols)
-        offset = cols + i - j
-        keep = offset <= u
-        factor[offset[keep], stop - cols + j[keep]] = l21[i, keep]
+    factor[offset[keep], stop - cols + j[keep]] = l21[keep]
     return l21 @ l21.T

@@ -27,10 +27,10 @@ from typing import NamedTuple
 import numpy as np
 import scipy.linalg as la
 from numpy.typing import ArrayLike
-from scipy.linalg import lapack
 from threadpoolctl import threadpool_limits
 
 from . import _bspline
+from ._banded import shifted_cholesky
 from ._validation import check_positive_int
 from .errors import InputError
 from .keyframes import Keyframes
@@ -78,44 +78,6 @@ class OptimizationResult:
     message: str
     history: tuple[float, ...] = field(repr=False)
     gradient_history: tuple[float, ...] = field(repr=False)
-
-
-def _locally_shifted_cholesky(banded: np.ndarray, max_attempts: int = 100_000):
-    """Cholesky factor of H + diag(τ), τ nonzero only where H is indefinite.
-
-    LAPACK reports the first pivot at which the factorisation breaks down;
-    the diagonal is raised in a window of one bandwidth around it (from
-    1e-3 of the local diagonal, four times more at each repeated failure
-    there), and the factorisation tried again.
-    Regions where H is positive definite keep the exact Newton model (and its
-    quadratic convergence) while others get a Levenberg–Marquardt step: a
-    global shift would slow every region to the pace of the worst one.
-
-    Returns
-    -------
-    factor : ndarray, like ``banded``
-    shifted : int
-        Number of diagonal entries that were raised.
-    """
-    u = banded.shape[0] - 1
-    size = banded.shape[1]
-    diag = banded[0]
-    typical = float(np.max(np.abs(diag))) if size else 1.0
-    shift = np.zeros(size)
-    for _ in range(max_attempts):
-        trial = banded.copy()
-        trial[0] += shift
-        factor, info = lapack.dpbtrf(trial, lower=1)
-        if info == 0:
-            return factor, int(np.count_nonzero(shift))
-        if info < 0:  # pragma: no cover - argument error, cannot happen for our arrays
-            raise la.LinAlgError(f"dpbtrf argument {-info} is invalid")
-        k = info - 1
-        window = slice(max(0, k - u), min(size, k + u + 1))
-        local = float(np.max(np.abs(diag[window])))
-        floor = 1e-3 * max(local, 1e-12 * typical, 1e-300)
-        shift[window] = np.maximum(4.0 * shift[window], floor)
-    raise la.LinAlgError("The locally shifted Hessian stayed indefinite.")
 
 
 def optimize(
@@ -259,30 +221,89 @@ def _regional_step(problem, current, spans_poly, direction, gradient, damping):
     return None
 
 
+class _Damping:
+    """Levenberg–Marquardt damping μ per control point, kept from one Newton iteration to the next.
+
+    The Hessian gets ``μ · |H_ii|`` on its diagonal, control point by control
+    point. Where the factorisation meets a pivot that is not positive, the
+    shift there grows (×4, from 1e-5) until it is; after each step, a region
+    whose quadratic model predicted its actual change well (the quartic's
+    c1 + c2 against c1 + … + c4, span by span) has μ divided by 10, and μ
+    below 1e-7 becomes 0 — the exact Newton step, and quadratic convergence,
+    come back there — while a region whose model was poor gets max(4 μ, 1e-5).
+    A few hard regions thus never slow down the others.
+    """
+
+    FLOOR, GROW, SHRINK, OFF, RETRY = 1e-5, 4.0, 0.1, 1e-4, 16.0
+
+    def __init__(self, problem: ReducedProblem) -> None:
+        self.owner = problem.control_points()  # control point of each unknown
+        self.mu = np.zeros(problem.constraints.n)
+
+    def factor(self, banded: np.ndarray) -> tuple[np.ndarray, bool]:
+        """Cholesky factor of the damped Hessian, and whether it was damped at all."""
+        diag = np.abs(banded[0])
+        scale = np.maximum(diag, 1e-12 * float(diag.max(initial=0.0)) + np.finfo(float).tiny)
+        factor, tau, _ = shifted_cholesky(banded, self.mu[self.owner] * scale, self.FLOOR * scale)
+        # What the factorisation had to add stays until the model says it is not needed.
+        np.maximum.at(self.mu, self.owner, tau / scale)
+        return factor, bool(np.any(tau))
+
+    @staticmethod
+    def poor_spans(spans_poly: np.ndarray) -> np.ndarray:
+        """Spans whose quadratic model (c1 + c2) missed their actual change by more than a quarter."""
+        model = spans_poly[:, 0] + spans_poly[:, 1]
+        error = np.abs(spans_poly[:, 2] + spans_poly[:, 3])
+        # A span whose change is a negligible part of the whole cannot hold the step back.
+        return (error > 0.25 * np.abs(model)) & (error > 1e-6 * float(np.abs(model).sum()))
+
+    def _control_points(self, current: AffineSplineMotion, spans: np.ndarray) -> np.ndarray:
+        p = current.degree
+        marked = np.zeros(self.mu.size, dtype=bool)
+        for a in range(p + 1):
+            marked[spans - p + a] = True
+        return marked
+
+    def tighten(self, current: AffineSplineMotion, poor: np.ndarray) -> None:
+        """Raise μ where the model was poor, for another try at this iteration's step."""
+        spans = _bspline.nonempty_spans(current.knots, current.degree)[poor]
+        bad = self._control_points(current, spans)
+        self.mu[bad] = np.maximum(self.RETRY * self.mu[bad], self.FLOOR * self.RETRY)
+
+    def update(self, current: AffineSplineMotion, poor: np.ndarray) -> None:
+        """After a step: μ shrinks where the model was good and grows where it was poor."""
+        spans = _bspline.nonempty_spans(current.knots, current.degree)[poor]
+        bad = self._control_points(current, spans)
+        self.mu = np.where(bad, np.maximum(self.GROW * self.mu, self.FLOOR), self.SHRINK * self.mu)
+        self.mu[self.mu < self.OFF] = 0.0
+
+
 def _newton(problem: ReducedProblem, max_iter: int, tol: float, damping: float) -> OptimizationResult:
     x = problem.x0.copy()
-    evaluation = problem.evaluate(x)
+    evaluation = problem.evaluate(x, gauss_newton=_GAUSS_NEWTON > 0)
     history = [evaluation.value]
     grad_history: list[float] = []
     message, converged, iterations = "reached max_iter", False, 0
+    regions = _Damping(problem)
     while True:
         gradient = evaluation.gradient
         grad_history.append(float(np.linalg.norm(gradient)))
-        stop = _stopping_rule(problem, x, gradient, grad_history, tol)
+        gauss_newton = iterations < _GAUSS_NEWTON
+        stop = _stopping_rule(problem, x, gradient, grad_history, history, tol, gauss_newton)
         if stop is not None:
-            converged, message = True, stop
+            converged, message = stop.converged, stop.message
             break
         if iterations >= max_iter:
             break
-        # At the rounding floor of the line search, call it converged if the gradient fell far enough.
-        found = _newton_step(problem, x, evaluation, damping, near=grad_history[-1] <= 1e-6 * grad_history[0])
+        found = _newton_step(problem, x, evaluation, damping, regions, gauss_newton)
         if isinstance(found, _Stop):
-            converged, message = found.converged, found.message
+            # At the rounding floor of the line search, call it converged if the gradient fell far enough.
+            converged, message = found.converged or grad_history[-1] <= 1e-6 * grad_history[0], found.message
             break
         step, decrease = found
         x = x + step
         iterations += 1
-        evaluation = problem.evaluate(x)
+        evaluation = problem.evaluate(x, gauss_newton=iterations < _GAUSS_NEWTON)
         # The accumulated changes are more accurate than a fresh evaluation near the optimum.
         history.append(float(history[-1] + decrease))
     return OptimizationResult(
@@ -299,40 +320,66 @@ def _newton(problem: ReducedProblem, max_iter: int, tol: float, damping: float) 
     )
 
 
-def _stopping_rule(problem, x, gradient, grad_history, tol) -> str | None:
-    """Why to stop before the next step (converged), or None to go on."""
-    gnorm = grad_history[-1]
-    if gradient.size == 0 or gnorm <= tol * grad_history[0] or gnorm == 0.0:
-        return "reduced gradient below tolerance"
-    # What rounding alone leaves in a gradient of this size of problem:
-    # the Hessian's scale times the unknowns' scale times a few eps.
-    banded = problem.banded_hessian(x)
-    noise = 100 * np.finfo(float).eps * float(np.max(np.abs(banded[0]))) * max(1.0, float(np.max(np.abs(x))))
-    if gnorm <= noise:
-        return "reduced gradient at rounding level"
-    return None
-
-
 class _Stop(NamedTuple):
     message: str
     converged: bool
 
 
-def _newton_step(problem, x, evaluation, damping, near: bool) -> tuple[np.ndarray, float] | _Stop:
-    """(step, decrease) of one damped Newton step, or why there is none."""
-    try:
-        factor, shifted = _locally_shifted_cholesky(problem.banded_hessian(x))
-    except la.LinAlgError:
-        return _Stop("the Hessian could not be made positive definite", False)
+def _stopping_rule(problem, x, gradient, grad_history, history, tol, gauss_newton) -> _Stop | None:
+    """Why to stop before the next step, or None to go on."""
+    gnorm = grad_history[-1]
+    if gradient.size == 0 or gnorm <= tol * grad_history[0] or gnorm == 0.0:
+        return _Stop("reduced gradient below tolerance", True)
+    # What rounding alone leaves in a gradient of this size of problem:
+    # the Hessian's scale times the unknowns' scale times a few eps.
+    banded = problem.banded_hessian(x, gauss_newton)
+    noise = 100 * _EPS * float(np.max(np.abs(banded[0]))) * max(1.0, float(np.max(np.abs(x))))
+    if gnorm <= noise:
+        return _Stop("reduced gradient at rounding level", True)
+    # Steps that no longer change the value beyond its rounding are not worth taking.
+    if len(history) > _STALL and history[-1 - _STALL] - history[-1] <= 10 * _STALL * _EPS * abs(history[-1]):
+        return _Stop(f"value unchanged to rounding over {_STALL} steps", gnorm <= 1e-6 * grad_history[0])
+    return None
+
+
+_EPS = np.finfo(float).eps
+_STALL = 3
+# Steps with the Gauss–Newton Hessian (positive semidefinite: no shift needed) before the exact one.
+_GAUSS_NEWTON = 3
+# Solves again with more damping where the model was poor, per Newton step.
+_RETRIES = 3
+
+
+def _newton_step(problem, x, evaluation, damping, regions: _Damping, gauss_newton: bool):
+    """(step, decrease) of one damped Newton step, or a _Stop saying why there is none.
+
+    Where the quartic along the step says that a region's quadratic model was
+    poor, that region's damping is raised and the step solved again (a
+    factorisation and a step polynomial, no new assembly), a few times at
+    most: hard regions then take short steps of their own, and the others the
+    full Newton step.
+    """
+    banded = problem.banded_hessian(x, gauss_newton)
     gradient = evaluation.gradient
-    direction = -la.cho_solve_banded((factor, True), gradient, check_finite=False)
-    slope = float(gradient @ direction)
-    if -slope <= np.finfo(float).eps * abs(evaluation.value):
-        # The decrease still to be had is below the rounding of the value itself.
-        return _Stop("Newton decrement at rounding level", True)
     current = evaluation.motion
-    spans_poly = problem.objective.step_polynomial(current, problem.full_step(direction))
-    alpha, decrease = _line_search(spans_poly.sum(axis=0), slope, damping, extrapolate=shifted > 0)
+    for attempt in range(_RETRIES + 1):
+        try:
+            factor, shifted = regions.factor(banded)
+        except la.LinAlgError:
+            return _Stop("the Hessian could not be made positive definite", False)
+        direction = -la.cho_solve_banded((factor, True), gradient, check_finite=False)
+        slope = float(gradient @ direction)
+        if -slope <= _EPS * abs(evaluation.value):
+            # The decrease still to be had is below the rounding of the value itself; with a damped
+            # Hessian that says less about the undamped one, so only then is it convergence.
+            return _Stop("Newton decrement at rounding level", not (shifted or gauss_newton))
+        spans_poly = problem.objective.step_polynomial(current, problem.full_step(direction))
+        poor = regions.poor_spans(spans_poly)
+        alpha, decrease = _line_search(spans_poly.sum(axis=0), slope, damping, extrapolate=shifted)
+        if (alpha is not None and alpha >= 0.5 * damping) or not poor.any() or attempt == _RETRIES:
+            break
+        regions.tighten(current, poor)
+    regions.update(current, poor)
     step = None if alpha is None else alpha * direction
     if alpha is None or alpha < damping:
         # Some region wants a shorter step than the others: try damping
@@ -341,5 +388,5 @@ def _newton_step(problem, x, evaluation, damping, near: bool) -> tuple[np.ndarra
         if regional is not None and (decrease is None or regional[1] < decrease):
             step, decrease = regional
     if step is None:
-        return _Stop("line search found no decrease (rounding floor)", near)
+        return _Stop("line search found no decrease (rounding floor)", False)
     return step, decrease

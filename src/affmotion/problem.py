@@ -114,7 +114,7 @@ class ReducedProblem:
         self._shape = (constraints.n_free, int(active.sum()))
         self._x0 = constraints.free_values(self._base).ravel()
         self._x0.setflags(write=False)
-        self._cache: tuple[bytes, bool, Assembly] | None = None
+        self._cache: tuple[bytes, tuple[bool, bool], Assembly] | None = None
         self._banded: tuple[Assembly, np.ndarray] | None = None
 
     # --- what the problem is ---------------------------------------------------------
@@ -156,21 +156,23 @@ class ReducedProblem:
 
     # --- values and derivatives ------------------------------------------------------
 
-    def evaluate(self, x: ArrayLike, hessian: bool = True) -> Evaluation:
+    def evaluate(self, x: ArrayLike, hessian: bool = True, gauss_newton: bool = False) -> Evaluation:
         """Value and gradient at ``x``; with ``hessian`` the same assembly also holds the Hessian
-        that :meth:`banded_hessian` then reduces without assembling again."""
-        acc = self._assemble(x, hessian)
+        (of that ``gauss_newton`` kind) that :meth:`banded_hessian` then reduces without assembling again."""
+        acc = self._assemble(x, hessian, gauss_newton)
         n = acc.gradient.shape[0]
         gradient = self._constraints.reduce_gradient(acc.gradient.reshape(n, -1)).ravel()
         return Evaluation(acc.value, gradient, acc.motion)
 
-    def banded_hessian(self, x: ArrayLike) -> np.ndarray:
+    def banded_hessian(self, x: ArrayLike, gauss_newton: bool = False) -> np.ndarray:
         """The reduced Hessian in LAPACK lower banded storage, shape (u + 1, N).
 
         ``banded[i - j, j] = H[i, j]`` for i >= j, ready for
-        ``scipy.linalg.cholesky_banded(banded, lower=True)``.
+        ``scipy.linalg.cholesky_banded(banded, lower=True)``. With
+        ``gauss_newton`` the part of the Hessian that the residuals' own
+        curvature contributes is left out, which makes it positive semidefinite.
         """
-        acc = self._assemble(x, True)
+        acc = self._assemble(x, True, gauss_newton)
         if self._banded is None or self._banded[0] is not acc:
             self._banded = (acc, self._constraints.reduce_hessian(acc.blocks)[0])
         return self._banded[1]
@@ -201,15 +203,18 @@ class ReducedProblem:
         :meth:`~affmotion.Objective.step_polynomial`."""
         return self._objective.step_polynomial(self.motion_at(x), self.full_step(step))
 
-    def _assemble(self, x: ArrayLike, hessian: bool) -> Assembly:
+    def _assemble(self, x: ArrayLike, hessian: bool, gauss_newton: bool = False) -> Assembly:
         # Optimisers ask for value, gradient and Hessian at the same point in
         # separate calls: keep the last assembly.
         key = np.asarray(x, dtype=float).tobytes()
-        if self._cache is not None and self._cache[0] == key and (self._cache[1] or not hessian):
+        kind = (hessian, gauss_newton) if hessian else (False, False)
+        if self._cache is not None and self._cache[0] == key and (self._cache[1] == kind or not hessian):
             return self._cache[2]
-        acc = Assembly(self.motion_at(x), gradient=True, hessian=hessian, entries=self._entries)
+        acc = Assembly(
+            self.motion_at(x), gradient=True, hessian=hessian, entries=self._entries, gauss_newton=gauss_newton
+        )
         self._objective.assemble(acc, 1.0)
-        self._cache = (key, hessian, acc)
+        self._cache = (key, kind, acc)
         return acc
 
 

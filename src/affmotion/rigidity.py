@@ -191,9 +191,10 @@ class Rigidity(Objective):
                 local[..., :d] = np.einsum("smga,ic,smgri->sarc", basis, q, z, optimize=True)
                 acc.add_gradient(data.spans, local)
             if acc.blocks is not None:
-                acc.add_hessian(data.spans, self._local_hessian(data, q, w, omega, phi_sym, partner), self._entries(d))
+                local = self._local_hessian(data, q, w, omega, phi_sym, partner, acc.gauss_newton)
+                acc.add_hessian(data.spans, local, self._entries(d))
 
-    def _local_hessian(self, data, q, w, omega, phi_sym, partner):
+    def _local_hessian(self, data, q, w, omega, phi_sym, partner, gauss_newton=False):
         S, m, _, n_local = data.basis.shape
         T, d = q.shape
         basis = data.basis[:, :, : self.order + 1]
@@ -205,6 +206,8 @@ class Rigidity(Objective):
             hessian = self._gauss_newton_unit_axes(bp.reshape(S, m, T, -1), w, omega, n_local, d)
         else:
             hessian = self._gauss_newton(bp, q, w, omega, n_local, d)
+        if gauss_newton:
+            return hessian.reshape(S, n_local, d * d, n_local, d * d)
         # Second-order part Σ Φ_ij ∇²g_ij = δ_rr' Σ_m Σ_α B_α,a B̃_α,b (qᵀ Φ̄ q)_cc'
         psi = np.einsum("ic,smij,je->smce", q, phi_sym, q, optimize=True)
         partner_basis = np.stack([c * data.basis[:, :, b] for _, b, c in self._pairs()], axis=2)
