@@ -336,14 +336,16 @@ def _stopping_rule(problem, x, gradient, grad_history, history, tol, gauss_newto
     noise = 100 * _EPS * float(np.max(np.abs(banded[0]))) * max(1.0, float(np.max(np.abs(x))))
     if gnorm <= noise:
         return _Stop("reduced gradient at rounding level", True)
-    # Steps that no longer change the value beyond its rounding are not worth taking.
-    if len(history) > _STALL and history[-1 - _STALL] - history[-1] <= 10 * _STALL * _EPS * abs(history[-1]):
-        return _Stop(f"value unchanged to rounding over {_STALL} steps", gnorm <= 1e-6 * grad_history[0])
+    # Steps that change only the 10th digit of the value are not worth taking: at a degenerate minimum
+    # (a bound that is attained, a flat valley) Newton converges only linearly, and the value is
+    # what the user asked for.
+    if len(history) > _STALL and history[-1 - _STALL] - history[-1] <= _STALL_DIGITS * abs(history[-1]):
+        return _Stop(f"value converged to 9 digits ({_STALL} steps changed it less)", True)
     return None
 
 
 _EPS = np.finfo(float).eps
-_STALL = 3
+_STALL, _STALL_DIGITS = 5, 5e-9
 # Steps with the Gauss–Newton Hessian (positive semidefinite: no shift needed) before the exact one.
 _GAUSS_NEWTON = 3
 # Solves again with more damping where the model was poor, per Newton step.

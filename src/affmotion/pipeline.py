@@ -29,6 +29,7 @@ from .keyframes import Keyframes
 from .motion import AffineSplineMotion
 from .objectives import Objective
 from .optimization import optimize
+from .problem import MAX_DEGREE
 from .rigidity import Rigidity
 
 __all__ = ["INSERTIONS", "REFINEMENTS", "DistortionResult", "Stage", "minimize_distortion"]
@@ -276,10 +277,10 @@ def minimize_distortion(
     >>> print(f"{result.initial_value:.2f} -> {result.value:.2f}, bound {result.lower_bound:.2f}")
     27.22 -> 16.56, bound 16.55
     """
-    objective, keys, weights = _checked(keyframes, objective, degree, times, refine, insert, energy)
     degree = check_positive_int(degree, "degree", minimum=1)
-    rounds = check_positive_int(knots_per_interval, "knots_per_interval") if refine != "none" else 0
     elevate = check_positive_int(elevate, "elevate")
+    objective, keys, weights = _checked(keyframes, objective, degree, elevate, times, refine, insert, energy)
+    rounds = check_positive_int(knots_per_interval, "knots_per_interval") if refine != "none" else 0
     runner = _Stages(keys, callback, dict(max_iter=max_iter, tol=tol, damping=damping))
     started = time.perf_counter()
     if len(keys) == 2:
@@ -313,7 +314,7 @@ def minimize_distortion(
     )
 
 
-def _checked(keyframes, objective, degree, times, refine, insert, energy):
+def _checked(keyframes, objective, degree, elevate, times, refine, insert, energy):
     """The objective (default R*), the keyframes with their times, and the energy weights; checked."""
     if not isinstance(keyframes, Keyframes):
         raise InputError(f"Expected `keyframes` to be Keyframes, got {type(keyframes).__name__}.")
@@ -324,6 +325,9 @@ def _checked(keyframes, objective, degree, times, refine, insert, energy):
     check_choice(refine, "refine", REFINEMENTS)
     check_choice(insert, "insert", INSERTIONS)
     degree = check_positive_int(degree, "degree", minimum=1)
+    top = degree + elevate
+    if top > MAX_DEGREE:
+        raise InputError(f"Expected a final degree (degree + elevate) <= {MAX_DEGREE}, got {top}.")
     weights = [] if energy is None else [float(w) for w in check_array(energy, "energy", ndim=1)]
     if any(w < 0 for w in weights):
         raise InputError("Expected non-negative `energy` weights.")

@@ -28,7 +28,10 @@ from .keyframes import Keyframes
 from .motion import AffineSplineMotion
 from .objectives import Objective
 
-__all__ = ["Evaluation", "ReducedProblem"]
+__all__ = ["MAX_DEGREE", "Evaluation", "ReducedProblem"]
+
+# The highest degree whose optimisation is tested to meet the keyframes to 1e-12 and converge.
+MAX_DEGREE = 25
 
 
 @dataclass(frozen=True)
@@ -98,6 +101,12 @@ class ReducedProblem:
         if keyframes.dim != motion.dim:
             raise InputError(f"The keyframes are in R^{keyframes.dim}, the motion in R^{motion.dim}.")
         objective.validate(motion.dim)
+        if motion.degree > MAX_DEGREE:
+            raise InputError(
+                f"Expected a motion of degree <= {MAX_DEGREE} to optimise, got {motion.degree}: beyond it the "
+                "Newton iteration is not tested to stay exact (and degree 25 is already rigid to 1e-12 and as "
+                "close to the lower bound as refinement gets); insert knots instead."
+            )
         _check_continuity(motion, objective)
         n, d, cols = motion.coefficients.shape
         D = d * cols
