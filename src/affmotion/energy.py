@@ -61,6 +61,12 @@ class Energy(Objective):
         if self.points.shape[1] != dim:
             raise InputError(f"The energy's test points are in R^{self.points.shape[1]}, the motion in R^{dim}.")
 
+    def normalized(self, linear: float, translation: float, time: float) -> tuple[Objective, float]:
+        # x = center + translation (v̂ + Â p linear / translation), d²/dt² = d²/dt̂² / time², dt = time dt̂
+        return Energy(self.points * (linear / translation), self.masses), 2.0 * np.log2(translation) - 3.0 * np.log2(
+            time
+        )
+
     def continuity(self) -> int:
         # ∫ |x''|² is finite only for C1 trajectories.
         return 1

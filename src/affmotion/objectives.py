@@ -128,6 +128,23 @@ class Objective:
     def validate(self, dim: int) -> None:
         """Raise InputError when the objective does not fit motions in R^dim."""
 
+    def normalized(self, linear: float, translation: float, time: float) -> tuple[Objective, float] | None:
+        """The objective in other units, and how it scales (see :mod:`affmotion.normalization`).
+
+        Parameters
+        ----------
+        linear, translation, time : float
+            The units: A = linear · Â, v = center + translation · v̂, t = start + time · t̂.
+
+        Returns
+        -------
+        (Objective, float) or None
+            f̂ and log₂ κ such that f = κ · f̂ of the motion in the new units;
+            None (the default) for an objective that cannot say, which is then
+            optimised in the units it was given.
+        """
+        return None
+
     # Linear combinations ------------------------------------------------------------
 
     def __mul__(self, factor: float) -> Objective:
@@ -205,6 +222,15 @@ class LinearCombination(Objective):
     def validate(self, dim: int) -> None:
         for _, objective in self.terms:
             objective.validate(dim)
+
+    def normalized(self, linear: float, translation: float, time: float) -> tuple[Objective, float] | None:
+        parts = [(w, o.normalized(linear, translation, time)) for w, o in self.terms if w]
+        if not parts or any(part is None for _, part in parts):
+            return None
+        logs = np.array([np.log2(w) + part[1] for w, part in parts])
+        # A whole power of two as the common factor: the units stay exact.
+        top = float(np.floor(logs.max()))
+        return LinearCombination(tuple((float(np.exp2(x - top)), part[0]) for x, (_, part) in zip(logs, parts))), top
 
     def __mul__(self, factor: float) -> Objective:
         factor = _check_factor(factor)

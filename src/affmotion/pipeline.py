@@ -27,6 +27,7 @@ from .errors import InputError
 from .interpolation import interpolate
 from .keyframes import Keyframes
 from .motion import AffineSplineMotion
+from .normalization import Normalization
 from .objectives import Objective
 from .optimization import optimize
 from .problem import MAX_DEGREE
@@ -59,6 +60,10 @@ class Stage:
     converged : bool
     seconds : float
         Wall time of the stage.
+    ratio : float
+        value / lower_bound, computed where neither over- nor underflows (see
+        :mod:`affmotion.normalization`): 1 is optimal, ``inf`` when the bound is
+        0 and the value is not.
     """
 
     action: str
@@ -69,6 +74,7 @@ class Stage:
     iterations: int
     converged: bool
     seconds: float
+    ratio: float = float("nan")
 
 
 @dataclass(frozen=True)
@@ -93,6 +99,11 @@ class DistortionResult:
         The final objective.
     keyframes : Keyframes
         The keyframes, with the parameters (``times``) that were used.
+
+    Values and bounds scale with the problem (R* of keyframes scaled by s by
+    s⁴) and may over- or underflow a float for extreme sizes; the motion and
+    :attr:`ratio` never do: the pipeline works in the problem's own units
+    (:mod:`affmotion.normalization`).
     """
 
     motion: AffineSplineMotion
@@ -111,10 +122,8 @@ class DistortionResult:
 
     @property
     def ratio(self) -> float:
-        """value / lower_bound: 1 is optimal; ``inf`` when the bound is 0 and the value is not."""
-        if self.lower_bound > 0:
-            return self.value / self.lower_bound
-        return 1.0 if self.value == 0 else float("inf")
+        """value / lower_bound of the last stage: 1 is optimal; ``inf`` when the bound is 0 and the value is not."""
+        return self.stages[-1].ratio
 
     @property
     def converged(self) -> bool:
@@ -281,16 +290,17 @@ def minimize_distortion(
     elevate = check_positive_int(elevate, "elevate")
     objective, keys, weights = _checked(keyframes, objective, degree, elevate, times, refine, insert, energy)
     rounds = check_positive_int(knots_per_interval, "knots_per_interval") if refine != "none" else 0
-    runner = _Stages(keys, callback, dict(max_iter=max_iter, tol=tol, damping=damping))
+    runner = _Stages(keys, objective, callback, dict(max_iter=max_iter, tol=tol, damping=damping))
+    work = runner.keyframes  # in the problem's own units; every motion below is too
     started = time.perf_counter()
-    if len(keys) == 2:
-        initial = AffineSplineMotion.bezier(keys.coefficients, domain=(keys.times[0], keys.times[1]))
+    if len(work) == 2:
+        initial = AffineSplineMotion.bezier(work.coefficients, domain=(work.times[0], work.times[1]))
         runner.record_start(initial, "linear", objective, started)
         motion = initial
         for p in range(2, degree + 1):
             motion = runner.run(motion.elevate_degree(), f"elevate to degree {p}", objective)
     else:
-        initial = interpolate(keys, degree, bc=bc)
+        initial = interpolate(work, degree, bc=bc)
         runner.record_start(initial, "interpolate", objective, started)
         motion = _insert_knots(runner, initial, objective, refine, rounds, insert)
     for _ in range(elevate):
@@ -303,11 +313,11 @@ def minimize_distortion(
             final = objective + w * term
             motion = runner.run(motion, f"energy weight {w:g}", final)
     return DistortionResult(
-        motion=motion,
+        motion=motion if runner.units.identity else runner.units.restore(motion),
         value=float(runner.stages[-1].value),
-        initial=initial,
-        initial_value=float(final(initial)),
-        lower_bound=runner.bound(final),
+        initial=initial if runner.units.identity else runner.units.restore(initial),
+        initial_value=runner.value(final, initial)[0],
+        lower_bound=runner.bound(final)[0],
         stages=tuple(runner.stages),
         objective=final,
         keyframes=keys,
@@ -340,39 +350,69 @@ def _checked(keyframes, objective, degree, elevate, times, refine, insert, energ
 
 
 class _Stages:
-    """Runs the Newton stages of one pipeline and records them (with each objective's bound, computed once)."""
+    """Runs the Newton stages of one pipeline in the problem's own units and records them in the user's.
 
-    def __init__(self, keyframes: Keyframes, callback: Callable[[Stage], None] | None, options: dict) -> None:
-        self.keyframes = keyframes
+    Each objective is normalised, and its bound computed, once.
+    """
+
+    def __init__(
+        self, keyframes: Keyframes, objective: Objective, callback: Callable[[Stage], None] | None, options: dict
+    ) -> None:
+        units = Normalization.of(keyframes)
+        if units.objective(objective) is None:  # an objective that cannot say how it scales
+            units = Normalization.none(keyframes.dim)
+        self.units = units
+        self.keyframes = keyframes if units.identity else units.keyframes(keyframes)
         self.callback = callback
         self.options = options
         self.stages: list[Stage] = []
-        self._bounds: dict[int, tuple[Objective, float]] = {}
+        self._goals: dict[int, tuple[Objective, Objective, float, float]] = {}
 
-    def bound(self, goal: Objective) -> float:
-        if id(goal) not in self._bounds:
-            self._bounds[id(goal)] = (goal, goal.lower_bound(self.keyframes))
-        return self._bounds[id(goal)][1]
+    def normalized(self, goal: Objective) -> tuple[Objective, float, float]:
+        """The goal in these units, log₂ κ, and its lower bound there."""
+        if id(goal) not in self._goals:
+            scaled, log_factor = self.units.objective(goal) or (goal, 0.0)
+            self._goals[id(goal)] = (goal, scaled, log_factor, scaled.lower_bound(self.keyframes))
+        return self._goals[id(goal)][1:]
 
-    def _record(self, stage: Stage) -> None:
+    def value(self, goal: Objective, motion: AffineSplineMotion) -> tuple[float, float]:
+        """The goal at a motion (in these units): in the user's units, and in these."""
+        scaled, log_factor, _ = self.normalized(goal)
+        value = scaled(motion)
+        return _scaled(value, log_factor), value
+
+    def bound(self, goal: Objective) -> tuple[float, float]:
+        """The goal's lower bound: in the user's units, and in these."""
+        _, log_factor, bound = self.normalized(goal)
+        return _scaled(bound, log_factor), bound
+
+    def _record(self, action, motion, goal, value, iterations, converged, started) -> None:
+        (bound, scaled_bound), log_factor = self.bound(goal), self.normalized(goal)[1]
+        seconds = time.perf_counter() - started
+        ratio = value / scaled_bound if scaled_bound > 0 else (1.0 if value == 0 else float("inf"))
+        stage = Stage(action, _knot_count(motion), motion.degree, _scaled(value, log_factor), bound, iterations,
+                      converged, seconds, ratio)  # fmt: skip
         self.stages.append(stage)
         if self.callback is not None:
             self.callback(stage)
 
     def record_start(self, motion: AffineSplineMotion, action: str, goal: Objective, started: float) -> None:
         """The start as a stage of no Newton steps; its time counts from ``started`` (perf_counter)."""
-        value, bound = goal(motion), self.bound(goal)
-        seconds = time.perf_counter() - started
-        self._record(Stage(action, _knot_count(motion), motion.degree, value, bound, 0, True, seconds))
+        self._record(action, motion, goal, self.value(goal, motion)[1], 0, True, started)
 
     def run(self, motion: AffineSplineMotion, action: str, goal: Objective) -> AffineSplineMotion:
         started = time.perf_counter()
-        result = optimize(motion, self.keyframes, goal, **self.options)
-        knots, degree = _knot_count(result.motion), result.motion.degree
-        seconds = time.perf_counter() - started
-        bound = self.bound(goal)
-        self._record(Stage(action, knots, degree, result.value, bound, result.iterations, result.converged, seconds))
+        scaled = self.normalized(goal)[0]
+        result = optimize(motion, self.keyframes, scaled, **self.options)
+        self._record(action, result.motion, goal, result.value, result.iterations, result.converged, started)
         return result.motion
+
+
+def _scaled(value: float, log_factor: float) -> float:
+    """value · 2^log_factor, inf or 0 where a float cannot hold it; exact for a whole log_factor."""
+    whole = np.floor(log_factor)
+    with np.errstate(over="ignore", under="ignore"):
+        return float(np.ldexp(value * np.exp2(log_factor - whole), int(np.clip(whole, -10_000, 10_000))))
 
 
 def _insert_knots(
@@ -380,6 +420,7 @@ def _insert_knots(
 ) -> AffineSplineMotion:
     """The rounds of knot insertion, Newton after each group of knots."""
     t = runner.keyframes.times
+    objective = runner.normalized(objective)[0]  # knots go where the objective in these units says
     order = _bisection_order(rounds)
     intervals = np.arange(t.size - 1)
     planned = _equidistributed_knots(initial, objective, t, rounds) if refine == "adaptive" and rounds else None

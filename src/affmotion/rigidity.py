@@ -97,6 +97,10 @@ class Rigidity(Objective):
         mask[dim] = False
         return mask
 
+    def normalized(self, linear: float, translation: float, time: float) -> tuple[Objective, float]:
+        # g = linear² ĝ, d/dt = d/dt̂ / time, dt = time dt̂
+        return self, 4.0 * np.log2(linear) + (1 - 2 * self.order) * np.log2(time)
+
     def continuity(self) -> int:
         # R* squares second derivatives of AᵀA: A must be C1. R needs only C0.
         return self.order - 1

@@ -1,0 +1,126 @@
+"""The optimiser on rough, badly scaled and badly placed data (issue: no silent garbage).
+
+Covariance: R* of keyframes scaled by s is s⁴ times theirs, for s from 1e-100 to
+1e100; a time offset or a translation of everything changes nothing. Rough
+keyframes (a random walk) converge in a bounded number of Newton steps; no
+optimisation ends above its start, and ``converged`` is true only when the
+stopping rule was met.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
+
+from affmotion import (
+    Energy,
+    InputError,
+    Keyframes,
+    Rigidity,
+    examples,
+    interpolate,
+    minimize_distortion,
+    optimize,
+)
+
+FIG3 = examples.get("fig3")
+BASE = minimize_distortion(FIG3.keyframes, FIG3.objective, **FIG3.options)
+
+
+def random_walk(count: int, seed: int = 0) -> Keyframes:
+    """Rough 3D keyframes: rotation vectors and translations random walks, stretches within ±10 %."""
+    rng = np.random.default_rng(seed)
+    rotations = Rotation.from_rotvec(np.cumsum(rng.normal(scale=0.25, size=(count, 3)), axis=0)).as_matrix()
+    stretch = rng.uniform(0.9, 1.1, size=(count, 3))
+    translation = np.cumsum(rng.normal(size=(count, 3)), axis=0)
+    return Keyframes(linear=rotations * stretch[:, None, :], translation=translation, times=np.arange(float(count)))
+
+
+@settings(max_examples=15, deadline=None)
+@given(exponent=st.floats(-100, 100))
+def test_results_are_covariant_under_scaling(exponent):
+    s = 10.0**exponent
+    keys = FIG3.keyframes.resolved()
+    scaled = Keyframes(linear=keys.linear * s, translation=keys.translation * s, times=keys.times)
+    result = minimize_distortion(scaled, FIG3.objective, **FIG3.options)
+    assert result.converged
+    assert result.ratio == pytest.approx(BASE.ratio, rel=1e-9)
+    np.testing.assert_allclose(result.motion.coefficients / s, BASE.motion.coefficients, rtol=0, atol=1e-9)
+    with np.errstate(over="ignore", under="ignore"):
+        expected = float(BASE.value * np.float64(s) ** 4)
+    if 1e-300 < expected < 1e300:  # s⁴ R* fits a float
+        assert result.value == pytest.approx(expected, rel=1e-9)
+        assert result.lower_bound == pytest.approx(BASE.lower_bound * s**4, rel=1e-9)
+    elif expected >= 1e300 or expected == 0:
+        assert result.value >= result.lower_bound >= min(expected, 1e300) or result.value == result.lower_bound == 0
+
+
+@pytest.mark.parametrize("offset", [10.0, 1e6, 1e15])
+def test_a_time_offset_changes_nothing(offset):
+    keys = FIG3.keyframes.resolved()
+    options = {k: v for k, v in FIG3.options.items() if k != "times"}
+    result = minimize_distortion(keys.with_times(keys.times + offset), FIG3.objective, **options)
+    assert result.value == pytest.approx(BASE.value, rel=1e-12)
+    assert result.ratio == pytest.approx(BASE.ratio, rel=1e-12)
+    assert result.motion.domain == (offset, offset + 3.0)
+
+
+@pytest.mark.parametrize("shift", [1e3, 1e9])
+def test_a_translation_of_everything_changes_nothing(shift):
+    ex = examples.get("fig5")  # R* + energy: the energy sees the translation
+    keys = ex.keyframes.resolved()
+    moved = Keyframes(linear=keys.linear, translation=keys.translation + shift, times=keys.times)
+    base = minimize_distortion(keys, ex.objective, **ex.options)
+    result = minimize_distortion(moved, ex.objective, **ex.options)
+    assert result.value == pytest.approx(base.value, rel=1e-9)
+    assert result.ratio == pytest.approx(base.ratio, rel=1e-9) and result.ratio >= 1.0
+
+
+def test_rough_keyframes_converge_in_a_bounded_number_of_steps():
+    result = minimize_distortion(random_walk(300), knots_per_interval=2)
+    for stage in result.stages[1:]:
+        assert stage.converged and stage.iterations <= 30, stage
+    assert 1.0 <= result.ratio < 1.02
+
+
+@settings(max_examples=12, deadline=None)
+@given(seed=st.integers(0, 2**16), order=st.sampled_from([1, 2]), energy=st.sampled_from([0.0, 0.3]))
+def test_never_above_the_start_and_converged_means_the_rule_was_met(seed, order, energy):
+    rng = np.random.default_rng(seed)
+    keys = random_walk(12, seed)
+    start = interpolate(keys).insert_knots(keys.times[:-1] + rng.uniform(0.2, 0.8, len(keys) - 1))
+    # a random start: the interpolating coefficients disturbed (optimize makes it interpolate first)
+    start = start.with_coefficients(start.coefficients + 0.3 * rng.normal(size=start.coefficients.shape))
+    objective = Rigidity(order=order) + energy * Energy(rng.normal(size=(3, 3)))
+    for max_iter in (2, 50):
+        result = optimize(start, keys, objective, max_iter=max_iter)
+        history = np.array(result.history)
+        assert np.all(np.diff(history) <= 0) and result.value <= result.initial_value
+        assert result.value == pytest.approx(objective(result.motion), rel=1e-9, abs=1e-12)
+        if result.converged:
+            assert result.message != "reached max_iter"
+            assert (
+                result.gradient_norm <= 1e-6 * result.initial_gradient_norm
+                or "rounding" in result.message
+                or "converged to 9 digits" in result.message
+            )
+        else:
+            assert result.iterations == max_iter or "could not" in result.message or "no decrease" in result.message
+
+
+def test_a_pipeline_is_converged_only_if_every_stage_is():
+    result = minimize_distortion(random_walk(40, 3), knots_per_interval=2, max_iter=2)
+    assert not all(stage.converged for stage in result.stages)
+    assert not result.converged
+
+
+def test_degrees_beyond_the_stable_ones_are_refused():
+    with pytest.raises(InputError, match="degree` <= 7 for interpolation"):
+        interpolate(FIG3.keyframes, 9)
+    with pytest.raises(InputError, match=r"final degree \(degree \+ elevate\) <= 25, got 51"):
+        minimize_distortion(examples.get("fig1").keyframes, degree=51)
+    with pytest.raises(InputError, match="degree <= 25 to optimise, got 26"):
+        optimize(BASE.motion.elevate_degree(23), FIG3.keyframes, Rigidity())
