@@ -230,7 +230,7 @@ def test_linear_and_translation_not_finite(bad):
 
 
 def test_non_numeric():
-    with pytest.raises(ValueError, match="`linear` to be a numeric array"):
+    with pytest.raises(ValueError, match=r"Expected `linear\[0\]\[0\]\[0\]` to be a real number, got 'a' \(a string\)"):
         Keyframes(linear=[[["a", "b"], ["c", "d"]]] * 2)
 
 
