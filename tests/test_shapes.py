@@ -259,7 +259,10 @@ CUBE = Shape.primitive("cube").to_dict(explicit=True)
             r"shape.polylines\[1\]: expected an array of shape \(N, 2\) with N >= 2, got shape \(1, 2\)",
         ),
         ({"polylines": [[[0, 0, 0], [1, 1, 1]]]}, r"shape.polylines\[0\]: .* got shape \(2, 3\)"),
-        ({"polylines": [[[0, 0], [1, "a"]]]}, r"shape.polylines\[0\]: expected an array of shape \(N, 2\)"),
+        (
+            {"polylines": [[[0, 0], [1, "a"]]]},
+            r"^shape.polylines\[0\]\[1\]\[1\]: expected a real number, got 'a' \(a string\)\.$",
+        ),
         ({"polylines": [[[0, 0], [1, float("nan")]]]}, r"shape.polylines\[0\]: expected finite coordinates"),
         (
             {"vertices": CUBE["vertices"], "triangles": [[0, 1, 9]]},
@@ -338,3 +341,74 @@ def test_constructor_errors_name_the_argument():
         Shape.primitive("cube", radius=1)
     with pytest.raises(ValueError, match=r"`resolution`: expected an integer >= 3, got 2"):
         Shape.primitive("sphere", resolution=2)
+
+
+def test_unknown_names_suggest_the_closest_known_one():
+    with pytest.raises(ValueError, match=r"`name`: expected one of .*, got 'Square' \(did you mean 'square'\?\)\.$"):
+        Shape.primitive("Square")
+    with pytest.raises(
+        ValueError, match=r"^shape\.raduis: unknown parameter of 'circle'; .* \(did you mean 'radius'\?\)\.$"
+    ):
+        Shape.from_dict({"primitive": "circle", "raduis": 1})
+    with pytest.raises(
+        ValueError, match=r"^shape: expected a field .*, got 'polyline' \(did you mean 'polylines'\?\)\.$"
+    ):
+        Shape.from_dict({"polyline": [[[0, 0], [1, 1]]]})
+
+
+def test_from_dict_may_ignore_unknown_fields_but_not_mixed_forms():
+    line = [[[0, 0], [1, 1]]]
+    assert Shape.from_dict({"polylines": line, "colour": "red"}, allow_unknown_fields=True) == Shape.from_polylines(
+        line
+    )
+    assert Shape.from_dict({"primitive": "circle", "raduis": 1}, allow_unknown_fields=True) == Shape.primitive("circle")
+    mesh = {**CUBE, "name": "x"}
+    assert Shape.from_dict(mesh, allow_unknown_fields=True) == Shape.from_dict(CUBE)
+    with pytest.raises(ValueError, match=r"unexpected field 'vertices' beside 'polylines'"):
+        Shape.from_dict({"polylines": line, "vertices": CUBE["vertices"]}, allow_unknown_fields=True)
+
+
+@pytest.mark.parametrize(
+    "data, message",
+    [
+        ({"polylines": [[[0, 0], [1, True]]]}, r"shape\.polylines\[0\]\[1\]\[1\]: expected a real number, got True"),
+        ({"polylines": [[[0, 0], [1, 2j]]]}, r"shape\.polylines\[0\]\[1\]\[1\]: expected a real number, got 2j"),
+        ({"polylines": [[[0, 0], [1, 10**400]]]}, r"polylines\[0\]\[1\]\[1\]: .* got an integer of 401 digits"),
+        (
+            {"vertices": CUBE["vertices"], "triangles": [[0, True, 2]]},
+            r"shape\.triangles\[0\]\[1\]: expected an integer, got True",
+        ),
+        (
+            {"primitive": "circle", "radius": 10**400},
+            r"shape\.radius: expected a positive number, got an integer of 401",
+        ),
+        ({"primitive": "circle", "resolution": True}, r"shape\.resolution: expected an integer >= 3, got True"),
+        (
+            {"primitive": "ellipse", "radii": [1, "2"]},
+            r"shape\.radii\[1\]: expected a real number, got '2' \(a string\)",
+        ),
+    ],
+)
+def test_from_dict_refuses_what_numpy_would_coerce(data, message):
+    with pytest.raises(ValueError, match=message):
+        Shape.from_dict(data)
+
+
+def test_from_dict_names_the_file_given_a_where():
+    from affmotion._validation import Where
+    from affmotion.errors import FileFormatError
+
+    where = Where.file("keys.json").field("shape")
+    with pytest.raises(
+        FileFormatError, match=r"^keys\.json: shape\.triangles: expected integer indices below 8, got 8\.$"
+    ):
+        Shape.from_dict({"vertices": CUBE["vertices"], "triangles": [[0, 1, 8]]}, name=where)
+
+
+def test_primitive_parameters_accept_integral_floats_and_arrays():
+    assert Shape.primitive("circle", resolution=8.0) == Shape.primitive("circle", resolution=8)
+    assert Shape.primitive("ellipse", radii=np.array([0.5, 0.2])).to_dict() == {
+        "primitive": "ellipse",
+        "radii": [0.5, 0.2],
+        "resolution": 64,
+    }

@@ -17,12 +17,23 @@ A shape can be written to and read from a JSON object (:meth:`Shape.to_dict`,
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Mapping
+from functools import partial
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .errors import InputError
+from ._validation import (
+    Where,
+    check_array,
+    check_choice,
+    check_indices,
+    check_mapping,
+    check_number,
+    check_positive_int,
+    describe,
+    did_you_mean,
+)
 
 __all__ = ["Shape"]
 
@@ -30,105 +41,30 @@ __all__ = ["Shape"]
 # --- checks, each naming its field: "`polylines[2]`" or "shape.polylines[2]" ---------
 
 
-def _float_array(value: Any, label: str, what: str) -> np.ndarray:
-    try:
-        array = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError) as error:
-        raise InputError(f"{label}: expected {what}, got {_describe(value)}.") from error
-    return array
+def _points(value: Any, where: Where, d: int, minimum: int) -> np.ndarray:
+    return check_array(value, where, shape=(f"N>={minimum}", d), what="coordinates")
 
 
-def _describe(value: Any) -> str:
-    if isinstance(value, (list, tuple)):
-        return f"a {type(value).__name__} of length {len(value)}"
-    if isinstance(value, np.ndarray):
-        return f"an array of shape {value.shape}"
-    return repr(value) if isinstance(value, (str, int, float, bool, type(None))) else type(value).__name__
-
-
-def _check_points(value: Any, label: str, d: int, minimum: int) -> np.ndarray:
-    what = f"an array of shape (N, {d}) with N >= {minimum}"
-    array = _float_array(value, label, what)
-    if array.ndim != 2 or array.shape[1] != d or array.shape[0] < minimum:
-        raise InputError(f"{label}: expected {what}, got shape {array.shape}.")
-    if not np.all(np.isfinite(array)):
-        raise InputError(f"{label}: expected finite coordinates, got NaN or infinite values.")
-    return array
-
-
-def _check_polylines(value: Any, label: str) -> tuple[np.ndarray, ...]:
+def _check_polylines(value: Any, where: Where) -> tuple[np.ndarray, ...]:
+    """Polylines, each an array (N, 2) with N >= 2; at least one."""
     if isinstance(value, np.ndarray) and value.ndim == 3:
         value = list(value)
     if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, Iterable):
-        raise InputError(f"{label}: expected a list of polylines, each of shape (N, 2), got {_describe(value)}.")
-    lines = tuple(_check_points(line, _item(label, k), 2, 2) for k, line in enumerate(value))
+        raise where.error("a list of polylines, each of shape (N, 2)", describe(value))
+    lines = tuple(_points(line, where[k], 2, 2) for k, line in enumerate(value))
     if not lines:
-        raise InputError(f"{label}: expected at least one polyline, got none.")
+        raise where.error("at least one polyline", "none")
     return lines
 
 
-def _item(label: str, k: int) -> str:
-    """The label of item k: "`polylines`" -> "`polylines[k]`", "shape.polylines" -> "shape.polylines[k]"."""
-    return f"{label[:-1]}[{k}]`" if label.endswith("`") else f"{label}[{k}]"
-
-
-def _check_triangles(value: Any, label: str, count: int) -> np.ndarray:
-    what = "an integer array of shape (F, 3) with F >= 1"
-    try:
-        raw = np.asarray(value)
-    except (TypeError, ValueError) as error:
-        raise InputError(f"{label}: expected {what}, got {_describe(value)}.") from error
-    if raw.ndim != 2 or raw.shape[1] != 3 or raw.shape[0] < 1:
-        raise InputError(f"{label}: expected {what}, got shape {raw.shape}.")
-    if raw.dtype.kind in "iu":
-        tri = raw.astype(np.int64)
-    elif raw.dtype.kind == "f" and np.all(np.isfinite(raw)) and np.all(raw == np.round(raw)):
-        tri = raw.astype(np.int64)
-    else:
-        raise InputError(f"{label}: expected integer indices, got values of type {raw.dtype}.")
-    if np.any(tri < 0):
-        raise InputError(f"{label}: expected non-negative integer indices, got {int(tri.min())}.")
-    if np.any(tri >= count):
-        raise InputError(f"{label}: expected integer indices below {count}, got {int(tri.max())}.")
+def _check_triangles(value: Any, where: Where, count: int) -> np.ndarray:
+    """Triangles (F, 3) of indices into ``count`` vertices, three distinct ones each."""
+    tri = check_indices(value, where, count=count, shape=("F>=1", 3))
     repeated = np.flatnonzero((tri[:, 0] == tri[:, 1]) | (tri[:, 1] == tri[:, 2]) | (tri[:, 0] == tri[:, 2]))
     if repeated.size:
         k = int(repeated[0])
-        raise InputError(f"{label}: expected three distinct corners per triangle, got {tri[k].tolist()} at row {k}.")
+        raise where.error("three distinct corners per triangle", f"{tri[k].tolist()} at row {k}")
     return tri
-
-
-def _positive(value: Any, label: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise InputError(f"{label}: expected a positive number, got {_describe(value)}.")
-    x = float(value)
-    if not (np.isfinite(x) and x > 0):
-        raise InputError(f"{label}: expected a positive number, got {x!r}.")
-    return x
-
-
-def _positive_vector(length: int) -> Callable[[Any, str], list[float]]:
-    def check(value: Any, label: str) -> list[float]:
-        what = f"{length} positive numbers"
-        if isinstance(value, (str, bytes, bool)):
-            raise InputError(f"{label}: expected {what}, got {_describe(value)}.")
-        array = _float_array(value, label, what)
-        if array.shape != (length,) or not np.all(np.isfinite(array)) or np.any(array <= 0):
-            shown = array.tolist() if array.size <= 6 else f"shape {array.shape}"
-            raise InputError(f"{label}: expected {what}, got {shown}.")
-        return [float(x) for x in array]
-
-    return check
-
-
-def _integer(minimum: int) -> Callable[[Any, str], int]:
-    def check(value: Any, label: str) -> int:
-        if isinstance(value, float) and value.is_integer():
-            value = int(value)
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-            raise InputError(f"{label}: expected an integer >= {minimum}, got {_describe(value)}.")
-        return int(value)
-
-    return check
 
 
 # --- geometry of the primitives ----------------------------------------------------------
@@ -244,28 +180,43 @@ def _tetrahedron(size: float) -> tuple[np.ndarray, np.ndarray]:
     return vertices, _orient_outward(vertices, np.array([[0, 1, 2], [0, 1, 3], [0, 2, 3], [1, 2, 3]]))
 
 
+# The fields of a shape's JSON form besides the parameters of a primitive.
+_SHAPE_FIELDS = ("polylines", "vertices", "triangles", "primitive")
+
+# The checks of the primitives' parameters, each called as check(value, where).
+_POSITIVE = partial(check_number, sign="positive")
+
+
+def _integer(minimum: int) -> Callable[[Any, Where], int]:
+    return partial(check_positive_int, minimum=minimum, integral_floats=True)
+
+
+def _positive_vector(length: int) -> Callable[[Any, Where], np.ndarray]:
+    return partial(check_array, shape=(length,), sign="positive", expected=f"{length} positive numbers")
+
+
 # name -> (dim, builder, {parameter: (default, check)}); the order is that of Shape.names().
 _PRIMITIVES: dict[str, tuple[int, Callable[..., Any], dict[str, tuple[Any, Callable[[Any, str], Any]]]]] = {
-    "square": (2, _square, {"size": (1.0, _positive)}),
-    "circle": (2, _circle, {"radius": (0.5, _positive), "resolution": (64, _integer(3))}),
+    "square": (2, _square, {"size": (1.0, _POSITIVE)}),
+    "circle": (2, _circle, {"radius": (0.5, _POSITIVE), "resolution": (64, _integer(3))}),
     "ellipse": (2, _ellipse, {"radii": ([0.6, 0.3], _positive_vector(2)), "resolution": (64, _integer(3))}),
-    "letter_k": (2, _letter_k, {"size": (1.0, _positive)}),
+    "letter_k": (2, _letter_k, {"size": (1.0, _POSITIVE)}),
     "ellipses": (
         2,
         _ellipses,
         {
             "count": (8, _integer(1)),
-            "radius": (0.5, _positive),
+            "radius": (0.5, _POSITIVE),
             "radii": ([0.14, 0.07], _positive_vector(2)),
             "resolution": (32, _integer(3)),
         },
     ),
-    "arrow": (2, _arrow, {"length": (1.0, _positive)}),
-    "cube": (3, _cube, {"size": (1.0, _positive)}),
+    "arrow": (2, _arrow, {"length": (1.0, _POSITIVE)}),
+    "cube": (3, _cube, {"size": (1.0, _POSITIVE)}),
     "box": (3, _box, {"sizes": ([1.0, 0.6, 0.4], _positive_vector(3))}),
-    "sphere": (3, _sphere, {"radius": (0.5, _positive), "resolution": (16, _integer(3))}),
+    "sphere": (3, _sphere, {"radius": (0.5, _POSITIVE), "resolution": (16, _integer(3))}),
     "ellipsoid": (3, _ellipsoid, {"radii": ([0.6, 0.4, 0.25], _positive_vector(3)), "resolution": (16, _integer(3))}),
-    "tetrahedron": (3, _tetrahedron, {"size": (1.0, _positive)}),
+    "tetrahedron": (3, _tetrahedron, {"size": (1.0, _POSITIVE)}),
 }
 
 
@@ -365,7 +316,7 @@ class Shape:
                [1., 0.],
                [0., 1.]])
         """
-        return cls._fast(polylines=_check_polylines(polylines, "`polylines`"))
+        return cls._fast(polylines=_check_polylines(polylines, Where("polylines", style="quoted")))
 
     @classmethod
     def from_mesh(cls, vertices: ArrayLike, triangles: ArrayLike) -> Shape:
@@ -396,8 +347,8 @@ class Shape:
         >>> Shape.from_mesh([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]])
         <Shape (dim=3, vertices=3, triangles=1)>
         """
-        v = _check_points(vertices, "`vertices`", 3, 3)
-        return cls._fast(vertices=v, triangles=_check_triangles(triangles, "`triangles`", len(v)))
+        v = _points(vertices, Where("vertices", style="quoted"), 3, 3)
+        return cls._fast(vertices=v, triangles=_check_triangles(triangles, Where("triangles", style="quoted"), len(v)))
 
     @classmethod
     def primitive(cls, name: str, **params: Any) -> Shape:
@@ -438,22 +389,31 @@ class Shape:
         >>> Shape.primitive("sphere", resolution=8)
         <Shape (primitive='sphere', dim=3, vertices=26, triangles=48)>
         """
-        return cls._primitive(name, params, "`name`", lambda key: f"`{key}`")
+        return cls._primitive(name, params, Where("name", style="quoted"), lambda key: Where(key, style="quoted"))
 
     @classmethod
-    def _primitive(cls, name: Any, params: Mapping[str, Any], name_label: str, label: Callable[[str], str]) -> Shape:
-        if not isinstance(name, str) or name not in _PRIMITIVES:
-            options = ", ".join(repr(n) for n in _PRIMITIVES)
-            raise InputError(f"{name_label}: expected one of {options}, got {_describe(name)}.")
+    def _primitive(
+        cls,
+        name: Any,
+        params: Mapping[str, Any],
+        name_where: Where,
+        label: Callable[[str], Where],
+        allow_unknown: bool = False,
+    ) -> Shape:
+        name = check_choice(name, name_where, tuple(_PRIMITIVES))
         dim, builder, spec = _PRIMITIVES[name]
         unknown = sorted(set(params) - set(spec), key=str)
-        if unknown:
+        if unknown and not allow_unknown:
             allowed = ", ".join(repr(p) for p in spec)
-            raise InputError(f"{label(str(unknown[0]))}: unknown parameter of {name!r}; expected one of {allowed}.")
+            hint = did_you_mean(unknown[0], spec, quote="'")
+            raise label(str(unknown[0])).problem(f"unknown parameter of {name!r}; expected one of {allowed}{hint}.")
         values = {
             key: check(params[key], label(key)) if key in params else default for key, (default, check) in spec.items()
         }
-        values = {key: list(v) if isinstance(v, list) else v for key, v in values.items()}
+        values = {
+            key: np.asarray(v, dtype=float).tolist() if isinstance(v, (list, np.ndarray)) else v
+            for key, v in values.items()
+        }
         geometry = builder(**values)
         if dim == 2:
             return cls._fast(polylines=geometry, spec=(name, values))
@@ -477,12 +437,13 @@ class Shape:
         >>> Shape.names(3)
         ('cube', 'box', 'sphere', 'ellipsoid', 'tetrahedron')
         """
-        if dim is not None and dim not in (2, 3):
-            raise InputError(f"`dim`: expected 2, 3 or None, got {_describe(dim)}.")
+        dim = check_choice(dim, Where("dim", style="quoted"), (2, 3, None), expected="2, 3 or None")
         return tuple(n for n, (d, _, _) in _PRIMITIVES.items() if dim is None or d == dim)
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any], *, name: str = "shape") -> Shape:
+    def from_dict(
+        cls, data: Mapping[str, Any], *, name: str | Where = "shape", allow_unknown_fields: bool = False
+    ) -> Shape:
         """A shape from its JSON form, as written by :meth:`to_dict`.
 
         Parameters
@@ -491,8 +452,12 @@ class Shape:
             ``{"polylines": [[[x, y], ...], ...]}``, or
             ``{"vertices": [[x, y, z], ...], "triangles": [[i, j, k], ...]}``,
             or ``{"primitive": NAME, PARAMETER: VALUE, ...}`` (see :meth:`primitive`).
-        name : str, default "shape"
-            What the data is called in messages, e.g. "shape.triangles".
+        name : str or affmotion._validation.Where, default "shape"
+            What the data is called in messages, e.g. "shape.triangles"; a
+            file reader passes where in the file the shape is.
+        allow_unknown_fields : bool, default False
+            Ignore fields (and primitive parameters) this version does not
+            know instead of refusing them.
 
         Returns
         -------
@@ -502,7 +467,8 @@ class Shape:
         ------
         InputError
             Naming the field and what was expected, e.g.
-            "shape.triangles: expected integer indices below 8, got 9."
+            "shape.triangles: expected integer indices below 8, got 9.";
+            an unknown field or parameter with the known one closest to it.
 
         Examples
         --------
@@ -514,31 +480,31 @@ class Shape:
         ...
         affmotion.errors.InputError: shape.triangles: expected integer indices below 3, got 3.
         """
-        if not isinstance(data, Mapping):
-            raise InputError(f"{name}: expected a mapping (JSON object), got {_describe(data)}.")
-        keys = set(data)
-        forms = {"polylines": {"polylines"}, "mesh": {"vertices", "triangles"}}
+        where = name if isinstance(name, Where) else Where(name, style="field")
+        check_mapping(data, where, expected="a mapping (JSON object)")
+        keys = {str(k) for k in data}
         if "primitive" in keys:
             params = {k: v for k, v in data.items() if k != "primitive"}
-            return cls._primitive(data["primitive"], params, f"{name}.primitive", lambda key: f"{name}.{key}")
-        if keys == forms["polylines"]:
-            return cls._fast(polylines=_check_polylines(data["polylines"], f"{name}.polylines"))
-        if keys == forms["mesh"]:
-            v = _check_points(data["vertices"], f"{name}.vertices", 3, 3)
-            return cls._fast(vertices=v, triangles=_check_triangles(data["triangles"], f"{name}.triangles", len(v)))
-        if "polylines" in keys and len(keys) > 1:
-            extra = sorted(str(k) for k in keys - forms["polylines"])
-            raise InputError(f"{name}: unexpected field {extra[0]!r} beside 'polylines'.")
-        if keys & forms["mesh"]:
-            missing = sorted(forms["mesh"] - keys)
-            if missing:
-                raise InputError(f"{name}: expected 'vertices' together with 'triangles', {missing[0]!r} is missing.")
-            extra = sorted(str(k) for k in keys - forms["mesh"])
-            raise InputError(f"{name}: unexpected field {extra[0]!r} beside 'vertices' and 'triangles'.")
-        got = ", ".join(repr(str(k)) for k in sorted(keys, key=str)) or "no fields"
-        raise InputError(
-            f"{name}: expected a field 'polylines', 'vertices' with 'triangles', or 'primitive', got {got}."
-        )
+            return cls._primitive(
+                data["primitive"], params, where.field("primitive"), where.field, allow_unknown_fields
+            )
+        forms = ({"polylines"}, {"vertices", "triangles"})
+        form = forms[0] if "polylines" in keys else forms[1] if keys & forms[1] else None
+        if form is None:
+            got = ", ".join(repr(k) for k in sorted(keys)) or "no fields"
+            hint = next((h for k in sorted(keys) if (h := did_you_mean(k, _SHAPE_FIELDS, quote="'"))), "")
+            raise where.error("a field 'polylines', 'vertices' with 'triangles', or 'primitive'", got + hint)
+        extra = sorted(k for k in keys - form if k in _SHAPE_FIELDS or not allow_unknown_fields)
+        beside = " and ".join(repr(k) for k in sorted(form, reverse=True))
+        if extra:
+            raise where.problem(f"unexpected field {extra[0]!r} beside {beside}.")
+        if form is forms[0]:
+            return cls._fast(polylines=_check_polylines(data["polylines"], where.field("polylines")))
+        missing = sorted(form - keys)
+        if missing:
+            raise where.problem(f"expected 'vertices' together with 'triangles', {missing[0]!r} is missing.")
+        v = _points(data["vertices"], where.field("vertices"), 3, 3)
+        return cls._fast(vertices=v, triangles=_check_triangles(data["triangles"], where.field("triangles"), len(v)))
 
     # --- properties -------------------------------------------------------------------
 
