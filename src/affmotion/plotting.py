@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ._validation import check_array, check_motion, check_positive_int
+from ._validation import check_array, check_instance, check_motion_domain, check_number, check_positive_int
 from .errors import InputError
 from .io import write_atomic_with
 from .keyframes import Keyframes
@@ -70,30 +70,6 @@ def _matplotlib() -> Any:
     return matplotlib
 
 
-def _check_motion(motion: Any, name: str) -> tuple[float, float, int]:
-    """Check the motion protocol; return the domain ends and the dimension."""
-    check_motion(motion, name)
-    lo, hi = (float(x) for x in motion.domain)
-    return lo, hi, int(motion.dim)
-
-
-def _check_shape(shape: Any, dim: int) -> Shape:
-    if not isinstance(shape, Shape):
-        raise InputError(f"Expected `shape` to be an affmotion.shapes.Shape, got {type(shape).__name__}.")
-    if shape.dim != dim:
-        raise InputError(f"Expected `shape` of dimension {dim} like the motion, got dim={shape.dim}.")
-    return shape
-
-
-def _check_number(value: Any, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) or not value > 0:
-        raise InputError(f"Expected `{name}` to be a positive number, got {value!r}.")
-    x = float(value)
-    if not np.isfinite(x):
-        raise InputError(f"Expected `{name}` to be a positive number, got {x!r}.")
-    return x
-
-
 def _key_poses(
     motion: Any, keyframes: Any, times: ArrayLike | None, dim: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None] | None:
@@ -114,8 +90,7 @@ def _key_poses(
             raise InputError(
                 f"Expected `keyframes` to be Keyframes or matrices of shape (M, d+1, d+1): {error}"
             ) from None
-    if keyframes.dim != dim:
-        raise InputError(f"Expected `keyframes` of dimension {dim} like the motion, got dim={keyframes.dim}.")
+    check_instance(keyframes, "keyframes", Keyframes, dim=dim)
     if times is None:
         times = keyframes.times
     elif times.shape != (len(keyframes),):
@@ -317,7 +292,7 @@ def inner_products_figure(
     dims = {}
     for label, m in named.items():
         where = f"motions[{label!r}]" if label else "motions"
-        dims[label] = _check_motion(m, where)
+        dims[label] = check_motion_domain(m, where)
     d = next(iter(dims.values()))[2]
     for label, (_, _, dim) in dims.items():
         if dim != d:
@@ -441,10 +416,10 @@ def snapshot_figure(
     ['9 instants, t = 0 (light) … 1 (dark)', 'keyframe 1 (t = 0)', 'keyframe 2 (t = 1)', 'point trajectories']
     """
     _matplotlib()
-    lo, hi, dim = _check_motion(motion, "motion")
+    lo, hi, dim = check_motion_domain(motion, "motion")
     if dim not in (2, 3):
         raise InputError(f"Expected `motion` of dimension 2 or 3 to draw, got dim={dim}.")
-    shape = _check_shape(shape, dim)
+    shape = check_instance(shape, "shape", Shape, dim=dim)
     count = check_positive_int(count, "count", minimum=1)
     keys = _key_poses(motion, keyframes, times, dim)
 
@@ -623,12 +598,12 @@ def animate(
         except ImportError as error:
             raise ImportError(FFMPEG_MISSING) from error
         ffmpeg = imageio_ffmpeg.get_ffmpeg_exe()
-    lo, hi, dim = _check_motion(motion, "motion")
+    lo, hi, dim = check_motion_domain(motion, "motion")
     if dim not in (2, 3):
         raise InputError(f"Expected `motion` of dimension 2 or 3 to animate, got dim={dim}.")
-    shape = _check_shape(shape, dim)
-    fps = _check_number(fps, "fps")
-    duration = _check_number(duration, "duration")
+    shape = check_instance(shape, "shape", Shape, dim=dim)
+    fps = check_number(fps, "fps", sign="positive")
+    duration = check_number(duration, "duration", sign="positive")
     keys = _key_poses(motion, keyframes, times, dim)
 
     from matplotlib import animation
