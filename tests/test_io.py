@@ -127,12 +127,12 @@ def _with(**changes):
         ),
         (
             _with(keyframes=[{"linear": [[1, 0], [0, "x"]]}, GOOD["keyframes"][1]]),
-            r"keyframes\[0\]\.linear: expected numbers",
+            r"keyframes\[0\]\.linear\[1\]\[1\]: expected a real number, got 'x' \(a string\)",
         ),
         (
             '{"format": "affmotion-keyframes", "version": 1, "dimension": 2, "keyframes": '
             '[{"linear": [[NaN, 0], [0, 1]]}, {"linear": [[1, 0], [0, 1]]}]}',
-            r"keyframes\[0\]\.linear: contains NaN",
+            r"keyframes\[0\]\.linear: expected finite numbers, got nan at keyframes\[0\]\.linear\[0\]\[0\]",
         ),
         (
             _with(keyframes=[{"matrix": [[1, 0, 0], [0, 1, 0], [1, 0, 1]]}, GOOD["keyframes"][1]]),
@@ -238,3 +238,235 @@ def test_sample_times_and_text():
     assert np.array_equal(data["matrices"], motion(t))
     with pytest.raises(ValueError, match="use .csv or .json"):
         samples_to_text(t, motion(t), ".txt")
+
+
+# --- strict reading: only real numbers, only known fields ----------------------------------
+
+
+def _frame(**fields):
+    return dict(GOOD["keyframes"][0], **fields)
+
+
+@pytest.mark.parametrize(
+    "data, match",
+    [
+        (
+            _with(keyframes=[{"matrix": [["1", "0", "0"], ["0", "1", "0"], ["0", "0", "1"]]}, GOOD["keyframes"][1]]),
+            r"^\S*bad\.json: keyframes\[0\]\.matrix\[0\]\[0\]: expected a real number, got '1' \(a string\)\.$",
+        ),
+        (
+            _with(keyframes=[{"linear": [[1, 0], [0, True]]}, GOOD["keyframes"][1]]),
+            r"keyframes\[0\]\.linear\[1\]\[1\]: expected a real number, got True \(a boolean\)",
+        ),
+        (
+            _with(keyframes=[{"linear": [[1, 0], [None, 1]]}, GOOD["keyframes"][1]]),
+            r"keyframes\[0\]\.linear\[1\]\[0\]: expected a real number, got None \(null\)",
+        ),
+        (
+            _with(keyframes=[GOOD["keyframes"][0], {"linear": [[10**400, 0], [0, 1]]}]),
+            r"keyframes\[1\]\.linear\[0\]\[0\]: expected a real number, got an integer of 401 digits \(too large",
+        ),
+        (
+            _with(keyframes=[_frame(translation=[0, "1"]), GOOD["keyframes"][1]]),
+            r"keyframes\[0\]\.translation\[1\]: expected a real number, got '1' \(a string\)",
+        ),
+        (
+            _with(keyframes=[_frame(time=True), dict(GOOD["keyframes"][1], time=1)]),
+            r"keyframes\[0\]\.time: expected a finite number, got True \(a boolean\)",
+        ),
+        (
+            _with(keyframes=[_frame(time=0), dict(GOOD["keyframes"][1], time=10**400)]),
+            r"keyframes\[1\]\.time: expected a finite number, got an integer of 401 digits",
+        ),
+        (_with(weights=[[1, 0], [0, "1"]]), r"weights\[1\]\[1\]: expected a real number, got '1' \(a string\)"),
+        (_with(test_vectors=[[1, 0], [0, False]]), r"test_vectors\[1\]\[1\]: expected a real number, got False"),
+        (_with(version=True), r"bad\.json: version: expected 1, got True \(a boolean\)\.$"),
+        (_with(version="1"), r"version: expected 1, got '1' \(a string\)"),
+        (_with(dimension=True), r"dimension: expected a positive integer, got True \(a boolean\)"),
+        (_with(dimension=2.0), r"dimension: expected a positive integer, got 2\.0"),
+        ({k: v for k, v in GOOD.items() if k != "dimension"}, r"dimension: missing; expected a positive integer"),
+        (_with(format=5), r"format: expected 'affmotion-keyframes', got 5\.$"),
+        (
+            _with(format="affmotion-motion"),
+            r"format: expected 'affmotion-keyframes', got 'affmotion-motion' \(a motion file\)",
+        ),
+        ("[" * 10**6 + "]" * 10**6, r"bad\.json: nested too deeply \(more than 64 levels of arrays and objects\)$"),
+        ('{"a": ' + "[" * 100 + "]" * 100 + "}", r"bad\.json: nested too deeply"),
+        ('{"version": 1' + "0" * 5000 + "}", r"bad\.json: a number of 5001 digits; numbers must fit a float$"),
+        ('{"version": 1, "version": 1}', r'bad\.json: the field "version" appears twice in one object$'),
+        (
+            '{"format": "affmotion-keyframes", "version": 1, "dimension": 2, "keyframes": '
+            '[{"linear": [[Infinity, 0], [0, 1]]}, {"linear": [[1, 0], [0, 1]]}]}',
+            r"keyframes\[0\]\.linear: expected finite numbers, got inf at keyframes\[0\]\.linear\[0\]\[0\]",
+        ),
+        (
+            _with(
+                keyframes=[
+                    {"matrix": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "linear": [[1, 0], [0, 1]]},
+                    GOOD["keyframes"][1],
+                ]
+            ),
+            r'keyframes\[0\]: expected "matrix" or "linear" \(with "translation"\), got "matrix" together with "linear"\.$',
+        ),
+        (
+            _with(keyframes=[GOOD["keyframes"][0], {"matrix": np.eye(3).tolist(), "translation": [1, 0]}]),
+            r'keyframes\[1\]: expected "matrix" or "linear" .*, got "matrix" together with "translation"',
+        ),
+        (
+            _with(keyframes=[GOOD["keyframes"][0], {"matrx": np.eye(3).tolist(), "time": 1}]),
+            r'keyframes\[1\]: expected "matrix" or "linear" .*, got the fields "matrx", "time" \(did you mean "matrix"\?\)',
+        ),
+        (_with(keyframes=[GOOD["keyframes"][0], {}]), r'keyframes\[1\]: expected "matrix" .*, got an empty object'),
+        (_with(keyframes=[GOOD["keyframes"][0], 5]), r"keyframes\[1\]: expected an object, got 5\.$"),
+        (
+            _with(shape={"primitive": "circle", "radius": "big"}),
+            r"bad\.json: shape\.radius: expected a positive number, got 'big'",
+        ),
+        (_with(shape={"primitive": "cube"}), r"bad\.json: shape: expected a 2D shape, got a 3D one"),
+    ],
+)
+def test_reading_refuses_what_numpy_and_json_would_coerce(tmp_path, data, match):
+    with pytest.raises(FileFormatError, match=match):
+        load_scene(_write(tmp_path, data))
+
+
+@pytest.mark.parametrize(
+    "data, match",
+    [
+        (_with(test_vector=[[1, 0]]), r'^\S*bad\.json: unknown field "test_vector" \(did you mean "test_vectors"\?\)$'),
+        (_with(colour="red"), r'bad\.json: unknown field "colour" \(known fields: "format", "version", .*"shape"\)$'),
+        (_with(versoin=1), r'unknown field "versoin" \(did you mean "version"\?\)'),
+        (
+            _with(keyframes=[_frame(tme=0.0), GOOD["keyframes"][1]]),
+            r'bad\.json: keyframes\[0\]: unknown field "tme" \(did you mean "time"\?\)$',
+        ),
+        (
+            _with(shape={"polylines": [[[0, 0], [1, 1]]], "colour": "red"}),
+            r"bad\.json: shape: unexpected field 'colour' beside 'polylines'\.$",
+        ),
+        (
+            _with(shape={"primitive": "circle", "raduis": 1}),
+            r"bad\.json: shape\.raduis: unknown parameter of 'circle'; .* \(did you mean 'radius'\?\)\.$",
+        ),
+    ],
+)
+def test_unknown_fields_are_refused_naming_the_closest_known_one(tmp_path, data, match):
+    path = _write(tmp_path, data)
+    with pytest.raises(FileFormatError, match=match):
+        load_scene(path)
+    scene = load_scene(path, allow_unknown_fields=True)  # ignored when allowed
+    assert np.array_equal(scene.keyframes.linear, load_keyframes(_write(tmp_path, GOOD, "good.json")).linear)
+    assert len(load_keyframes(path, allow_unknown_fields=True)) == 2
+
+
+def test_allowed_unknown_fields_still_need_the_known_ones_right(tmp_path):
+    path = _write(tmp_path, _with(colour="red", version=True))
+    with pytest.raises(FileFormatError, match="version: expected 1"):
+        load_scene(path, allow_unknown_fields=True)
+
+
+def test_motion_files_refuse_unknown_fields_and_wrong_types(tmp_path):
+    good = json.loads(open(save_motion(AffineSplineMotion.bezier([np.eye(3), np.eye(3)]), tmp_path / "m.json")).read())
+    path = _write(tmp_path, dict(good, knot=[0, 1]), "mm.json")
+    with pytest.raises(FileFormatError, match=r'mm\.json: unknown field "knot" \(did you mean "knots"\?\)$'):
+        load_motion(path)
+    for load in (load_motion, load_motion_info):
+        load(path, allow_unknown_fields=True)
+    from affmotion.io import load_motion_with_info
+
+    motion, info = load_motion_with_info(path, allow_unknown_fields=True)
+    assert motion.degree == good["degree"] and "affmotion" in info
+    cases = [
+        (dict(good, degree=True), r"degree: expected a positive integer, got True \(a boolean\)"),
+        (dict(good, version=True), r"version: expected 1, got True"),
+        (dict(good, knots=[0, 0, "1", 1]), r"knots\[2\]: expected a real number, got '1' \(a string\)"),
+        (dict(good, knots=[0, 0, 10**400, 1]), r"knots\[2\]: expected a real number, got an integer of 401 digits"),
+        ({k: v for k, v in good.items() if k != "knots"}, r"knots: missing; expected an array"),
+        ({k: v for k, v in good.items() if k != "degree"}, r"degree: missing; expected a positive integer"),
+        (dict(good, info=[1]), r"info: expected an object, got a list of length 1"),
+        (
+            dict(good, format="affmotion-keyframes"),
+            r"format: expected 'affmotion-motion', got 'affmotion-keyframes' \(a keyframe file\)",
+        ),
+    ]
+    for data, match in cases:
+        with pytest.raises(FileFormatError, match=match):
+            load_motion(_write(tmp_path, data, "mm.json"))
+
+
+def _eyes(count=2, d=2, dtype=float):
+    return np.tile(np.eye(d + 1, dtype=dtype), (count, 1, 1))
+
+
+def test_numpy_files_hold_real_numbers_only(tmp_path):
+    cases = [
+        (
+            "bool.npy",
+            lambda p: np.save(p, _eyes(dtype=bool)),
+            r"bool\.npy: matrices: expected an array of real numbers, got an array of booleans",
+        ),
+        (
+            "complex.npy",
+            lambda p: np.save(p, _eyes() + 0j),
+            r"complex\.npy: matrices: expected an array of real numbers, got an array of complex",
+        ),
+        (
+            "strtimes.npz",
+            lambda p: np.savez(p, matrices=_eyes(), times=np.array(["0", "1"])),
+            r"strtimes\.npz: times: expected an array of real numbers, got an array of strings",
+        ),
+        (
+            "booltimes.npz",
+            lambda p: np.savez(p, matrices=_eyes(), times=np.array([False, True])),
+            r"booltimes\.npz: times: expected an array of real numbers, got an array of booleans",
+        ),
+        (
+            "flat.npz",
+            lambda p: np.savez(p, matrices=_eyes(), times=np.zeros((2, 1))),
+            r"flat\.npz: times: expected shape \(…,\), got \(2, 1\)",
+        ),
+        (
+            "oblong.npy",
+            lambda p: np.save(p, np.zeros((2, 3, 4))),
+            r"oblong\.npy: matrices: expected shape \(M, d\+1, d\+1\), got shape \(2, 3, 4\)",
+        ),
+        (
+            "extra.npz",
+            lambda p: np.savez(p, matrices=_eyes(), time=np.arange(2.0)),
+            r'extra\.npz: unknown array "time" \(did you mean "times"\?\)$',
+        ),
+    ]
+    for name, save, match in cases:
+        path = tmp_path / name
+        save(path)
+        with pytest.raises(FileFormatError, match=match):
+            load_scene(path)
+    assert len(load_keyframes(tmp_path / "extra.npz", allow_unknown_fields=True)) == 2
+
+
+def test_numpy_files_that_are_not_numpy_files(tmp_path):
+    rng = np.random.default_rng(0)
+    import zipfile
+
+    with zipfile.ZipFile(tmp_path / "member.npz", "w") as archive:
+        archive.writestr("matrices.npy", b"no array in here")
+    np.save(tmp_path / "short.npy", _eyes())
+    (tmp_path / "short.npy").write_bytes((tmp_path / "short.npy").read_bytes()[:-10])
+    np.save(tmp_path / "objects.npy", np.array([None, 1], dtype=object), allow_pickle=True)
+    files = {
+        "random.npz": (rng.bytes(500), r"random\.npz: not a NumPy file: it starts with neither"),
+        "random.npy": (rng.bytes(500), r"random\.npy: not a NumPy file: it starts with neither"),
+        "zipped.npz": (b"PK\x03\x04" + rng.bytes(200), r"zipped\.npz: not a readable NumPy file"),
+        "empty.npz": (b"", r"empty\.npz: not a NumPy file"),
+    }
+    for name, (content, _) in files.items():
+        (tmp_path / name).write_bytes(content)
+    matches = {name: match for name, (_, match) in files.items()}
+    matches["member.npz"] = r"member\.npz: matrices: not a NumPy array \(\.npy\) inside the archive"
+    matches["short.npy"] = r"short\.npy: not a readable NumPy file: Failed to read all data"
+    matches["objects.npy"] = r"objects\.npy: not a readable NumPy file: Object arrays cannot be loaded"
+    for name, match in matches.items():
+        with pytest.raises(FileFormatError, match=match):
+            load_scene(tmp_path / name)
+    with pytest.raises(FileFormatError, match=r"absent\.npz: no such file"):
+        load_scene(tmp_path / "absent.npz")

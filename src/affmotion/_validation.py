@@ -712,6 +712,7 @@ def check_mapping(
     allow_unknown: bool = False,
     expected: str = "an object",
     quote: str = '"',
+    what: str = "field",
 ) -> Mapping[str, Any]:
     """Require a mapping (a JSON object) whose keys are all among ``fields``.
 
@@ -727,6 +728,8 @@ def check_mapping(
         The expected value in words.
     quote : str, default '"'
         The quote around field names in messages.
+    what : str, default "field"
+        What the keys are, in messages ("array" for the arrays of an archive).
 
     Returns
     -------
@@ -745,10 +748,9 @@ def check_mapping(
     if fields is not None and not allow_unknown:
         for key in value:
             if key not in fields:
-                hint = did_you_mean(key, fields, quote=quote) or " (known fields: {})".format(
-                    ", ".join(f"{quote}{f}{quote}" for f in fields)
-                )
-                raise where.problem(f"unknown field {quote}{key}{quote}{hint}")
+                known = ", ".join(f"{quote}{f}{quote}" for f in fields)
+                hint = did_you_mean(key, fields, quote=quote) or f" (known {what}s: {known})"
+                raise where.problem(f"unknown {what} {quote}{key}{quote}{hint}")
     return value
 
 

@@ -28,6 +28,18 @@ JSON with ``"format": "affmotion-motion"``, ``version``, ``dimension``,
 motion was made: objective, options, value, lower bound, keyframe times).
 Floats are written with ``repr`` precision, so a motion round-trips exactly.
 
+Reading
+-------
+The readers are strict. Numbers are real numbers: strings, booleans, null and
+integers beyond a float's range are refused, as are ``.npy``/``.npz`` arrays of
+such types. A keyframe gives ``matrix`` or ``linear`` (with ``translation``),
+never both. A field the format does not define is refused, naming the known
+field closest to it; ``allow_unknown_fields=True`` ignores such fields instead
+(``--allow-unknown-fields`` on the command line). Every error is a
+:class:`~affmotion.errors.FileFormatError` naming the file and the field down
+to the entry, e.g. ``keys.json: keyframes[2].matrix[1][0]: expected a real
+number, got '1' (a string).``
+
 Every writer goes through :func:`write_atomic_with`: a temporary file in the
 same folder, then a rename, and never onto a file the user named as input.
 """
@@ -41,13 +53,24 @@ import json
 import math
 import os
 import tempfile
-from collections.abc import Callable, Iterable
+import zipfile
+import zlib
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ._validation import (
+    Where,
+    check_array,
+    check_choice,
+    check_mapping,
+    check_number,
+    check_positive_int,
+    did_you_mean,
+)
 from ._version import __version__
 from .errors import FileFormatError, InputError
 from .keyframes import Keyframes
@@ -328,67 +351,116 @@ def samples_to_text(times: np.ndarray, matrices: np.ndarray, suffix: str) -> str
 
 # --- reading ----------------------------------------------------------------------------
 
+_KEYFRAME_FILE_FIELDS = (
+    "format",
+    "version",
+    "dimension",
+    "keyframes",
+    "test_vectors",
+    "weights",
+    "test_points",
+    "masses",
+    "shape",
+)
+_KEYFRAME_FIELDS = ("matrix", "linear", "translation", "time")
+_MOTION_FILE_FIELDS = ("format", "version", "dimension", "degree", "knots", "coefficients", "info")
+_NUMPY_ARRAYS = ("matrices", "times")
+_MAX_NESTING = 64  # levels of arrays and objects; the formats need fewer than ten
+_MAX_DIGITS = 4000  # Python refuses to convert longer integer literals (no float holds them anyway)
+_NPY_SIGNATURE = b"\x93NUMPY"
+_ZIP_SIGNATURES = (b"PK\x03\x04", b"PK\x05\x06")  # an archive with members, an empty archive
+_NUMPY_ERRORS = (ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error)
 
-def _fail(path: Path, where: str, message: str) -> FileFormatError:
-    return FileFormatError(f"{path}: {where}: {message}")
+
+class _JSONContentError(Exception):
+    """Raised from inside json.loads for what the parser accepts but a file must not hold."""
 
 
-def _array(path: Path, where: str, value: Any, shape: tuple[int | None, ...]) -> np.ndarray:
-    try:
-        array = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise _fail(path, where, f"expected numbers of shape {_shape(shape)}, got {type(value).__name__}") from None
-    if array.ndim != len(shape) or any(s is not None and s != a for s, a in zip(shape, array.shape)):
-        raise _fail(path, where, f"expected shape {_shape(shape)}, got {array.shape}")
-    if not np.all(np.isfinite(array)):
-        raise _fail(path, where, "contains NaN or infinite values")
-    return array
+def _parse_int(text: str) -> int:
+    if len(text) > _MAX_DIGITS:
+        raise _JSONContentError(f"a number of {len(text.lstrip('-'))} digits; numbers must fit a float")
+    return int(text)
 
 
-def _shape(shape: tuple[int | None, ...]) -> str:
-    return "(" + ", ".join("…" if s is None else str(s) for s in shape) + (",)" if len(shape) == 1 else ")")
-
-
-def _read_json(path: Path) -> dict[str, Any]:
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise FileFormatError(f"{path}: no such file") from None
-    except UnicodeDecodeError:
-        raise FileFormatError(f"{path}: not a text (UTF-8) file") from None
-    try:
-        data = json.loads(text, parse_constant=lambda name: float("nan"))
-    except json.JSONDecodeError as error:
-        raise FileFormatError(
-            f"{path}: not valid JSON: {error.msg} at line {error.lineno} column {error.colno}"
-        ) from None
-    if not isinstance(data, dict):
-        raise FileFormatError(f"{path}: expected a JSON object at the top, got {type(data).__name__}")
+def _unique_fields(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    data = dict(pairs)
+    if len(data) != len(pairs):
+        seen: set[str] = set()
+        twice = next(key for key, _ in pairs if key in seen or seen.add(key))
+        raise _JSONContentError(f'the field "{twice}" appears twice in one object')
     return data
 
 
-def _check_header(path: Path, data: dict[str, Any], kind: str) -> None:
-    if data.get("format", kind) != kind:
-        raise _fail(path, "format", f"expected {kind!r}, got {data.get('format')!r}")
-    if "version" not in data:
-        raise _fail(path, "version", f"missing; expected {VERSION}")
-    if data["version"] != VERSION:
-        raise _fail(path, "version", f"expected {VERSION}, got {data['version']!r}")
+def _nesting(data: Any) -> int:
+    """How deeply arrays and objects nest in ``data`` (counted without recursion; stops past the limit)."""
+    deepest, stack = 0, [(data, 1)]
+    while stack and deepest <= _MAX_NESTING:
+        value, level = stack.pop()
+        children = value.values() if isinstance(value, dict) else value if isinstance(value, list) else None
+        if children is not None:
+            deepest = max(deepest, level)
+            stack.extend((child, level + 1) for child in children if isinstance(child, (dict, list)))
+    return deepest
 
 
-def _dimension(path: Path, data: dict[str, Any]) -> int:
-    d = data.get("dimension")
-    if isinstance(d, bool) or not isinstance(d, int) or d < 1:
-        raise _fail(path, "dimension", f"expected a positive integer, got {d!r}")
-    return d
+def _read_json(source: Path) -> tuple[dict[str, Any], Where]:
+    """The top-level object of a JSON file, and where it is (for messages)."""
+    where = Where.file(source)
+    try:
+        text = source.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise where.problem("no such file") from None
+    except UnicodeDecodeError:
+        raise where.problem("not a text (UTF-8) file") from None
+    too_deep = f"nested too deeply (more than {_MAX_NESTING} levels of arrays and objects)"
+    try:
+        data = json.loads(text, parse_constant=float, parse_int=_parse_int, object_pairs_hook=_unique_fields)
+    except json.JSONDecodeError as error:
+        raise where.problem(f"not valid JSON: {error.msg} at line {error.lineno} column {error.colno}") from None
+    except RecursionError:
+        raise where.problem(too_deep) from None
+    except _JSONContentError as error:
+        raise where.problem(str(error)) from None
+    if _nesting(data) > _MAX_NESTING:
+        raise where.problem(too_deep)
+    check_mapping(data, where, expected="a JSON object at the top")
+    return data, where
 
 
-def load_scene(path: str | os.PathLike) -> Scene:
+def _required(data: Mapping[str, Any], where: Where, key: str, expected: str) -> Any:
+    if key not in data:
+        raise where.field(key).problem(f"missing; expected {expected}")
+    return data[key]
+
+
+def _positive_integer(data: Mapping[str, Any], where: Where, key: str) -> int:
+    value = _required(data, where, key, "a positive integer")
+    return check_positive_int(value, where.field(key), minimum=1, expected="a positive integer")
+
+
+def _check_header(
+    data: Mapping[str, Any], where: Where, kind: str, fields: tuple[str, ...], allow_unknown: bool
+) -> int:
+    """Check format, fields and version; return the dimension."""
+    if "format" in data:
+        other = {KEYFRAME_FORMAT: "a keyframe file", MOTION_FORMAT: "a motion file"}
+        if data["format"] in other and data["format"] != kind:
+            raise where.field("format").error(repr(kind), f"{data['format']!r} ({other[data['format']]})")
+        check_choice(data["format"], where.field("format"), (kind,))
+    check_mapping(data, where, fields=fields, allow_unknown=allow_unknown)
+    check_choice(_required(data, where, "version", str(VERSION)), where.field("version"), (VERSION,))
+    return _positive_integer(data, where, "dimension")
+
+
+def load_scene(path: str | os.PathLike, *, allow_unknown_fields: bool = False) -> Scene:
     """Read a keyframe file (.json, .npy or .npz) with everything it says.
 
     Parameters
     ----------
     path : path-like
+    allow_unknown_fields : bool, default False
+        Ignore fields this version does not know (in the file, in each
+        keyframe, in the shape; arrays in an .npz) instead of refusing them.
 
     Returns
     -------
@@ -397,146 +469,192 @@ def load_scene(path: str | os.PathLike) -> Scene:
     Raises
     ------
     FileFormatError
-        (an InputError) naming the file, the field and what was expected.
+        (an InputError) naming the file, the field and what was expected,
+        e.g. ``keys.json: keyframes[2].matrix[1][0]: expected a real number, got '1' (a string).``
+        or ``keys.json: unknown field "test_vector" (did you mean "test_vectors"?)``.
     """
     source = Path(path)
     suffix = source.suffix.lower()
     if suffix in (".npy", ".npz"):
-        return Scene(_load_numpy(source))
+        return Scene(_load_numpy(source, allow_unknown_fields))
     if suffix != ".json":
         raise FileFormatError(f"{source}: unknown keyframe file type {source.suffix!r}; expected .json, .npy or .npz")
-    data = _read_json(source)
-    _check_header(source, data, KEYFRAME_FORMAT)
-    d = _dimension(source, data)
+    data, where = _read_json(source)
+    d = _check_header(data, where, KEYFRAME_FORMAT, _KEYFRAME_FILE_FIELDS, allow_unknown_fields)
+    keys = _read_keyframes(data, where, d, allow_unknown_fields)
+    return Scene(keys, **_read_extras(data, where, d, allow_unknown_fields))
+
+
+def _read_keyframes(data: Mapping[str, Any], where: Where, d: int, allow_unknown: bool) -> Keyframes:
     frames = data.get("keyframes")
+    at = where.field("keyframes")
     if not isinstance(frames, list):
-        raise _fail(source, "keyframes", "missing or not a list")
+        raise at.problem("missing or not a list")
     if len(frames) < 2:
-        raise _fail(source, "keyframes", f"expected at least 2 keyframes, got {len(frames)}")
-    linear, translation, times = [], [], []
-    for i, frame in enumerate(frames):
-        where = f"keyframes[{i}]"
-        if not isinstance(frame, dict):
-            raise _fail(source, where, f"expected an object, got {type(frame).__name__}")
-        if "matrix" in frame:
-            matrix = _array(source, f"{where}.matrix", frame["matrix"], (d + 1, d + 1))
-            last = np.zeros(d + 1)
-            last[d] = 1.0
-            if not np.array_equal(matrix[d], last):
-                raise _fail(source, f"{where}.matrix", f"last row must be {last.tolist()}, got {matrix[d].tolist()}")
-            linear.append(matrix[:d, :d])
-            translation.append(matrix[:d, d])
-        elif "linear" in frame:
-            linear.append(_array(source, f"{where}.linear", frame["linear"], (d, d)))
-            translation.append(_array(source, f"{where}.translation", frame.get("translation", [0.0] * d), (d,)))
-        else:
-            raise _fail(source, where, 'expected "matrix" or "linear" (with "translation")')
-        if "time" in frame:
-            value = frame["time"]
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise _fail(source, f"{where}.time", f"expected a finite number, got {value!r}")
-            times.append(float(value))
+        raise at.error("at least 2 keyframes", str(len(frames)))
+    poses = [_read_keyframe(frame, at[i], d, allow_unknown) for i, frame in enumerate(frames)]
+    times = [t for _, _, t in poses if t is not None]
     if times and len(times) != len(frames):
-        raise _fail(
-            source, "keyframes", f"give a time for every keyframe or for none ({len(times)} of {len(frames)} have one)"
-        )
+        raise at.problem(f"give a time for every keyframe or for none ({len(times)} of {len(frames)} have one)")
     try:
-        keys = Keyframes(linear=np.array(linear), translation=np.array(translation), times=times or None)
+        return Keyframes(
+            linear=np.array([p[0] for p in poses]), translation=np.array([p[1] for p in poses]), times=times or None
+        )
     except ValueError as error:
-        raise _fail(source, "keyframes", str(error)) from None
+        raise at.problem(str(error)) from None
+
+
+def _read_keyframe(
+    frame: Any, where: Where, d: int, allow_unknown: bool
+) -> tuple[np.ndarray, np.ndarray, float | None]:
+    """Linear part (d, d), translation (d,) and time (or None) of one keyframe."""
+    check_mapping(frame, where)
+    forms = '"matrix" or "linear" (with "translation")'
+    if "matrix" in frame and ("linear" in frame or "translation" in frame):
+        other = "linear" if "linear" in frame else "translation"
+        raise where.error(forms, f'"matrix" together with "{other}"')
+    if "matrix" not in frame and "linear" not in frame:
+        unknown = [k for k in frame if k not in _KEYFRAME_FIELDS]
+        hint = did_you_mean(unknown[0], ("matrix", "linear")) if unknown else ""
+        got = "the fields " + ", ".join(f'"{k}"' for k in frame) if frame else "an empty object"
+        raise where.error(forms, got + hint)
+    check_mapping(frame, where, fields=_KEYFRAME_FIELDS, allow_unknown=allow_unknown)
+    if "matrix" in frame:
+        matrix = check_array(frame["matrix"], where.field("matrix"), shape=(d + 1, d + 1))
+        last = np.zeros(d + 1)
+        last[d] = 1.0
+        if not np.array_equal(matrix[d], last):
+            raise where.field("matrix").problem(f"last row must be {last.tolist()}, got {matrix[d].tolist()}")
+        linear, translation = matrix[:d, :d], matrix[:d, d]
+    else:
+        linear = check_array(frame["linear"], where.field("linear"), shape=(d, d))
+        translation = check_array(frame.get("translation", [0.0] * d), where.field("translation"), shape=(d,))
+    time = check_number(frame["time"], where.field("time")) if "time" in frame else None
+    return linear, translation, time
+
+
+def _read_extras(data: Mapping[str, Any], where: Where, d: int, allow_unknown: bool) -> dict[str, Any]:
+    """Test vectors, weights, test points, masses and the shape a keyframe file gives."""
     extras: dict[str, Any] = {}
     if "test_vectors" in data:
-        extras["test_vectors"] = _array(source, "test_vectors", data["test_vectors"], (None, d))
+        extras["test_vectors"] = check_array(data["test_vectors"], where.field("test_vectors"), shape=(None, d))
     if "weights" in data:
         count = extras["test_vectors"].shape[0] if "test_vectors" in extras else d
-        extras["weights"] = _array(source, "weights", data["weights"], (count, count))
-        if np.any(extras["weights"] < 0):
-            raise _fail(source, "weights", "expected non-negative numbers")
+        extras["weights"] = check_array(
+            data["weights"], where.field("weights"), shape=(count, count), sign="non-negative"
+        )
     if "test_points" in data:
-        extras["test_points"] = _array(source, "test_points", data["test_points"], (None, d))
+        extras["test_points"] = check_array(data["test_points"], where.field("test_points"), shape=(None, d))
     if "masses" in data:
         if "test_points" not in extras:
-            raise _fail(source, "masses", 'given without "test_points"')
-        extras["masses"] = _array(source, "masses", data["masses"], (extras["test_points"].shape[0],))
-        if np.any(extras["masses"] < 0):
-            raise _fail(source, "masses", "expected non-negative numbers")
+            raise where.field("masses").problem('given without "test_points"')
+        count = extras["test_points"].shape[0]
+        extras["masses"] = check_array(data["masses"], where.field("masses"), shape=(count,), sign="non-negative")
     if "shape" in data:
         from .shapes import Shape
 
-        try:
-            shape = Shape.from_dict(data["shape"])
-        except ValueError as error:
-            raise _fail(source, "shape", str(error)) from None
+        shape = Shape.from_dict(data["shape"], name=where.field("shape"), allow_unknown_fields=allow_unknown)
         if shape.dim != d:
-            raise _fail(source, "shape", f"expected a {d}D shape, got a {shape.dim}D one")
+            raise where.field("shape").error(f"a {d}D shape", f"a {shape.dim}D one")
         extras["shape"] = shape
-    return Scene(keys, **extras)
+    return extras
 
 
-def _load_numpy(source: Path) -> Keyframes:
-    try:
-        loaded = np.load(source, allow_pickle=False)
-    except FileNotFoundError:
-        raise FileFormatError(f"{source}: no such file") from None
-    except (ValueError, OSError) as error:
-        raise FileFormatError(f"{source}: not a NumPy file: {error}") from None
-    times = None
-    if isinstance(loaded, np.lib.npyio.NpzFile):
-        with loaded:
-            if "matrices" not in loaded.files:
-                raise _fail(source, "matrices", f"missing; the archive holds {', '.join(loaded.files) or 'nothing'}")
-            matrices = loaded["matrices"]
-            times = loaded["times"] if "times" in loaded.files else None
-    else:
-        matrices = loaded
-    if matrices.ndim != 3 or matrices.shape[1] != matrices.shape[2]:
-        raise _fail(source, "matrices", f"expected shape (M, d+1, d+1), got {matrices.shape}")
+def _load_numpy(source: Path, allow_unknown: bool) -> Keyframes:
+    where = Where.file(source)
+    arrays = _read_numpy(source, where, allow_unknown)
+    at = where.field("matrices")
+    matrices = check_array(arrays["matrices"], at, ndim=3, expected="shape (M, d+1, d+1)")
+    if matrices.shape[1] != matrices.shape[2]:
+        raise at.error("shape (M, d+1, d+1)", f"shape {matrices.shape}")
+    times = check_array(arrays["times"], where.field("times"), ndim=1) if "times" in arrays else None
     try:
         return Keyframes(matrices, times=times)
     except ValueError as error:
-        raise _fail(source, "matrices", str(error)) from None
+        raise at.problem(str(error)) from None
 
 
-def load_keyframes(path: str | os.PathLike) -> Keyframes:
+def _read_numpy(source: Path, where: Where, allow_unknown: bool) -> dict[str, np.ndarray]:
+    """The arrays of a .npy file (``matrices``) or of an .npz archive, by name."""
+    try:
+        with open(source, "rb") as stream:
+            head = stream.read(len(_NPY_SIGNATURE))
+    except FileNotFoundError:
+        raise where.problem("no such file") from None
+    if not head.startswith(_NPY_SIGNATURE) and head[:4] not in _ZIP_SIGNATURES:
+        raise where.problem("not a NumPy file: it starts with neither the .npy nor the .npz (zip) signature")
+    try:
+        loaded = np.load(source, allow_pickle=False)
+    except _NUMPY_ERRORS as error:
+        raise where.problem(f"not a readable NumPy file: {error}") from None
+    if isinstance(loaded, np.ndarray):
+        return {"matrices": loaded}
+    with loaded:
+        names = list(loaded.files)
+        if "matrices" not in names:
+            raise where.field("matrices").problem(f"missing; the archive holds {', '.join(names) or 'nothing'}")
+        check_mapping(dict.fromkeys(names), where, fields=_NUMPY_ARRAYS, allow_unknown=allow_unknown, what="array")
+        return {name: _archive_member(loaded, name, where.field(name)) for name in _NUMPY_ARRAYS if name in names}
+
+
+def _archive_member(archive: Any, name: str, where: Where) -> np.ndarray:
+    try:
+        value = archive[name]
+    except _NUMPY_ERRORS as error:
+        raise where.problem(f"cannot be read: {error}") from None
+    if not isinstance(value, np.ndarray):
+        raise where.problem("not a NumPy array (.npy) inside the archive")
+    return value
+
+
+def load_keyframes(path: str | os.PathLike, *, allow_unknown_fields: bool = False) -> Keyframes:
     """Read the keyframes of a keyframe file (.json, .npy or .npz); see :func:`load_scene`."""
-    return load_scene(path).keyframes
+    return load_scene(path, allow_unknown_fields=allow_unknown_fields).keyframes
 
 
-def load_motion(path: str | os.PathLike) -> AffineSplineMotion:
+def load_motion(path: str | os.PathLike, *, allow_unknown_fields: bool = False) -> AffineSplineMotion:
     """Read a motion file written by :func:`save_motion`.
+
+    Parameters
+    ----------
+    path : path-like
+    allow_unknown_fields : bool, default False
+        Ignore top-level fields this version does not know instead of
+        refusing them (``info`` holds anything anyway).
 
     Raises
     ------
     FileFormatError
         (an InputError) naming the file, the field and what was expected.
     """
-    return _load_motion(Path(path))[0]
+    return _load_motion(Path(path), allow_unknown_fields)[0]
 
 
-def load_motion_info(path: str | os.PathLike) -> dict[str, Any]:
+def load_motion_info(path: str | os.PathLike, *, allow_unknown_fields: bool = False) -> dict[str, Any]:
     """The ``info`` of a motion file: how the motion was made."""
-    return _load_motion(Path(path))[1]
+    return _load_motion(Path(path), allow_unknown_fields)[1]
 
 
-def load_motion_with_info(path: str | os.PathLike) -> tuple[AffineSplineMotion, dict[str, Any]]:
+def load_motion_with_info(
+    path: str | os.PathLike, *, allow_unknown_fields: bool = False
+) -> tuple[AffineSplineMotion, dict[str, Any]]:
     """The motion and its ``info``, from one reading of the file."""
-    return _load_motion(Path(path))
+    return _load_motion(Path(path), allow_unknown_fields)
 
 
-def _load_motion(source: Path) -> tuple[AffineSplineMotion, dict[str, Any]]:
-    data = _read_json(source)
-    _check_header(source, data, MOTION_FORMAT)
-    d = _dimension(source, data)
-    degree = data.get("degree")
-    if isinstance(degree, bool) or not isinstance(degree, int) or degree < 1:
-        raise _fail(source, "degree", f"expected a positive integer, got {degree!r}")
-    knots = _array(source, "knots", data.get("knots"), (None,))
-    coefficients = _array(source, "coefficients", data.get("coefficients"), (None, d, d + 1))
+def _load_motion(source: Path, allow_unknown: bool) -> tuple[AffineSplineMotion, dict[str, Any]]:
+    data, where = _read_json(source)
+    d = _check_header(data, where, MOTION_FORMAT, _MOTION_FILE_FIELDS, allow_unknown)
+    degree = _positive_integer(data, where, "degree")
+    knots = check_array(_required(data, where, "knots", "an array"), where.field("knots"), shape=(None,))
+    coefficients = check_array(
+        _required(data, where, "coefficients", f"an array of shape (n, {d}, {d + 1})"),
+        where.field("coefficients"),
+        shape=(None, d, d + 1),
+    )
     try:
         motion = AffineSplineMotion(knots, coefficients, degree)
     except ValueError as error:
-        raise _fail(source, "knots/coefficients", str(error)) from None
-    info = data.get("info", {})
-    if not isinstance(info, dict):
-        raise _fail(source, "info", f"expected an object, got {type(info).__name__}")
-    return motion, info
+        raise where.field("knots/coefficients").problem(str(error)) from None
+    info = check_mapping(data.get("info", {}), where.field("info"))
+    return motion, dict(info)
