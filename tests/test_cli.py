@@ -197,3 +197,100 @@ def test_export_refuses_unknown_suffix_and_affine_shear(workspace, capsys):
     assert main(["export", str(motion), "--keyframes", str(keys), "--mode", "affine", "-o", str(folder / "a.glb")]) == 1
     err = capsys.readouterr().err
     assert "shear" in err and err.count("\n") == 1 and "Traceback" not in err
+
+
+def _raw_file(folder, name, content):
+    path = folder / name
+    path.write_bytes(content if isinstance(content, bytes) else content.encode())
+    return path
+
+
+def _bad_keyframes(tmp_path, name, **changes):
+    data = {
+        "format": "affmotion-keyframes",
+        "version": 1,
+        "dimension": 2,
+        "keyframes": [{"linear": [[1, 0], [0, 1]]}, {"linear": [[2, 0], [0, 1]], "translation": [1, 0]}],
+    }
+    data.update(changes)
+    path = tmp_path / name
+    path.write_text(json.dumps(data))
+    return path
+
+
+@pytest.mark.parametrize(
+    "make, message",
+    [
+        (
+            lambda p: _bad_keyframes(p, "keys.json", test_vector=[[1, 0]]),
+            'keys.json: unknown field "test_vector" (did you mean "test_vectors"?)',
+        ),
+        (
+            lambda p: _bad_keyframes(
+                p, "keys.json", keyframes=[{"linear": [[10**400, 0], [0, 1]]}, {"linear": [[1, 0], [0, 1]]}]
+            ),
+            "keys.json: keyframes[0].linear[0][0]: expected a real number, got an integer of 401 digits",
+        ),
+        (
+            lambda p: _bad_keyframes(p, "keys.json", version=True),
+            "keys.json: version: expected 1, got True (a boolean).",
+        ),
+        (
+            lambda p: _raw_file(p, "keys.json", "[" * 10**6 + "]" * 10**6),
+            "keys.json: nested too deeply",
+        ),
+        (
+            lambda p: _raw_file(p, "keys.npz", np.random.default_rng(1).bytes(300)),
+            "keys.npz: not a NumPy file",
+        ),
+        (
+            lambda p: _raw_file(p, "keys.npz", b"PK\x03\x04" + bytes(300)),
+            "keys.npz: not a readable NumPy file",
+        ),
+    ],
+)
+def test_bad_keyframe_files_exit_2_with_one_line_naming_the_file(tmp_path, capsys, make, message):
+    path = make(tmp_path)
+    assert main(["optimize", str(path), "-o", str(tmp_path / "m.json")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("affmotion: error: ") and err.count("\n") == 1 and "Traceback" not in err
+    assert str(path) in err and message in err
+    assert not (tmp_path / "m.json").exists()
+
+
+def test_allow_unknown_fields_before_or_after_the_subcommand(workspace, tmp_path, capsys):
+    _, keys, motion = workspace
+    data = json.loads(keys.read_text())
+    data["colour"] = "red"
+    data["keyframes"][0]["note"] = "first"
+    extra = tmp_path / "extra.json"
+    extra.write_text(json.dumps(data))
+    out = tmp_path / "m.json"
+    assert main(["optimize", str(extra), "-o", str(out), "--quiet"]) == 2
+    assert 'extra.json: unknown field "colour"' in capsys.readouterr().err
+    assert main(["optimize", str(extra), "-o", str(out), "--quiet", "--allow-unknown-fields"]) == 0
+    assert main(["--allow-unknown-fields", "compare", str(extra)]) == 0
+    assert main(["snapshot", str(motion), "--keyframes", str(extra), "-o", str(tmp_path / "s.png")]) == 2
+    assert (
+        main(
+            [
+                "snapshot",
+                str(motion),
+                "--keyframes",
+                str(extra),
+                "-o",
+                str(tmp_path / "s.png"),
+                "--allow-unknown-fields",
+            ]
+        )
+        == 0
+    )
+    moved = json.loads(motion.read_text())
+    moved["comment"] = "made elsewhere"
+    odd = tmp_path / "odd-motion.json"
+    odd.write_text(json.dumps(moved))
+    capsys.readouterr()
+    assert main(["sample", str(odd), "-o", str(tmp_path / "f.csv"), "--count", "3"]) == 2
+    assert 'odd-motion.json: unknown field "comment"' in capsys.readouterr().err
+    assert main(["sample", str(odd), "-o", str(tmp_path / "f.csv"), "--count", "3", "--allow-unknown-fields"]) == 0
+    assert main(["--allow-unknown-fields", "plot", str(odd), "-o", str(tmp_path / "p.png")]) == 0

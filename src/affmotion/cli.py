@@ -199,7 +199,7 @@ def _stage_count(keys, options: dict[str, Any]) -> int:
 
 def _command_optimize(args: argparse.Namespace) -> int:
     check_not_input(args.output, [args.keyframes])
-    scene = load_scene(args.keyframes)
+    scene = load_scene(args.keyframes, allow_unknown_fields=args.allow_unknown_fields)
     options = _method_options(args, scene)
     progress = _Progress(
         _stage_count(scene.keyframes, options),
@@ -226,7 +226,7 @@ def _command_compare(args: argparse.Namespace) -> int:
 
     if args.markdown:
         check_not_input(args.markdown, [args.keyframes])
-    scene = load_scene(args.keyframes)
+    scene = load_scene(args.keyframes, allow_unknown_fields=args.allow_unknown_fields)
     options = _method_options(args, scene)
     table = compare(scene.keyframes, objective=_objective(args, scene), **options)
     print(table)
@@ -238,7 +238,11 @@ def _command_compare(args: argparse.Namespace) -> int:
 
 def _keyframes_for(args: argparse.Namespace, info: dict[str, Any]):
     """The keyframes (with their times) to mark in a figure, and the shape to draw."""
-    scene = load_scene(args.keyframes) if getattr(args, "keyframes", None) else None
+    scene = (
+        load_scene(args.keyframes, allow_unknown_fields=args.allow_unknown_fields)
+        if getattr(args, "keyframes", None)
+        else None
+    )
     times = None
     if "keyframe_times" in info:
         times = np.asarray(info["keyframe_times"], dtype=float)
@@ -274,7 +278,7 @@ def _command_plot(args: argparse.Namespace) -> int:
     labels = args.label or []
     infos = []
     for i, path in enumerate(args.motions):
-        motion, info = load_motion_with_info(path)
+        motion, info = load_motion_with_info(path, allow_unknown_fields=args.allow_unknown_fields)
         motions[labels[i] if i < len(labels) else Path(path).stem] = motion
         infos.append(info)
     scene, keys, times = _keyframes_for(args, infos[0])
@@ -309,7 +313,7 @@ def _command_snapshot(args: argparse.Namespace) -> int:
     from .plotting import save_figure, snapshot_figure
 
     check_not_input(args.output, [args.motion] + ([args.keyframes] if args.keyframes else []))
-    motion, info = load_motion_with_info(args.motion)
+    motion, info = load_motion_with_info(args.motion, allow_unknown_fields=args.allow_unknown_fields)
     scene, keys, times = _keyframes_for(args, info)
     figure = snapshot_figure(
         motion, _shape_for(args, scene, motion.dim), keyframes=keys, times=times, count=args.count, title=args.title
@@ -323,7 +327,7 @@ def _command_animate(args: argparse.Namespace) -> int:
     from .plotting import animate
 
     check_not_input(args.output, [args.motion] + ([args.keyframes] if args.keyframes else []))
-    motion, info = load_motion_with_info(args.motion)
+    motion, info = load_motion_with_info(args.motion, allow_unknown_fields=args.allow_unknown_fields)
     scene, keys, times = _keyframes_for(args, info)
     animate(
         motion,
@@ -344,7 +348,7 @@ def _command_export(args: argparse.Namespace) -> int:
 
     inputs = [args.motion] + ([args.keyframes] if args.keyframes else [])
     check_not_input(args.output, inputs)
-    motion, info = load_motion_with_info(args.motion)
+    motion, info = load_motion_with_info(args.motion, allow_unknown_fields=args.allow_unknown_fields)
     scene, _, _ = _keyframes_for(args, info)
     path = export_file(
         motion,
@@ -367,7 +371,7 @@ def _command_sample(args: argparse.Namespace) -> int:
     suffix = Path(args.output).suffix.lower()
     if suffix not in (".csv", ".json"):
         raise InputError(f"cannot write samples as {suffix or 'a file without suffix'}: use .csv or .json")
-    motion = load_motion(args.motion)
+    motion = load_motion(args.motion, allow_unknown_fields=args.allow_unknown_fields)
     if args.fps is None and args.count is None:
         raise InputError("give --fps or --count")
     times = sample_times(motion.domain, fps=args.fps, count=args.count)
@@ -466,12 +470,24 @@ def _command_demo(args: argparse.Namespace) -> int:
 # --- the parser -------------------------------------------------------------------------
 
 
+def _add_reading_options(p: argparse.ArgumentParser, default: Any = argparse.SUPPRESS) -> None:
+    # On the main parser (default False) and on each subcommand that reads files (no default of its own,
+    # so that the option counts before the subcommand as after it).
+    p.add_argument(
+        "--allow-unknown-fields",
+        action="store_true",
+        default=default,
+        help="ignore fields of keyframe and motion files that this version does not know (default: refuse them)",
+    )
+
+
 def _add_figure_options(p: argparse.ArgumentParser, motion_help: str) -> None:
     p.add_argument("motion", help=motion_help)
     p.add_argument("-o", "--output", required=True, help="file to write")
     p.add_argument("--keyframes", metavar="KEYS", help="keyframe file: highlights the keyframes and gives the shape")
     p.add_argument("--shape", help="a named shape to draw instead (see affmotion.shapes.Shape.names())")
     p.add_argument("--title", help="figure title")
+    _add_reading_options(p)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -482,6 +498,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"affmotion {__version__}")
     parser.add_argument("--debug", action="store_true", help="show the full traceback of an error")
+    _add_reading_options(parser, default=False)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
 
@@ -495,6 +512,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_method_options(p)
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing on success")
     p.add_argument("--json", action="store_true", help="print the stages and values as JSON")
+    _add_reading_options(p)
     p.set_defaults(run=_command_optimize)
 
     p = sub.add_parser(
@@ -506,6 +524,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("keyframes", metavar="KEYS", help="keyframe file (.json, .npy or .npz)")
     p.add_argument("--markdown", metavar="FILE", help="also write the table as Markdown")
     _add_method_options(p)
+    _add_reading_options(p)
     p.set_defaults(run=_command_compare)
 
     p = sub.add_parser(
@@ -529,6 +548,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="overlay a baseline interpolation of the keyframes (repeatable; needs --keyframes)",
     )
     p.add_argument("--title", help="figure title")
+    _add_reading_options(p)
     p.set_defaults(run=_command_plot)
 
     p = sub.add_parser("snapshot", help="the object at several instants along its path (paper style)")
@@ -575,6 +595,7 @@ def build_parser() -> argparse.ArgumentParser:
     how = p.add_mutually_exclusive_group()
     how.add_argument("--fps", type=float, help="frames per unit of the parameter, from the start")
     how.add_argument("--count", type=int, help="this many frames, evenly spaced, ends included")
+    _add_reading_options(p)
     p.set_defaults(run=_command_sample)
 
     p = sub.add_parser("examples", help="list the built-in examples")
