@@ -236,6 +236,11 @@ def test_check_choice_is_strict_about_kinds():
     assert check_choice("exact", "method", ("auto", "exact")) == "exact"
     with pytest.raises(InputError, match=r"^Expected `nu` to be one of 0, 1, 2, got True \(a boolean\)\.$"):
         check_choice(True, "nu", (0, 1, 2))
+    with pytest.raises(InputError, match=r"^Expected `nu` to be one of 0, 1, 2, got 1\.0\.$"):
+        check_choice(1.0, "nu", (0, 1, 2))
+    assert check_choice(2, "x", (0.5, 2.0)) == 2.0
+    with pytest.raises(InputError, match=r"^Expected `order` 1 \(R\) or 2 \(R\*\), got 3\.$"):
+        check_choice(3, "order", (1, 2), expected="1 (R) or 2 (R*)", verb="")
     with pytest.raises(InputError, match=r"^Expected `nu` to be 0, 1 or 2, got '1' \(a string\)\.$"):
         check_choice("1", "nu", (0, 1, 2), expected="0, 1 or 2")
     with pytest.raises(FileFormatError, match=r"^k\.json: version: expected 1, got True \(a boolean\)\.$"):
@@ -285,3 +290,25 @@ def test_orders_domains_motions():
     assert check_motion_domain(motion) == (0.0, 1.0, 2)
     with pytest.raises(InputError, match=r"Expected `m` to act in 3 dimensions, got 2\."):
         check_motion_domain(motion, "m", dims=(3,))
+
+
+def test_the_modules_share_the_strict_checks():
+    from affmotion import baselines, measures, rigid
+
+    keys = Keyframes(linear=[np.eye(2), 2 * np.eye(2), np.eye(2)], translation=[[0, 0], [1, 0], [2, 1]])
+    motion = baselines.polar(keys)
+    for nu in (True, 1.0, "1", 3):
+        with pytest.raises(InputError, match=r"Expected `nu` to be 0, 1 or 2 \(derivatives up to the second\), got"):
+            motion.linear(0.5, nu)
+        with pytest.raises(InputError, match=r"Expected `nu` to be 0, 1 or 2, got"):
+            measures.gram(motion, [0.5], nu=nu)
+        with pytest.raises(InputError, match=r"Expected `nu` to be 0, 1 or 2, got"):
+            rigid.rigidify(motion).linear(0.5, nu)
+    with pytest.raises(InputError, match=r"^Expected `order` 1 \(R\) or 2 \(R\*\), got True \(a boolean\)\.$"):
+        measures.rigidity(motion, order=True)
+    with pytest.raises(InputError, match=r"^Expected `keyframes` to be Keyframes or None, got list\.$"):
+        measures.report(motion, [np.eye(3)])
+    with pytest.raises(InputError, match=r"^Expected `keyframes` to be Keyframes, got list\.$"):
+        baselines.polar([np.eye(3)])
+    with pytest.raises(InputError, match=r"`t\[0\]` to be a real number, got '0\.5' \(a string\)"):
+        motion.linear(["0.5"])

@@ -620,19 +620,23 @@ def check_positive_int(
 
 
 def _same(value: object, choice: object) -> bool:
-    """Equal and of one kind: True is not 1, 1.0 is not '1'."""
+    """Equal and of one kind: True is not 1, 1.0 is not 1 (an integer choice), '1' is not 1."""
     if isinstance(value, (bool, np.bool_)) or isinstance(choice, (bool, np.bool_)):
         return isinstance(value, (bool, np.bool_)) and isinstance(choice, (bool, np.bool_)) and value == choice
     if isinstance(choice, str) or isinstance(value, str):
         return isinstance(value, str) and value == choice
     if choice is None or value is None:
         return value is choice
+    if isinstance(choice, (int, np.integer)):
+        return isinstance(value, (int, np.integer)) and value == choice
     if isinstance(choice, numbers.Number) and isinstance(value, numbers.Number):
         return value == choice
     return False
 
 
-def check_choice(value: object, name: str | Where, choices: tuple[Any, ...], *, expected: str | None = None) -> Any:
+def check_choice(
+    value: object, name: str | Where, choices: tuple[Any, ...], *, expected: str | None = None, verb: str = "to be"
+) -> Any:
     """Require ``value`` to be one of ``choices`` (of the same kind: ``True`` is not ``1``).
 
     Parameters
@@ -642,6 +646,8 @@ def check_choice(value: object, name: str | Where, choices: tuple[Any, ...], *, 
     choices : tuple
     expected : str, optional
         The choices in words; by default "one of 'a', 'b'" (or the one choice).
+    verb : str, default "to be"
+        How the argument style joins name and choices (see :meth:`Where.error`).
 
     Returns
     -------
@@ -661,7 +667,7 @@ def check_choice(value: object, name: str | Where, choices: tuple[Any, ...], *, 
         got = repr(value) + did_you_mean(value, names, quote="'")
     else:
         got = describe(value)
-    raise Where.of(name).error(expected, got)
+    raise Where.of(name).error(expected, got, verb=verb)
 
 
 def check_instance(

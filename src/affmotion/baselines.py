@@ -57,7 +57,7 @@ from scipy.interpolate import CubicSpline
 from scipy.linalg import logm
 from scipy.spatial.transform import Rotation, RotationSpline
 
-from ._validation import check_choice, check_in_domain
+from ._validation import check_choice, check_in_domain, check_instance
 from .errors import InputError
 from .interpolation import interpolate
 from .keyframes import Keyframes
@@ -73,15 +73,11 @@ __all__ = ["MatrixLogMotion", "PolarMotion", "componentwise", "matrix_log", "pol
 
 
 def _check_keyframes(keyframes: object) -> Keyframes:
-    if not isinstance(keyframes, Keyframes):
-        raise InputError(f"Expected `keyframes` to be Keyframes, got {type(keyframes).__name__}.")
-    return keyframes
+    return check_instance(keyframes, "keyframes", Keyframes, expected="Keyframes")
 
 
 def _check_nu(nu: object) -> int:
-    if isinstance(nu, bool) or not isinstance(nu, (int, np.integer)) or nu not in (0, 1, 2):
-        raise InputError(f"Expected `nu` to be 0, 1 or 2 (derivatives up to the second), got {nu!r}.")
-    return int(nu)
+    return check_choice(nu, "nu", (0, 1, 2), expected="0, 1 or 2 (derivatives up to the second)")
 
 
 def _skew3(w: np.ndarray) -> np.ndarray:

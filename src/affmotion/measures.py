@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.integrate import IntegrationWarning
 
-from ._validation import check_array, check_choice, check_motion, check_positive_int
+from ._validation import check_array, check_choice, check_instance, check_motion, check_positive_int
 from .errors import InputError
 from .keyframes import Keyframes
 from .motion import AffineSplineMotion
@@ -105,8 +105,7 @@ def gram(motion: object, t: ArrayLike, test_vectors: ArrayLike | None = None, *,
     8.0
     """
     check_motion(motion)
-    if isinstance(nu, bool) or nu not in (0, 1, 2):
-        raise InputError(f"Expected `nu` to be 0, 1 or 2, got {nu!r}.")
+    nu = check_choice(nu, "nu", (0, 1, 2), expected="0, 1 or 2")
     q = _test_vectors(test_vectors, motion.dim)
     x = check_array(t, "t")
     return _gram(motion, x, q, nu)
@@ -289,8 +288,7 @@ def rigidity(
     9.333333333333
     """
     check_motion(motion)
-    if isinstance(order, bool) or order not in (1, 2):
-        raise InputError(f"Expected `order` 1 (R) or 2 (R*), got {order!r}.")
+    order = check_choice(order, "order", (1, 2), expected="1 (R) or 2 (R*)", verb="")
     check_choice(method, "method", ("auto", "exact", "quadrature"))
     if isinstance(epsrel, bool) or not isinstance(epsrel, (int, float)) or not 0 < epsrel < 1:
         raise InputError(f"Expected `epsrel` in (0, 1), got {epsrel!r}.")
@@ -416,8 +414,7 @@ def report(
     d = motion.dim
     q = _test_vectors(test_vectors, d)
     if keyframes is not None:
-        if not isinstance(keyframes, Keyframes):
-            raise InputError(f"Expected `keyframes` to be Keyframes or None, got {type(keyframes).__name__}.")
+        check_instance(keyframes, "keyframes", Keyframes, expected="Keyframes or None")
         if keyframes.dim != d:
             raise InputError(f"The keyframes are in R^{keyframes.dim}, the motion in R^{d}.")
     elif times is not None:

@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.spatial.transform import Rotation
 
-from ._validation import check_array, check_motion
+from ._validation import check_array, check_choice, check_motion
 from .errors import InputError
 from .motion import MotionBase
 
@@ -129,9 +129,8 @@ class RigidMotion(MotionBase):
             Where det A(t) <= 0: its polar factor is no rotation (a
             reflection, or undefined).
         """
-        if isinstance(nu, bool) or nu not in (0, 1, 2):
-            raise InputError(f"Expected `nu` to be 0, 1 or 2, got {nu!r}.")
-        return self._factors(t, int(nu))[-1]
+        nu = check_choice(nu, "nu", (0, 1, 2), expected="0, 1 or 2")
+        return self._factors(t, nu)[-1]
 
     def translation(self, t: ArrayLike, nu: int = 0) -> np.ndarray:
         """The translation v(t) of the base motion (or its nu-th derivative), shape (..., d)."""
