@@ -240,6 +240,7 @@ def did_you_mean(name: object, known: Collection[str], *, quote: str = '"') -> s
 
 _AXIS = re.compile(r"^\s*([A-Za-z][\w+\-]*)\s*(?:>=\s*(\d+))?\s*$")
 _FAST_INT = 2**1000  # Python ints below this certainly fit a float
+_PLAIN_NUMBERS = frozenset({float, np.float64, np.float32, np.int64, np.int32})  # entries that need no look
 
 
 def _entry_problem(value: Any, integer: bool) -> str | None:
@@ -267,7 +268,7 @@ def _first_bad(value: Any, path: tuple[int, ...], integer: bool) -> tuple[tuple[
             return (), f"an array of at most {_MAX_DEPTH} dimensions", f"lists nested more than {_MAX_DEPTH} deep"
         for i, item in enumerate(value):
             kind = type(item)
-            if kind is float or (kind is int and -_FAST_INT < item < _FAST_INT):
+            if kind in _PLAIN_NUMBERS or (kind is int and -_FAST_INT < item < _FAST_INT):
                 continue
             found = _first_bad(item, path + (i,), integer)
             if found is not None:
@@ -289,7 +290,7 @@ def _first_bad(value: Any, path: tuple[int, ...], integer: bool) -> tuple[tuple[
 
 
 def _ragged(value: Any, path: tuple[int, ...] = ()) -> tuple[tuple[int, ...], int, tuple, tuple] | None:
-    """The first list whose items differ in shape: (its index, the item, shape of item 0, shape of that item)."""
+    """The first list whose items differ in shape: (its index, the odd item's position, shape of item 0, its shape)."""
     if not isinstance(value, (list, tuple)) or len(path) >= _MAX_DEPTH:
         return None
     shapes = []
@@ -764,7 +765,24 @@ def check_mapping(
 
 
 def check_increasing(values: np.ndarray, name: str | Where) -> np.ndarray:
-    """Require strictly increasing values (no repeats)."""
+    """Require strictly increasing values (no repeats).
+
+    Parameters
+    ----------
+    values : ndarray, shape (N,)
+        Already checked numbers (see :func:`check_array`).
+    name : str or Where
+
+    Returns
+    -------
+    ndarray, shape (N,)
+        The same array.
+
+    Raises
+    ------
+    InputError
+        Naming the first pair out of order: *got times[1] = 1.0 and times[2] = 1.0*.
+    """
     where = Where.of(name)
     steps = np.diff(values)
     if np.any(steps <= 0):
@@ -778,6 +796,18 @@ def check_increasing(values: np.ndarray, name: str | Where) -> np.ndarray:
 
 def check_in_domain(t: ArrayLike, domain: tuple[float, float], name: str | Where = "t") -> np.ndarray:
     """Parameters inside ``domain``, with rounding-level excursions clipped back in.
+
+    Parameters
+    ----------
+    t : array-like, any shape
+        Real numbers (see :func:`check_array`).
+    domain : (float, float)
+    name : str or Where, default "t"
+
+    Returns
+    -------
+    ndarray, the shape of ``t``
+        Float64, clipped to the domain.
 
     Raises
     ------
