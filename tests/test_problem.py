@@ -88,3 +88,11 @@ def test_errors_name_the_problem():
         ReducedProblem(start, Keyframes(linear=[np.eye(2)] * 5), Rigidity())
     with pytest.raises(InputError, match="to be an Objective"):
         ReducedProblem(start, keys, "R*")
+
+
+def test_hessian_vector_product_is_the_sparse_product():
+    _, _, problem = _problem(seed=6, count=9)
+    rng = np.random.default_rng(7)
+    x = problem.x0 + 0.1 * rng.normal(size=problem.size)
+    v = rng.normal(size=problem.size)
+    np.testing.assert_allclose(problem.hessian_vector(x, v), problem.hessian(x) @ v, rtol=1e-13, atol=1e-13)

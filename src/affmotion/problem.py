@@ -207,6 +207,18 @@ class ReducedProblem:
         lower = sp.diags_array(diagonals, offsets=[-k for k in range(u + 1)], shape=(size, size))
         return sp.csr_array(lower + sp.triu(lower.T, k=1))
 
+    def hessian_vector(self, x: ArrayLike, vector: ArrayLike) -> np.ndarray:
+        """The reduced Hessian at ``x`` times a vector (N,), from the banded storage (for Newton–CG and Krylov methods)."""
+        banded = self.banded_hessian(x)
+        v = np.asarray(vector, dtype=float)
+        out = banded[0] * v
+        size = v.size
+        for k in range(1, banded.shape[0]):
+            below = banded[k, : size - k]
+            out[k:] += below * v[: size - k]
+            out[: size - k] += below * v[k:]
+        return out
+
     def line_polynomial(self, x: ArrayLike, step: ArrayLike) -> np.ndarray:
         """Span by span, the coefficients of α ↦ f(x + α·step) − f(x): shape (S, 4), see
         :meth:`~affmotion.Objective.step_polynomial`."""
