@@ -249,11 +249,20 @@ def test_keyframes_kept_after_every_stage(keys, refine, insert, stage_motions):
     result = minimize_distortion(
         keys, refine=refine, insert=insert, knots_per_interval=2, elevate=1, energy=[0.1, 1.0], callback=seen.append
     )
-    assert seen == list(result.stages)
+    # with "adaptive" the callback follows the adaptive run, which may lose to the uniform one
+    assert seen == list(result.stages) if refine != "adaptive" else len(seen) == len(result.stages)
     actions = [s.action for s in result.stages]
     assert actions[0] == "interpolate"
     assert actions[-3:] == ["elevate to degree 4", "energy weight 0.1", "energy weight 1"]
-    assert len(stage_motions) == len(result.stages) - 1
+    runs = len(result.stages) - 1
+    if refine == "adaptive":  # uniform and adaptive placements both ran; the better one is the result
+        assert len(stage_motions) == 2 * runs
+        for run in stage_motions[:runs]:
+            assert keyframe_error(run.motion, keys, times) <= 1e-12
+        won = stage_motions[runs:] if result.motion is stage_motions[-1].motion else stage_motions[:runs]
+        assert result.value == min(stage_motions[runs - 1].value, stage_motions[-1].value)
+        stage_motions = won
+    assert len(stage_motions) == runs
     for stage, run in zip(result.stages[1:], stage_motions):
         assert keyframe_error(run.motion, keys, times) <= 1e-12, stage
         assert stage.value == run.value and stage.iterations == run.iterations

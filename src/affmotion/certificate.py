@@ -28,7 +28,7 @@ from .keyframes import Keyframes
 __all__ = ["energy_lower_bound", "gram_lower_bound", "holladay_bound"]
 
 
-def holladay_bound(times: np.ndarray, values: np.ndarray, order: int) -> np.ndarray:
+def holladay_bound(times: np.ndarray, values: np.ndarray, order: int, *, per_interval: bool = False) -> np.ndarray:
     """Least ∫ (f^(order))² over all functions with the given values (Holladay).
 
     For order 1 the minimiser is the polygon through the values, for order 2
@@ -40,10 +40,12 @@ def holladay_bound(times: np.ndarray, values: np.ndarray, order: int) -> np.ndar
     values : ndarray, shape (M, K)
         K functions' values at the times.
     order : {1, 2}
+    per_interval : bool, default False
+        Return each keyframe interval's part of the minimal integral instead.
 
     Returns
     -------
-    bounds : ndarray, shape (K,)
+    bounds : ndarray, shape (K,), or (M-1, K) with ``per_interval``
     """
     h = np.diff(times)[:, None]
     # Values equal up to rounding (rigid keyframes) must give exactly 0.
@@ -51,16 +53,20 @@ def holladay_bound(times: np.ndarray, values: np.ndarray, order: int) -> np.ndar
     scale = np.max(np.abs(values), initial=0.0)
     values = np.where(np.abs(spread) <= 64 * np.finfo(float).eps * scale, 0.0, spread)
     if order == 1:
-        return np.sum(np.diff(values, axis=0) ** 2 / h, axis=0)
-    if times.size < 3:
-        return np.zeros(values.shape[1])
-    second = CubicSpline(times, values, bc_type="natural", axis=0)(times, 2)  # (M, K)
-    lo, hi = second[:-1], second[1:]
-    # s'' is linear on each interval: ∫ = h/3 (a² + ab + b²)
-    return np.sum(h / 3.0 * (lo**2 + lo * hi + hi**2), axis=0)
+        parts = np.diff(values, axis=0) ** 2 / h
+    elif times.size < 3:
+        parts = np.zeros((times.size - 1, values.shape[1]))
+    else:
+        second = CubicSpline(times, values, bc_type="natural", axis=0)(times, 2)  # (M, K)
+        lo, hi = second[:-1], second[1:]
+        # s'' is linear on each interval: ∫ = h/3 (a² + ab + b²)
+        parts = h / 3.0 * (lo**2 + lo * hi + hi**2)
+    return parts if per_interval else np.sum(parts, axis=0)
 
 
-def gram_lower_bound(keyframes: Keyframes, test_vectors: np.ndarray, weights: np.ndarray, order: int) -> float:
+def gram_lower_bound(
+    keyframes: Keyframes, test_vectors: np.ndarray, weights: np.ndarray, order: int, *, per_interval: bool = False
+) -> float | np.ndarray:
     """Least Σ_ij w_ij ∫ (g_ij^(order))² over all motions through the keyframes.
 
     Parameters
@@ -71,18 +77,23 @@ def gram_lower_bound(keyframes: Keyframes, test_vectors: np.ndarray, weights: np
     weights : ndarray, shape (T, T)
     order : {1, 2}
         1 bounds R, 2 bounds R*.
+    per_interval : bool, default False
+        Each keyframe interval's share of the bound instead, shape (M-1,).
 
     Returns
     -------
-    float
+    float, or ndarray of shape (M-1,)
     """
     keys = keyframes.resolved()
     images = np.einsum("mrc,ic->mri", keys.linear, test_vectors)
     gram = np.einsum("mri,mrj->mij", images, images).reshape(len(keys), -1)
-    return float(weights.ravel() @ holladay_bound(keys.times, gram, order))
+    parts = holladay_bound(keys.times, gram, order, per_interval=True) @ weights.ravel()
+    return parts if per_interval else float(parts.sum())
 
 
-def energy_lower_bound(keyframes: Keyframes, points: np.ndarray, masses: np.ndarray) -> float:
+def energy_lower_bound(
+    keyframes: Keyframes, points: np.ndarray, masses: np.ndarray, *, per_interval: bool = False
+) -> float | np.ndarray:
     """Least Σ_i m_i ∫ |x_i''|² over all motions through the keyframes.
 
     Each test point must pass through its keyframe positions; the natural
@@ -94,13 +105,16 @@ def energy_lower_bound(keyframes: Keyframes, points: np.ndarray, masses: np.ndar
         M keyframes in R^d; their ``times`` (uniform when unset).
     points : ndarray, shape (P, d)
     masses : ndarray, shape (P,)
+    per_interval : bool, default False
+        Each keyframe interval's share of the bound instead, shape (M-1,).
 
     Returns
     -------
-    float
+    float, or ndarray of shape (M-1,)
     """
     keys = keyframes.resolved()
     homog = np.hstack([points, np.ones((points.shape[0], 1))])
     positions = np.einsum("mrc,ic->mir", keys.coefficients, homog)  # (M, P, d)
-    bound = holladay_bound(keys.times, positions.reshape(len(keys), -1), 2).reshape(points.shape)
-    return float(masses @ bound.sum(axis=1))
+    bound = holladay_bound(keys.times, positions.reshape(len(keys), -1), 2, per_interval=True)
+    parts = bound.reshape(len(keys) - 1, *points.shape).sum(axis=2) @ masses
+    return parts if per_interval else float(parts.sum())

@@ -86,6 +86,10 @@ class Energy(Objective):
         self.validate(keyframes.dim)
         return energy_lower_bound(keyframes, self.points, self.masses)
 
+    def interval_bounds(self, keyframes: Keyframes) -> np.ndarray:
+        self.validate(keyframes.dim)
+        return energy_lower_bound(keyframes, self.points, self.masses, per_interval=True)
+
     def nodes_per_span(self, degree: int) -> int:
         """Gauss nodes that integrate the degree-(2p − 4) integrand exactly."""
         return max(1, degree - 1)

@@ -125,6 +125,15 @@ class Objective:
         """A value no motion through the keyframes can go below (see subclasses)."""
         raise NotImplementedError
 
+    def interval_bounds(self, keyframes: Keyframes) -> np.ndarray:
+        """Each keyframe interval's share of :meth:`lower_bound`, shape (M-1,): what the motion
+        that attains the bound spends there. Default: equal shares."""
+        return np.full(len(keyframes) - 1, self.lower_bound(keyframes) / (len(keyframes) - 1))
+
+    def nodes_per_span(self, degree: int) -> int:
+        """Gauss nodes per knot span that integrate the integrand exactly (default: enough for degree 4p)."""
+        return 2 * degree + 1
+
     def validate(self, dim: int) -> None:
         """Raise InputError when the objective does not fit motions in R^dim."""
 
@@ -211,6 +220,12 @@ class LinearCombination(Objective):
     def lower_bound(self, keyframes: Keyframes) -> float:
         """The weighted sum of the terms' lower bounds."""
         return float(sum(w * o.lower_bound(keyframes) for w, o in self.terms if w))
+
+    def interval_bounds(self, keyframes: Keyframes) -> np.ndarray:
+        return sum(w * o.interval_bounds(keyframes) for w, o in self.terms if w)
+
+    def nodes_per_span(self, degree: int) -> int:
+        return max((o.nodes_per_span(degree) for w, o in self.terms if w), default=1)
 
     def continuity(self) -> int:
         return max((o.continuity() for w, o in self.terms if w), default=0)

@@ -21,7 +21,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ._validation import check_array, check_choice, check_positive_int
+from . import _bspline
+from ._validation import check_array, check_choice, check_number, check_positive_int
 from .energy import Energy, unit_cube_corners
 from .errors import InputError
 from .interpolation import interpolate
@@ -99,6 +100,9 @@ class DistortionResult:
         The final objective.
     keyframes : Keyframes
         The keyframes, with the parameters (``times``) that were used.
+    target_reached : bool or None
+        With ``target_ratio``: whether the ratio got there within the knot
+        budget (and elevation); None without a target.
 
     Values and bounds scale with the problem (R* of keyframes scaled by s by
     s⁴) and may over- or underflow a float for extreme sizes; the motion and
@@ -114,6 +118,7 @@ class DistortionResult:
     stages: tuple[Stage, ...]
     objective: Objective = field(repr=False)
     keyframes: Keyframes = field(repr=False)
+    target_reached: bool | None = None
 
     @property
     def times(self) -> np.ndarray:
@@ -214,13 +219,15 @@ def minimize_distortion(
     refine: str = "uniform",
     knots_per_interval: int = 1,
     insert: str = "all",
-    elevate: int = 0,
+    elevate: int | None = None,
     energy: Sequence[float] | None = None,
     energy_points: ArrayLike | None = None,
     energy_masses: ArrayLike | None = None,
     max_iter: int = 50,
     tol: float = 1e-10,
     damping: float = 1.0,
+    target_ratio: float | None = None,
+    max_knots: int | None = None,
     callback: Callable[[Stage], None] | None = None,
 ) -> DistortionResult:
     """Interpolate keyframes by a low-distortion affine spline motion.
@@ -243,11 +250,14 @@ def minimize_distortion(
         Where new knots go. ``"uniform"``: after the last round every keyframe
         interval is split into ``knots_per_interval + 1`` equal parts.
         ``"adaptive"``: the parts carry equal shares of ∫ sqrt(integrand) of
-        the start's objective, so knots gather where it distorts most.
+        the start's objective, so knots gather where it distorts most. No
+        placement beats uniform on every input (measured on random 2D and 3D
+        keyframes, either wins about half the time), so ``"adaptive"`` also
+        runs the uniform rounds and keeps the better result: never worse than
+        uniform with the same knots, at twice the work.
         ``"maximum"``: each round puts a knot where the objective's integrand
         is largest on the interval, away from existing knots — the paper's
-        literal rule (Section 4.2). On the built-in examples ``"adaptive"``
-        beats ``"uniform"`` and ``"maximum"`` often does not; see the README.
+        literal rule (Section 4.2), kept as it is (often worse than uniform).
         ``"none"``: no knots (the interpolant, then elevation if asked).
     knots_per_interval : int, default 1
         Rounds of refinement; each inserts one knot into every keyframe interval.
@@ -256,8 +266,11 @@ def minimize_distortion(
         ``"all"``: a round inserts its knots together, then Newton — cost linear
         in M. ``"one"``: one knot at a time with Newton after each (the
         paper's FIG. 3 procedure; fine for a handful of keyframes, quadratic for many).
-    elevate : int, default 0
-        Degrees to add afterwards, one at a time, Newton after each.
+    elevate : int, optional
+        Degrees to add afterwards, one at a time, Newton after each; with
+        ``target_ratio`` at most this many, only while the target is missed.
+        Default 0, or 2 with ``target_ratio`` (knots alone stall above 1.01 on
+        keyframes with large rotations, where degree 4 or 5 gets there).
     energy : sequence of float, optional
         Energy weights w, raised in this order: each stage minimises
         ``objective + w * Energy(energy_points, energy_masses)`` from the last result.
@@ -266,8 +279,21 @@ def minimize_distortion(
     energy_masses : array-like, shape (P,), optional
     max_iter, tol, damping
         Passed to :func:`~affmotion.optimize` for every stage.
+    target_ratio : float, optional
+        Refine until value / lower bound <= target_ratio (say 1.01: within 1 %
+        of what any interpolating motion can reach). After the
+        ``knots_per_interval`` rounds, in each further round every keyframe
+        interval whose integral exceeds its share of the lower bound gets its
+        knot spans halved, then Newton, until the ratio reaches the target or
+        the knot budget is spent; then the degree is raised step by step (see
+        ``elevate``) while the target is missed.
+        :attr:`DistortionResult.target_reached` says which way it ended.
+    max_knots : int, optional
+        The budget of interior knots for ``target_ratio``; default 6 per
+        keyframe interval.
     callback : callable, optional
-        Called with each :class:`Stage` when it ends (progress reports).
+        Called with each :class:`Stage` when it ends (progress reports); with
+        ``"adaptive"``, those of the adaptive run.
 
     Returns
     -------
@@ -286,10 +312,76 @@ def minimize_distortion(
     >>> print(f"{result.initial_value:.2f} -> {result.value:.2f}, bound {result.lower_bound:.2f}")
     27.22 -> 16.56, bound 16.55
     """
+    if refine == "adaptive" and knots_per_interval and len(keyframes) > 2:
+        # Both placements, the better kept (the uniform one without progress reports).
+        options = dict(
+            degree=degree,
+            times=times,
+            bc=bc,
+            knots_per_interval=knots_per_interval,
+            insert=insert,
+            elevate=elevate,
+            energy=energy,
+            energy_points=energy_points,
+            energy_masses=energy_masses,
+            max_iter=max_iter,
+            tol=tol,
+            damping=damping,
+            target_ratio=target_ratio,
+            max_knots=max_knots,
+        )
+        uniform = minimize_distortion(keyframes, objective, refine="uniform", **options)
+        adaptive = _minimize(keyframes, objective, refine="adaptive", callback=callback, **options)
+        return adaptive if adaptive.value < uniform.value else uniform
+    return _minimize(
+        keyframes,
+        objective,
+        degree=degree,
+        times=times,
+        bc=bc,
+        refine=refine,
+        knots_per_interval=knots_per_interval,
+        insert=insert,
+        elevate=elevate,
+        energy=energy,
+        energy_points=energy_points,
+        energy_masses=energy_masses,
+        max_iter=max_iter,
+        tol=tol,
+        damping=damping,
+        target_ratio=target_ratio,
+        max_knots=max_knots,
+        callback=callback,
+    )
+
+
+def _minimize(
+    keyframes,
+    objective,
+    *,
+    degree,
+    times,
+    bc,
+    refine,
+    knots_per_interval,
+    insert,
+    elevate,
+    energy,
+    energy_points,
+    energy_masses,
+    max_iter,
+    tol,
+    damping,
+    target_ratio,
+    max_knots,
+    callback,
+) -> DistortionResult:
+    """:func:`minimize_distortion` with one knot placement."""
     degree = check_positive_int(degree, "degree", minimum=1)
-    elevate = check_positive_int(elevate, "elevate")
+    elevate = (0 if target_ratio is None else 2) if elevate is None else check_positive_int(elevate, "elevate")
     objective, keys, weights = _checked(keyframes, objective, degree, elevate, times, refine, insert, energy)
     rounds = check_positive_int(knots_per_interval, "knots_per_interval") if refine != "none" else 0
+    target, budget = _target(target_ratio, max_knots, len(keyframes))
     runner = _Stages(keys, objective, callback, dict(max_iter=max_iter, tol=tol, damping=damping))
     work = runner.keyframes  # in the problem's own units; every motion below is too
     started = time.perf_counter()
@@ -303,7 +395,11 @@ def minimize_distortion(
         initial = interpolate(work, degree, bc=bc)
         runner.record_start(initial, "interpolate", objective, started)
         motion = _insert_knots(runner, initial, objective, refine, rounds, insert)
+    if target is not None and len(work) > 2:
+        motion = _refine_to_target(runner, motion, objective, target, budget)
     for _ in range(elevate):
+        if target is not None and runner.stages[-1].ratio <= target:
+            break
         motion = runner.run(motion.elevate_degree(), f"elevate to degree {motion.degree + 1}", objective)
     final = objective
     if weights:
@@ -321,6 +417,7 @@ def minimize_distortion(
         stages=tuple(runner.stages),
         objective=final,
         keyframes=keys,
+        target_reached=None if target is None else bool(runner.stages[-1].ratio <= target),
     )
 
 
@@ -390,8 +487,17 @@ class _Stages:
         (bound, scaled_bound), log_factor = self.bound(goal), self.normalized(goal)[1]
         seconds = time.perf_counter() - started
         ratio = value / scaled_bound if scaled_bound > 0 else (1.0 if value == 0 else float("inf"))
-        stage = Stage(action, _knot_count(motion), motion.degree, _scaled(value, log_factor), bound, iterations,
-                      converged, seconds, ratio)  # fmt: skip
+        stage = Stage(
+            action,
+            _knot_count(motion),
+            motion.degree,
+            _scaled(value, log_factor),
+            bound,
+            iterations,
+            converged,
+            seconds,
+            ratio,
+        )
         self.stages.append(stage)
         if self.callback is not None:
             self.callback(stage)
@@ -435,4 +541,57 @@ def _insert_knots(
                 new = _maximum_knots(motion, objective, t, group)
             action = f"insert {new.size} knots" if insert == "all" else f"insert knot {new[0]:.6g}"
             motion = runner.run(motion.insert_knots(new), action, objective)
+    return motion
+
+
+def _target(target_ratio, max_knots, count):
+    """The checked target ratio (or None) and knot budget."""
+    if target_ratio is None:
+        return None, 0
+    target = check_number(target_ratio, "target_ratio", sign="positive")
+    if not target >= 1.0:
+        raise InputError(f"Expected `target_ratio` >= 1 (no motion beats the lower bound), got {target_ratio!r}.")
+    budget = 6 * (count - 1) if max_knots is None else check_positive_int(max_knots, "max_knots")
+    return target, budget
+
+
+def _interval_integrals(motion: AffineSplineMotion, objective: Objective, times: np.ndarray):
+    """The objective's integral over every knot span, and the keyframe interval each lies in.
+
+    Returns
+    -------
+    span_integrals : ndarray, shape (S,)
+    spans : ndarray of int, shape (S,)
+        The knot index of each span's left end.
+    intervals : ndarray of int, shape (S,)
+    """
+    spans, nodes, weights = _bspline.span_quadrature(
+        motion.knots, motion.degree, objective.nodes_per_span(motion.degree)
+    )
+    values = objective.integrand(motion, nodes.ravel()).reshape(nodes.shape)
+    integrals = np.sum(weights * values, axis=1)
+    intervals = np.clip(np.searchsorted(times, motion.knots[spans], side="right") - 1, 0, times.size - 2)
+    return integrals, spans, intervals
+
+
+def _refine_to_target(runner: _Stages, motion: AffineSplineMotion, objective: Objective, target: float, budget: int):
+    """Certificate-driven rounds of knots, until the ratio reaches the target or the budget is spent."""
+    t = runner.keyframes.times
+    goal = runner.normalized(objective)[0]
+    shares = goal.interval_bounds(runner.keyframes)
+    inserted = 0
+    while runner.stages[-1].ratio > target and inserted < budget:
+        integrals, spans, intervals = _interval_integrals(motion, goal, t)
+        excess = np.bincount(intervals, weights=integrals, minlength=t.size - 1) - shares
+        if not np.max(excess) > 0:
+            break  # no interval spends more than its share: the ratio is rounding
+        chosen = np.flatnonzero(excess > 0)
+        # Every knot span of a chosen interval is halved (as many new knots as it has spans): the
+        # freedom grows evenly where the certificate says it is short, as uniform refinement would.
+        split = np.isin(intervals, chosen)
+        new = 0.5 * (motion.knots[spans[split]] + motion.knots[spans[split] + 1])
+        if inserted + new.size > budget:  # the costliest spans first, within the budget
+            new = new[np.argsort(-integrals[split])][: budget - inserted]
+        motion = runner.run(motion.insert_knots(new), f"insert {new.size} knots (certificate)", objective)
+        inserted += new.size
     return motion

@@ -131,6 +131,10 @@ class Rigidity(Objective):
         q, w = self.resolved(keyframes.dim)
         return gram_lower_bound(keyframes, q, w, self.order)
 
+    def interval_bounds(self, keyframes: Keyframes) -> np.ndarray:
+        q, w = self.resolved(keyframes.dim)
+        return gram_lower_bound(keyframes, q, w, self.order, per_interval=True)
+
     def nodes_per_span(self, degree: int) -> int:
         """Gauss nodes that integrate the degree-(4p − 2·order) integrand exactly."""
         return max(1, 2 * degree - self.order + 1)
