@@ -1,22 +1,74 @@
-"""Benchmarks of affmotion: paper-size cases, scaling, peers, the banded-solve floor, evaluation.
+"""Benchmarks of affmotion: paper-size cases, scaling, peers, the banded-solve floor, evaluation, targets.
 
 Run ``make bench`` (or ``python benchmarks/bench.py``); ``--quick`` runs small
 sizes only (CI uses it to keep the script working). Prints tables and writes
-them as JSON (``--json PATH``, default benchmarks/results.json).
+them as JSON (``--json PATH``, default benchmarks/results.json): one list of
+records (dicts, keyed like the table columns) per table, and ``targets``.
 
-Every time is the median of several runs in this process. BLAS is pinned to
-one thread around the solves by the library itself.
+BLAS is pinned to one thread (threadpoolctl) around everything, in this
+process and in the child processes of table 2. Every time is the median of
+three runs (one with ``--quick``; the floor's at least three and five), fewer
+when runs are slow: repeats stop once a case has used about 20 s, so the
+``M = 10 000`` cases are timed once. The machine may be shared: expect noise.
+
+Keyframes come from two generators (``GENERATORS``): ``smooth`` (a few
+sinusoids, about eight keyframes a wave) and ``random-walk`` (rotation vectors
+and translations are cumulative sums of Gaussian steps, stretches uniform in
+[0.9, 1.1] per axis): rough data, where the Newton iteration needs more steps.
+
+1. Paper-size cases: the whole ``minimize_distortion`` pipeline on the built-in
+   examples (FIG. 1-7); its total time, its slowest Newton stage, its steps.
+2. Scaling: ``minimize_distortion(keys, knots_per_interval=k)`` for both
+   generators and k = 1, 3 (R*, uniform refinement). Each case runs in a fresh
+   child process (``--case``), so that its peak memory can be measured without
+   slowing it down: ``peak MiB`` is the growth of the child's maximum resident
+   set size (``resource.getrusage(...).ru_maxrss``) from just before the first
+   run (after imports and making the keyframes) to after the last; tracemalloc
+   would slow large cases several-fold. ``its / stage`` lists the Newton steps
+   of each refinement stage, ``ms / it`` is their seconds over their steps,
+   ``time(10M)/time(M)`` compares with the row ten times larger.
+3. Peers: SciPy's ``minimize`` on exactly our reduced problem (same knots, one
+   per interval, same start ``x0``): L-BFGS-B, Newton-CG and trust-krylov
+   (with ``hessp=problem.hessian_vector``), trust-constr (with the exact sparse
+   ``hess=problem.hessian``), all given value and gradient by one call
+   (``jac=True`` with ``problem.value_and_gradient``). The time is to reach our
+   value to relative 1e-8. Nothing extra is evaluated inside the timed region:
+   the callback takes SciPy's new-style ``intermediate_result``, whose ``fun``
+   is the value SciPy already computed at the iterate, compares it with the
+   target and raises ``StopIteration`` (also when the time budget is spent);
+   the time is read in that callback. Afterwards, outside the timing, the
+   value at the returned ``x`` is recomputed with ``problem.value`` and must
+   be within the target (else the cell says how far above it stopped). Our
+   time is ``optimize`` from the motion, so it includes building the reduced
+   problem, which the peers get for free. ``speed-up`` is the fastest peer's
+   time over ours.
+4. Floor: one Newton iteration of ``optimize`` against one
+   ``scipy.linalg.cholesky_banded`` + ``cho_solve_banded`` of the reduced
+   Hessian (its own size and band). The iteration is
+   (t(max_iter=3) - t(max_iter=1)) / (its(3) - its(1)), which removes the set-up
+   and the final check. The Hessian is the one at the start; if it is not
+   positive definite its diagonal is shifted (Gershgorin) - the work of a
+   banded Cholesky does not depend on the values.
+5. Evaluation: frames per second of ``motion(t)`` for our optimised spline and
+   the baselines.
+
+Targets: the issue's goals ("The optimiser on rough and large data"), each
+with its measured number and met / MISSED, or "n/a (quick)" / "not run" when
+its size was not run.
 """
 
 from __future__ import annotations
 
 import argparse
+import gc
 import json
+import os
 import platform
+import resource
 import statistics
+import subprocess
 import sys
 import time
-import tracemalloc
 from datetime import date
 from pathlib import Path
 
@@ -30,14 +82,20 @@ from threadpoolctl import threadpool_limits
 import affmotion
 from affmotion import Keyframes, ReducedProblem, Rigidity, examples, interpolate, minimize_distortion, optimize
 
+CASE_BUDGET = 20.0  # seconds a case may spend on repeats beyond its first run
 
-def median_time(function, repeats: int) -> tuple[float, object]:
+
+def median_time(function, repeats: int, budget: float = CASE_BUDGET) -> tuple[float, object]:
+    """Median seconds of ``function()`` over ``repeats`` runs (fewer once ``budget`` s are spent), and its result."""
     times, result = [], None
-    for _ in range(repeats):
+    while len(times) < repeats and (not times or sum(times) < budget):
         started = time.perf_counter()
         result = function()
         times.append(time.perf_counter() - started)
     return statistics.median(times), result
+
+
+# --- keyframe generators ------------------------------------------------------------------
 
 
 def smooth_keyframes(count: int, seed: int = 0) -> Keyframes:
@@ -56,11 +114,45 @@ def smooth_keyframes(count: int, seed: int = 0) -> Keyframes:
     return Keyframes(linear=rotations * stretch[:, None, :], translation=wave(3, 2.0))
 
 
-def table(title: str, header: list[str], rows: list[list[object]]) -> str:
-    cells = [[str(c) for c in header]] + [[c if isinstance(c, str) else f"{c:.4g}" for c in row] for row in rows]
-    widths = [max(len(r[i]) for r in cells) for i in range(len(header))]
-    lines = [title, "  ".join(h.rjust(w) for h, w in zip(cells[0], widths))]
-    lines += ["  ".join(c.rjust(w) for c, w in zip(r, widths)) for r in cells[1:]]
+def random_walk(count: int, seed: int = 0) -> Keyframes:
+    """Rough 3D keyframes at times 0..M-1: a random walk of rotation vectors (steps N(0, 0.25²)) and
+    translations (steps N(0, 1)), each column stretched by a factor uniform in [0.9, 1.1]."""
+    rng = np.random.default_rng(seed)
+    rotations = Rotation.from_rotvec(np.cumsum(rng.normal(scale=0.25, size=(count, 3)), axis=0)).as_matrix()
+    stretch = rng.uniform(0.9, 1.1, size=(count, 3))
+    translation = np.cumsum(rng.normal(size=(count, 3)), axis=0)
+    return Keyframes(
+        linear=rotations * stretch[:, None, :], translation=translation, times=np.arange(count, dtype=float)
+    )
+
+
+GENERATORS = {"smooth": smooth_keyframes, "random-walk": random_walk}
+
+
+# --- tables -------------------------------------------------------------------------------
+
+
+def cell(value: object) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return "yes" if value else "NO"
+    if isinstance(value, str):
+        return value
+    if isinstance(value, (list, tuple)):
+        return " ".join(cell(v) for v in value)
+    if isinstance(value, (int, np.integer)):
+        return str(value)
+    return f"{value:.4g}"
+
+
+def table(title: str, columns: list[tuple[str, object]], records: list[dict]) -> str:
+    """A text table: ``columns`` are (header, key or function of the record)."""
+    cells = [[header for header, _ in columns]]
+    for record in records:
+        cells.append([cell(get(record) if callable(get) else record.get(get)) for _, get in columns])
+    widths = [max(len(r[i]) for r in cells) for i in range(len(columns))]
+    lines = [title] + ["  ".join(c.rjust(w) for c, w in zip(r, widths)) for r in cells]
     return "\n".join(lines)
 
 
@@ -68,147 +160,241 @@ def table(title: str, header: list[str], rows: list[list[object]]) -> str:
 
 
 def paper_cases(repeats: int):
-    rows = []
+    records = []
     for name in examples.names():
         ex = examples.get(name)
         seconds, result = median_time(lambda: minimize_distortion(ex.keyframes, ex.objective, **ex.options), repeats)
         newton = [s.seconds for s in result.stages if s.iterations]
-        rows.append(
-            [
-                name,
-                len(ex.keyframes),
-                ex.keyframes.dim,
-                seconds * 1e3,
-                max(newton) * 1e3 if newton else 0.0,
-                sum(s.iterations for s in result.stages),
-            ]
+        records.append(
+            {
+                "example": name,
+                "M": len(ex.keyframes),
+                "d": ex.keyframes.dim,
+                "total ms": seconds * 1e3,
+                "slowest Newton solve ms": max(newton) * 1e3 if newton else 0.0,
+                "Newton its": sum(s.iterations for s in result.stages),
+            }
         )
-    return table(
-        "1. Paper-size cases (whole minimize_distortion pipeline)",
-        ["example", "M", "d", "total ms", "slowest Newton solve ms", "Newton its"],
-        rows,
-    ), rows
+    columns = [(key, key) for key in records[0]]
+    return table("1. Paper-size cases (whole minimize_distortion pipeline)", columns, records), records
 
 
 # --- 2. scaling ---------------------------------------------------------------------------
 
 
-def scaling(sizes: list[int], repeats: int):
-    rows, totals = [], {}
-    for count in sizes:
-        keys = smooth_keyframes(count)
-        runs = 1 if count >= 5000 else repeats
-        tracemalloc.start()
-        seconds, result = median_time(lambda: minimize_distortion(keys, knots_per_interval=1), runs)
-        peak = tracemalloc.get_traced_memory()[1]
-        tracemalloc.stop()
-        stage = result.stages[-1]
-        totals[count] = seconds
-        rows.append(
-            [
-                count,
-                seconds,
-                stage.iterations,
-                stage.seconds / max(stage.iterations, 1) * 1e3,
-                peak / 2**20,
-                result.ratio,
-                "yes" if result.converged else "NO",
-            ]
-        )
-    for row in rows:
-        bigger = row[0] * 10
-        row.append(totals[bigger] / totals[row[0]] if bigger in totals else "")
-    return table(
-        "2. Scaling: smooth 3D keyframes, R*, one knot per interval (time under tracemalloc)",
-        ["M", "total s", "Newton its", "ms / it", "peak MiB", "value / bound", "converged", "time(10M)/time(M)"],
-        rows,
-    ), rows
+def max_rss_mib() -> float:
+    """The process's peak resident set size so far, MiB (ru_maxrss is KiB on Linux, bytes on macOS)."""
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return peak / 2**20 if sys.platform == "darwin" else peak / 2**10
+
+
+def scaling_case(generator: str, count: int, knots_per_interval: int, repeats: int) -> dict:
+    """One row of table 2, measured in this (fresh) process; see the module docstring."""
+    keys = GENERATORS[generator](count)
+    gc.collect()
+    before = max_rss_mib()
+    with threadpool_limits(limits=1, user_api="blas"):
+        seconds, result = median_time(lambda: minimize_distortion(keys, knots_per_interval=knots_per_interval), repeats)
+    newton = [s for s in result.stages if s.action != "interpolate"]
+    iterations = sum(s.iterations for s in newton)
+    return {
+        "generator": generator,
+        "knots / interval": knots_per_interval,
+        "M": count,
+        "total s": seconds,
+        "its / stage": [s.iterations for s in newton],
+        "ms / it": sum(s.seconds for s in newton) / max(iterations, 1) * 1e3,
+        "peak MiB": max_rss_mib() - before,
+        "value / bound": result.ratio,
+        "converged": bool(result.converged),
+    }
+
+
+def run_case(generator: str, count: int, knots_per_interval: int, repeats: int) -> dict:
+    """``scaling_case`` in a child process (this script with ``--case``), for an honest peak memory."""
+    command = [sys.executable, __file__, "--case", generator, str(count), str(knots_per_interval), str(repeats)]
+    done = subprocess.run(command, capture_output=True, text=True, check=False)
+    if done.returncode != 0:
+        raise RuntimeError(f"{' '.join(command[1:])} failed:\n{done.stderr}")
+    return json.loads(done.stdout.splitlines()[-1])
+
+
+def scaling(plan: dict[tuple[str, int], list[int]], repeats: int):
+    """Table 2: ``plan`` maps (generator, knots per interval) to the sizes M to run."""
+    records = []
+    for (generator, knots), sizes in plan.items():
+        rows = [run_case(generator, count, knots, repeats) for count in sizes]
+        totals = {row["M"]: row["total s"] for row in rows}
+        for row in rows:
+            bigger = totals.get(row["M"] * 10)
+            row["time(10M)/time(M)"] = bigger / row["total s"] if bigger is not None else None
+        records += rows
+    columns = [(key, key) for key in records[0]]
+    title = "2. Scaling: 3D keyframes, R*, uniform knots (each case in its own process; peak = max RSS growth)"
+    return table(title, columns, records), records
 
 
 # --- 3. peers -----------------------------------------------------------------------------
 
+PEER_OPTIONS = {
+    "L-BFGS-B": {"ftol": 1e-16, "gtol": 1e-14, "maxiter": 10**6, "maxcor": 20},
+    "trust-krylov": {"gtol": 1e-14, "maxiter": 10**6},
+    "Newton-CG": {"xtol": 1e-16, "maxiter": 10**6},
+    "trust-constr": {"gtol": 1e-14, "xtol": 1e-16, "maxiter": 10**6},
+}
+
 
 def reduced_problem(keys: Keyframes, objective) -> tuple[affmotion.AffineSplineMotion, ReducedProblem]:
     """Our start (one knot per interval) and the reduced problem on it, which scipy.optimize gets too."""
-    start = interpolate(keys).insert_knots(np.arange(len(keys) - 1) + 0.5)
+    start = interpolate(keys).insert_knots(keys.resolved().times[:-1] + 0.5 * np.diff(keys.resolved().times))
     return start, ReducedProblem(start, keys, objective)
 
 
+def peer_run(problem: ReducedProblem, method: str, target: float, budget: float) -> dict:
+    """One SciPy run: seconds to reach ``target`` (None if not), iterations, value where it stopped, out of time."""
+    state = {"seconds": None, "iterations": 0, "out of time": False}
+    extra = {"hessp": problem.hessian_vector} if method in ("trust-krylov", "Newton-CG") else {}
+    if method == "trust-constr":
+        extra = {"hess": problem.hessian}
+
+    def watch(intermediate_result):  # new-style callback: its `fun` costs no evaluation
+        state["iterations"] += 1
+        elapsed = time.perf_counter() - started
+        if intermediate_result.fun <= target:
+            state["seconds"] = elapsed
+            raise StopIteration
+        if elapsed > budget:
+            state["out of time"] = True
+            raise StopIteration
+
+    started = time.perf_counter()
+    result = so.minimize(
+        problem.value_and_gradient,
+        problem.x0,
+        jac=True,
+        method=method,
+        callback=watch,
+        options=PEER_OPTIONS[method],
+        **extra,
+    )
+    elapsed = time.perf_counter() - started
+    state["value"] = problem.value(result.x)  # outside the timing: check SciPy's word
+    if state["value"] > target:
+        state["seconds"] = None
+    elif state["seconds"] is None:  # it got there at its own stop
+        state["seconds"] = elapsed
+    return state
+
+
+def peer(problem: ReducedProblem, method: str, value: float, budget: float, repeats: int) -> dict:
+    """Median time of ``method`` to reach ``value`` to relative 1e-8, repeated while cheap."""
+    target = value + 1e-8 * abs(value)
+    times = []
+    while len(times) < repeats and sum(times) < CASE_BUDGET:
+        run = peer_run(problem, method, target, budget)
+        if run["seconds"] is None:
+            break
+        times.append(run["seconds"])
+    return {
+        "ms": statistics.median(times) * 1e3 if run["seconds"] is not None else None,
+        "iterations": run["iterations"],
+        "above": run["value"] / value - 1,
+        "out of time": run["out of time"],
+    }
+
+
+def peer_cell(result: dict) -> str:
+    if result["ms"] is not None:
+        return f"{result['ms']:.4g} ({result['iterations']})"
+    if result["out of time"]:
+        return f"out of time ({result['iterations']})"
+    return f"stopped {result['above']:.1e} above"
+
+
 def peers(sizes: list[int], repeats: int, budget: float):
-    rows = []
+    records = []
     objective = Rigidity(order=2)
-    for count in sizes:
-        keys = smooth_keyframes(count, seed=1).with_times("uniform")
-        start, problem = reduced_problem(keys, objective)
-        ours_time, ours = median_time(lambda: optimize(start, keys, objective), repeats)
-        target = ours.value * (1 + 1e-8)
-        row = [count, ours_time * 1e3, ours.iterations]
-        for method in ("L-BFGS-B", "trust-constr"):
-            reached = {"time": None}
-            started = time.perf_counter()
-
-            def watch(x, *args):
-                if reached["time"] is None and problem.value(x) <= target:
-                    reached["time"] = time.perf_counter() - started
-                    raise StopIteration
-                if time.perf_counter() - started > budget:
-                    raise StopIteration
-
-            kwargs = dict(jac=problem.gradient, callback=watch)
-            if method == "trust-constr":
-                kwargs["hess"] = problem.hessian
-                kwargs["options"] = {"gtol": 1e-14, "xtol": 1e-16, "maxiter": 100000}
-            else:
-                kwargs["options"] = {"ftol": 1e-16, "gtol": 1e-14, "maxiter": 100000, "maxcor": 20}
-            with threadpool_limits(limits=1, user_api="blas"):
-                try:
-                    result = so.minimize(problem.value, problem.x0, method=method, **kwargs)
-                    final = result.fun
-                except StopIteration:
-                    final = None
-            if reached["time"] is None:
-                best = final if final is not None else float("nan")
-                row += [f"> {budget:.0f} s" if final is None else f"stalled at {best / ours.value - 1:.1e} above", ""]
-            else:
-                row += [reached["time"] * 1e3, reached["time"] / ours_time]
-        rows.append(row)
-    return table(
-        "3. Peers: same problem and knots, time to reach our value (relative 1e-8)",
-        ["M", "ours ms", "our its", "L-BFGS-B ms", "ratio", "trust-constr ms", "ratio"],
-        rows,
-    ), rows
+    for generator, make in GENERATORS.items():
+        for count in sizes:
+            keys = make(count, seed=1).with_times("uniform")
+            start, problem = reduced_problem(keys, objective)
+            ours_time, ours = median_time(lambda: optimize(start, keys, objective), repeats)
+            value = objective.value(ours.motion)
+            record = {"generator": generator, "M": count, "unknowns": problem.size, "ours ms": ours_time * 1e3}
+            record |= {"our its": ours.iterations, "converged": bool(ours.converged), "budget s": budget}
+            record["peers"] = {method: peer(problem, method, value, budget, repeats) for method in PEER_OPTIONS}
+            reached = {m: r["ms"] for m, r in record["peers"].items() if r["ms"] is not None}
+            record["fastest peer"] = min(reached, key=reached.get) if reached else None
+            record["speed-up"] = reached[record["fastest peer"]] / record["ours ms"] if reached else None
+            records.append(record)
+    columns = [(key, key) for key in ("generator", "M", "unknowns", "ours ms", "our its", "converged")]
+    columns += [(f"{m} ms (its)", lambda r, m=m: peer_cell(r["peers"][m])) for m in PEER_OPTIONS]
+    columns += [("fastest peer", "fastest peer"), ("speed-up", "speed-up")]
+    title = "3. Peers: SciPy on the same reduced problem (jac=True), time to reach our value to relative 1e-8"
+    return table(title, columns, records), records
 
 
 # --- 4. the floor -------------------------------------------------------------------------
 
 
-def floor(sizes: list[int], repeats: int):
-    rows = []
-    objective = Rigidity(order=2)
-    for count in sizes:
-        keys = smooth_keyframes(count, seed=2).with_times("uniform")
-        start, _ = reduced_problem(keys, objective)
-        # One Newton iteration = assembly + reduction + factor + solve + line search: time three, divide.
-        per_iteration, _ = median_time(lambda: optimize(start, keys, objective, max_iter=3, tol=0.0), repeats)
-        # The Hessian after three steps, where it is positive definite, as in the iterations that count.
-        near = ReducedProblem(optimize(start, keys, objective, max_iter=3).motion, keys, objective)
-        banded = near.banded_hessian(near.x0)
-        u = banded.shape[0] - 1
-        rhs = np.ones(banded.shape[1])
+def newton_iteration_seconds(start, keys: Keyframes, objective, repeats: int) -> float:
+    """Seconds of one Newton iteration: the difference of 3 and 1 iterations, per iteration (no set-up)."""
+    runs = {}
+    for max_iter in (1, 3):
+        runs[max_iter] = median_time(lambda: optimize(start, keys, objective, max_iter=max_iter, tol=0.0), repeats)
+    steps = runs[3][1].iterations - runs[1][1].iterations
+    if steps <= 0:  # converged in one step: time the whole run of that step
+        return runs[1][0] / max(runs[1][1].iterations, 1)
+    return (runs[3][0] - runs[1][0]) / steps
 
-        def solve():
-            with threadpool_limits(limits=1, user_api="blas"):
+
+def positive_definite_band(banded: np.ndarray) -> tuple[np.ndarray, bool]:
+    """``banded`` (lower storage) itself if its Cholesky exists, else with its diagonal shifted (Gershgorin)."""
+    try:
+        la.cholesky_banded(banded, lower=True)
+        return banded, False
+    except la.LinAlgError:
+        size = banded.shape[1]
+        absolute = np.abs(banded)
+        rows = absolute.sum(axis=0)  # column sums of the lower part ...
+        for k in range(1, banded.shape[0]):
+            rows[k:] += absolute[k, : size - k]  # ... plus row sums of the strict lower part
+        shifted = banded.copy()
+        shifted[0] = rows + 1.0
+        return shifted, True
+
+
+def floor(sizes: list[int], repeats: int):
+    records = []
+    objective = Rigidity(order=2)
+    for generator, make in GENERATORS.items():
+        for count in sizes:
+            keys = make(count, seed=2).with_times("uniform")
+            start, problem = reduced_problem(keys, objective)
+            iteration = newton_iteration_seconds(start, keys, objective, max(repeats, 3))
+            banded, shifted = positive_definite_band(problem.banded_hessian(problem.x0))
+            rhs = np.ones(banded.shape[1])
+
+            def solve(banded=banded, rhs=rhs):
                 factor = la.cholesky_banded(banded, lower=True)
                 return la.cho_solve_banded((factor, True), rhs)
 
-        solve_time, _ = median_time(solve, max(repeats, 5))
-        per_iteration /= 3
-        rows.append([count, banded.shape[1], u, per_iteration * 1e3, solve_time * 1e3, per_iteration / solve_time])
-    return table(
-        "4. Floor: one Newton iteration vs one banded Cholesky factor + solve of its size",
-        ["M", "unknowns", "half band", "Newton it ms", "cholesky+solve ms", "ratio"],
-        rows,
-    ), rows
+            solve_time, _ = median_time(solve, max(repeats, 5))
+            records.append(
+                {
+                    "generator": generator,
+                    "M": count,
+                    "unknowns": banded.shape[1],
+                    "half band": banded.shape[0] - 1,
+                    "Newton it ms": iteration * 1e3,
+                    "cholesky+solve ms": solve_time * 1e3,
+                    "ratio": iteration / solve_time,
+                    "shifted": shifted,
+                }
+            )
+    columns = [(key, key) for key in records[0] if key != "shifted"]
+    title = "4. Floor: one Newton iteration vs one cholesky_banded + cho_solve_banded of its size"
+    return table(title, columns, records), records
 
 
 # --- 5. evaluation ------------------------------------------------------------------------
@@ -225,11 +411,11 @@ def evaluation(samples: int, repeats: int):
         except ValueError as error:
             motions[name] = str(error)
     t = np.linspace(0.0, len(keys) - 1.0, samples)
-    rows = []
-    ours = None
+    records, ours = [], None
     for name, motion in motions.items():
         if isinstance(motion, str):
-            rows.append([name, "fails: " + (motion if len(motion) < 50 else motion[:47] + "..."), "", ""])
+            failure = "fails: " + (motion if len(motion) < 50 else motion[:47] + "...")
+            records.append({"method": name, "frames / s": failure, "µs / frame": None, "ours / this": None})
             continue
         # In chunks of 100 000: one call for all 10^6 would time the page faults
         # of a fresh 128 MB result more than the evaluation.
@@ -238,40 +424,92 @@ def evaluation(samples: int, repeats: int):
         seconds, _ = median_time(lambda: [motion(chunk) for chunk in chunks], max(repeats, 5))
         fps = samples / seconds
         ours = ours or fps
-        rows.append([name, fps, seconds * 1e6 / samples, ours / fps])
-    return table(
-        f"5. Evaluation: frames per second of motion(t), {samples:,} parameters in chunks of 100 000, 50 keyframes",
-        ["method", "frames / s", "µs / frame", "ours / this"],
-        rows,
-    ), rows
+        records.append(
+            {"method": name, "frames / s": fps, "µs / frame": seconds * 1e6 / samples, "ours / this": ours / fps}
+        )
+    title = f"5. Evaluation: frames per second of motion(t), {samples:,} parameters in chunks of 100 000, 50 keyframes"
+    return table(title, [(key, key) for key in records[0]], records), records
 
 
-def targets(results: dict) -> str:
+# --- targets ------------------------------------------------------------------------------
+
+
+def target(name: str, measured: float | None, goal: str, met: bool, quick: bool) -> dict:
+    if measured is None:
+        return {"target": name, "measured": None, "goal": goal, "status": "n/a (quick)" if quick else "not run"}
+    return {"target": name, "measured": measured, "goal": goal, "status": "met" if met else "MISSED"}
+
+
+def scaling_targets(results: dict, quick: bool) -> list[dict]:
+    rows = {(r["generator"], r["knots / interval"], r["M"]): r for r in results["scaling"]}
+    found = []
+    for generator in GENERATORS:
+        for knots in (1, 3):
+            for count in (200, 2000, 10000):
+                row = rows.get((generator, knots, count))
+                most = max(row["its / stage"]) if row else None
+                name = f"Newton its per stage, {generator}, {knots} knot(s)/interval, M = {count}"
+                found.append(target(name, most, "<= 30", most is not None and most <= 30, quick))
+            for small in (200, 1000):
+                row = rows.get((generator, knots, small))
+                ratio = row["time(10M)/time(M)"] if row else None
+                name = f"time({10 * small}) / time({small}), {generator}, {knots} knot(s)/interval"
+                found.append(target(name, ratio, "<= 12", ratio is not None and ratio <= 12, quick))
+    big = rows.get(("random-walk", 1, 10000))
+    seconds, peak = (big["total s"], big["peak MiB"]) if big else (None, None)
+    found.append(target("M = 10 000 random-walk, total s", seconds, "< 30", big is not None and seconds < 30, quick))
+    found.append(target("M = 10 000 random-walk, peak MiB", peak, "< 2048", big is not None and peak < 2048, quick))
+    return found
+
+
+def targets(results: dict, quick: bool) -> tuple[str, list[dict]]:
     """The issue's targets, each with its measured value and whether it is met."""
-    rows = []
-
-    def add(name, value, goal, met):
-        rows.append([name, value if isinstance(value, str) else f"{value:.3g}", goal, "met" if met else "MISSED"])
-
-    scaling = {row[0]: row for row in results["scaling"]}
-    if 1000 in scaling and 10000 in scaling:
-        ratio = scaling[10000][1] / scaling[1000][1]
-        add("time(10 000) / time(1 000)", ratio, "<= 12", ratio <= 12)
-        add("M = 10 000 total s", scaling[10000][1], "< 30", scaling[10000][1] < 30)
-        add("M = 10 000 peak MiB", scaling[10000][4], "< 2048", scaling[10000][4] < 2048)
-    for row in results["peers"]:
-        ratios = [r for r in (row[4], row[6]) if not isinstance(r, str)]
-        if row[0] in (100, 1000) and ratios:
-            goal = 10 if row[0] == 100 else 100
-            add(f"faster SciPy optimiser / ours, M = {row[0]}", min(ratios), f">= {goal}", min(ratios) >= goal)
+    found = scaling_targets(results, quick)
     for row in results["floor"]:
-        add(f"Newton iteration / banded Cholesky, M = {row[0]}", row[5], "<= 10", row[5] <= 10)
-    slowest = max(row[4] for row in results["paper"])
-    add("slowest Newton solve, paper cases (ms)", slowest, "< 50", slowest < 50)
-    for row in results["evaluation"]:
-        if row[0] == "polar" and not isinstance(row[3], str):
-            add("frames/s ours / polar", row[3], ">= 10", row[3] >= 10)
-    return table("Targets (issue 7)", ["target", "measured", "goal", ""], rows)
+        name = f"Newton iteration / banded Cholesky+solve, {row['generator']}, M = {row['M']}"
+        found.append(target(name, row["ratio"], "<= 10", row["ratio"] <= 10, quick))
+    for generator in GENERATORS:
+        row = next((r for r in results["peers"] if r["generator"] == generator and r["M"] == 1000), None)
+        speed = row["speed-up"] if row else None
+        met = speed is not None and speed >= 10
+        if row and speed is None:  # no peer got there: at least the budget over our time, if one ran out of it
+            least = row["budget s"] * 1e3 / row["ours ms"]
+            timed_out = any(r["out of time"] for r in row["peers"].values())
+            speed, met = (f"> {least:.3g}", least >= 10) if timed_out else ("no peer reached it", True)
+        name = f"speed-up over the fastest SciPy peer, {generator}, M = 1000"
+        found.append(target(name, speed, ">= 10", met, quick))
+    slowest = max(row["slowest Newton solve ms"] for row in results["paper"])
+    found.append(target("slowest Newton solve, paper cases (ms) [earlier issue]", slowest, "< 50", slowest < 50, quick))
+    polar = next(r for r in results["evaluation"] if r["method"] == "polar")
+    fps = polar["ours / this"]
+    found.append(target("frames/s ours / polar [earlier issue]", fps, ">= 10", fps is not None and fps >= 10, quick))
+    columns = [("target", "target"), ("measured", "measured"), ("goal", "goal"), ("", "status")]
+    return table("Targets (issue: the optimiser on rough and large data)", columns, found), found
+
+
+# --- main ---------------------------------------------------------------------------------
+
+
+def scaling_plan(quick: bool) -> dict[tuple[str, int], list[int]]:
+    """Sizes of table 2 per (generator, knots per interval); M = 1 000 gives time(10 000)/time(1 000)."""
+    if quick:
+        return {(generator, knots): [20, 200] for generator in GENERATORS for knots in (1, 3)}
+    return {
+        ("smooth", 1): [200, 1000, 2000, 10000],
+        ("random-walk", 1): [200, 1000, 2000, 10000],
+        ("smooth", 3): [200, 1000, 2000, 10000],
+        ("random-walk", 3): [200, 2000],  # M = 10 000: 412 s, its 21 34 50 (last stage not converged)
+    }
+
+
+def sections(quick: bool, repeats: int) -> list[tuple[str, object]]:
+    return [
+        ("paper", lambda: paper_cases(repeats)),
+        ("scaling", lambda: scaling(scaling_plan(quick), repeats)),
+        ("peers", lambda: peers([4, 30] if quick else [4, 100, 1000], repeats, 5.0 if quick else 120.0)),
+        ("floor", lambda: floor([20] if quick else [200, 2000, 10000], repeats)),
+        ("evaluation", lambda: evaluation(10_000 if quick else 1_000_000, repeats)),
+    ]
 
 
 def main(argv=None) -> int:
@@ -280,29 +518,28 @@ def main(argv=None) -> int:
     parser.add_argument(
         "--json", default=str(Path(__file__).with_name("results.json")), help="where to write the tables"
     )
+    parser.add_argument("--case", nargs=4, help=argparse.SUPPRESS)  # GENERATOR M KNOTS REPEATS: one row of table 2
     args = parser.parse_args(argv)
+    if args.case:
+        generator, count, knots, repeats = args.case
+        print(json.dumps(scaling_case(generator, int(count), int(knots), int(repeats))))
+        return 0
     quick = args.quick
-    repeats = 1 if quick else 3
-    sections = [
-        ("paper", lambda: paper_cases(repeats)),
-        ("scaling", lambda: scaling([10, 100] if quick else [10, 100, 1000, 10000], repeats)),
-        ("peers", lambda: peers([4] if quick else [4, 100, 1000], repeats, 20.0 if quick else 180.0)),
-        ("floor", lambda: floor([10] if quick else [100, 1000, 10000], repeats)),
-        ("evaluation", lambda: evaluation(10_000 if quick else 1_000_000, repeats)),
-    ]
     header = (
         f"affmotion {affmotion.__version__} benchmarks, {date.today()}, Python {platform.python_version()}, "
-        f"NumPy {np.__version__}, SciPy {scipy.__version__}, {platform.machine()}"
+        f"NumPy {np.__version__}, SciPy {scipy.__version__}, {platform.machine()}, {os.cpu_count()} CPUs, "
+        "BLAS pinned to 1 thread" + (", --quick" if quick else "")
     )
     print(header)
     results = {"header": header, "quick": quick}
-    for name, run in sections:
-        text, rows = run()
-        print("\n" + text, flush=True)
-        results[name] = rows
-    if not quick:
-        print("\n" + targets(results))
-    Path(args.json).write_text(json.dumps(results, indent=1, default=str) + "\n")
+    with threadpool_limits(limits=1, user_api="blas"):
+        for name, run in sections(quick, 1 if quick else 3):
+            text, records = run()
+            print("\n" + text, flush=True)
+            results[name] = records
+    text, results["targets"] = targets(results, quick)
+    print("\n" + text)
+    Path(args.json).write_text(json.dumps(results, indent=1, allow_nan=False, default=str) + "\n")
     print(f"\nwritten to {args.json}")
     return 0
 

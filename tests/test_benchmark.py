@@ -1,11 +1,43 @@
 """The benchmark script keeps working (its --quick mode; no timings are asserted)."""
 
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
 
 SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "bench.py"
+
+TITLES = ("1. Paper-size cases", "2. Scaling", "3. Peers", "4. Floor", "5. Evaluation", "Targets")
+KEYS = {
+    "paper": {"example", "M", "total ms", "slowest Newton solve ms", "Newton its"},
+    "scaling": {
+        "generator",
+        "knots / interval",
+        "M",
+        "total s",
+        "its / stage",
+        "ms / it",
+        "peak MiB",
+        "value / bound",
+        "converged",
+        "time(10M)/time(M)",
+    },
+    "peers": {"generator", "M", "unknowns", "ours ms", "our its", "peers", "fastest peer", "speed-up"},
+    "floor": {"generator", "M", "unknowns", "half band", "Newton it ms", "cholesky+solve ms", "ratio"},
+    "evaluation": {"method", "frames / s", "µs / frame", "ours / this"},
+    "targets": {"target", "measured", "goal", "status"},
+}
+PEERS = {"L-BFGS-B", "trust-krylov", "Newton-CG", "trust-constr"}
+
+
+def finite_numbers(value):
+    """Every number in a JSON value is finite (the file is strict JSON: no NaN or Infinity)."""
+    if isinstance(value, dict):
+        return all(finite_numbers(v) for v in value.values())
+    if isinstance(value, list):
+        return all(finite_numbers(v) for v in value)
+    return not isinstance(value, float) or math.isfinite(value)
 
 
 def test_quick_benchmark_runs_and_writes_its_tables(tmp_path):
@@ -18,8 +50,23 @@ def test_quick_benchmark_runs_and_writes_its_tables(tmp_path):
         check=False,
     )
     assert done.returncode == 0, done.stderr
-    for title in ("1. Paper-size cases", "2. Scaling", "3. Peers", "4. Floor", "5. Evaluation"):
+    for title in TITLES:
         assert title in done.stdout
     results = json.loads(out.read_text())
-    assert {"paper", "scaling", "peers", "floor", "evaluation"} <= set(results)
+    assert results["quick"] is True
+    assert finite_numbers(results)
+    for section, keys in KEYS.items():
+        assert results[section], section
+        for record in results[section]:
+            assert keys <= set(record), (section, keys - set(record))
     assert len(results["paper"]) == 7
+    assert {r["generator"] for r in results["scaling"]} == {"smooth", "random-walk"}
+    assert {r["knots / interval"] for r in results["scaling"]} == {1, 3}
+    for record in results["scaling"]:
+        assert record["its / stage"] and all(isinstance(n, int) for n in record["its / stage"])
+    for record in results["peers"]:
+        assert set(record["peers"]) == PEERS
+    assert {r["generator"] for r in results["floor"]} == {"smooth", "random-walk"}
+    statuses = {r["status"] for r in results["targets"]}
+    assert statuses <= {"met", "MISSED", "n/a (quick)"}
+    assert "n/a (quick)" in statuses
