@@ -189,3 +189,17 @@ def test_validation():
     with pytest.raises(TypeError, match="unexpected keyword argument 'knots'"):
         compare(keys, ("optimized",), knots=3)
     assert isinstance(compare(keys, "polar", speed_samples=100), Comparison)
+
+
+@pytest.mark.parametrize("seed", [2, 3, 4])
+def test_the_optimized_row_beats_polar_on_keyframes_with_large_rotations(seed):
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(seed)
+    rotations = Rotation.from_rotvec(rng.normal(scale=1.2, size=(8, 3))).as_matrix()
+    keys = Keyframes(
+        linear=rotations @ (np.eye(3) + 0.3 * rng.normal(size=(8, 3, 3))), translation=rng.normal(size=(8, 3))
+    )
+    table = compare(keys, methods=("polar", "optimized"), samples=201, speed_samples=100)
+    assert table["optimized"].report["R*"] < table["polar"].report["R*"]
+    assert "certificate-driven refinement" in str(table)

@@ -188,7 +188,7 @@ def test_numpy_errors(tmp_path):
 def test_malformed_motion_files(tmp_path):
     good = json.loads(open(save_motion(AffineSplineMotion.bezier([np.eye(3), np.eye(3)]), tmp_path / "m.json")).read())
     cases = [
-        (dict(good, version=7), "version: expected 1, got 7"),
+        (dict(good, version=7), "version: expected one of 1, 2, got 7"),
         (dict(good, degree=0), "degree: expected a positive integer"),
         (dict(good, coefficients=[[[1, 0, 0]]]), r"coefficients: expected shape \(…, 2, 3\)"),
         (dict(good, knots=[0, 0, 1]), r"knots/coefficients: Expected `knots` to have"),
@@ -393,7 +393,7 @@ def test_motion_files_refuse_unknown_fields_and_wrong_types(tmp_path):
     assert motion.degree == good["degree"] and "affmotion" in info
     cases = [
         (dict(good, degree=True), r"degree: expected a positive integer, got True \(a boolean\)"),
-        (dict(good, version=True), r"version: expected 1, got True"),
+        (dict(good, version=True), r"version: expected one of 1, 2, got True"),
         (dict(good, knots=[0, 0, "1", 1]), r"knots\[2\]: expected a real number, got '1' \(a string\)"),
         (dict(good, knots=[0, 0, 10**400, 1]), r"knots\[2\]: expected a real number, got an integer of 401 digits"),
         ({k: v for k, v in good.items() if k != "knots"}, r"knots: missing; expected an array"),
@@ -485,3 +485,26 @@ def test_numpy_files_that_are_not_numpy_files(tmp_path):
             load_scene(tmp_path / name)
     with pytest.raises(FileFormatError, match=r"absent\.npz: no such file"):
         load_scene(tmp_path / "absent.npz")
+
+
+def test_motion_files_carry_keyframe_times_and_version_1_files_still_load(tmp_path):
+    from affmotion.io import load_motion_with_info, save_motion
+
+    motion = AffineSplineMotion.bezier([np.eye(3), np.diag([2.0, 1.0, 1.0])], domain=(1.0, 3.0))
+    path = save_motion(motion, tmp_path / "m.json", info={"objective": "R*"}, keyframe_times=[1.0, 3.0])
+    data = json.loads(path.read_text())
+    assert data["version"] == 2 and data["keyframe_times"] == [1.0, 3.0] and "keyframe_times" not in data["info"]
+    loaded, info = load_motion_with_info(path)
+    assert info["keyframe_times"] == [1.0, 3.0] and np.array_equal(loaded.knots, motion.knots)
+    # version 1: the times in info
+    data["version"] = 1
+    data["info"]["keyframe_times"] = data.pop("keyframe_times")
+    old = tmp_path / "old.json"
+    old.write_text(json.dumps(data))
+    loaded, info = load_motion_with_info(old)
+    assert info["keyframe_times"] == [1.0, 3.0] and np.array_equal(loaded.coefficients, motion.coefficients)
+    data["version"] = 2
+    data["keyframe_times"] = [3.0, 1.0]
+    old.write_text(json.dumps(data))
+    with pytest.raises(FileFormatError, match="strictly increasing"):
+        load_motion_with_info(old)

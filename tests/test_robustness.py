@@ -124,3 +124,47 @@ def test_degrees_beyond_the_stable_ones_are_refused():
         minimize_distortion(examples.get("fig1").keyframes, degree=51)
     with pytest.raises(InputError, match="degree <= 25 to optimise, got 26"):
         optimize(BASE.motion.elevate_degree(23), FIG3.keyframes, Rigidity())
+
+
+# --- certificate-driven refinement -----------------------------------------------------------
+
+
+def general_keyframes(dim: int, count: int, seed: int) -> Keyframes:
+    """Keyframes with large rotations (up to π), stretch and shear of ±30 %."""
+    rng = np.random.default_rng(seed)
+    if dim == 3:
+        rotations = Rotation.from_rotvec(rng.normal(scale=1.2, size=(count, 3))).as_matrix()
+    else:
+        a = rng.uniform(-np.pi, np.pi, count)
+        rotations = np.stack([np.stack([np.cos(a), -np.sin(a)], -1), np.stack([np.sin(a), np.cos(a)], -1)], -2)
+    linear = rotations @ (np.eye(dim) + 0.3 * rng.normal(size=(count, dim, dim)))
+    return Keyframes(linear=linear, translation=2 * rng.normal(size=(count, dim)))
+
+
+@pytest.mark.parametrize(("dim", "seed"), [(2, 1), (3, 2), (2, 3), (3, 3), (2, 5), (3, 7)])
+def test_target_ratio_is_reached_on_general_keyframes(dim, seed):
+    keys = general_keyframes(dim, 8 if seed < 3 else 10, seed)
+    result = minimize_distortion(keys, target_ratio=1.01)
+    assert result.target_reached and 1.0 <= result.ratio <= 1.01
+    assert result.stages[-1].knots <= (len(keys) - 2) * 2 + 6 * (len(keys) - 1) * 4  # budget, then elevation
+    assert np.abs(result.motion(result.times) - keys.matrices).max() <= 1e-12
+
+
+def test_a_spent_budget_is_reported():
+    keys = general_keyframes(2, 8, 1)
+    result = minimize_distortion(keys, target_ratio=1.0001, max_knots=7, elevate=0)
+    assert result.target_reached is False and result.ratio > 1.0001
+    assert result.stages[-1].knots <= 6 + 7 + 7  # the interpolant's knots, the first round, the budget
+    assert minimize_distortion(keys).target_reached is None
+    with pytest.raises(InputError, match="target_ratio` >= 1"):
+        minimize_distortion(keys, target_ratio=0.99)
+
+
+@pytest.mark.parametrize("seed", [3, 4, 5])
+@pytest.mark.parametrize("knots", [1, 2, 4])
+def test_adaptive_knots_are_never_worse_than_uniform(seed, knots):
+    keys = general_keyframes(3, 8, seed)
+    uniform = minimize_distortion(keys, knots_per_interval=knots)
+    adaptive = minimize_distortion(keys, knots_per_interval=knots, refine="adaptive")
+    assert adaptive.stages[-1].knots == uniform.stages[-1].knots
+    assert adaptive.value <= uniform.value

@@ -94,8 +94,22 @@ def _add_method_options(p: argparse.ArgumentParser) -> None:
         default="all",
         help="all: a round's knots together (linear cost); one: a knot at a time (paper, small inputs)",
     )
-    g.add_argument("--elevate", type=int, default=0, metavar="E", help="degrees to add after the knots (default 0)")
+    g.add_argument(
+        "--elevate",
+        type=int,
+        metavar="E",
+        help="degrees to add after the knots (default 0; with --target-ratio at most 2, while the target is missed)",
+    )
     g.add_argument("--max-iter", type=int, default=50, help="Newton steps per stage at most (default 50)")
+    g.add_argument(
+        "--target-ratio",
+        type=float,
+        metavar="R",
+        help="refine where the certificate says until value / lower bound <= R (e.g. 1.01), or the budget is spent",
+    )
+    g.add_argument(
+        "--max-knots", type=int, metavar="K", help="knot budget of --target-ratio (default 6 per keyframe interval)"
+    )
 
 
 def _objective(args: argparse.Namespace, scene: Scene) -> Objective:
@@ -111,6 +125,8 @@ def _method_options(args: argparse.Namespace, scene: Scene) -> dict[str, Any]:
         insert=args.insert,
         elevate=args.elevate,
         max_iter=args.max_iter,
+        target_ratio=args.target_ratio,
+        max_knots=args.max_knots,
     )
     if args.times is not None:
         if scene.keyframes.times is not None:
@@ -149,7 +165,8 @@ def _stage_count(keys, options: dict[str, Any]) -> int:
         rounds = 0 if options["refine"] == "none" else options["knots_per_interval"]
         if options["insert"] == "one":
             rounds *= len(keys) - 1
-    return 1 + rounds + options["elevate"] + len(options.get("energy", []))
+    # A target adds rounds nobody can count beforehand: the bar then counts the planned ones.
+    return 1 + rounds + (options["elevate"] or 0) + len(options.get("energy", []))
 
 
 # --- commands ---------------------------------------------------------------------------
@@ -165,11 +182,15 @@ def _command_optimize(args: argparse.Namespace) -> int:
     )
     result = minimize_distortion(scene.keyframes, _objective(args, scene), callback=progress, **options)
     recorded = {k: v for k, v in options.items() if k not in ("energy_points", "energy_masses")}
-    save_motion(result.motion, args.output, info=motion_info(result, recorded), inputs=[args.keyframes])
+    info = motion_info(result, recorded)
+    save_motion(result.motion, args.output, info=info, keyframe_times=result.times, inputs=[args.keyframes])
     error = keyframe_error(result, scene.keyframes)
     if args.json:
         print(
-            json.dumps({"output": str(args.output), "keyframe_error": error, **motion_info(result, recorded)}, indent=1)
+            json.dumps(
+                {"output": str(args.output), "keyframe_error": error, "keyframe_times": result.times.tolist(), **info},
+                indent=1,
+            )
         )
     elif not args.quiet:
         print(stage_table(result.stages, ""))

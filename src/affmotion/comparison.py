@@ -222,6 +222,8 @@ class Comparison:
             + f"Lower bounds for any motion through these keyframes: R >= {self.lower_bounds['R']:.6g}, "
             f"R* >= {self.lower_bounds['R*']:.6g}."
         ]
+        if "optimized" in self.methods and self["optimized"].ok:
+            lines.append(_refinement_text(self["optimized"].result))
         if "optimized" in self.methods and self["optimized"].ok and self.lower_bounds["R*"] > 0:
             ratio = self["optimized"].report["R*"] / self.lower_bounds["R*"]
             lines.append(f"Optimized R* / lower bound = {ratio:.4f}.")
@@ -264,6 +266,22 @@ class Comparison:
 
     def __repr__(self) -> str:
         return f"<Comparison ({', '.join(self.methods)}; {len(self.keyframes)} keyframes in R^{self.keyframes.dim})>"
+
+
+# The refinement of the "optimized" row unless the caller says otherwise.
+TARGET_RATIO = 1.01
+
+
+def _refinement_text(result: DistortionResult | None) -> str:
+    """What refinement the optimized row used, in one sentence."""
+    if result is None:
+        return ""
+    last = result.stages[-1]
+    how = f"{last.knots} interior knots, degree {last.degree}"
+    if result.target_reached is None:
+        return f"Optimized: fixed rounds of knots ({how})."
+    state = "reached" if result.target_reached else "not reached within the knot budget"
+    return f"Optimized: certificate-driven refinement to a target value / bound, {state} ({how})."
 
 
 def _number(value: float | None) -> str:
@@ -328,7 +346,12 @@ def compare(
     **options
         Keyword arguments of :func:`~affmotion.minimize_distortion`. Only
         ``times`` and ``bc`` are shared with the baselines; the rest go to
-        ``"optimized"`` alone.
+        ``"optimized"`` alone, which refines by the certificate to
+        ``target_ratio=1.01`` unless told otherwise (``target_ratio=None``
+        for the plain rounds): a fixed knot count loses to Shoemake–Duff's
+        polar decomposition on keyframes with large rotations, refinement to
+        the bound does not wherever a spline can beat it. The table's footer
+        says what was used.
 
     Returns
     -------
@@ -403,7 +426,7 @@ def compare(
         try:
             start = time.perf_counter()
             if name == "optimized":
-                result = minimize_distortion(keyframes, objective, **options)
+                result = minimize_distortion(keyframes, objective, **{"target_ratio": TARGET_RATIO, **options})
                 motion = result.motion
             else:
                 motion = _BASELINES[name](keyframes, bc=bc)

@@ -125,7 +125,7 @@ def _run_example(ex: examples.Example, out: Path, *, animate: bool, export: bool
     keys = ex.keyframes.with_times(result.times)
     save_keyframes(Scene(keys, shape=ex.shape), out / f"{ex.name}-keyframes.json")
     info = motion_info(result, {k: v for k, v in ex.options.items() if k != "energy_points"})
-    save_motion(result.motion, out / f"{ex.name}-motion.json", info=info)
+    save_motion(result.motion, out / f"{ex.name}-motion.json", info=info, keyframe_times=result.times)
     _figures(ex, result, keys, out)
     if export:
         export_bundle(result.motion, ex.shape, out, ex.name, info=info)

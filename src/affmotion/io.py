@@ -23,10 +23,13 @@ matrices: ``.npy`` an array (M, d+1, d+1); ``.npz`` the arrays ``matrices``
 
 Motion files
 ------------
-JSON with ``"format": "affmotion-motion"``, ``version``, ``dimension``,
-``degree``, ``knots``, ``coefficients`` (n × d × (d+1)) and ``info`` (how the
-motion was made: objective, options, value, lower bound, keyframe times).
+JSON with ``"format": "affmotion-motion"``, ``version`` (2), ``dimension``,
+``degree``, ``knots``, ``coefficients`` (n × d × (d+1)), ``keyframe_times``
+(the parameters of the keyframes the motion passes through) and ``info`` (how
+the motion was made: objective, options, value, lower bound, stages).
 Floats are written with ``repr`` precision, so a motion round-trips exactly.
+Version 1 files, which kept the keyframe times in ``info``, still load; the
+loaders give the times as ``info["keyframe_times"]`` either way.
 
 Reading
 -------
@@ -61,11 +64,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ._validation import (
     Where,
     check_array,
     check_choice,
+    check_increasing,
     check_mapping,
     check_number,
     check_positive_int,
@@ -78,7 +83,8 @@ from .motion import AffineSplineMotion
 
 KEYFRAME_FORMAT = "affmotion-keyframes"
 MOTION_FORMAT = "affmotion-motion"
-VERSION = 1
+VERSION = 1  # of keyframe files
+MOTION_VERSION = 2  # of motion files: version 2 has keyframe_times at the top level; version 1 still loads
 
 
 @dataclass(frozen=True)
@@ -263,17 +269,21 @@ def save_keyframes(
     return write_atomic(target, buffer.getvalue(), inputs=inputs)
 
 
-def motion_to_json(motion: AffineSplineMotion, info: dict[str, Any] | None = None) -> str:
-    """The JSON text of a motion file (see the module docstring)."""
+def motion_to_json(
+    motion: AffineSplineMotion, info: dict[str, Any] | None = None, *, keyframe_times: ArrayLike | None = None
+) -> str:
+    """The JSON text of a motion file, format version 2 (see the module docstring)."""
     data = {
         "format": MOTION_FORMAT,
-        "version": VERSION,
+        "version": MOTION_VERSION,
         "dimension": motion.dim,
         "degree": motion.degree,
         "knots": _float_list(motion.knots),
         "coefficients": _float_list(motion.coefficients),
-        "info": {"affmotion": __version__, **(info or {})},
     }
+    if keyframe_times is not None:
+        data["keyframe_times"] = _float_list(check_array(keyframe_times, "keyframe_times", ndim=1))
+    data["info"] = {"affmotion": __version__, **(info or {})}
     return json.dumps(data, indent=1, default=_json_default) + "\n"
 
 
@@ -292,6 +302,7 @@ def save_motion(
     path: str | os.PathLike,
     *,
     info: dict[str, Any] | None = None,
+    keyframe_times: ArrayLike | None = None,
     inputs: Iterable[str | os.PathLike] = (),
 ) -> Path:
     """Write a motion as JSON, exactly (floats with repr precision).
@@ -301,7 +312,10 @@ def save_motion(
     motion : AffineSplineMotion
     path : path-like
     info : dict, optional
-        How it was made (objective, options, value, lower bound, keyframe times, …).
+        How it was made (objective, options, value, lower bound, stages, …).
+    keyframe_times : array-like, shape (M,), optional
+        The parameters of the keyframes the motion passes through (the file's
+        top-level ``keyframe_times``).
     inputs : iterable of path-like
         Files that must not be overwritten.
 
@@ -309,7 +323,7 @@ def save_motion(
     -------
     Path
     """
-    return write_atomic(path, motion_to_json(motion, info), inputs=inputs)
+    return write_atomic(path, motion_to_json(motion, info, keyframe_times=keyframe_times), inputs=inputs)
 
 
 def frame_times(
@@ -411,7 +425,7 @@ _KEYFRAME_FILE_FIELDS = (
     "shape",
 )
 _KEYFRAME_FIELDS = ("matrix", "linear", "translation", "time")
-_MOTION_FILE_FIELDS = ("format", "version", "dimension", "degree", "knots", "coefficients", "info")
+_MOTION_FILE_FIELDS = ("format", "version", "dimension", "degree", "knots", "coefficients", "keyframe_times", "info")
 _NUMPY_ARRAYS = ("matrices", "times")
 _MAX_NESTING = 64  # levels of arrays and objects; the formats need fewer than ten
 _MAX_DIGITS = 4000  # Python refuses to convert longer integer literals (no float holds them anyway)
@@ -496,7 +510,8 @@ def _check_header(
             raise where.field("format").error(repr(kind), f"{data['format']!r} ({other[data['format']]})")
         check_choice(data["format"], where.field("format"), (kind,))
     check_mapping(data, where, fields=fields, allow_unknown=allow_unknown)
-    check_choice(_required(data, where, "version", str(VERSION)), where.field("version"), (VERSION,))
+    versions = (VERSION, MOTION_VERSION) if kind == MOTION_FORMAT else (VERSION,)
+    check_choice(_required(data, where, "version", str(versions[-1])), where.field("version"), versions)
     return _positive_integer(data, where, "dimension")
 
 
@@ -704,5 +719,9 @@ def _load_motion(source: Path, allow_unknown: bool) -> tuple[AffineSplineMotion,
         motion = AffineSplineMotion(knots, coefficients, degree)
     except ValueError as error:
         raise where.field("knots/coefficients").problem(str(error)) from None
-    info = check_mapping(data.get("info", {}), where.field("info"))
-    return motion, dict(info)
+    info = dict(check_mapping(data.get("info", {}), where.field("info")))
+    if "keyframe_times" in data:  # version 2; version 1 files kept them in info
+        times = check_array(data["keyframe_times"], where.field("keyframe_times"), shape=(None,))
+        check_increasing(times, where.field("keyframe_times"))
+        info["keyframe_times"] = times.tolist()
+    return motion, info

@@ -125,6 +125,7 @@ class ReducedProblem:
         self._x0.setflags(write=False)
         self._cache: tuple[bytes, tuple[bool, bool], Assembly] | None = None
         self._banded: tuple[Assembly, np.ndarray] | None = None
+        self._wants_hessian = False
 
     # --- what the problem is ---------------------------------------------------------
 
@@ -181,6 +182,7 @@ class ReducedProblem:
         ``gauss_newton`` the part of the Hessian that the residuals' own
         curvature contributes is left out, which makes it positive semidefinite.
         """
+        self._wants_hessian = True
         acc = self._assemble(x, True, gauss_newton)
         if self._banded is None or self._banded[0] is not acc:
             self._banded = (acc, self._constraints.reduce_hessian(acc.blocks)[0])
@@ -228,6 +230,9 @@ class ReducedProblem:
         # Optimisers ask for value, gradient and Hessian at the same point in
         # separate calls: keep the last assembly.
         key = np.asarray(x, dtype=float).tobytes()
+        # Once a Hessian was asked for, the caller is a Newton-type method that will want it at
+        # every point whose value and gradient it asks for: one assembly gives all three.
+        hessian = hessian or (self._wants_hessian and not gauss_newton)
         kind = (hessian, gauss_newton) if hessian else (False, False)
         if self._cache is not None and self._cache[0] == key and (self._cache[1] == kind or not hessian):
             return self._cache[2]

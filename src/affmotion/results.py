@@ -50,15 +50,15 @@ def stage_table(stages: Iterable[Stage], indent: str = "  ") -> str:
     >>> from affmotion import Stage
     >>> from affmotion.results import stage_table
     >>> print(stage_table([Stage("interpolate", 0, 3, 0.5, 0.25, 4, True, 0.0012)], indent=""))
-    stage                    knots deg        value        bound        ratio newton      ms
-    interpolate                  0   3          0.5         0.25       2.0000      4     1.2
+    stage                          knots deg        value        bound        ratio newton      ms
+    interpolate                        0   3          0.5         0.25       2.0000      4     1.2
     """
     lines = [
-        f"{indent}{'stage':<24} {'knots':>5} {'deg':>3} {'value':>12} {'bound':>12} {'ratio':>12} {'newton':>6} {'ms':>7}"
+        f"{indent}{'stage':<30} {'knots':>5} {'deg':>3} {'value':>12} {'bound':>12} {'ratio':>12} {'newton':>6} {'ms':>7}"
     ]
     for s in stages:
         lines.append(
-            f"{indent}{s.action:<24} {s.knots:>5} {s.degree:>3} {s.value:>12.6g} {s.lower_bound:>12.6g} "
+            f"{indent}{s.action:<30} {s.knots:>5} {s.degree:>3} {s.value:>12.6g} {s.lower_bound:>12.6g} "
             f"{ratio_text(s.value, s.lower_bound):>12} {s.iterations:>6} {s.seconds * 1e3:>7.1f}"
         )
     return "\n".join(lines)
@@ -95,8 +95,9 @@ def motion_info(result: DistortionResult, options: dict[str, Any]) -> dict[str, 
     -------
     dict
         ``objective`` (its repr), ``options``, ``value``, ``initial_value``,
-        ``lower_bound``, ``keyframe_times`` (a list) and ``stages`` (one dict
-        per stage with its fields).
+        ``lower_bound``, ``ratio``, ``converged``, ``target_reached`` and
+        ``stages`` (one dict per stage with its fields). The keyframe times go
+        to the motion file's own ``keyframe_times`` field.
     """
     return {
         "objective": repr(result.objective),
@@ -104,7 +105,9 @@ def motion_info(result: DistortionResult, options: dict[str, Any]) -> dict[str, 
         "value": result.value,
         "initial_value": result.initial_value,
         "lower_bound": result.lower_bound,
-        "keyframe_times": result.times.tolist(),
+        "ratio": _finite(result.ratio),
+        "converged": result.converged,
+        "target_reached": result.target_reached,
         "stages": [
             dict(
                 action=s.action,
@@ -115,7 +118,13 @@ def motion_info(result: DistortionResult, options: dict[str, Any]) -> dict[str, 
                 iterations=s.iterations,
                 converged=s.converged,
                 seconds=s.seconds,
+                ratio=_finite(s.ratio),
             )
             for s in result.stages
         ],
     }
+
+
+def _finite(value: float) -> float | None:
+    """JSON has no infinity: a ratio to a zero bound is recorded as null."""
+    return float(value) if np.isfinite(value) else None
