@@ -100,6 +100,11 @@ def _add_method_options(p: argparse.ArgumentParser) -> None:
         metavar="E",
         help="degrees to add after the knots (default 0; with --target-ratio at most 2, while the target is missed)",
     )
+    _add_refinement_options(g)
+
+
+def _add_refinement_options(g: argparse._ArgumentGroup) -> None:
+    """Newton's budget and the certificate-driven refinement."""
     g.add_argument("--max-iter", type=int, default=50, help="Newton steps per stage at most (default 50)")
     g.add_argument(
         "--target-ratio",

@@ -23,6 +23,8 @@ from .objectives import Objective
 from .rigidity import Rigidity
 from .shapes import Shape
 
+__all__ = ["Example", "get", "names"]
+
 
 @dataclass(frozen=True)
 class Example:

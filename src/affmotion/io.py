@@ -81,6 +81,28 @@ from .errors import FileFormatError, InputError
 from .keyframes import Keyframes
 from .motion import AffineSplineMotion
 
+__all__ = [
+    "KEYFRAME_FORMAT",
+    "MOTION_FORMAT",
+    "MOTION_VERSION",
+    "VERSION",
+    "Scene",
+    "check_not_input",
+    "frame_times",
+    "keyframes_to_json",
+    "load_keyframes",
+    "load_motion",
+    "load_motion_info",
+    "load_motion_with_info",
+    "load_scene",
+    "motion_to_json",
+    "samples_to_text",
+    "save_keyframes",
+    "save_motion",
+    "write_atomic",
+    "write_atomic_with",
+]
+
 KEYFRAME_FORMAT = "affmotion-keyframes"
 MOTION_FORMAT = "affmotion-motion"
 VERSION = 1  # of keyframe files

@@ -312,34 +312,10 @@ def minimize_distortion(
     >>> print(f"{result.initial_value:.2f} -> {result.value:.2f}, bound {result.lower_bound:.2f}")
     27.22 -> 16.56, bound 16.55
     """
-    if refine == "adaptive" and knots_per_interval and len(keyframes) > 2:
-        # Both placements, the better kept (the uniform one without progress reports).
-        options = dict(
-            degree=degree,
-            times=times,
-            bc=bc,
-            knots_per_interval=knots_per_interval,
-            insert=insert,
-            elevate=elevate,
-            energy=energy,
-            energy_points=energy_points,
-            energy_masses=energy_masses,
-            max_iter=max_iter,
-            tol=tol,
-            damping=damping,
-            target_ratio=target_ratio,
-            max_knots=max_knots,
-        )
-        uniform = minimize_distortion(keyframes, objective, refine="uniform", **options)
-        adaptive = _minimize(keyframes, objective, refine="adaptive", callback=callback, **options)
-        return adaptive if adaptive.value < uniform.value else uniform
-    return _minimize(
-        keyframes,
-        objective,
+    options = dict(
         degree=degree,
         times=times,
         bc=bc,
-        refine=refine,
         knots_per_interval=knots_per_interval,
         insert=insert,
         elevate=elevate,
@@ -351,8 +327,13 @@ def minimize_distortion(
         damping=damping,
         target_ratio=target_ratio,
         max_knots=max_knots,
-        callback=callback,
     )
+    if refine == "adaptive" and knots_per_interval and isinstance(keyframes, Keyframes) and len(keyframes) > 2:
+        # Both placements, the better kept (the uniform one without progress reports).
+        uniform = _minimize(keyframes, objective, refine="uniform", callback=None, **options)
+        adaptive = _minimize(keyframes, objective, refine="adaptive", callback=callback, **options)
+        return adaptive if adaptive.value < uniform.value else uniform
+    return _minimize(keyframes, objective, refine=refine, callback=callback, **options)
 
 
 def _minimize(
