@@ -239,14 +239,18 @@ class _Damping:
     def __init__(self, problem: ReducedProblem) -> None:
         self.owner = problem.control_points()  # control point of each unknown
         self.mu = np.zeros(problem.constraints.n)
+        self.indefinite = False  # whether the last factorisation met a pivot that was not positive
+        self.shifted = np.zeros(self.owner.size, dtype=bool)  # the unknowns it shifted
 
     def factor(self, banded: np.ndarray) -> tuple[np.ndarray, bool]:
         """Cholesky factor of the damped Hessian, and whether it was damped at all."""
         diag = np.abs(banded[0])
         scale = np.maximum(diag, 1e-12 * float(diag.max(initial=0.0)) + np.finfo(float).tiny)
-        factor, tau, _ = shifted_cholesky(banded, self.mu[self.owner] * scale, self.FLOOR * scale)
+        factor, tau, failures = shifted_cholesky(banded, self.mu[self.owner] * scale, self.FLOOR * scale)
         # What the factorisation had to add stays until the model says it is not needed.
         np.maximum.at(self.mu, self.owner, tau / scale)
+        self.indefinite = failures > 0
+        self.shifted = tau > 0
         return factor, bool(np.any(tau))
 
     @staticmethod
@@ -391,4 +395,61 @@ def _newton_step(problem, x, evaluation, damping, regions: _Damping, gauss_newto
             step, decrease = regional
     if step is None:
         return _Stop("line search found no decrease (rounding floor)", False)
+    if regions.shifted.any() and not gauss_newton and (alpha is None or alpha < damping):
+        # Only where the shift held the step back: near the optimum Newton's own step is the one to take.
+        step, decrease = _negative_curvature(problem, x, step, decrease, banded, regions.shifted, gradient)
     return step, decrease
+
+
+# Shifted regions larger than this many unknowns are left out of the dense eigenproblems.
+_CURVATURE_LIMIT = 600
+
+
+def _negative_curvature(problem, x, step, decrease, banded, shifted, gradient):
+    """The step, continued along the directions of negative curvature of the shifted regions.
+
+    Where the exact Hessian is indefinite, the shift turns Newton's step into
+    something like steepest descent, which crawls. In each shifted region (the
+    shifted unknowns, split where they are more than a bandwidth apart), the
+    eigenvectors of the Hessian restricted to it with negative eigenvalues are
+    directions along which the objective falls at second order; the exact
+    quartic along their sum (each turned downhill, weighted by its curvature)
+    gives the best multiple to add, if it decreases the objective at all.
+    """
+    u = banded.shape[0] - 1
+    unknowns = np.flatnonzero(shifted)
+    direction = np.zeros_like(x)
+    for region in np.split(unknowns, np.flatnonzero(np.diff(unknowns) > u) + 1):
+        if 0 < region.size <= _CURVATURE_LIMIT:
+            direction[region] = _downhill_curvature(banded, region, gradient[region])
+    if not np.any(direction):
+        return step, decrease
+    line = problem.line_polynomial(x + step, direction).sum(axis=0)
+    if not np.any(line[1:]):
+        return step, decrease
+    roots = np.roots([4 * line[3], 3 * line[2], 2 * line[1], line[0]])
+    roots = roots[np.isreal(roots)].real
+    if roots.size == 0:
+        return step, decrease
+    changes = _polyval(line, roots)
+    best = int(np.argmin(changes))
+    if changes[best] < 0:
+        return step + roots[best] * direction, decrease + float(changes[best])
+    return step, decrease
+
+
+def _downhill_curvature(banded: np.ndarray, region: np.ndarray, gradient: np.ndarray) -> np.ndarray:
+    """Σ ± sqrt(λ_k / λ_min) z_k over the negative eigenpairs of H restricted to ``region`` (zeros if none)."""
+    u = banded.shape[0] - 1
+    offset = region[:, None] - region[None, :]
+    inside = (offset >= 0) & (offset <= u)
+    dense = np.zeros((region.size, region.size))
+    dense[inside] = banded[offset[inside], np.broadcast_to(region[None, :], offset.shape)[inside]]
+    dense = np.tril(dense) + np.tril(dense, -1).T
+    values, vectors = np.linalg.eigh(dense)
+    negative = values < -1e-10 * np.abs(values).max(initial=0.0)
+    if not negative.any():
+        return np.zeros(region.size)
+    signs = -np.sign(gradient @ vectors[:, negative])
+    signs[signs == 0] = 1.0
+    return vectors[:, negative] @ (signs * np.sqrt(values[negative] / values[negative].min()))
