@@ -1,17 +1,23 @@
 """Constraint-keeping Newton iteration (paper Section 4.3–4.4).
 
 The interpolation conditions are eliminated (:class:`~affmotion.ReducedProblem`),
-so every iterate meets the keyframes to rounding error. On the free unknowns
-the exact Hessian gives Newton's quadratic convergence near the optimum. Away
-from it the Hessian may be indefinite; its banded Cholesky factorisation then
-raises the diagonal only in a window around each failed pivot (a local
-Levenberg–Marquardt shift), so that regions where the Hessian is positive
-definite keep the exact Newton model. Along the step the objective is a known
-quartic, so the line search is exact: it takes the damped Newton step, a
+so every iterate meets the keyframes to rounding error. The first three steps
+use the Gauss–Newton Hessian, the others the exact one, whose quadratic
+convergence near the optimum is the point of the method. Every control point
+has its own Levenberg–Marquardt damping, kept from step to step: it rises
+where the banded Cholesky factorisation (:mod:`affmotion._banded`) meets a
+pivot that is not positive and where the quartic along the step shows the
+quadratic model was poor, and falls to zero where the model is good, so a few
+hard regions never slow down the others. Along the step the objective is a
+known quartic, so the line search is exact: the damped Newton step, a
 stationary point of the quartic or a halving, whichever decreases most (by
-Armijo's rule); when a few regions want a much shorter step than the rest,
-each control point takes the step length its own spans accept. The value
-never increases.
+Armijo's rule). When a short shared step would hold everything back, the step
+is solved again with more damping where the model was poor, each control point
+may take the step length its own spans accept, and the step continues along
+the downhill directions of negative curvature of the shifted regions. The
+value never increases; the iteration stops at the rounding level of the
+gradient or the Newton decrement, or when five steps change the value by less
+than 5e-9 relative.
 
 References
 ----------
@@ -239,17 +245,15 @@ class _Damping:
     def __init__(self, problem: ReducedProblem) -> None:
         self.owner = problem.control_points()  # control point of each unknown
         self.mu = np.zeros(problem.constraints.n)
-        self.indefinite = False  # whether the last factorisation met a pivot that was not positive
         self.shifted = np.zeros(self.owner.size, dtype=bool)  # the unknowns it shifted
 
     def factor(self, banded: np.ndarray) -> tuple[np.ndarray, bool]:
         """Cholesky factor of the damped Hessian, and whether it was damped at all."""
         diag = np.abs(banded[0])
         scale = np.maximum(diag, 1e-12 * float(diag.max(initial=0.0)) + np.finfo(float).tiny)
-        factor, tau, failures = shifted_cholesky(banded, self.mu[self.owner] * scale, self.FLOOR * scale)
+        factor, tau, _ = shifted_cholesky(banded, self.mu[self.owner] * scale, self.FLOOR * scale)
         # What the factorisation had to add stays until the model says it is not needed.
         np.maximum.at(self.mu, self.owner, tau / scale)
-        self.indefinite = failures > 0
         self.shifted = tau > 0
         return factor, bool(np.any(tau))
 
