@@ -25,6 +25,8 @@ References
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import scipy.linalg as la
 import scipy.sparse as sp
@@ -242,9 +244,20 @@ class InterpolationConstraints:
 def _upper_blocks_to_lower_banded(reduced: np.ndarray) -> tuple[np.ndarray, int]:
     """Block-banded upper storage (N, band, Da, Da) → LAPACK lower banded (u+1, N·Da)."""
     nb, band, Da, _ = reduced.shape
-    size = nb * Da
     u = band * Da - 1
-    ab = np.zeros((u + 1, size))
+    ab = np.zeros((u + 1, nb * Da))
+    source, target = _banded_layout(nb, band, Da)
+    ab.ravel()[target] = reduced.ravel()[source]
+    return ab, u
+
+
+@functools.lru_cache(maxsize=8)
+def _banded_layout(nb: int, band: int, Da: int) -> tuple[np.ndarray, np.ndarray]:
+    """Where each entry of the block storage goes in the flat lower banded array (it depends on shapes only).
+
+    Every Newton step of a problem reduces a Hessian of the same shape: working
+    the indices out once saves most of the reduction's time.
+    """
     f = np.arange(nb)[:, None, None, None]
     delta = np.arange(band)[None, :, None, None]
     e = np.arange(Da)[None, None, :, None]
@@ -253,10 +266,12 @@ def _upper_blocks_to_lower_banded(reduced: np.ndarray) -> tuple[np.ndarray, int]
     col = (f + delta) * Da + e2
     # Lower storage wants i >= j: the transpose entry H[col, row] = H[row, col].
     i, j = np.broadcast_arrays(col, row)
-    vals = reduced
     keep = (i >= j) & (np.broadcast_to(f + delta, i.shape) < nb)
-    ab[(i - j)[keep], j[keep]] = vals[keep]
-    return ab, u
+    source = np.flatnonzero(keep.ravel())
+    target = ((i - j) * (nb * Da) + j)[keep]
+    source.setflags(write=False)
+    target.setflags(write=False)
+    return source, target
 
 
 def _own_control_points(coo: sp.coo_array, M: int, n: int) -> np.ndarray:
