@@ -73,7 +73,7 @@ class Energy(Objective):
 
     def moments(self) -> np.ndarray:
         """P = Σ_i m_i p̃_i p̃_iᵀ, shape (d+1, d+1)."""
-        homog = np.hstack([self.points, np.ones((self.points.shape[0], 1))])
+        homog = self._homogeneous_points()
         return np.einsum("i,ic,ie->ce", self.masses, homog, homog)
 
     def lower_bound(self, keyframes: Keyframes) -> float:
@@ -97,11 +97,10 @@ class Energy(Objective):
     def integrand(self, motion: AffineSplineMotion, t: ArrayLike) -> np.ndarray:
         self.validate(motion.dim)
         second = motion.rows(np.ravel(t), 2)  # (len(t), d, d+1)
-        homog = np.hstack([self.points, np.ones((self.points.shape[0], 1))])
-        accel = np.einsum("src,ic->sir", second, homog)
-        return np.einsum("i,sir->s", self.masses, accel**2)
+        return self._sum_of_squares(np.ones((second.shape[0], 1)), second[:, None])
 
     def _homogeneous_points(self) -> np.ndarray:
+        """p̃_i = (p_i, 1), shape (P, d+1)."""
         return np.hstack([self.points, np.ones((self.points.shape[0], 1))])
 
     def _sum_of_squares(self, weights: np.ndarray, rows: np.ndarray) -> np.ndarray:

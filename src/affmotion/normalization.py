@@ -86,14 +86,6 @@ class Normalization:
             times=(keyframes.times - self.start) / self.time,
         )
 
-    def motion(self, motion: AffineSplineMotion) -> AffineSplineMotion:
-        """A motion in these units."""
-        c = motion.coefficients
-        rows = np.concatenate(
-            [c[..., :-1] / self.linear, ((c[..., -1] - self.center) / self.translation)[..., None]], -1
-        )
-        return AffineSplineMotion.construct_fast((motion.knots - self.start) / self.time, rows, motion.degree)
-
     def restore(self, motion: AffineSplineMotion) -> AffineSplineMotion:
         """A motion in these units back in the original ones."""
         c = motion.coefficients

@@ -329,7 +329,9 @@ def minimize_distortion(
         max_knots=max_knots,
     )
     if refine == "adaptive" and knots_per_interval and isinstance(keyframes, Keyframes) and len(keyframes) > 2:
-        # Both placements, the better kept (the uniform one without progress reports).
+        # Both placements, the better kept (the uniform one without progress reports); the
+        # keyframe parameters are worked out once for both.
+        keyframes, options["times"] = keyframes.resolved(times), None
         uniform = _minimize(keyframes, objective, refine="uniform", callback=None, **options)
         adaptive = _minimize(keyframes, objective, refine="adaptive", callback=callback, **options)
         return adaptive if adaptive.value < uniform.value else uniform
@@ -412,7 +414,6 @@ def _checked(keyframes, objective, degree, elevate, times, refine, insert, energ
     objective.validate(keyframes.dim)
     check_choice(refine, "refine", REFINEMENTS)
     check_choice(insert, "insert", INSERTIONS)
-    degree = check_positive_int(degree, "degree", minimum=1)
     top = degree + elevate
     if top > MAX_DEGREE:
         raise InputError(f"Expected a final degree (degree + elevate) <= {MAX_DEGREE}, got {top}.")
