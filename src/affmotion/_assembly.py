@@ -9,6 +9,7 @@ that memory stays bounded. No API promise: shapes as documented.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Iterator
 from dataclasses import dataclass
 
@@ -151,22 +152,31 @@ class SpanData:
 
 def span_data(motion: AffineSplineMotion, nodes_per_span: int, order: int, step: np.ndarray | None = None):
     """Quadrature data span chunk by span chunk (with a step's local coefficients, if given)."""
-    knots, p, coefficients = motion.knots, motion.degree, motion.coefficients
+    p, coefficients = motion.degree, motion.coefficients
+    for s, nodes, weights, basis in _quadrature_basis(motion.knots.tobytes(), p, nodes_per_span, order):
+        index = s[:, None] - p + np.arange(p + 1)
+        yield SpanData(s, nodes, weights, basis, coefficients[index], None if step is None else step[index])
+
+
+@functools.lru_cache(maxsize=16)
+def _quadrature_basis(knots: bytes, p: int, nodes_per_span: int, order: int) -> tuple:
+    """Chunks of (spans, nodes, weights, basis) for a knot vector, computed once.
+
+    The Newton iteration evaluates the same knots and degree dozens of times;
+    only the coefficients change. The arrays are read-only, being shared.
+    """
+    knots = np.frombuffer(knots)
     spans, nodes, weights = _bspline.span_quadrature(knots, p, nodes_per_span)
     q = nodes_per_span
+    parts = []
     for part in chunks(spans.size, max(1, CHUNK_NODES // q)):
         s = spans[part]
-        x = nodes[part].ravel()
-        basis = _bspline.basis_derivatives(knots, p, x, np.repeat(s, q), order)
-        index = s[:, None] - p + np.arange(p + 1)
-        yield SpanData(
-            s,
-            nodes[part],
-            weights[part],
-            basis.reshape(s.size, q, order + 1, p + 1),
-            coefficients[index],
-            None if step is None else step[index],
-        )
+        basis = _bspline.basis_derivatives(knots, p, nodes[part].ravel(), np.repeat(s, q), order)
+        arrays = (s, nodes[part], weights[part], basis.reshape(s.size, q, order + 1, p + 1))
+        for array in arrays:
+            array.flags.writeable = False
+        parts.append(arrays)
+    return tuple(parts)
 
 
 def point_basis(motion: AffineSplineMotion, t: ArrayLike, order: int) -> SpanData:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
+from . import _kernels
 from ._assembly import Assembly, SpanData, point_basis, span_data
 from ._validation import check_array
 from .certificate import gram_lower_bound
@@ -166,7 +167,11 @@ class Rigidity(Objective):
     def step_polynomial(self, motion: AffineSplineMotion, step: np.ndarray) -> np.ndarray:
         q, w = self.resolved(motion.dim)
         parts = []
+        compiled = _kernels.available(motion)
         for data in span_data(motion, self.nodes_per_span(motion.degree), self.order, step):
+            if compiled:
+                parts.append(_kernels.rigidity_step_polynomial(data, q, w, self.order))
+                continue
             y, partner = self._images(data, q)
             dy, dpartner = self._images(data, q, data.step)
             g = self._gram_derivative(y, partner)
@@ -182,7 +187,11 @@ class Rigidity(Objective):
         motion = acc.motion
         d, p = motion.dim, motion.degree
         q, w = self.resolved(d)
+        compiled = _kernels.available(motion)
         for data in span_data(motion, self.nodes_per_span(p), self.order):
+            if compiled:
+                _kernels.rigidity_assemble(acc, data, q, w, self.order, scale)
+                continue
             y, partner = self._images(data, q)
             g = self._gram_derivative(y, partner)  # (S, m, T, T)
             omega = scale * data.weights  # (S, m)

@@ -1,0 +1,167 @@
+"""Compiled kernels for the rigidity on large motions (private; numba).
+
+The NumPy formulation in :mod:`affmotion.rigidity` is exact and is the
+reference, but on thousands of spans it spends most of its time building and
+re-reading large intermediate arrays (one 36 × 36 local Hessian per span, in
+several passes). These kernels do the same arithmetic span by span in one
+pass and add straight into the block-banded storage of
+:class:`~affmotion._assembly.Assembly`.
+
+They are used only where they pay: when numba imports and the motion has
+at least :data:`MIN_SPANS` nonempty spans. Small problems (the paper's figures) never
+import numba, so a cold start stays fast; the compiled code is cached on disk
+(``cache=True``), so its one-off compilation (a few seconds) happens once per
+machine. ``AFFMOTION_KERNELS=numpy`` in the environment turns them off.
+
+Notation as in :class:`~affmotion.rigidity.Rigidity`: on a span with local
+control matrices A_a (a = 0..p) and B-spline derivatives B[α, a] at a node,
+Y_α = Σ_a B[α, a] A_a q (the test vectors' images and their derivatives),
+G = g^(order) = Σ_α binom(order, α) Y_αᵀ Y_(order−α), and the integrand is
+ω Σ_ij w_ij G_ij². With P_α = binom(order, α) Y_(order−α) and
+X_j[a, r] = Σ_α B[α, a] P_α[r, j], the gradient of G_ij with respect to the
+entry (r, c) of A_a is q_ic X_j[a, r] + q_jc X_i[a, r].
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+
+import numpy as np
+
+__all__ = ["MIN_SPANS", "available", "rigidity_assemble", "rigidity_step_polynomial"]
+
+# Below this many spans NumPy's overhead is small and loading numba (0.4 s) is not worth it.
+MIN_SPANS = 1000
+
+
+@functools.cache
+def _compiled():
+    """The numba-compiled kernels, or None when numba is missing or switched off."""
+    if os.environ.get("AFFMOTION_KERNELS", "").lower() == "numpy":
+        return None
+    try:
+        from . import _numba_kernels
+    except ImportError:  # numba is not installed
+        return None
+    return _numba_kernels.assemble, _numba_kernels.step_polynomial
+
+
+def available(motion) -> bool:
+    """Whether the compiled kernels will be used for this motion (enough spans, and numba there)."""
+    spans = int(np.count_nonzero(np.diff(motion.knots) > 0))
+    return spans >= MIN_SPANS and _compiled() is not None
+
+
+def _binomials(order: int) -> np.ndarray:
+    return np.array([1.0, 1.0]) if order == 1 else np.array([1.0, 2.0, 1.0])
+
+
+def rigidity_assemble(acc, data, q: np.ndarray, w: np.ndarray, order: int, scale: float) -> None:
+    """Add the rigidity of one chunk of spans into ``acc`` (value, and gradient and Hessian if kept).
+
+    Parameters
+    ----------
+    acc : Assembly
+    data : SpanData
+        basis (S, m, ≥order+1, p+1), weights (S, m), local (S, p+1, d, d+1).
+    q : ndarray, shape (T, d)
+    w : ndarray, shape (T, T)
+    order : {1, 2}
+    scale : float
+    """
+    assemble, _ = _compiled()
+    d = q.shape[1]
+    cols = d + 1
+    # Where each linear entry (r, c) of a control matrix sits among the stored Hessian entries (−1: not kept).
+    target = np.full(d * d, -1, dtype=np.int64)
+    if acc.blocks is not None:
+        position = {int(e): k for k, e in enumerate(acc.entries)}
+        for r in range(d):
+            for c in range(d):
+                target[r * d + c] = position.get(r * cols + c, -1)
+    terms, term_pairs, term_coefficients = _hessian_terms(q, w)
+    gradient = acc.gradient if acc.gradient is not None else np.zeros((1, d, cols))
+    blocks = acc.blocks if acc.blocks is not None else np.zeros((1, 1, 1, 1))
+    acc.value += assemble(
+        data.spans.astype(np.int64),
+        np.ascontiguousarray(data.basis[:, :, : order + 1]),
+        np.ascontiguousarray(data.weights) * scale,
+        np.ascontiguousarray(data.local[..., :d]),
+        np.ascontiguousarray(q, dtype=float),
+        np.ascontiguousarray(w, dtype=float),
+        _binomials(order),
+        acc.motion.degree,
+        gradient,
+        blocks,
+        target,
+        terms,
+        term_pairs,
+        term_coefficients,
+        acc.gradient is not None,
+        acc.blocks is not None,
+        bool(acc.gauss_newton),
+    )
+
+
+def _hessian_terms(q: np.ndarray, w: np.ndarray):
+    """The nonzero coefficients C[c, e, k, l] of the Gauss–Newton Hessian in the products K_kl.
+
+    Σ_ij w_ij (q_i ⊗ X_j + q_j ⊗ X_i)(q_i ⊗ X_j + q_j ⊗ X_i)ᵀ
+    = Σ_ij w̄_ij (q_i q_iᵀ ⊗ K_jj + q_i q_jᵀ ⊗ K_ji), w̄ = w + wᵀ, so the block
+    (c, e) is Σ_kl C[c, e, k, l] K_kl with C[c, e, k, l] = w̄_lk q_lc q_ke
+    + δ_kl Σ_i w̄_ik q_ic q_ie. For the unit axes only about 2 of the T²
+    coefficients of each block are nonzero; keeping just those is most of the
+    kernel's speed.
+
+    Returns
+    -------
+    terms : ndarray of int, shape (d, d)
+        How many nonzero coefficients each block (c, e) has.
+    term_pairs : ndarray of int, shape (d, d, K, 2)
+        Their (k, l).
+    term_coefficients : ndarray, shape (d, d, K)
+    """
+    T, d = q.shape
+    wbar = w + w.T
+    C = np.einsum("lk,lc,ke->cekl", wbar, q, q)
+    C[:, :, np.arange(T), np.arange(T)] += np.einsum("ik,ic,ie->cek", wbar, q, q)
+    nonzero = C != 0.0
+    terms = nonzero.sum(axis=(2, 3))
+    width = max(int(terms.max()), 1)
+    term_pairs = np.zeros((d, d, width, 2), dtype=np.int64)
+    term_coefficients = np.zeros((d, d, width))
+    for c in range(d):
+        for e in range(d):
+            k, l = np.nonzero(nonzero[c, e])
+            term_pairs[c, e, : k.size] = np.column_stack([k, l])
+            term_coefficients[c, e, : k.size] = C[c, e, k, l]
+    return terms.astype(np.int64), term_pairs, term_coefficients
+
+
+def rigidity_step_polynomial(data, q: np.ndarray, w: np.ndarray, order: int) -> np.ndarray:
+    """Per span, the coefficients of α, α², α³, α⁴ in R(C + α δ) − R(C).
+
+    Parameters
+    ----------
+    data : SpanData
+        With ``step``, the step's local coefficients (S, p+1, d, d+1).
+    q : ndarray, shape (T, d)
+    w : ndarray, shape (T, T)
+    order : {1, 2}
+
+    Returns
+    -------
+    ndarray, shape (S, 4)
+    """
+    _, step_polynomial = _compiled()
+    d = q.shape[1]
+    return step_polynomial(
+        np.ascontiguousarray(data.basis[:, :, : order + 1]),
+        np.ascontiguousarray(data.weights),
+        np.ascontiguousarray(data.local[..., :d]),
+        np.ascontiguousarray(data.step[..., :d]),
+        np.ascontiguousarray(q, dtype=float),
+        np.ascontiguousarray(w, dtype=float),
+        _binomials(order),
+    )
