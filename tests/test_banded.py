@@ -81,6 +81,24 @@ def test_restarts_cost_a_segment_not_the_whole_matrix(monkeypatch):
     monkeypatch.setattr(module.lapack, "dpbtrf", counting)
     _, tau, failures = shifted_cholesky(banded, np.zeros(size), np.full(size, 1e-2), segment=segment)
     assert failures >= len(regions)
-    # every column once, and one segment more per failed pivot
-    assert sum(factored) <= size + failures * segment
+    # one try of the whole, then every column once, and one segment more per failed pivot
+    assert factored[0] == size
+    assert sum(factored) <= 2 * size + failures * segment
     assert np.count_nonzero(tau) <= len(regions) * (3 + 2 * u)
+
+
+def test_positive_definite_matrix_takes_one_lapack_call(monkeypatch):
+    import affmotion._banded as module
+
+    banded = _banded_matrix(np.random.default_rng(8), 3000, 6)
+    calls = []
+    original = module.lapack.dpbtrf
+
+    def counting(ab, **kwargs):
+        calls.append(ab.shape[1])
+        return original(ab, **kwargs)
+
+    monkeypatch.setattr(module.lapack, "dpbtrf", counting)
+    factor, tau, failures = shifted_cholesky(banded, np.zeros(3000), np.full(3000, 1e-2), segment=256)
+    assert calls == [3000] and failures == 0 and not np.any(tau)
+    np.testing.assert_allclose(factor, la.cholesky_banded(banded, lower=True), rtol=1e-13, atol=1e-13)

@@ -6,7 +6,8 @@ quadratic in the size for a Hessian with indefinite regions all along it. Here
 the matrix is factored in segments of columns: a segment starts from the
 Schur complement its predecessor leaves (only the top-left u × u block
 changes), so a failed pivot costs one more factorisation of its own segment,
-and the whole costs O(N u²) plus O(failures · segment · u²).
+and the whole costs O(N u²) plus O(failures · segment · u²). A matrix that
+needs no new shift is factored by one LAPACK call.
 
 No API promise: shapes as documented.
 """
@@ -64,11 +65,19 @@ def shifted_cholesky(
     tau = np.array(shift, dtype=float)
     tries = np.zeros(size, dtype=int)
     factor = np.zeros_like(banded)
+    # Most calls need no new shift: then one LAPACK call over everything does it. Where a pivot
+    # fails instead, the columns before it form a positive definite leading block: the first segment.
+    trial = banded.copy()
+    trial[0] += tau
+    lower, info = lapack.dpbtrf(trial, lower=1)
+    if info == 0:
+        return lower, tau, 0
+    first = info - 1 if info - 1 >= u1 else width
     failures = 0
     carry = None  # Schur correction (u × u) of the next segment's top-left block
     start = 0
     while start < size:
-        stop = min(size, start + width)
+        stop = min(size, start + (first if start == 0 else width))
         while True:
             trial = banded[:, start:stop].copy()
             trial[0] += tau[start:stop]

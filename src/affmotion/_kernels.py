@@ -32,7 +32,7 @@ import numpy as np
 __all__ = ["MIN_SPANS", "available", "rigidity_assemble", "rigidity_step_polynomial"]
 
 # Below this many spans NumPy's overhead is small and loading numba (0.4 s) is not worth it.
-MIN_SPANS = 1000
+MIN_SPANS = 256
 
 
 @functools.cache
