@@ -66,13 +66,14 @@ def shifted_cholesky(
     tries = np.zeros(size, dtype=int)
     factor = np.zeros_like(banded)
     # Most calls need no new shift: then one LAPACK call over everything does it. Where a pivot
-    # fails instead, the columns before it form a positive definite leading block: the first segment.
+    # fails instead, the columns before it form a positive definite leading block; the first
+    # segment stops short of the shift's window [k − u, k + u] around the failed pivot k.
     trial = banded.copy()
     trial[0] += tau
     lower, info = lapack.dpbtrf(trial, lower=1)
     if info == 0:
         return lower, tau, 0
-    first = info - 1 if info - 1 >= u1 else width
+    first = info - 1 - u if info - 1 - u >= u1 else width
     failures = 0
     carry = None  # Schur correction (u × u) of the next segment's top-left block
     start = 0
