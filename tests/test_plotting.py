@@ -104,8 +104,8 @@ def test_inner_products_of_one_motion(which, motion2, motion3, keys2, keys3):
     d = motion.dim
     fig = inner_products_figure(motion, times=keys.times, samples=50)
     assert isinstance(fig, Figure)
-    (ax,) = fig.axes
-    assert ax.get_xlabel() == "t"
+    ax, panel = fig.axes
+    assert panel.get_xlabel() == "t" and panel.get_label() == "deviation"
     assert ax.get_ylabel() == "inner product qᵢᵀ A(t)ᵀ A(t) qⱼ"
     assert ax.get_title() == "Inner products of the unit axes under A(t)"
     pairs = [(i, j) for i in range(d) for j in range(i, d)]

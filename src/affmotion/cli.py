@@ -252,7 +252,7 @@ def _shape_for(args: argparse.Namespace, scene: Scene | None, dim: int):
 
 
 def _command_plot(args: argparse.Namespace) -> int:
-    from .plotting import inner_products_figure, save_figure
+    from .plotting import inner_products_figure
 
     inputs = list(args.motions) + ([args.keyframes] if args.keyframes else [])
     check_not_input(args.output, inputs)
@@ -285,22 +285,38 @@ def _command_plot(args: argparse.Namespace) -> int:
         times=times,
         test_vectors=scene.test_vectors if scene else None,
         title=args.title or "Inner products of the test vectors",
+        size=args.size,
+        dpi=args.dpi,
     )
-    save_figure(figure, args.output)
+    _save_picture(figure, args)
     print(f"figure written to {args.output}")
     return 0
 
 
+def _save_picture(figure: Any, args: argparse.Namespace) -> None:
+    """Save a figure as --dpi says; with --size, uncropped, so that the file has exactly that size."""
+    from .plotting import save_figure
+
+    save_figure(figure, args.output, dpi=args.dpi, crop=args.size is None)
+
+
 def _command_snapshot(args: argparse.Namespace) -> int:
-    from .plotting import save_figure, snapshot_figure
+    from .plotting import snapshot_figure
 
     check_not_input(args.output, [args.motion] + ([args.keyframes] if args.keyframes else []))
     motion, info = load_motion_with_info(args.motion, allow_unknown_fields=args.allow_unknown_fields)
     scene, keys, times = _keyframes_for(args, info)
     figure = snapshot_figure(
-        motion, _shape_for(args, scene, motion.dim), keyframes=keys, times=times, count=args.count, title=args.title
+        motion,
+        _shape_for(args, scene, motion.dim),
+        keyframes=keys,
+        times=times,
+        count=args.count,
+        title=args.title,
+        size=args.size,
+        dpi=args.dpi,
     )
-    save_figure(figure, args.output)
+    _save_picture(figure, args)
     print(f"figure written to {args.output}")
     return 0
 
@@ -320,6 +336,8 @@ def _command_animate(args: argparse.Namespace) -> int:
         fps=args.fps,
         duration=args.duration,
         title=args.title,
+        size=args.size,
+        dpi=args.dpi,
     )
     print(f"animation written to {args.output}")
     return 0
@@ -398,6 +416,18 @@ def _add_figure_options(p: argparse.ArgumentParser, motion_help: str) -> None:
     _add_reading_options(p)
 
 
+def _add_picture_options(p: argparse.ArgumentParser, dpi: str) -> None:
+    """--size and --dpi of the figure subcommands (plot, snapshot, animate)."""
+    p.add_argument(
+        "--size",
+        type=float,
+        nargs=2,
+        metavar=("W", "H"),
+        help="width and height in inches (default: after the picture); the file is exactly W·dpi × H·dpi pixels",
+    )
+    p.add_argument("--dpi", type=float, help=f"pixels per inch (default {dpi})")
+
+
 def _add_optimize_parser(sub: argparse._SubParsersAction) -> None:
     """The ``optimize`` subcommand."""
     p = sub.add_parser(
@@ -452,6 +482,7 @@ def _add_plot_parser(sub: argparse._SubParsersAction) -> None:
         help="overlay a baseline interpolation of the keyframes (repeatable; needs --keyframes)",
     )
     p.add_argument("--title", help="figure title")
+    _add_picture_options(p, "150")
     _add_reading_options(p)
     p.set_defaults(run=_command_plot)
 
@@ -461,6 +492,7 @@ def _add_snapshot_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("snapshot", help="the object at several instants along its path (paper style)")
     _add_figure_options(p, "motion file")
     p.add_argument("--count", type=int, default=9, help="instants to draw (default 9)")
+    _add_picture_options(p, "150")
     p.set_defaults(run=_command_snapshot)
 
 
@@ -468,8 +500,9 @@ def _add_animate_parser(sub: argparse._SubParsersAction) -> None:
     """The ``animate`` subcommand."""
     p = sub.add_parser("animate", help="an animation of the object moving (.gif, or .mp4 with affmotion[mp4])")
     _add_figure_options(p, "motion file")
-    p.add_argument("--fps", type=float, default=24.0, help="frames per second (default 24)")
+    p.add_argument("--fps", type=float, default=24.0, help="frames per second (default 24; a GIF at most 50)")
     p.add_argument("--duration", type=float, default=4.0, help="seconds (default 4)")
+    _add_picture_options(p, "80: 6 inches are 480 pixels")
     p.set_defaults(run=_command_animate)
 
 

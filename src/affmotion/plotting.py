@@ -58,9 +58,16 @@ _PAIR_COLOURS = _KEY_COLOURS + ("tab:gray",)
 _STYLES = ("-", "--", "-.", (0, (6, 2, 1, 2, 1, 2)))  # never dotted: dotted marks keyframes
 _KEYFRAME_STYLE = (0, (1, 2))
 _TRAJECTORY_COLOUR = "0.1"
-_TRAJECTORY_SAMPLES = 400
 _TRACE_STEPS = 4  # trajectory samples per animation frame
 _ANIMATION_DPI = 80
+_ANIMATION_WIDTH = 6.0  # inches: 480 pixels at 80 dpi
+_PNG_DPI = 150  # save_figure's default resolution, which curves are sampled for unless told another
+_SAMPLES_PER_PIECE = 16  # inner-product samples per keyframe interval or spline piece, when not given
+_SAMPLES = (400, 100_000)  # the fewest and the most of those
+_KEYFRAME_LINES_PER_INCH = 4  # denser dotted lines than this make a moiré
+_MAX_KEY_POSES = 9  # keyframe poses a snapshot or an animation draws at most: one colour each
+_GIF_FPS = 50  # GIF delays are whole hundredths of a second, and viewers stretch those under 0.02 s
+_INSTANTS_3D = "viridis"  # hue, not lightness, tells the 3D instants apart: the shading changes lightness
 _LIGHT = np.array([-0.35, -0.55, 0.75]) / np.linalg.norm([-0.35, -0.55, 0.75])
 _SUBSCRIPTS = str.maketrans("0123456789", "₀₁₂₃₄₅₆₇₈₉")
 
@@ -76,10 +83,29 @@ def _matplotlib() -> Any:
     return matplotlib
 
 
-def _key_poses(
-    motion: Any, keyframes: Any, times: ArrayLike | None, dim: int
-) -> tuple[np.ndarray, np.ndarray, np.ndarray | None] | None:
-    """Linear parts (M, d, d), translations (M, d) and times (M,) or None of the poses to highlight.
+class _KeyPoses(NamedTuple):
+    """The keyframe poses a picture draws: at most a few of many, evenly spread.
+
+    Attributes
+    ----------
+    linear : ndarray, shape (M', d, d)
+    translation : ndarray, shape (M', d)
+    times : ndarray, shape (M',), or None
+    numbers : ndarray of int, shape (M',)
+        Which of all the keyframes these are (0-based).
+    total : int
+        How many keyframes there are in all.
+    """
+
+    linear: np.ndarray
+    translation: np.ndarray
+    times: np.ndarray | None
+    numbers: np.ndarray
+    total: int
+
+
+def _key_poses(motion: Any, keyframes: Any, times: ArrayLike | None, dim: int, most: int) -> _KeyPoses | None:
+    """The poses to highlight, at most ``most`` of them, evenly spread over the keyframes (first and last kept).
 
     Without keyframes but with times, the motion's own poses at those times.
     """
@@ -88,7 +114,10 @@ def _key_poses(
     if keyframes is None:
         if times is None:
             return None
-        return np.asarray(motion.linear(times), float), np.asarray(motion.translation(times), float), times
+        total, numbers = len(times), _thin(len(times), most)
+        times = times[numbers]
+        linear, translation = np.asarray(motion.linear(times), float), np.asarray(motion.translation(times), float)
+        return _KeyPoses(linear, translation, times, numbers, total)
     if not isinstance(keyframes, Keyframes):
         try:
             keyframes = Keyframes(keyframes)
@@ -101,7 +130,36 @@ def _key_poses(
         times = keyframes.times
     elif times.shape != (len(keyframes),):
         raise InputError(f"Expected `times` to have shape ({len(keyframes)},), one per keyframe, got {times.shape}.")
-    return np.asarray(keyframes.linear), np.asarray(keyframes.translation), times
+    numbers = _thin(len(keyframes), most)
+    return _KeyPoses(
+        np.asarray(keyframes.linear)[numbers],
+        np.asarray(keyframes.translation)[numbers],
+        None if times is None else times[numbers],
+        numbers,
+        len(keyframes),
+    )
+
+
+def _thin(count: int, most: int) -> np.ndarray:
+    """Indices (k,) of at most ``most`` of ``count`` items, evenly spread, the first and the last among them."""
+    if count <= most:
+        return np.arange(count)
+    if most == 1:
+        return np.zeros(1, dtype=int)
+    return np.unique(np.round(np.linspace(0, count - 1, most)).astype(int))
+
+
+def _check_size(size: ArrayLike | None) -> tuple[float, float] | None:
+    """A figure size (width, height) in inches, both positive, or None."""
+    if size is None:
+        return None
+    width, height = check_array(size, "size", shape=(2,), sign="positive", expected="(width, height) in inches")
+    return float(width), float(height)
+
+
+def _check_dpi(dpi: float | None) -> float | None:
+    """A resolution in dots per inch, positive, or None."""
+    return None if dpi is None else check_number(dpi, "dpi", sign="positive")
 
 
 def _positions(motion: Any, points: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -197,21 +255,22 @@ def _extent(points: np.ndarray) -> tuple[float, float]:
 
 
 def _time_label(t: float) -> str:
-    """A parameter as legends show it: ``0``, ``2.5``, ``0.333``."""
-    return f"{t:.3g}"
+    """A parameter as legends show it: ``0``, ``2.5``, ``0.333``, ``1126`` (no exponent below 10⁶)."""
+    return f"{t:.3g}" if abs(t) < 1000 or abs(t) >= 1e6 else f"{t:.0f}"
 
 
-def _new_axes(ax: Any, dim: int, figsize: tuple[float, float]) -> tuple[Figure, Axes]:
+def _new_axes(ax: Any, dim: int, figsize: tuple[float, float], dpi: float | None = None) -> tuple[Figure, Axes]:
     """The given axes, checked against the dimension, or new ones in a new pyplot figure.
 
-    A new figure uses the constrained layout, which makes room for a legend
+    A new figure (``figsize`` in inches, ``dpi`` None for matplotlib's
+    default) uses the constrained layout, which makes room for a legend
     outside the axes.
     """
     import matplotlib.pyplot as plt
 
     is_3d = getattr(ax, "name", None) == "3d"
     if ax is None:
-        fig = plt.figure(figsize=figsize, layout="constrained")
+        fig = plt.figure(figsize=figsize, dpi=dpi, layout="constrained")
         return fig, fig.add_subplot(projection="3d" if dim == 3 else None)
     if not hasattr(ax, "figure") or not hasattr(ax, "plot"):
         raise InputError(f"Expected `ax` to be matplotlib Axes, got {type(ax).__name__}.")
@@ -223,12 +282,26 @@ def _new_axes(ax: Any, dim: int, figsize: tuple[float, float]) -> tuple[Figure, 
 
 
 def _legend_outside(ax: Axes, handles: list[Any], below: bool = False) -> None:
-    """The legend beside the axes, or in two columns below them (a wide picture keeps its width)."""
+    """The legend beside the axes, or in two columns below them (a wide picture keeps its width).
+
+    A tuple of artists is one entry showing them side by side, labelled by
+    the first.
+    """
+    from matplotlib.legend_handler import HandlerTuple
+
     if below:
         place = {"loc": "upper center", "bbox_to_anchor": (0.5, -0.14), "ncols": 2}
     else:
         place = {"loc": "upper left", "bbox_to_anchor": (1.02, 1.0)}
-    ax.legend(handles=handles, borderaxespad=0.0, fontsize="small", **place)
+    labels = [(h[0] if isinstance(h, tuple) else h).get_label() for h in handles]
+    ax.legend(
+        handles,
+        labels,
+        handler_map={tuple: HandlerTuple(ndivide=None, pad=0.0)},
+        borderaxespad=0.0,
+        fontsize="small",
+        **place,
+    )
 
 
 # --- what snapshots and animations draw ---------------------------------------------------
@@ -246,10 +319,14 @@ class _Scene:
         The shape's vertices at each instant drawn.
     splits : list of int
         Where the polylines of a 2D shape split the vertex list (empty in 3D).
-    key_frames : ndarray, shape (M, V, d), or None
-        The vertices under each keyframe pose.
-    key_times : ndarray, shape (M,), or None
-        The keyframes' parameters, when known.
+    key_frames : ndarray, shape (M', V, d), or None
+        The vertices under each keyframe pose drawn: at most a few of many.
+    key_times : ndarray, shape (M',), or None
+        Those keyframes' parameters, when known.
+    key_numbers : ndarray of int, shape (M',), or None
+        Which of all the keyframes those are (0-based).
+    key_total : int
+        How many keyframes there are in all (0 without keyframes).
     paths : ndarray, shape (S, k, d), or None
         The trajectories of k tracked points, S samples each.
     all_points : ndarray, shape (P, d)
@@ -260,14 +337,21 @@ class _Scene:
     splits: list[int]
     key_frames: np.ndarray | None
     key_times: np.ndarray | None
+    key_numbers: np.ndarray | None
+    key_total: int
     paths: np.ndarray | None
     all_points: np.ndarray
+
+    @property
+    def thinned(self) -> bool:
+        """Whether fewer keyframes are drawn than there are."""
+        return self.key_frames is not None and len(self.key_frames) < self.key_total
 
 
 def _scene(
     motion: Any,
     shape: Shape,
-    keys: tuple[np.ndarray, np.ndarray, np.ndarray | None] | None,
+    keys: _KeyPoses | None,
     instants: np.ndarray,
     path_times: np.ndarray | None,
 ) -> _Scene:
@@ -279,15 +363,16 @@ def _scene(
     """
     vertices, splits = _shape_vertices(shape)
     frames = _positions(motion, vertices, instants)
-    key_frames = key_times = paths = None
+    key_frames = key_times = key_numbers = paths = None
     if keys is not None:
-        linear, translation, key_times = keys
-        key_frames = apply_rows(rows_of(linear, translation), vertices)
+        key_frames = apply_rows(rows_of(keys.linear, keys.translation), vertices)
+        key_times, key_numbers = keys.times, keys.numbers
     if path_times is not None:
         tracked = _spread_points(shape.points(), 5 if shape.dim == 2 else 4)
         paths = _positions(motion, tracked, path_times)
     drawn = [a.reshape(-1, shape.dim) for a in (frames, key_frames, paths) if a is not None]
-    return _Scene(frames, splits, key_frames, key_times, paths, np.concatenate(drawn))
+    total = 0 if keys is None else keys.total
+    return _Scene(frames, splits, key_frames, key_times, key_numbers, total, paths, np.concatenate(drawn))
 
 
 def _key_colour(k: int) -> str:
@@ -342,16 +427,30 @@ def inner_products_figure(
     *,
     times: ArrayLike | None = None,
     test_vectors: ArrayLike | None = None,
-    samples: int = 400,
+    samples: int | None = None,
+    deviation: bool | None = None,
     title: str | None = None,
+    size: ArrayLike | None = None,
+    dpi: float | None = None,
     ax: Axes | None = None,
 ) -> Figure:
-    """Plot the inner products ``g_ij(t) = q_iᵀ A(t)ᵀ A(t) q_j`` over the domain.
+    """Plot the inner products ``g_ij(t) = q_iᵀ A(t)ᵀ A(t) q_j`` over the domain, and their distance from rigid.
 
     The distortion plots of the paper (FIG. 1(d)–4, right): for a rigid
     motion and unit test vectors ``g_ii = 1`` and ``g_ij = 0`` for i ≠ j.
     One colour per pair i <= j, one line style per motion (solid for the
     first, then dashed, dash-dotted, dash-dot-dotted); keyframes dotted.
+
+    A nearly rigid motion's curves sit on 0 and 1 however far from rigid
+    it is; the panel below therefore shows, on a log scale, the largest
+    ``|g_ij(t) − q_iᵀ q_j|`` (a rigid motion keeps every inner product:
+    for the unit axes this is the largest entry of ``|AᵀA − I|``).
+
+    Many keyframes stay legible: a curve with more samples than the figure
+    has pixels across is drawn as its minimum and maximum in each pixel
+    column (the same picture, a bounded number of points), and of more
+    keyframes than 4 dotted lines per inch only evenly spread ones
+    are drawn, the legend saying how many.
 
     Parameters
     ----------
@@ -362,17 +461,30 @@ def inner_products_figure(
         Keyframe parameters, drawn as dotted vertical lines labelled "keyframes".
     test_vectors : array-like, shape (K, d), optional
         The vectors ``q_i``, used as given; default the unit axes.
-    samples : int, default 400
-        Parameters per motion, evenly spaced over its domain (>= 2).
+    samples : int, optional
+        Parameters per motion, evenly spaced over its domain (>= 2). Default
+        16 per keyframe interval or spline piece (``motion.breakpoints``),
+        whichever are more, at least 400 and at most 100 000.
+    deviation : bool, optional
+        Draw the panel of the distance from rigid; default True in a new
+        figure, False in given axes (which cannot have it).
     title : str, optional
         Default "Inner products of the unit axes under A(t)".
+    size : (float, float), optional
+        A new figure's width and height in inches; default (7.5, 6.2), or
+        (7.5, 4.5) without the deviation panel.
+    dpi : float, optional
+        The resolution the figure is meant for (default 150, that of
+        :func:`save_figure`'s PNG): a new figure gets it, and the curves are
+        resolved to its pixels.
     ax : matplotlib Axes, optional
         Draw into these axes instead of a new figure.
 
     Returns
     -------
     matplotlib.figure.Figure
-        The figure drawn on (that of ``ax`` when given).
+        The figure drawn on (that of ``ax`` when given); ``fig.axes`` is
+        the inner products, then the deviation panel if drawn.
 
     Raises
     ------
@@ -380,7 +492,8 @@ def inner_products_figure(
         Without matplotlib.
     InputError
         For an object that is not a motion, motions of different
-        dimensions, ill-shaped test vectors or times, or ``samples`` < 2.
+        dimensions, ill-shaped test vectors or times, ``samples`` < 2, a
+        size or dpi not positive, or ``deviation=True`` with ``ax``.
 
     See Also
     --------
@@ -394,11 +507,57 @@ def inner_products_figure(
     >>> from affmotion.plotting import inner_products_figure
     >>> keys = Keyframes(linear=[np.eye(2), [[0, -1], [1, 0]], np.diag([2.0, 1])], times=[0, 1, 2])
     >>> fig = inner_products_figure({"cubic": interpolate(keys), "linear": interpolate(keys, 1)}, times=keys.times)
-    >>> ax = fig.axes[0]
-    >>> ax.get_xlabel(), len(ax.get_legend().get_texts())
-    ('t', 6)
+    >>> ax, panel = fig.axes
+    >>> len(ax.get_legend().get_texts()), panel.get_xlabel(), panel.get_yscale()
+    (6, 't', 'log')
     """
     _matplotlib()
+    named, domains, d = _named_motions(motions)
+    samples = None if samples is None else check_positive_int(samples, "samples", minimum=2)
+    q = np.eye(d) if test_vectors is None else check_array(test_vectors, "test_vectors", shape=(None, d))
+    if len(q) == 0:
+        raise InputError(f"Expected `test_vectors` to have shape (K, {d}) with K >= 1, got {q.shape}.")
+    keytimes = None if times is None else check_array(times, "times", ndim=1)
+    if keytimes is not None and not keytimes.size:
+        keytimes = None  # no lines and no legend entry, as without times
+    if deviation and ax is not None:
+        raise InputError("Expected `deviation` False or None with `ax`: the deviation panel needs a new figure.")
+    size, dpi = _check_size(size), _check_dpi(dpi)
+
+    fig, ax, panel = _inner_product_axes(ax, deviation is not False, size, dpi)
+    width = float(fig.get_size_inches()[0])
+    columns = int(np.ceil(width * (dpi or _PNG_DPI)))
+    pairs = [(i, j) for i in range(len(q)) for j in range(i, len(q))]
+    rows, cols = np.array(pairs).T
+    if np.allclose(np.linalg.norm(q, axis=1), 1.0):
+        _draw_rigid_levels(ax)
+    deviations = []
+    for k, (label, m) in enumerate(named.items()):
+        t = np.linspace(*domains[label], samples or _default_samples(m, 0 if keytimes is None else len(keytimes)))
+        g = _inner_products(m, t, q)
+        _draw_inner_products(ax, *_envelope(t, g[:, rows, cols], columns), pairs, label, k)
+        if panel is not None:
+            deviations.append(_draw_deviation(panel, *_envelope(t, _rigid_deviation(g, q), columns), label, k))
+    keyframes_label = None
+    if keytimes is not None:
+        shown = keytimes[_thin(len(keytimes), max(2, int(width * _KEYFRAME_LINES_PER_INCH)))]
+        keyframes_label = "keyframes" if len(shown) == len(keytimes) else f"keyframes ({len(shown)} of {len(keytimes)})"
+        for axes in (ax, panel) if panel is not None else (ax,):
+            _draw_keyframe_lines(axes, shown)
+    ax.set_xlim(*_parameter_limits(list(domains.values()), keytimes))
+    ax.set_ylabel("inner product qᵢᵀ A(t)ᵀ A(t) qⱼ")
+    what = "unit axes" if test_vectors is None else "test vectors"
+    ax.set_title(f"Inner products of the {what} under A(t)" if title is None else title)
+    ax.grid(True, alpha=0.25)
+    _legend_outside(ax, _inner_product_handles(pairs, list(named), keyframes_label))
+    if panel is not None:
+        _finish_deviation_panel(panel, np.concatenate(deviations), test_vectors is None)
+    (ax if panel is None else panel).set_xlabel("t")
+    return fig
+
+
+def _named_motions(motions: Any) -> tuple[dict[str, Any], dict[str, tuple[float, float]], int]:
+    """The motions by label (one motion: label ""), their domains, and their one dimension d."""
     if isinstance(motions, Mapping):
         if not motions:
             raise InputError("Expected `motions` to hold at least one motion, got an empty mapping.")
@@ -413,32 +572,58 @@ def inner_products_figure(
     for label, (_, _, dim) in dims.items():
         if dim != d:
             raise InputError(f"Expected `motions` of one dimension, got d={d} and d={dim} (for {label!r}).")
-    samples = check_positive_int(samples, "samples", minimum=2)
-    q = np.eye(d) if test_vectors is None else check_array(test_vectors, "test_vectors", shape=(None, d))
-    if len(q) == 0:
-        raise InputError(f"Expected `test_vectors` to have shape (K, {d}) with K >= 1, got {q.shape}.")
-    keytimes = None if times is None else check_array(times, "times", ndim=1)
-    if keytimes is not None and not keytimes.size:
-        keytimes = None  # no lines and no legend entry, as without times
+    return named, {label: (lo, hi) for label, (lo, hi, _) in dims.items()}, d
 
-    fig, ax = _new_axes(ax, 2, (7.5, 4.5))
-    pairs = [(i, j) for i in range(len(q)) for j in range(i, len(q))]
-    if np.allclose(np.linalg.norm(q, axis=1), 1.0):
-        _draw_rigid_levels(ax)
-    for k, (label, m) in enumerate(named.items()):
-        lo, hi, _ = dims[label]
-        t = np.linspace(lo, hi, samples)
-        _draw_inner_products(ax, t, _inner_products(m, t, q), pairs, label, k)
-    if keytimes is not None:
-        _draw_keyframe_lines(ax, keytimes)
-    ax.set_xlim(*_parameter_limits([dims[label][:2] for label in named], keytimes))
-    ax.set_xlabel("t")
-    ax.set_ylabel("inner product qᵢᵀ A(t)ᵀ A(t) qⱼ")
-    what = "unit axes" if test_vectors is None else "test vectors"
-    ax.set_title(f"Inner products of the {what} under A(t)" if title is None else title)
-    ax.grid(True, alpha=0.25)
-    _legend_outside(ax, _inner_product_handles(pairs, list(named), keytimes is not None))
-    return fig
+
+def _inner_product_axes(
+    ax: Any, deviation: bool, size: tuple[float, float] | None, dpi: float | None
+) -> tuple[Figure, Axes, Axes | None]:
+    """The given axes (no panel), or a new figure: the inner products above, the deviation panel below if asked."""
+    import matplotlib.pyplot as plt
+
+    if ax is not None:
+        fig, ax = _new_axes(ax, 2, (7.5, 4.5))
+        return fig, ax, None
+    if not deviation:
+        fig, ax = _new_axes(None, 2, size or (7.5, 4.5), dpi)
+        return fig, ax, None
+    fig = plt.figure(figsize=size or (7.5, 6.2), dpi=dpi, layout="constrained")
+    ax, panel = fig.subplots(2, 1, sharex=True, height_ratios=(3.0, 1.6))
+    panel.set_label("deviation")
+    return fig, ax, panel
+
+
+def _default_samples(motion: Any, keyframes: int) -> int:
+    """Enough samples to resolve every one of the keyframe intervals and spline pieces (16 each), 400 … 100 000."""
+    pieces = keyframes - 1
+    breakpoints = getattr(motion, "breakpoints", None)  # not part of the motion protocol: baselines may lack it
+    if breakpoints is not None:
+        pieces = max(pieces, np.size(breakpoints) - 1)
+    return int(np.clip(_SAMPLES_PER_PIECE * pieces, *_SAMPLES))
+
+
+def _envelope(t: np.ndarray, y: np.ndarray, columns: int) -> tuple[np.ndarray, np.ndarray]:
+    """Samples t (n,) and values y (n, ...) reduced to their minimum and maximum in each of ``columns`` bins.
+
+    With more samples than the picture has pixel columns, a line through
+    all of them paints in each column the range between its extremes and
+    no more; so does a line through each bin's minimum and maximum, in two
+    points at the bin's middle, since a continuous curve takes every value
+    between the extremes of two neighbouring bins. Returns (t, y) as they
+    were for n <= 2 * columns, else arrays of 2 * columns points.
+    """
+    if len(t) <= 2 * columns:
+        return t, y
+    starts = np.linspace(0, len(t), columns, endpoint=False).astype(int)
+    ends = np.append(starts[1:], len(t)) - 1
+    low, high = np.minimum.reduceat(y, starts, axis=0), np.maximum.reduceat(y, starts, axis=0)
+    middle = (t[starts] + t[ends]) / 2
+    return np.repeat(middle, 2), np.stack([low, high], axis=1).reshape(2 * columns, *y.shape[1:])
+
+
+def _rigid_deviation(g: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """``max_ij |g[m, i, j] − q_iᵀ q_j|`` of Gram matrices g (m, K, K) of test vectors q (K, d): shape (m,)."""
+    return np.abs(g - q @ q.T).max(axis=(1, 2))
 
 
 def _inner_products(motion: Any, t: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -477,22 +662,50 @@ def _draw_rigid_levels(ax: Axes) -> None:
 
 
 def _draw_inner_products(
-    ax: Axes, t: np.ndarray, g: np.ndarray, pairs: list[tuple[int, int]], label: str, k: int
+    ax: Axes, t: np.ndarray, values: np.ndarray, pairs: list[tuple[int, int]], label: str, k: int
 ) -> None:
-    """The curves of the k-th motion: colour by pair, line style by motion, the first a little bolder.
+    """The curves (t (n,), values (n, P), one column per pair) of the k-th motion: colour by pair, style by motion.
 
-    Each curve's label ``_<motion>:<i><j>`` starts with an underscore, which
-    keeps it out of automatic legends while naming it for tests and readers.
+    The first motion is drawn a little bolder. Each curve's label
+    ``_<motion>:<i><j>`` starts with an underscore, which keeps it out of
+    automatic legends while naming it for tests and readers.
     """
     for p, (i, j) in enumerate(pairs):
         ax.plot(
             t,
-            g[:, i, j],
+            values[:, p],
             color=_pair_colour(p),
             linestyle=_motion_style(k),
             linewidth=1.8 if k == 0 else 1.4,
             label=f"_{label}:{i}{j}",
         )
+
+
+def _draw_deviation(ax: Axes, t: np.ndarray, values: np.ndarray, label: str, k: int) -> np.ndarray:
+    """The k-th motion's distance from rigid, values (n,) at t (n,), in its line style; returns what was drawn.
+
+    Exact zeros (at rigid keyframes) are raised to 1e-300, which a log axis
+    can place; the panel's limits then cut them off below.
+    """
+    drawn = np.maximum(values, 1e-300)
+    ax.plot(t, drawn, color="0.15", linestyle=_motion_style(k), linewidth=1.5 if k == 0 else 1.2, label=f"_{label}")
+    return drawn
+
+
+def _finish_deviation_panel(ax: Axes, drawn: np.ndarray, unit_axes: bool) -> None:
+    """Log scale over at most 8 decades below the largest value drawn (dips to round-off would squash the rest)."""
+    top = float(drawn.max())
+    if top <= 1e-300:  # rigid everywhere: an empty panel about round-off
+        top = 1e-15
+    bottom = max(float(drawn.min()), top * 1e-8)
+    if bottom >= top:
+        bottom, top = top / 10, top * 10
+    ax.set_yscale("log")
+    ax.set_ylim(bottom / 1.5, top * 1.5)
+    ax.set_ylabel("max |gᵢⱼ − qᵢᵀqⱼ|")
+    what = "|AᵀA − I| (largest entry)" if unit_axes else "distance of the inner products from their rigid values"
+    ax.set_title(f"Distance from rigid: {what}, log scale", fontsize="medium")
+    ax.grid(True, which="major", alpha=0.25)
 
 
 def _draw_keyframe_lines(ax: Axes, keytimes: np.ndarray) -> None:
@@ -501,8 +714,8 @@ def _draw_keyframe_lines(ax: Axes, keytimes: np.ndarray) -> None:
         ax.axvline(t, color="0.4", linestyle=_KEYFRAME_STYLE, linewidth=1.2, zorder=1, gid="keyframe")
 
 
-def _inner_product_handles(pairs: list[tuple[int, int]], labels: list[str], keyframes: bool) -> list[Any]:
-    """Legend entries: one per pair (its colour), one per motion when several (its style), the keyframes."""
+def _inner_product_handles(pairs: list[tuple[int, int]], labels: list[str], keyframes: str | None) -> list[Any]:
+    """Legend entries: one per pair (its colour), one per motion when several (its style), the keyframes (label)."""
     from matplotlib.lines import Line2D
 
     handles = [
@@ -513,8 +726,8 @@ def _inner_product_handles(pairs: list[tuple[int, int]], labels: list[str], keyf
             Line2D([], [], color="0.25", linestyle=_motion_style(k), linewidth=1.5, label=label)
             for k, label in enumerate(labels)
         ]
-    if keyframes:
-        handles.append(Line2D([], [], color="0.4", linestyle=_KEYFRAME_STYLE, linewidth=1.2, label="keyframes"))
+    if keyframes is not None:
+        handles.append(Line2D([], [], color="0.4", linestyle=_KEYFRAME_STYLE, linewidth=1.2, label=keyframes))
     return handles
 
 
@@ -526,16 +739,26 @@ def snapshot_figure(
     times: ArrayLike | None = None,
     count: int = 9,
     trajectories: bool = True,
+    max_keyframes: int = _MAX_KEY_POSES,
     title: str | None = None,
+    size: ArrayLike | None = None,
+    dpi: float | None = None,
     ax: Axes | None = None,
 ) -> Figure:
     """Draw the shape at several instants along the motion, with keyframes and trajectories.
 
-    The paper's pictures: the shape at ``count`` evenly spaced parameters in
-    grey (light at the start, dark at the end), the keyframe poses in colour,
-    and the paths of a few of the shape's points as thin black lines. A 2D
-    shape is drawn as polylines with equal axis scales, a 3D one as a
-    shaded, semi-transparent mesh in a cubic axis box.
+    The paper's pictures: the shape at ``count`` evenly spaced parameters,
+    the keyframe poses in colour, and the paths of a few of the shape's
+    points as thin black lines. A 2D shape is drawn as polylines with equal
+    axis scales, the instants in grey from light (start) to dark (end); a
+    3D one as a shaded, semi-transparent mesh in a cubic axis box, the
+    instants in colours from purple (start) through green to yellow (end):
+    the shading of the faces changes their lightness, which therefore cannot
+    tell the time, while it keeps their hue.
+
+    Of many keyframes only ``max_keyframes`` evenly spread ones are drawn
+    (the first and the last among them), each in its own colour; the title
+    and the legend say which ("keyframe 376 of 3000").
 
     Parameters
     ----------
@@ -550,13 +773,21 @@ def snapshot_figure(
         ``keyframes.times``. Without ``keyframes``, the motion's own poses at
         these parameters are highlighted.
     count : int, default 9
-        Number of instants drawn in grey (>= 1).
+        Number of instants drawn (>= 1).
     trajectories : bool, default True
         Draw the paths of up to five (2D) or four (3D) well spread points of
-        ``shape.points()``, each sampled at 400 parameters.
+        ``shape.points()``, each sampled at 400 parameters, or at 16 per
+        keyframe interval or spline piece where those are more.
+    max_keyframes : int, default 9
+        Keyframe poses drawn at most (>= 1); above 9 the colours repeat.
     title : str, optional
         Default "The shape along the motion (9 instants, 3 keyframes)" with
-        the numbers drawn.
+        the numbers drawn ("9 of 3000 keyframes" when thinned).
+    size : (float, float), optional
+        A new figure's width and height in inches; default after the
+        picture's aspect.
+    dpi : float, optional
+        A new figure's resolution; default matplotlib's.
     ax : matplotlib Axes, optional
         2D axes for a 2D motion, 3D axes (``projection="3d"``) for a 3D one.
 
@@ -571,8 +802,9 @@ def snapshot_figure(
         Without matplotlib.
     InputError
         For a motion not of dimension 2 or 3, a shape or keyframes of
-        another dimension, times not one per keyframe, ``count`` < 1, or
-        axes of the wrong kind.
+        another dimension, times not one per keyframe, ``count`` or
+        ``max_keyframes`` < 1, a size or dpi not positive, or axes of the
+        wrong kind.
 
     See Also
     --------
@@ -596,19 +828,22 @@ def snapshot_figure(
         raise InputError(f"Expected `motion` of dimension 2 or 3 to draw, got dim={dim}.")
     shape = check_instance(shape, "shape", Shape, dim=dim)
     count = check_positive_int(count, "count", minimum=1)
-    keys = _key_poses(motion, keyframes, times, dim)
+    most = check_positive_int(max_keyframes, "max_keyframes", minimum=1)
+    size, dpi = _check_size(size), _check_dpi(dpi)
+    keys = _key_poses(motion, keyframes, times, dim, most)
 
-    path_times = np.linspace(lo, hi, _TRAJECTORY_SAMPLES) if trajectories else None
+    path_samples = _default_samples(motion, 0 if keys is None else keys.total)  # 400 unless many pieces
+    path_times = np.linspace(lo, hi, path_samples) if trajectories else None
     scene = _scene(motion, shape, keys, np.linspace(lo, hi, count), path_times)
-    size, below = _snapshot_layout(scene.all_points) if dim == 2 else ((8.0, 5.5), False)
-    fig, ax = _new_axes(ax, dim, size)
-    greys = [str(g) for g in np.linspace(0.78, 0.38, count)] if count > 1 else ["0.5"]
+    layout, below = _snapshot_layout(scene.all_points) if dim == 2 else ((8.0, 5.5), False)
+    fig, ax = _new_axes(ax, dim, size or layout, dpi)
+    colours = _instant_colours(count, dim)
     if dim == 2:
-        _draw_snapshot_2d(ax, shape, scene, greys)
+        _draw_snapshot_2d(ax, shape, scene, colours)
     else:
-        _draw_snapshot_3d(ax, shape, scene, greys)
+        _draw_snapshot_3d(ax, shape, scene, colours)
     ax.set_title(_snapshot_title(scene) if title is None else title)
-    _legend_outside(ax, _snapshot_handles(scene, lo, hi), below=below)
+    _legend_outside(ax, _snapshot_handles(scene, lo, hi, dim), below=below)
     return fig
 
 
@@ -625,11 +860,25 @@ def _snapshot_layout(points: np.ndarray) -> tuple[tuple[float, float], bool]:
     return (3.2 + float(np.clip(5.0 * width / height, 2.5, 5.0)), 5.5), False
 
 
-def _draw_snapshot_2d(ax: Axes, shape: Shape, scene: _Scene, greys: list[str]) -> None:
+def _instant_colours(count: int, dim: int) -> np.ndarray:
+    """RGB colours (count, 3) of the instants, first to last: see :func:`snapshot_figure` for why 3D differs.
+
+    2D: greys from light (0.78) to dark (0.38), the later drawn on top.
+    3D: viridis from purple to yellow, whose hue falls strictly with t.
+    """
+    from matplotlib import colormaps
+
+    if dim == 3:
+        return colormaps[_INSTANTS_3D](np.linspace(0.0, 1.0, count) if count > 1 else [0.5])[:, :3]
+    grey = np.linspace(0.78, 0.38, count) if count > 1 else np.array([0.5])
+    return np.repeat(grey[:, None], 3, axis=1)
+
+
+def _draw_snapshot_2d(ax: Axes, shape: Shape, scene: _Scene, greys: np.ndarray) -> None:
     """Instants in grey below the keyframe poses, trajectories on top; equal scales on both axes."""
     from matplotlib.collections import LineCollection
 
-    colours = [g for g in greys for _ in shape.polylines]
+    colours = np.repeat(greys, len(shape.polylines), axis=0)
     ax.add_collection(LineCollection(_segments(scene.frames, scene.splits), colors=colours, linewidths=0.9, zorder=1))
     if scene.key_frames is not None:
         _draw_key_poses_2d(ax, shape, scene, fill_alpha=0.15, linewidth=2.0, alpha=None, zorder=2)
@@ -643,13 +892,13 @@ def _draw_snapshot_2d(ax: Axes, shape: Shape, scene: _Scene, greys: list[str]) -
     ax.set_ylabel("y")
 
 
-def _draw_snapshot_3d(ax: Axes, shape: Shape, scene: _Scene, greys: list[str]) -> None:
+def _draw_snapshot_3d(ax: Axes, shape: Shape, scene: _Scene, colours: np.ndarray) -> None:
     """All instants as one faint mesh, so that mplot3d sorts all their faces by depth; keyframes opaquer."""
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
     triangles = np.asarray(shape.triangles)
     polys = scene.frames[:, triangles].reshape(-1, 3, 3)
-    faces = np.concatenate([_shaded(frame[triangles], grey, 0.2) for frame, grey in zip(scene.frames, greys)])
+    faces = np.concatenate([_shaded(frame[triangles], c, 0.25) for frame, c in zip(scene.frames, colours)])
     ax.add_collection3d(Poly3DCollection(polys, facecolors=faces, edgecolors="none"))
     if scene.key_frames is not None:
         _draw_key_poses_3d(ax, triangles, scene, alpha=0.55, edges=True)
@@ -664,30 +913,44 @@ def _snapshot_title(scene: _Scene) -> str:
     what = f"{count} instant{'s' if count != 1 else ''}"
     if scene.key_frames is not None:
         keys = len(scene.key_frames)
-        what += f", {keys} keyframe{'s' if keys != 1 else ''}"
+        of = f" of {scene.key_total}" if scene.thinned else ""
+        what += f", {keys}{of} keyframe{'s' if keys != 1 or of else ''}"
     return f"The shape along the motion ({what})"
 
 
-def _snapshot_handles(scene: _Scene, lo: float, hi: float) -> list[Any]:
-    """Legend entries: the grey instants, each keyframe (or their number when colours would repeat), trajectories."""
+def _snapshot_handles(scene: _Scene, lo: float, hi: float, dim: int) -> list[Any]:
+    """Legend entries: the instants, each keyframe (or their number when colours would repeat), trajectories.
+
+    The instants' entry names the colours of the first and the last, as
+    :func:`_instant_colours` makes them; in 3D it shows both.
+    """
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
     count = len(scene.frames)
+    first, last = ("light", "dark") if dim == 2 else ("purple", "yellow")
     if count > 1:
-        instants = f"{count} instants, t = {_time_label(lo)} (light) … {_time_label(hi)} (dark)"
+        instants = f"{count} instants, t = {_time_label(lo)} ({first}) … {_time_label(hi)} ({last})"
     else:
         instants = f"t = {_time_label(lo)}"
-    handles: list[Any] = [Line2D([], [], color="0.55", linewidth=1.2, label=instants)]
+    if dim == 2:
+        handles: list[Any] = [Line2D([], [], color="0.55", linewidth=1.2, label=instants)]
+    else:
+        ends = _instant_colours(count, 3)[[0, -1]]
+        handles = [(Patch(facecolor=ends[0], alpha=0.6), Patch(facecolor=ends[1], alpha=0.6))]
+        handles[0][0].set_label(instants)
     if scene.key_frames is not None:
         keys = len(scene.key_frames)
+        of = f" of {scene.key_total}" if scene.thinned else ""
         if keys <= len(_KEY_COLOURS):
-            for k in range(keys):
+            for k, number in enumerate(scene.key_numbers):
                 when = "" if scene.key_times is None else f" (t = {_time_label(scene.key_times[k])})"
                 colour = _KEY_COLOURS[k]
-                handles.append(Patch(facecolor=colour, edgecolor=colour, alpha=0.6, label=f"keyframe {k + 1}{when}"))
+                label = f"keyframe {number + 1}{of}{when}"
+                handles.append(Patch(facecolor=colour, edgecolor=colour, alpha=0.6, label=label))
         else:
-            handles.append(Patch(facecolor="tab:blue", edgecolor="tab:blue", alpha=0.6, label=f"{keys} keyframes"))
+            label = f"{keys}{of} keyframes (colours repeat)"
+            handles.append(Patch(facecolor="tab:blue", edgecolor="tab:blue", alpha=0.6, label=label))
     if scene.paths is not None:
         handles.append(Line2D([], [], color=_TRAJECTORY_COLOUR, linewidth=0.8, label="point trajectories"))
     return handles
@@ -706,7 +969,10 @@ def animate(
     fps: float = 24,
     duration: float = 4.0,
     trajectories: bool = True,
+    max_keyframes: int = _MAX_KEY_POSES,
     title: str | None = None,
+    size: ArrayLike | None = None,
+    dpi: float | None = None,
 ) -> Path:
     """Write an animation of the shape moving under the motion.
 
@@ -725,18 +991,31 @@ def animate(
         Ending in ``.gif`` (written with Pillow) or ``.mp4`` (H.264 via the
         ffmpeg binary of imageio-ffmpeg). The folder must exist.
     keyframes : Keyframes or array-like of shape (M, d+1, d+1), optional
-        Poses drawn as ghosts, each brightening while t is at its parameter.
+        Poses drawn as ghosts, each brightening while t is at its parameter;
+        of many, ``max_keyframes`` evenly spread ones.
     times : array-like, shape (M,), optional
         The keyframes' parameters; default ``keyframes.times``.
     fps : float, default 24
-        Frames per second.
+        Frames per second; for a GIF at most 50.
     duration : float, default 4.0
-        Seconds; the animation has ``max(2, round(fps * duration))`` frames.
+        Seconds; the animation has ``max(2, round(fps * duration))`` frames,
+        each shown for 1/fps s. A GIF's frame delays are whole hundredths of
+        a second: they alternate (40 and 50 ms at 24 fps) so that every
+        frame starts within 5 ms of its time, the total within 10 ms. Most
+        viewers stretch delays under 20 ms, hence the limit of 50 fps.
     trajectories : bool, default True
         Trace the paths of up to five (2D) or four (3D) well spread points of
         ``shape.points()`` up to the current parameter.
+    max_keyframes : int, default 9
+        Keyframe ghosts drawn at most (>= 1), the first and last among them.
     title : str, optional
         Drawn above the axes; none by default.
+    size : (float, float), optional
+        Width and height in inches (rounded to an even number of pixels,
+        which H.264 needs). Default 6 inches wide, and in 2D as high as the
+        picture's aspect asks, in 3D 4.5 inches.
+    dpi : float, optional
+        Pixels per inch; default 80 (480 pixels across).
 
     Returns
     -------
@@ -746,7 +1025,8 @@ def animate(
     Raises
     ------
     InputError
-        For another suffix, or invalid arguments as in :func:`snapshot_figure`.
+        For another suffix, a GIF above 50 fps, or invalid arguments as in
+        :func:`snapshot_figure`.
     ImportError
         Without matplotlib, or without imageio-ffmpeg for ``.mp4``.
 
@@ -782,14 +1062,21 @@ def animate(
         raise InputError(f"Expected `motion` of dimension 2 or 3 to animate, got dim={dim}.")
     shape = check_instance(shape, "shape", Shape, dim=dim)
     fps = check_number(fps, "fps", sign="positive")
+    if suffix == ".gif" and fps > _GIF_FPS:
+        raise InputError(
+            f"Expected `fps` <= {_GIF_FPS} for a GIF, got {fps:g}: its frames last whole hundredths of a second "
+            "and viewers stretch those under 0.02 s; write .mp4 for more."
+        )
     duration = check_number(duration, "duration", sign="positive")
-    keys = _key_poses(motion, keyframes, times, dim)
+    most = check_positive_int(max_keyframes, "max_keyframes", minimum=1)
+    size, dpi = _check_size(size), _check_dpi(dpi) or _ANIMATION_DPI
+    keys = _key_poses(motion, keyframes, times, dim, most)
 
     count = max(2, round(fps * duration))
     # Several trajectory samples per frame, so that the traces stay smooth at a low frame rate.
     dense = np.linspace(lo, hi, (count - 1) * _TRACE_STEPS + 1)
     scene = _scene(motion, shape, keys, dense[::_TRACE_STEPS], dense if trajectories else None)
-    fig = _animation_figure(scene.all_points, dim, titled=bool(title))
+    fig = _animation_figure(scene.all_points, dim, titled=bool(title), size=size, dpi=dpi)
     ax = fig.add_subplot(projection="3d" if dim == 3 else None)
     moving = _draw_animation_2d(ax, shape, scene) if dim == 2 else _draw_animation_3d(ax, shape, scene)
     ax.legend(handles=_animation_handles(scene), loc="upper left", fontsize="x-small", framealpha=0.8)
@@ -803,7 +1090,7 @@ def animate(
         _light_ghosts(moving.ghosts, scene.key_times, t, near, three_d=dim == 3)
         moving.clock.set_text(f"t = {t:.2f}")
 
-    return _write_animation(target, fig, update, count, fps, ffmpeg)
+    return _write_animation(target, fig, update, count, fps, ffmpeg, dpi)
 
 
 class _Moving(NamedTuple):
@@ -825,26 +1112,36 @@ class _Moving(NamedTuple):
     clock: Any
 
 
-def _animation_figure(points: np.ndarray, dim: int, titled: bool) -> Figure:
-    """A figure 6 inches (480 pixels) wide whose axes hold the points (P, d), with room for a title if titled.
+def _animation_figure(
+    points: np.ndarray, dim: int, titled: bool, size: tuple[float, float] | None, dpi: float
+) -> Figure:
+    """A figure whose axes hold the points (P, d), with room for a title if titled.
 
     Made without pyplot (no window, nothing to close) and without a layout
     engine (which would lay out every frame again): margins are fixed in
-    inches. A 2D figure's height follows the picture's aspect, rounded to an
-    even number of pixels, which H.264 needs.
+    inches. Without a size, it is 6 inches wide, and a 2D figure's height
+    follows the picture's aspect. Both sides are rounded to an even number
+    of pixels, which H.264 needs.
     """
     from matplotlib.figure import Figure
 
+    width = _ANIMATION_WIDTH if size is None else size[0]
     if dim == 3:
-        fig = Figure(figsize=(6.0, 4.5), dpi=_ANIMATION_DPI)
+        height = 4.5 if size is None else size[1]
+    else:
+        left, right, bottom, top = 0.6, 0.15, 0.5, 0.45 if titled else 0.15
+        if size is None:
+            extent_width, extent_height = _extent(points)
+            axes_height = float(np.clip((width - left - right) * extent_height / extent_width, 1.6, 4.4))
+            height = axes_height + bottom + top
+        else:
+            height = size[1]
+    width, height = (max(2, 2 * round(side * dpi / 2)) / dpi for side in (width, height))
+    fig = Figure(figsize=(width, height), dpi=dpi)
+    if dim == 3:
         fig.subplots_adjust(left=0.0, right=0.96, bottom=0.03, top=0.93 if titled else 1.0)
-        return fig
-    width, height = _extent(points)
-    left, right, bottom, top = 0.6, 0.15, 0.5, 0.45 if titled else 0.15
-    axes_height = float(np.clip((6.0 - left - right) * height / width, 1.6, 4.4))
-    inches = 2 * round((axes_height + bottom + top) * _ANIMATION_DPI / 2) / _ANIMATION_DPI
-    fig = Figure(figsize=(6.0, inches), dpi=_ANIMATION_DPI)
-    fig.subplots_adjust(left=left / 6.0, right=1 - right / 6.0, bottom=bottom / inches, top=1 - top / inches)
+    else:
+        fig.subplots_adjust(left=left / width, right=1 - right / width, bottom=bottom / height, top=1 - top / height)
     return fig
 
 
@@ -915,25 +1212,32 @@ def _animation_handles(scene: _Scene) -> list[Any]:
 
     handles: list[Any] = [Line2D([], [], color="0.15", linewidth=1.8, label="shape")]
     if scene.key_frames is not None:
-        handles.append(Patch(facecolor="tab:blue", alpha=0.3, label="keyframes"))
+        label = f"{len(scene.key_frames)} of {scene.key_total} keyframes" if scene.thinned else "keyframes"
+        handles.append(Patch(facecolor="tab:blue", alpha=0.3, label=label))
     if scene.paths is not None:
         handles.append(Line2D([], [], color=_TRAJECTORY_COLOUR, linewidth=0.8, label="trajectories"))
     return handles
 
 
 def _write_animation(
-    target: Path, fig: Figure, update: Callable[[int], None], count: int, fps: float, ffmpeg: str | None
+    target: Path,
+    fig: Figure,
+    update: Callable[[int], None],
+    count: int,
+    fps: float,
+    ffmpeg: str | None,
+    dpi: float,
 ) -> Path:
     """Write frames 0 … count-1 atomically: a GIF through Pillow, or H.264 MP4 through the ffmpeg binary given."""
     from matplotlib import animation, rc_context
 
-    writer: Any = _gif_writer(fps) if ffmpeg is None else animation.FFMpegWriter(fps=fps, codec="h264")
+    writer: Any = _gif_writer(fps, count) if ffmpeg is None else animation.FFMpegWriter(fps=fps, codec="h264")
     # As in Animation.save: savefig.bbox = "tight" (a user's style) would vary the frame size.
     settings = {"savefig.bbox": None, **({} if ffmpeg is None else {"animation.ffmpeg_path": ffmpeg})}
 
     def write(temporary: str) -> None:
         with rc_context(settings):
-            writer.setup(fig, temporary, dpi=_ANIMATION_DPI)
+            writer.setup(fig, temporary, dpi=dpi)
             try:
                 for i in range(count):
                     update(i)
@@ -948,17 +1252,40 @@ def _write_animation(
     return write_atomic_with(target, write)
 
 
-def _gif_writer(fps: float) -> Any:
-    """A PillowWriter that reduces every frame to a palette as it comes.
+def _gif_delays(count: int, fps: float) -> np.ndarray:
+    """Delays (count,) in milliseconds, whole hundredths of a second, of GIF frames meant to last 1/fps each.
+
+    Frame i starts at the hundredth of a second nearest to i / fps, so that
+    no frame is more than 5 ms early or late and the delays add up to within
+    5 ms of count / fps: at 24 fps they alternate 40 and 50 ms, where a
+    constant 40 ms (Pillow's rounding of 1000 / 24 down to a hundredth)
+    plays 4 % fast.
+
+    Examples
+    --------
+    >>> from affmotion.plotting import _gif_delays
+    >>> delays = _gif_delays(24, 24)
+    >>> delays[:6].tolist(), int(delays.sum())
+    ([40, 40, 50, 40, 40, 40], 1000)
+    """
+    starts = np.floor(np.arange(count + 1) * 100.0 / fps + 0.5)  # in hundredths; floor(x + 0.5) rounds halves up
+    return (10 * np.diff(starts)).astype(int)
+
+
+def _gif_writer(fps: float, count: int) -> Any:
+    """A PillowWriter that reduces every frame to a palette as it comes, and keeps exact time.
 
     Pillow's own conversion of RGB frames while saving a GIF takes most of
     the time of a short animation; a fast octree per frame is several times
-    quicker and looks the same for line drawings.
+    quicker and looks the same for line drawings. The delays are those of
+    :func:`_gif_delays`.
     """
     from io import BytesIO
 
     from matplotlib.animation import PillowWriter
     from PIL import Image
+
+    delays = _gif_delays(count, fps).tolist()
 
     class _PalettePillowWriter(PillowWriter):
         def setup(self, fig: Any, outfile: Any, dpi: float | None = None) -> None:
@@ -973,7 +1300,11 @@ def _gif_writer(fps: float) -> Any:
 
         def finish(self) -> None:
             self._images[0].save(
-                self.outfile, save_all=True, append_images=self._images[1:], duration=round(1000 / self.fps), loop=0
+                self.outfile,
+                save_all=True,
+                append_images=self._images[1:],
+                duration=delays[: len(self._images)],
+                loop=0,
             )
 
     return _PalettePillowWriter(fps=fps)
@@ -1003,7 +1334,7 @@ def _light_ghosts(
 # --- files --------------------------------------------------------------------------------
 
 
-def save_figure(fig: Figure, path: str | os.PathLike[str]) -> Path:
+def save_figure(fig: Figure, path: str | os.PathLike[str], *, dpi: float | None = None, crop: bool = True) -> Path:
     """Save a figure atomically, the format chosen by the suffix.
 
     Parameters
@@ -1011,7 +1342,14 @@ def save_figure(fig: Figure, path: str | os.PathLike[str]) -> Path:
     fig : matplotlib.figure.Figure
         Left open: the caller decides when to close it.
     path : str or path-like
-        Ending in ``.png`` (150 dpi), ``.svg`` or ``.pdf``; the folder must exist.
+        Ending in ``.png``, ``.svg`` or ``.pdf``; the folder must exist.
+    dpi : float, optional
+        Pixels per inch of a PNG (default 150; also the resolution of
+        images inside an SVG or PDF).
+    crop : bool, default True
+        Trim the white margins (``bbox_inches="tight"``). With False the
+        file keeps the figure's size: a PNG is exactly its width and height
+        in inches times ``dpi`` pixels.
 
     Returns
     -------
@@ -1021,7 +1359,7 @@ def save_figure(fig: Figure, path: str | os.PathLike[str]) -> Path:
     Raises
     ------
     InputError
-        For another suffix, or ``fig`` not a figure.
+        For another suffix, ``fig`` not a figure, or ``dpi`` not positive.
 
     Examples
     --------
@@ -1041,13 +1379,18 @@ def save_figure(fig: Figure, path: str | os.PathLike[str]) -> Path:
         raise InputError(f"Expected `path` to end in .png, .svg or .pdf, got {target.name!r}.")
     if not hasattr(fig, "savefig"):
         raise InputError(f"Expected `fig` to be a matplotlib Figure, got {type(fig).__name__}.")
+    dpi = _check_dpi(dpi) or _PNG_DPI
     _matplotlib()
     fmt = suffix[1:]
-    options: dict[str, Any] = {"format": fmt, "bbox_inches": "tight"}
-    if fmt == "png":
-        options["dpi"] = 150
-    elif fmt == "svg":
+    options: dict[str, Any] = {"format": fmt, "bbox_inches": "tight" if crop else None, "dpi": dpi}
+    if fmt == "svg":
         options["metadata"] = {"Date": None}
     else:
         options["metadata"] = {"CreationDate": None}
-    return write_atomic_with(target, lambda temporary: fig.savefig(temporary, **options))
+    from matplotlib import rc_context
+
+    def write(temporary: str) -> None:
+        with rc_context({"savefig.bbox": None}):  # uncropped means uncropped, whatever a user's style says
+            fig.savefig(temporary, **options)
+
+    return write_atomic_with(target, write)
