@@ -688,7 +688,14 @@ def _draw_deviation(ax: Axes, t: np.ndarray, values: np.ndarray, label: str, k: 
     can place; the panel's limits then cut them off below.
     """
     drawn = np.maximum(values, 1e-300)
-    ax.plot(t, drawn, color="0.15", linestyle=_motion_style(k), linewidth=1.5 if k == 0 else 1.2, label=f"_{label}")
+    ax.plot(
+        t,
+        drawn,
+        color="0.15",
+        linestyle=_motion_style(k),
+        linewidth=1.5 if k == 0 else 1.2,
+        label=f"_deviation:{label}",
+    )
     return drawn
 
 
