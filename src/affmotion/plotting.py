@@ -905,7 +905,7 @@ def _draw_snapshot_3d(ax: Axes, shape: Shape, scene: _Scene, colours: np.ndarray
 
     triangles = np.asarray(shape.triangles)
     polys = scene.frames[:, triangles].reshape(-1, 3, 3)
-    faces = np.concatenate([_shaded(frame[triangles], c, 0.25) for frame, c in zip(scene.frames, colours)])
+    faces = np.concatenate([_shaded(frame[triangles], c, 0.2) for frame, c in zip(scene.frames, colours)])
     ax.add_collection3d(Poly3DCollection(polys, facecolors=faces, edgecolors="none"))
     if scene.key_frames is not None:
         _draw_key_poses_3d(ax, triangles, scene, alpha=0.55, edges=True)
