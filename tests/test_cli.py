@@ -199,15 +199,15 @@ def test_export_writes_files_other_tools_open(workspace, suffix):
         assert b"affmotion" in data[:500]  # what made it
 
 
-def test_export_refuses_unknown_suffix_and_affine_shear(workspace, capsys):
+def test_export_refuses_unknown_suffix_and_exports_the_affine_motion(workspace, capsys):
     folder, keys, motion = workspace
     assert main(["export", str(motion), "-o", str(folder / "x.abc")]) == 2
     assert ".abc" in capsys.readouterr().err
-    # fig3's keyframes shear: an affine glTF cannot hold them. The input is fine, the
-    # computation cannot be done: exit 1, one line.
-    assert main(["export", str(motion), "--keyframes", str(keys), "--mode", "affine", "-o", str(folder / "a.glb")]) == 1
-    err = capsys.readouterr().err
-    assert "shear" in err and err.count("\n") == 1 and "Traceback" not in err
+    # fig3's optimised motion shears; glTF holds it as a node chain (the default mode).
+    assert main(["export", str(motion), "--keyframes", str(keys), "-o", str(folder / "a.glb")]) == 0
+    assert main(["export", str(motion), "--keyframes", str(keys), "--mode", "rigid", "-o", str(folder / "r.glb")]) == 0
+    assert main(["export", str(motion), "--units", "furlong", "-o", str(folder / "u.glb")]) == 2
+    assert "--units" in capsys.readouterr().err
 
 
 def _raw_file(folder, name, content):

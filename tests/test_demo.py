@@ -48,13 +48,13 @@ def test_run_refuses_a_file_and_unknown_examples(tmp_path: Path) -> None:
     assert not (tmp_path / "new").exists()  # nothing made before the names are checked
 
 
-def test_bundle_skips_gltf_where_the_motion_cannot_be_rigidified(tmp_path: Path) -> None:
-    # A planar reflection: det A(t) <= 0 from t = 1/2 on, so no rigidified glTF; the rest is written.
+def test_bundle_writes_gltf_even_where_the_motion_cannot_be_rigidified(tmp_path: Path) -> None:
+    # A planar reflection: det A(t) <= 0 from t = 1/2 on, so no rigidified motion; the glTF
+    # animates the affine motion itself (a negative scale), so every file is written.
     flip = AffineSplineMotion.bezier([np.eye(3)[:2], np.diag([1.0, -1.0, 1.0])[:2]])
     assert not rigidifiable(flip)
     written = export_bundle(flip, Shape.primitive("letter_k"), tmp_path, "flip")
-    assert "gltf" not in written and {"sweep", "frames"} <= set(written)
-    assert not (tmp_path / "flip.glb").exists()
+    assert {"gltf", "sweep", "frames", "usd", "3dm"} <= set(written)
     assert all(path.exists() for path in written.values())
 
 

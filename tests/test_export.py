@@ -14,7 +14,6 @@ from scipy.spatial.transform import Rotation
 
 from affmotion import (
     AffineSplineMotion,
-    ComputationError,
     InputError,
     __version__,
     examples,
@@ -24,6 +23,7 @@ from affmotion import (
 from affmotion.demo import export_bundle
 from affmotion.export import (
     EXPORT_SUFFIXES,
+    animation_times,
     export_3dm,
     export_file,
     export_frames_mesh,
@@ -35,6 +35,7 @@ from affmotion.export import (
     rigidifiable,
     shape_mesh,
     shape_profile,
+    svd_factors,
     trajectory_curves,
 )
 from affmotion.shapes import Shape
@@ -309,19 +310,19 @@ def test_usd_affine_transform_matches_motion(tmp_path: Path, suffix: str) -> Non
     fps = 10.0
     path = export_usd(motion, vertices, triangles, tmp_path / f"m{suffix}", fps=fps, info=INFO)
     Usd, UsdGeom, stage = open_usd(path)
-    assert stage.GetTimeCodesPerSecond() == fps and stage.GetFramesPerSecond() == fps
-    assert stage.GetStartTimeCode() == 0 and stage.GetEndTimeCode() == 15
+    assert stage.GetTimeCodesPerSecond() == 1 and stage.GetFramesPerSecond() == fps  # time code = t
+    assert stage.GetStartTimeCode() == 0.5 and stage.GetEndTimeCode() == 2.0
     assert UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.z
     prim = stage.GetPrimAtPath("/affmotion/motion")
     xform = UsdGeom.Xformable(prim)
     op = xform.GetOrderedXformOps()
     assert [o.GetOpName() for o in op] == ["xformOp:transform"]
     samples = op[0].GetAttr().GetTimeSamples()
-    assert samples == list(range(16))
-    for frame in samples:
-        theirs = np.array(xform.ComputeLocalToWorldTransform(Usd.TimeCode(frame)))
-        ours = motion(0.5 + frame / fps).T  # USD: row vectors
-        assert relative_error(theirs, ours) <= 1e-12, frame
+    np.testing.assert_array_equal(samples, frame_times(motion.domain, fps)[1])
+    for t in samples:
+        theirs = np.array(xform.ComputeLocalToWorldTransform(Usd.TimeCode(t)))
+        ours = motion(t).T  # USD: row vectors
+        assert relative_error(theirs, ours) <= 1e-12, t
     mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/affmotion/motion/object"))
     np.testing.assert_allclose(np.array(mesh.GetPointsAttr().Get()), vertices, rtol=1e-7)
     np.testing.assert_array_equal(np.array(mesh.GetFaceVertexIndicesAttr().Get()).reshape(-1, 3), triangles)
@@ -340,12 +341,11 @@ def test_usd_fractional_last_frame_and_planar_motion(tmp_path: Path) -> None:
     Usd, UsdGeom, stage = open_usd(path)
     xform = UsdGeom.Xformable(stage.GetPrimAtPath("/affmotion/motion"))
     samples = xform.GetOrderedXformOps()[0].GetAttr().GetTimeSamples()
-    assert (
-        samples[:-1] == list(range(22)) and samples[-1] == pytest.approx(21.4) and stage.GetEndTimeCode() == samples[-1]
-    )
-    frames, times = frame_times(motion.domain, 20)
-    for frame, t in zip(frames, times):
-        m = np.array(xform.ComputeLocalToWorldTransform(Usd.TimeCode(frame))).T
+    _, times = frame_times(motion.domain, 20)
+    np.testing.assert_array_equal(samples, times)
+    assert samples[-1] == 1.07 and stage.GetEndTimeCode() == 1.07
+    for t in times:
+        m = np.array(xform.ComputeLocalToWorldTransform(Usd.TimeCode(t))).T
         h = motion(t)
         assert relative_error(m[np.ix_([0, 1, 3], [0, 1, 3])], h) <= 1e-12
         np.testing.assert_array_equal(m[2], [0, 0, 1, 0])
@@ -363,10 +363,10 @@ def test_usd_rigid_translate_orient(tmp_path: Path) -> None:
     assert [o.GetOpName() for o in xform.GetOrderedXformOps()] == ["xformOp:translate", "xformOp:orient"]
     assert all(o.GetPrecision() == UsdGeom.XformOp.PrecisionDouble for o in xform.GetOrderedXformOps())
     rigid = rigidify(motion)
-    frames, times = frame_times(motion.domain, 24)
-    for frame, t in zip(frames, times):
-        theirs = np.array(xform.ComputeLocalToWorldTransform(Usd.TimeCode(frame)))
-        assert relative_error(theirs, rigid(t).T) <= 1e-12, frame
+    _, times = frame_times(motion.domain, 24)
+    for t in times:
+        theirs = np.array(xform.ComputeLocalToWorldTransform(Usd.TimeCode(t)))
+        assert relative_error(theirs, rigid(t).T) <= 1e-12, t
     assert stage.GetRootLayer().customLayerData["affmotion"]["motion"] == "rigidified"
 
 
@@ -419,17 +419,60 @@ def read_gltf(path: Path):
     return gltf, accessor
 
 
-def channels(gltf, accessor) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+def channels(gltf, accessor) -> tuple[np.ndarray, dict[tuple[int, str], np.ndarray]]:
+    """The animation's input times and its outputs keyed by (node, property)."""
     (animation,) = gltf.animations
     out, times = {}, None
     for channel in animation.channels:
         sampler = animation.samplers[channel.sampler]
-        assert channel.target.node == 0 and sampler.interpolation == "LINEAR"
+        assert sampler.interpolation == "LINEAR"
         t = accessor(sampler.input)
         assert times is None or np.array_equal(times, t)
         times = t
-        out[channel.target.path] = accessor(sampler.output)
+        out[(channel.target.node, channel.target.path)] = accessor(sampler.output)
     return times, out
+
+
+def trs(translation=None, rotation=None, scale=None) -> np.ndarray:
+    """The local matrix T R S (4, 4) of a glTF node's properties, as the glTF specification composes them."""
+    m = np.eye(4)
+    if rotation is not None:
+        x, y, z, w = np.asarray(rotation, dtype=float)  # glTF quaternions are (x, y, z, w); written out by hand
+        m[:3, :3] = [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    if scale is not None:
+        m[:3, :3] = m[:3, :3] * np.asarray(scale, dtype=float)
+    if translation is not None:
+        m[:3, 3] = translation
+    return m
+
+
+def world_matrices(gltf, accessor) -> tuple[np.ndarray, np.ndarray]:
+    """Sample times and the mesh node's world matrices (F, 4, 4): the local TRS matrices composed root to mesh."""
+    times, values = channels(gltf, accessor)
+    parent = {child: k for k, node in enumerate(gltf.nodes) for child in (node.children or [])}
+    (mesh_node,) = [k for k, node in enumerate(gltf.nodes) if node.mesh is not None]
+    chain = [mesh_node]
+    while chain[-1] in parent:
+        chain.append(parent[chain[-1]])
+    out = []
+    for i in range(len(times)):
+        world = np.eye(4)
+        for k in reversed(chain):  # parent · child · grandchild
+            node = gltf.nodes[k]
+            props = {
+                p: values[(k, p)][i] if (k, p) in values else getattr(node, p)
+                for p in ("translation", "rotation", "scale")
+            }
+            world = world @ trs(**props)
+        out.append(world)
+    return times.astype(float), np.array(out)
+
+
+Z_TO_Y = np.array([[1.0, 0, 0, 0], [0, 0, 1, 0], [0, -1, 0, 0], [0, 0, 0, 1]])  # glTF's axes from Z-up ones
 
 
 @pytest.mark.parametrize("suffix", [".glb", ".gltf"])
@@ -437,89 +480,148 @@ def test_gltf_rigid_animation(tmp_path: Path, suffix: str) -> None:
     pytest.importorskip("pygltflib")
     motion = random_motion(11, domain=(1.0, 2.25))
     vertices, triangles = cube()
-    path = export_gltf(motion, vertices, triangles, tmp_path / f"r{suffix}", fps=12, info=INFO)
+    path = export_gltf(motion, vertices, triangles, tmp_path / f"r{suffix}", fps=12, mode="rigid", info=INFO)
     gltf, accessor = read_gltf(path)
     assert gltf.asset.version == "2.0" and gltf.asset.generator == f"affmotion {__version__}"
     assert gltf.asset.extras["affmotion"] == __version__ and gltf.asset.extras["value"] == 0.125
-    node = gltf.nodes[gltf.scenes[gltf.scene].nodes[0]]
+    (node,) = gltf.nodes
     assert node.mesh == 0
     primitive = gltf.meshes[node.mesh].primitives[0]
-    np.testing.assert_array_equal(accessor(primitive.attributes.POSITION), vertices.astype(np.float32))
+    c = Z_TO_Y[:3, :3]
+    np.testing.assert_array_equal(accessor(primitive.attributes.POSITION), (vertices @ c.T).astype(np.float32))
     np.testing.assert_array_equal(accessor(primitive.indices).reshape(-1, 3), triangles)
 
     times, values = channels(gltf, accessor)
-    assert sorted(values) == ["rotation", "translation"]
-    frames, t = frame_times(motion.domain, 12)
-    np.testing.assert_allclose(times, frames / 12, rtol=1e-7)
-    rigid = rigidify(motion)
-    expected = rigid(t)
-    np.testing.assert_allclose(
-        values["translation"], expected[:, :3, 3], rtol=1e-6, atol=1e-6 * np.abs(expected[:, :3, 3]).max()
-    )
-    q = values["rotation"].astype(float)
+    assert sorted(values) == [(0, "rotation"), (0, "translation")]
+    _, t = frame_times(motion.domain, 12)
+    np.testing.assert_allclose(times, t, rtol=1e-7)  # seconds = t: from 1.0, not shifted to 0
+    expected = Z_TO_Y @ rigidify(motion)(t) @ Z_TO_Y.T
+    q = values[(0, "rotation")].astype(float)
     np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-6)
     assert np.all(np.einsum("ij,ij->i", q[1:], q[:-1]) > 0)  # no sign flips between samples
-    np.testing.assert_allclose(Rotation.from_quat(q).as_matrix(), expected[:, :3, :3], atol=1e-6)
-    assert node.translation == pytest.approx(values["translation"][0].tolist())
+    _, world = world_matrices(gltf, accessor)
+    np.testing.assert_allclose(world, expected, rtol=0, atol=1e-6 * np.abs(expected).max())
+    assert node.translation == pytest.approx(values[(0, "translation")][0].tolist())
 
 
-def test_gltf_affine_mode_without_shear(tmp_path: Path) -> None:
+def gltf_motion_error(gltf, accessor, motion, times, basis=Z_TO_Y, scale=1.0) -> float:
+    """max |world − s·C M(t) C⁻¹| over the samples, relative to the largest entry."""
+    expected = basis @ lift_4(motion(times)) @ basis.T
+    expected[:, :3, 3] *= scale
+    _, world = world_matrices(gltf, accessor)
+    return float(np.abs(world - expected).max() / np.abs(expected).max())
+
+
+def lift_4(m: np.ndarray) -> np.ndarray:
+    if m.shape[-1] == 4:
+        return m
+    out = np.zeros(m.shape[:-2] + (4, 4))
+    out[..., :2, :2], out[..., :2, 3] = m[..., :2, :2], m[..., :2, 2]
+    out[..., 2, 2] = out[..., 3, 3] = 1
+    return out
+
+
+@pytest.mark.parametrize("name", ["fig3", "fig4", "fig7"])
+def test_gltf_affine_node_chain_is_the_motion_at_every_sample(tmp_path: Path, name: str) -> None:
+    # Optimised motions shear (fig3, fig4 by up to 3e-2): the chain rotation U, scale Σ,
+    # rotation Vᵀ still holds them, composed by hand from the file's local TRS matrices.
     pytest.importorskip("pygltflib")
-    # A(t) = R diag(s(t)): a rotation times a scaling that passes through a reflection-free
-    # range; columns stay orthogonal, so translation/rotation/scale is exact.
-    rot = Rotation.from_rotvec([0.3, -0.5, 0.9]).as_matrix()
-    control = [
-        np.c_[rot @ np.diag(s), v]
-        for s, v in (([1, 1, 1], [0, 0, 0]), ([2, 0.5, 1.5], [1, 2, 3]), ([0.7, 1.2, 3.0], [2, 0, 1]))
-    ]
-    motion = AffineSplineMotion.bezier(control)
-    vertices, triangles = cube()
-    gltf, accessor = read_gltf(
-        export_gltf(motion, vertices, triangles, tmp_path / "a.glb", fps=8, mode="affine", info=INFO)
-    )
-    _times, values = channels(gltf, accessor)
-    assert sorted(values) == ["rotation", "scale", "translation"]
-    _, t = frame_times(motion.domain, 8)
-    rs = Rotation.from_quat(values["rotation"].astype(float)).as_matrix() * values["scale"].astype(float)[:, None, :]
-    np.testing.assert_allclose(rs, motion.linear(t), rtol=0, atol=1e-6 * np.abs(motion.linear(t)).max())
-    np.testing.assert_allclose(values["translation"], motion.translation(t), rtol=1e-6, atol=1e-6)
+    ex = examples.get(name)
+    result = minimize_distortion(ex.keyframes, ex.objective, **ex.options)
+    vertices, triangles = ex.shape.mesh()
+    path = export_gltf(result.motion, vertices, triangles, tmp_path / "a.glb", keyframe_times=result.times, info=INFO)
+    gltf, accessor = read_gltf(path)
+    assert [n.name for n in gltf.nodes] == ["motion", "motion scale", "motion rotation"]
+    assert gltf.nodes[0].children == [1] and gltf.nodes[1].children == [2] and gltf.nodes[2].mesh == 0
+    times, values = channels(gltf, accessor)
+    assert sorted(values) == [(0, "rotation"), (0, "translation"), (1, "scale"), (2, "rotation")]
+    expected_times = animation_times(result.motion.domain, 24, 1.0, result.times)
+    np.testing.assert_array_equal(times, expected_times.astype(np.float32))
+    assert np.all(np.isin(result.times.astype(np.float32), times))  # every keyframe time is a sample
+    assert gltf_motion_error(gltf, accessor, result.motion, expected_times) < 5e-7  # float32
+    # In Y-up coordinates the mesh's world point is C (M(t) p).
+    _, world = world_matrices(gltf, accessor)
+    p = accessor(gltf.meshes[0].primitives[0].attributes.POSITION).astype(float)
+    k = int(np.argmin(np.abs(expected_times - result.times[1])))
+    theirs = p @ world[k, :3, :3].T + world[k, :3, 3]
+    d = ex.keyframes.dim
+    moved = np.c_[result.motion.apply(vertices[:, :d], [result.times[1]])[0], vertices[:, d:]]  # planar: z stays
+    np.testing.assert_allclose(theirs, moved @ Z_TO_Y[:3, :3].T, atol=1e-5)
     assert gltf.asset.extras["motion"].startswith("affine")
 
 
-def test_gltf_affine_reflection_is_a_negative_scale(tmp_path: Path) -> None:
+def test_gltf_affine_reflection_is_one_negative_scale(tmp_path: Path) -> None:
     pytest.importorskip("pygltflib")
     mirror = np.diag([1.0, 1.0, -1.0])
-    motion = AffineSplineMotion.bezier([np.c_[mirror, [0, 0, 0]], np.c_[2 * mirror, [1, 0, 0]]])
-    gltf, accessor = read_gltf(export_gltf(motion, *cube(), tmp_path / "m.glb", fps=4, mode="affine"))
-    _, values = channels(gltf, accessor)
-    assert np.all(values["scale"][:, 2] < 0)
-    _, t = frame_times(motion.domain, 4)
-    rs = Rotation.from_quat(values["rotation"].astype(float)).as_matrix() * values["scale"].astype(float)[:, None, :]
-    np.testing.assert_allclose(rs, motion.linear(t), atol=1e-6)
+    shear = np.array([[1.0, 0.7, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    motion = AffineSplineMotion.bezier([np.c_[mirror, [0, 0, 0]], np.c_[2 * mirror @ shear, [1, 0, 0]]])
+    gltf, accessor = read_gltf(export_gltf(motion, *cube(), tmp_path / "m.glb", fps=4))
+    times, values = channels(gltf, accessor)
+    assert np.all(np.sum(values[(1, "scale")] < 0, axis=1) == 1)
+    assert gltf_motion_error(gltf, accessor, motion, times) < 5e-7
 
 
-def test_gltf_refuses_shear_naming_the_time(tmp_path: Path) -> None:
+def test_svd_factors_are_rotations_and_continuous() -> None:
+    rng = np.random.default_rng(3)
+    motion = random_motion(30)
+    t = np.linspace(*motion.domain, 200)
+    a = motion.linear(t)
+    u, sigma, v = svd_factors(a)
+    np.testing.assert_allclose(np.einsum("fij,fj,fkj->fik", u, sigma, v), a, atol=1e-13)
+    np.testing.assert_allclose(np.linalg.det(u), 1.0) and np.testing.assert_allclose(np.linalg.det(v), 1.0)
+    assert np.max(np.abs(np.diff(u, axis=0))) < 1 and np.max(np.abs(np.diff(v, axis=0))) < 1  # no flips
+    # A rotation has Σ = I: U and V stay put rather than spin (here U = R, V = I throughout).
+    r = Rotation.from_rotvec(rng.normal(size=(50, 3)) * 0.01).as_matrix()
+    u, sigma, v = svd_factors(np.cumprod(np.ones(50))[:, None, None] * r)
+    np.testing.assert_allclose(sigma, 1.0, atol=1e-12)
+    np.testing.assert_allclose(np.einsum("fij,fkj->fik", u, v), r, atol=1e-12)
+    assert np.max(np.abs(np.diff(v, axis=0))) < 0.05
+
+
+def test_gltf_keeps_the_time_offset_and_scales_time(tmp_path: Path) -> None:
     pytest.importorskip("pygltflib")
-    shear = np.array([[1.0, 0.5, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0]])
-    motion = AffineSplineMotion.bezier([np.eye(4)[:3], shear])
-    with pytest.raises(ComputationError, match=r"shear at t = 0\.25: columns 0 and 1 .* mode='rigid'"):
-        export_gltf(motion, *cube(), tmp_path / "s.glb", fps=4, mode="affine")
-    assert not (tmp_path / "s.glb").exists()
-    path = export_gltf(motion, *cube(), tmp_path / "s.glb", fps=4, mode="rigid")  # rigidified: fine
-    assert path.exists()
+    motion = random_motion(15, domain=(10.0, 13.0))
+    keys = [10.0, 10.52773897, 12.0131, 13.0]
+    gltf, accessor = read_gltf(
+        export_gltf(motion, *cube(), tmp_path / "t.glb", fps=24, time_scale=0.5, keyframe_times=keys)
+    )
+    times, _ = channels(gltf, accessor)
+    expected = animation_times(motion.domain, 24, 0.5, keys)
+    np.testing.assert_array_equal(times, (0.5 * expected).astype(np.float32))  # 5 s to 6.5 s, 12 samples a second
+    assert times[0] == 5.0 and times[-1] == 6.5 and np.all(np.isin(np.float32(0.5) * np.float32(keys), times))
+    assert gltf_motion_error(gltf, accessor, motion, expected) < 5e-7
+
+
+def test_gltf_units_and_y_up_input(tmp_path: Path) -> None:
+    pytest.importorskip("pygltflib")
+    motion = random_motion(16)
+    vertices, triangles = cube()
+    gltf, accessor = read_gltf(export_gltf(motion, vertices, triangles, tmp_path / "u.glb", units="mm", up="y"))
+    times, _ = channels(gltf, accessor)
+    p = accessor(gltf.meshes[0].primitives[0].attributes.POSITION)
+    np.testing.assert_allclose(p, vertices * 1e-3, rtol=1e-6)  # metres; Y-up input is not turned
+    assert gltf_motion_error(gltf, accessor, motion, times, basis=np.eye(4), scale=1e-3) < 5e-7
+    assert gltf.asset.extras["units"].endswith("mm") and "Y-up input" in gltf.asset.extras["axes"]
 
 
 def test_gltf_errors(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     motion = random_motion(12)
-    with pytest.raises(ValueError, match="`mode` to be one of 'rigid', 'affine'"):
+    with pytest.raises(ValueError, match="`mode` to be one of 'affine', 'rigid'"):
         export_gltf(motion, *cube(), tmp_path / "x.glb", mode="matrix")
     with pytest.raises(ValueError, match=r"use \.glb, \.gltf"):
         export_gltf(motion, *cube(), tmp_path / "x.fbx")
     flip = AffineSplineMotion.bezier([np.eye(4)[:3], np.diag([1.0, -1.0, 1.0, 1.0])[:3]])
     with pytest.raises(ValueError, match=r"Cannot rigidify at t = 0\.5"):
-        export_gltf(flip, *cube(), tmp_path / "x.glb", fps=2)
-    with pytest.raises(ComputationError, match=r"singular at t = 0\.5"):
-        export_gltf(flip, *cube(), tmp_path / "x.glb", fps=2, mode="affine")
+        export_gltf(flip, *cube(), tmp_path / "x.glb", fps=2, mode="rigid")
+    export_gltf(flip, *cube(), tmp_path / "x.glb", fps=2)  # affine: a zero scale at t = 1/2 is fine
+    with pytest.raises(ValueError, match="`up` to be 'z' or 'y'"):
+        export_gltf(motion, *cube(), tmp_path / "x.glb", up="x")
+    with pytest.raises(ValueError, match="`units` to be one of m, cm, mm"):
+        export_gltf(motion, *cube(), tmp_path / "x.glb", units="furlong")
+    with pytest.raises(ValueError, match="`time_scale`"):
+        export_gltf(motion, *cube(), tmp_path / "x.glb", time_scale=0)
+    with pytest.warns(DeprecationWarning, match="shear_tol"):
+        export_gltf(motion, *cube(), tmp_path / "x.glb", shear_tol=1e-9)
     monkeypatch.setitem(sys.modules, "pygltflib", None)
     with pytest.raises(ImportError, match=r"pip install 'affmotion\[gltf\]'"):
         export_gltf(motion, *cube(), tmp_path / "x.glb")
@@ -559,35 +661,46 @@ def test_export_bundle_writes_one_of_each(tmp_path: Path, name: str) -> None:
     ex = examples.get(name)
     result = minimize_distortion(ex.keyframes, ex.objective, **ex.options)
     info = {"objective": repr(result.objective), "value": result.value}
-    written = export_bundle(result.motion, ex.shape, tmp_path, name, info=info)
-    assert sorted(written) == ["3dm", "frames", "gltf", "sweep", "usd"]
+    written = export_bundle(result.motion, ex.shape, tmp_path, name, info=info, keyframe_times=result.times)
+    planar = ex.shape.dim == 2  # a 3D shape is a mesh: no curves to sweep, its files move the mesh
+    assert sorted(written) == ["3dm", "frames", "gltf"] + ["sweep"] * planar + ["usd"]
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
-        [f"{name}-sweep.3dm", f"{name}-sweep.obj", f"{name}-frames.obj", f"{name}.usda", f"{name}.glb"]
+        [f"{name}-sweep.3dm", f"{name}-frames.obj", f"{name}.usda", f"{name}.glb"] + [f"{name}-sweep.obj"] * planar
     )
     _, model, objects = read_3dm(written["3dm"])
-    assert "sweep surface" in objects and json.loads(model.Strings["affmotion"])["value"] == result.value
-    surface = sweep(result.motion, ex.shape.profile())
-    srf = objects["sweep surface"].Geometry
-    u, t = np.linspace(*surface.domain_u, 7), np.linspace(*surface.domain_t, 7)
-    theirs = np.array([[p.X, p.Y, p.Z] for p in (srf.PointAt(a, b) for a, b in zip(u, t))])
-    np.testing.assert_allclose(theirs[:, : ex.keyframes.dim], surface(u, t), rtol=0, atol=1e-12 * np.abs(theirs).max())
-    comments, _, _ = parse_obj(written["sweep"])
-    assert f"value: {result.value!r}" in comments
+    assert json.loads(model.Strings["affmotion"])["value"] == result.value
+    if planar:
+        surface = sweep(result.motion, ex.shape.curves()[0])
+        srf = objects["sweep surface"].Geometry
+        u, t = np.linspace(*surface.domain_u, 7), np.linspace(*surface.domain_t, 7)
+        theirs = np.array([[p.X, p.Y, p.Z] for p in (srf.PointAt(a, b) for a, b in zip(u, t))])
+        np.testing.assert_allclose(theirs[:, :2], surface(u, t), rtol=0, atol=1e-12 * np.abs(theirs).max())
+        comments, _, _ = parse_obj(written["sweep"])
+        assert f"value: {result.value!r}" in comments
+    else:
+        assert not any(n.startswith("sweep surface") for n in objects)
+        assert sum(n.startswith("object at t = ") for n in objects) == 9
     _Usd, UsdGeom, stage = open_usd(written["usd"])
     assert stage.GetPrimAtPath("/affmotion/motion/object").IsA(UsdGeom.Mesh)
     gltf, _ = read_gltf(written["gltf"])
-    assert gltf.nodes[0].mesh == 0 and gltf.asset.extras["value"] == result.value
+    assert gltf.nodes[2].mesh == 0 and gltf.asset.extras["value"] == result.value
 
 
 def test_export_file_chooses_by_suffix(tmp_path: Path) -> None:
     ex = examples.get("fig5")
     motion = minimize_distortion(ex.keyframes, ex.objective, **ex.options).motion
-    surface = sweep(motion, ex.shape.profile())
-    _, v, _ = parse_obj(export_file(motion, ex.shape, tmp_path / "s.obj", nu=5, nt=4))
+    circle = NurbsCurve.circle(0.3, (0.0, 0.0, 0.1))
+    surface = sweep(motion, circle)
+    _, v, _ = parse_obj(export_file(motion, ex.shape, tmp_path / "s.obj", profile=circle, nu=5, nt=4))
     np.testing.assert_array_equal(v, surface.mesh(5, 4)[0])
     vertices, _ = ex.shape.mesh()
-    _, v, _ = parse_obj(export_file(motion, ex.shape, tmp_path / "f.obj", content="frames", count=3))
-    np.testing.assert_allclose(v.reshape(3, -1, 3), motion.apply(vertices, np.linspace(*motion.domain, 3)), atol=1e-14)
+    for kwargs in ({"content": "frames"}, {}):  # the cube has no curves: by default its mesh moves
+        comments, v, _ = parse_obj(export_file(motion, ex.shape, tmp_path / "f.obj", count=3, **kwargs))
+        moved = motion.apply(vertices, np.linspace(*motion.domain, 3))
+        np.testing.assert_allclose(v.reshape(3, -1, 3), moved, atol=1e-14)
+        assert "units: m" in comments and "up: z" in comments
+    with pytest.raises(ValueError, match="no curves to sweep: give a `profile`"):
+        export_file(motion, ex.shape, tmp_path / "x.obj", content="sweep")
     with pytest.raises(ValueError, match=r"Cannot export to \.fbx: use \.3dm, \.obj"):
         export_file(motion, ex.shape, tmp_path / "x.fbx")
     with pytest.raises(ValueError, match="`content` to be one of"):
@@ -601,7 +714,7 @@ def test_glb_read_by_trimesh(tmp_path: Path) -> None:
     path = export_gltf(random_motion(13), vertices, triangles, tmp_path / "c.glb")
     scene = trimesh.load(path, process=False)
     (mesh,) = scene.geometry.values()
-    np.testing.assert_array_equal(mesh.vertices, vertices.astype(np.float32))
+    np.testing.assert_array_equal(mesh.vertices, (vertices @ Z_TO_Y[:3, :3].T).astype(np.float32))  # Y-up
     np.testing.assert_array_equal(mesh.faces, triangles)
 
 

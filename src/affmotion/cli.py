@@ -326,20 +326,25 @@ def _command_animate(args: argparse.Namespace) -> int:
 
 
 def _command_export(args: argparse.Namespace) -> int:
-    from .export import export_file
+    from .export import export_file, load_profiles
 
-    inputs = [args.motion] + ([args.keyframes] if args.keyframes else [])
+    inputs = [args.motion] + ([args.keyframes] if args.keyframes else []) + ([args.profile] if args.profile else [])
     check_not_input(args.output, inputs)
     motion, info = load_motion_with_info(args.motion, allow_unknown_fields=args.allow_unknown_fields)
-    scene, _, _ = _keyframes_for(args, info)
+    scene, _, times = _keyframes_for(args, info)
+    mode = "rigid" if args.rigid else args.mode
     path = export_file(
         motion,
         _shape_for(args, scene, motion.dim),
         args.output,
         content=args.content,
+        profile=load_profiles(args.profile) if args.profile else None,
         fps=args.fps,
-        rigid=args.rigid,
-        mode=args.mode,
+        mode=mode,
+        time_scale=args.time_scale,
+        keyframe_times=times,
+        up=args.up,
+        units=args.units,
         count=args.count,
         info=info,
         inputs=inputs,
@@ -479,27 +484,44 @@ def _add_export_parser(sub: argparse._SubParsersAction) -> None:
         "export",
         help="export for other tools: .3dm (exact NURBS), .obj/.ply/.stl, .usda/.usdc/.usd, .glb/.gltf",
         description="Write the motion moving its object to a file other tools open, the kind chosen by the suffix: "
-        ".3dm: the sweep of the object's profile as an exact NURBS surface plus exact point trajectories "
-        "(needs affmotion[rhino]); .obj/.ply/.stl: the sweep or the object at sampled instants as a mesh; "
-        ".usda/.usdc/.usd: the object under a time-sampled affine transform (needs affmotion[usd]); "
-        ".glb/.gltf: a node animation (needs affmotion[gltf]). The motion's parameter counts as seconds.",
+        ".3dm: the sweep of every curve of the object (or of --profile) as exact NURBS surfaces, a 3D object's "
+        "mesh at --count instants, and exact point trajectories (needs affmotion[rhino]); .obj/.ply/.stl: the "
+        "sweep or the object at sampled instants as a mesh; .usda/.usdc/.usd: the object under a time-sampled "
+        "affine transform, the exact sweeps (NurbsPatch) and trajectories (NurbsCurves) (needs affmotion[usd]); "
+        ".glb/.gltf: a node animation of the affine motion (needs affmotion[gltf]). Conventions: the motion's "
+        "parameter t is time (USD time code = t; glTF seconds = --time-scale * t), every keyframe time is a "
+        "sample; the input is --up z (default) or y and in --units (default m); glTF is converted to Y-up metres, "
+        ".3dm to Z-up, USD keeps the input's axes and says so.",
     )
     _add_figure_options(p, "motion file")
     p.add_argument(
         "--content",
         choices=("sweep", "frames"),
-        default="sweep",
-        help="for meshes: the swept surface (default) or the object at --count instants",
+        default=None,
+        help="for meshes: the swept surfaces or the object at --count instants "
+        "(default: the sweep when the object has curves or --profile is given, else the frames)",
     )
-    p.add_argument("--count", type=int, default=9, help="instants for --content frames (default 9)")
+    p.add_argument("--profile", metavar="FILE", help="JSON curves to sweep instead of the object's own curves")
+    p.add_argument("--count", type=int, default=9, help="instants for the moving mesh (default 9)")
     p.add_argument("--fps", type=float, default=24.0, help="samples per second for USD and glTF (default 24)")
-    p.add_argument("--rigid", action="store_true", help="USD: the rigidified motion as translate/orient ops")
+    p.add_argument(
+        "--time-scale",
+        type=float,
+        default=1.0,
+        metavar="SECONDS",
+        help="seconds per unit of the motion's parameter (default 1)",
+    )
+    p.add_argument("--up", choices=("z", "y"), default="z", help="the axis pointing up in the input (default z)")
+    p.add_argument(
+        "--units", choices=("m", "cm", "mm", "km", "in", "ft"), default="m", help="the input's length unit (default m)"
+    )
     p.add_argument(
         "--mode",
-        choices=("rigid", "affine"),
-        default="rigid",
-        help="glTF: rigidified motion (default) or translation/rotation/scale (refused where it shears)",
+        choices=("affine", "rigid"),
+        default="affine",
+        help="USD and glTF: the affine motion itself (default) or the rigidified motion",
     )
+    p.add_argument("--rigid", action="store_true", help="the same as --mode rigid (kept for old scripts)")
     p.set_defaults(run=_command_export)
 
 

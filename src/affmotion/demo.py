@@ -27,7 +27,7 @@ from typing import Any
 
 from . import baselines, examples
 from .errors import InputError
-from .export import export_file, rigidifiable
+from .export import export_file
 from .io import Scene, save_keyframes, save_motion, write_atomic
 from .keyframes import Keyframes
 from .motion import AffineSplineMotion
@@ -128,7 +128,7 @@ def _run_example(ex: examples.Example, out: Path, *, animate: bool, export: bool
     save_motion(result.motion, out / f"{ex.name}-motion.json", info=info, keyframe_times=result.times)
     _figures(ex, result, keys, out)
     if export:
-        export_bundle(result.motion, ex.shape, out, ex.name, info=info)
+        export_bundle(result.motion, ex.shape, out, ex.name, info=info, keyframe_times=result.times)
     if animate:
         from .plotting import animate as write_animation
 
@@ -202,20 +202,22 @@ def export_bundle(
     *,
     info: dict[str, Any] | None = None,
     fps: float = 24.0,
+    keyframe_times: Any = None,
     inputs: Iterable[str | os.PathLike] = (),
 ) -> dict[str, Path]:
     """One file of each kind for a motion moving a shape: what the demo writes per example.
 
-    - ``{name}-sweep.3dm``: exact sweep surface and trajectories (rhino3dm);
-    - ``{name}-sweep.obj``: the same sweep surface as a mesh;
+    - ``{name}-sweep.3dm``: exact sweep surfaces (a 3D shape: its mesh at
+      instants) and trajectories (rhino3dm);
+    - ``{name}-sweep.obj``: the same sweep surfaces as a mesh (planar shapes only:
+      a 3D shape has no curves to sweep);
     - ``{name}-frames.obj``: the object at nine instants;
-    - ``{name}.usda``: the object animated by the full affine matrix (usd-core);
-    - ``{name}.glb``: the object animated by the rigidified motion (pygltflib).
+    - ``{name}.usda``: the object animated by the full affine matrix, the exact
+      sweeps and trajectories (usd-core);
+    - ``{name}.glb``: the object animated by the affine motion (pygltflib).
 
     See :func:`affmotion.export.export_file`. A kind whose optional package
-    is missing is skipped, as is the glTF file where the motion cannot be
-    rigidified at its samples (:func:`affmotion.export.rigidifiable`: some
-    det A(t) <= 0).
+    is missing is skipped.
 
     Parameters
     ----------
@@ -227,6 +229,8 @@ def export_bundle(
         File stem.
     info : mapping, optional
     fps : float, default 24
+    keyframe_times : array-like, optional
+        Sampled exactly by the USD and glTF files.
     inputs : iterable of path-like
 
     Returns
@@ -244,10 +248,13 @@ def export_bundle(
         "usd": (f"{name}.usda", {}),
         "gltf": (f"{name}.glb", {}),
     }
-    if not rigidifiable(motion, fps):
-        del jobs["gltf"]
+    if not shape.curves():
+        del jobs["sweep"]
     written: dict[str, Path] = {}
     for kind, (filename, options) in jobs.items():
         with contextlib.suppress(ImportError):  # the optional package of this kind is missing
-            written[kind] = export_file(motion, shape, out / filename, fps=fps, info=info, inputs=inputs, **options)
+            written[kind] = export_file(
+                motion, shape, out / filename, fps=fps, keyframe_times=keyframe_times, info=info, inputs=inputs,
+                **options,
+            )  # fmt: skip
     return written

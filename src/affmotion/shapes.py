@@ -7,8 +7,8 @@ in space. Built-in primitives echo the paper's figures: a block letter K
 the linear part of a keyframe acts about the object's centre.
 
 For sweeps and exports a shape gives a triangle mesh (:meth:`Shape.mesh`:
-flat strips along the polylines of a planar shape), a profile curve
-(:meth:`Shape.profile`) and the points whose exact trajectories a ``.3dm``
+flat strips along the polylines of a planar shape), the curves its sweep
+surfaces sweep (:meth:`Shape.curves`: every polyline) and the points whose exact trajectories a ``.3dm``
 file holds (:meth:`Shape.trajectory_points`).
 
 A shape can be written to and read from a JSON object (:meth:`Shape.to_dict`,
@@ -75,6 +75,16 @@ def _check_triangles(value: Any, where: Where, count: int) -> np.ndarray:
 
 
 # --- geometry of the primitives ----------------------------------------------------------
+
+
+def _polyline_curve(line: np.ndarray, what: str) -> NurbsCurve:
+    """A polyline (N, 2) as a degree-1 B-spline curve in chord length, repeated points dropped."""
+    steps = np.linalg.norm(np.diff(line, axis=0), axis=1)
+    line = line[np.r_[True, steps > 0]]
+    if line.shape[0] < 2:
+        raise InputError(f"{what} has fewer than two distinct points.")
+    s = np.r_[0.0, np.cumsum(steps[steps > 0])]
+    return NurbsCurve(line, None, np.r_[s[0], s, s[-1]], 1)
 
 
 def _closed(points: np.ndarray) -> np.ndarray:
@@ -633,7 +643,8 @@ class Shape:
         exact ellipse (rational quadratic NURBS) through the middle of its
         bounding box, parallel to the xy-plane, with the box's half extents
         as radii — the equator of an ellipsoid, the inscribed circle of a
-        cube's middle section.
+        cube's middle section. The exports no longer sweep this one curve:
+        they sweep every one of :meth:`curves` (and move a 3D shape's mesh).
 
         Returns
         -------
@@ -659,18 +670,45 @@ class Shape:
         array([2., 0., 0.])
         """
         if self._dim == 2:
-            line = self._polylines[0]
-            steps = np.linalg.norm(np.diff(line, axis=0), axis=1)
-            line = line[np.r_[True, steps > 0]]
-            if line.shape[0] < 2:
-                raise InputError("The shape's first polyline has fewer than two distinct points.")
-            s = np.r_[0.0, np.cumsum(steps[steps > 0])]
-            return NurbsCurve(line, None, np.r_[s[0], s, s[-1]], 1)
+            return _polyline_curve(self._polylines[0], "The shape's first polyline")
         box = self.bounds()
         center, radii = 0.5 * (box[0] + box[1]), 0.5 * (box[1] - box[0])
         unit = NurbsCurve.circle(1.0, (0.0, 0.0, 0.0))
         points = unit.control_points * np.r_[radii[:2], 0.0] + center
         return NurbsCurve.construct_fast(points, unit.weights, unit.knots, 2)
+
+    def curves(self) -> tuple[NurbsCurve, ...]:
+        """The curves of the shape, what its sweep surfaces sweep: one per polyline.
+
+        Each polyline of a planar shape as a degree-1 B-spline curve
+        (parameter: chord length; repeated points dropped), so the sweep of
+        the shape is one surface per polyline — all eight ellipses of the
+        ``"ellipses"`` ring, not only the first. A 3D shape is a mesh and has
+        no curves: its exports move the mesh itself (a sweep needs a
+        profile given explicitly).
+
+        Returns
+        -------
+        tuple of NurbsCurve
+            Control points (n_k, 2) each, in the order of :attr:`polylines`;
+            empty for a 3D shape.
+
+        Raises
+        ------
+        InputError
+            If a polyline has fewer than two distinct points.
+
+        Examples
+        --------
+        >>> from affmotion.shapes import Shape
+        >>> [c.domain for c in Shape.primitive("square", size=1.0).curves()]
+        [(0.0, 4.0)]
+        >>> len(Shape.primitive("ellipses").curves()), Shape.primitive("cube").curves()
+        (8, ())
+        """
+        if self._dim == 3:
+            return ()
+        return tuple(_polyline_curve(line, f"Polyline {k} of the shape") for k, line in enumerate(self._polylines))
 
     def trajectory_points(self, limit: int = 64) -> np.ndarray:
         """At most ``limit`` of the shape's :meth:`points`, evenly spread over their order.

@@ -5,16 +5,20 @@ format             what                                       needs
 =================  =========================================  ==========================
 .obj .ply .stl     a triangle mesh: a swept surface sampled,  nothing (own writers)
                    or the object at sampled instants
-.3dm               the sweep surface as an exact              ``affmotion[rhino]``
-                   ``NurbsSurface``, point trajectories as    (rhino3dm)
+.3dm               the sweep surfaces as exact                ``affmotion[rhino]``
+                   ``NurbsSurface``\\ s (or a 3D object's     (rhino3dm)
+                   mesh at instants), point trajectories as
                    exact ``NurbsCurve``\\ s
 .usda .usdc .usd   the object mesh under an ``Xform``         ``affmotion[usd]``
                    animated by the full affine matrix (or     (usd-core)
-                   the rigidified motion as translate/orient)
-.glb .gltf         the object mesh on a node animated by      ``affmotion[gltf]``
-                   translation/rotation (rigidified), or      (pygltflib)
-                   translation/rotation/scale where the
-                   motion has no shear
+                   the rigidified motion: translate/orient);
+                   beside it the exact sweeps as
+                   ``NurbsPatch``\\ es, trajectories as
+                   ``NurbsCurves``
+.glb .gltf         the object mesh under a chain of nodes     ``affmotion[gltf]``
+                   (rotation, scale, rotation: any affine     (pygltflib)
+                   map), or one node of the rigidified
+                   motion
 =================  =========================================  ==========================
 
 One module per format (and optional dependency): :mod:`~affmotion.export.mesh`,
@@ -24,14 +28,32 @@ One module per format (and optional dependency): :mod:`~affmotion.export.mesh`,
 
 Conventions
 -----------
-- Planar data is lifted to z = 0 (a planar motion acts on z as the identity):
-  every file here is three-dimensional.
-- For USD and glTF the motion's parameter is time in seconds: frame k is at
-  ``t = a + k / fps`` on the domain [a, b], and the end b is always a sample
-  (a last, fractional frame when ``(b − a) · fps`` is not a whole number):
-  :func:`affmotion.io.frame_times`, re-exported here as :func:`frame_times`.
-  USD time codes are frame numbers (``timeCodesPerSecond = fps``); glTF
-  times are the seconds ``t − a``.
+- **Axes.** The input's axis convention is ``up="z"`` (the keyframe files',
+  the default) or ``up="y"``. USD says which in its ``upAxis`` and keeps the
+  coordinates; glTF is Y-up by specification and Rhino Z-up, so their
+  writers apply the fixed change of basis C (:func:`change_of_basis`; Z-up
+  to Y-up is −90° about x, (x, y, z) ↦ (x, z, −y)): points become C p and
+  motions C M(t) C⁻¹, so the moved point is C (M(t) p). Mesh files keep the
+  input's axes and say which in a comment. Planar data is lifted to z = 0,
+  its plane the ground (a planar motion acts on z as the identity).
+- **Units.** One length unit for the input (``units``, a key of
+  :data:`UNITS`, default ``"m"``), written into each file's own field: USD
+  ``metersPerUnit``, the .3dm model unit system, a comment of mesh files;
+  glTF is metres by specification, so its writer scales to metres.
+- **Time.** The motion's parameter t is the time: one unit lasts
+  ``time_scale`` seconds (default 1). USD and glTF sample
+  :func:`animation_times` — a grid of ``fps`` samples per second from the
+  start of the domain, its end, and every keyframe time exactly. USD time
+  codes are t itself (``timeCodesPerSecond = 1 / time_scale``,
+  ``startTimeCode`` the first keyframe time); glTF times are the seconds
+  ``time_scale · t``, not shifted to 0.
+- **Motion.** USD and glTF animate the affine motion itself by default
+  (USD: the matrix; glTF: a chain of nodes from ``A = U Σ Vᵀ``,
+  :func:`svd_factors`); ``mode="rigid"`` the rigidified one.
+- **Sweeps.** A sweep sweeps every curve of the object (:meth:`Shape.curves
+  <affmotion.shapes.Shape.curves>`: each polyline, one surface each) or the
+  ``profile`` given; a 3D shape is a mesh with no curves, so its files hold
+  the moving mesh (the object at instants) unless a profile is given.
 - Every file says what made it: the affmotion version and the ``info`` given
   (objective, value, …) — in an OBJ/PLY comment, the STL header, USD
   ``customLayerData`` and ``doc``, glTF ``asset.generator`` and
@@ -45,6 +67,7 @@ Conventions
 
 from __future__ import annotations
 
+import json
 import os
 import warnings
 from collections.abc import Callable, Iterable
@@ -53,15 +76,28 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
+from scipy.interpolate import BSpline
 
-from .._validation import check_choice
+from .._validation import check_array, check_choice
 from ..errors import InputError
 from ..io import frame_times
 from ..motion import AffineSplineMotion
 from ..shapes import Shape
-from ..sweep import NurbsCurve, sweep
-from ._common import Info, rigidifiable
-from .gltf import GLTF_SUFFIXES, export_gltf
+from ..sweep import NurbsCurve, SweepSurface, as_profile, sweep
+from ._common import (
+    UNITS,
+    Info,
+    animation_times,
+    change_of_basis,
+    check_time_scale,
+    check_units,
+    check_up,
+    lift,
+    move,
+    rigidifiable,
+)
+from .gltf import GLTF_SUFFIXES, export_gltf, svd_factors
 from .mesh import MESH_SUFFIXES, export_frames_mesh, export_mesh, export_sweep_mesh
 from .rhino import RHINO_SUFFIXES, export_3dm, trajectory_curves
 from .usd import USD_SUFFIXES, export_usd
@@ -71,7 +107,10 @@ __all__ = [
     "GLTF_SUFFIXES",
     "MESH_SUFFIXES",
     "RHINO_SUFFIXES",
+    "UNITS",
     "USD_SUFFIXES",
+    "animation_times",
+    "change_of_basis",
     "export_3dm",
     "export_file",
     "export_frames_mesh",
@@ -80,7 +119,9 @@ __all__ = [
     "export_sweep_mesh",
     "export_usd",
     "frame_times",
+    "load_profiles",
     "rigidifiable",
+    "svd_factors",
     "trajectory_curves",
 ]
 
@@ -92,44 +133,100 @@ class _Job:
     motion: AffineSplineMotion
     shape: Shape
     path: str | os.PathLike
-    content: str
+    content: str | None
+    curves: tuple[NurbsCurve, ...]
     fps: float
-    rigid: bool
     mode: str
+    time_scale: float
+    keyframe_times: np.ndarray | None
+    up: str
+    units: str
     count: int
     nu: int
     nt: int
     info: Info
     inputs: tuple[str | os.PathLike, ...]
 
+    def sweeps(self) -> list[SweepSurface]:
+        return [sweep(self.motion, curve) for curve in self.curves]
+
+    def instants(self) -> np.ndarray:
+        return np.linspace(*self.motion.domain, self.count)
+
+    def described(self) -> dict[str, Any]:
+        """``info`` with the conventions of a file that has no field of its own for them."""
+        return {**dict(self.info or {}), "units": self.units, "up": self.up}
+
 
 def _write_3dm(job: _Job) -> Path:
-    surface = sweep(job.motion, job.shape.profile())
     curves = trajectory_curves(job.motion, job.shape.trajectory_points())
-    return export_3dm(job.path, surface=surface, curves=curves, info=job.info, inputs=job.inputs)
+    meshes = []
+    if not job.curves:  # a mesh without a profile: the moving mesh, at the instants
+        vertices, triangles = job.shape.mesh()
+        moved = move(job.motion, lift(vertices, 3), job.instants())
+        meshes = [(f"object at t = {t:.6g}", m, triangles) for t, m in zip(job.instants(), moved)]
+    return export_3dm(
+        job.path,
+        surface=job.sweeps(),
+        curves=curves,
+        meshes=meshes,
+        up=job.up,
+        units=job.units,
+        info=job.info,
+        inputs=job.inputs,
+    )
 
 
 def _write_mesh(job: _Job) -> Path:
-    if job.content == "sweep":
-        surface = sweep(job.motion, job.shape.profile())
-        return export_sweep_mesh(surface, job.path, nu=job.nu, nt=job.nt, info=job.info, inputs=job.inputs)
+    content = job.content or ("sweep" if job.curves else "frames")
+    if content == "sweep":
+        if not job.curves:
+            raise InputError(
+                "A 3D shape is a mesh with no curves to sweep: give a `profile` (affmotion export --profile FILE), "
+                "or content='frames' (--content frames) for the moving mesh."
+            )
+        return export_sweep_mesh(job.sweeps(), job.path, nu=job.nu, nt=job.nt, info=job.described(), inputs=job.inputs)
     vertices, triangles = job.shape.mesh()
     return export_frames_mesh(
-        job.motion, vertices, triangles, job.path, count=job.count, info=job.info, inputs=job.inputs
+        job.motion, vertices, triangles, job.path, count=job.count, info=job.described(), inputs=job.inputs
     )
 
 
 def _write_usd(job: _Job) -> Path:
     vertices, triangles = job.shape.mesh()
     return export_usd(
-        job.motion, vertices, triangles, job.path, fps=job.fps, rigid=job.rigid, info=job.info, inputs=job.inputs
+        job.motion,
+        vertices,
+        triangles,
+        job.path,
+        fps=job.fps,
+        rigid=job.mode == "rigid",
+        time_scale=job.time_scale,
+        keyframe_times=job.keyframe_times,
+        up=job.up,
+        units=job.units,
+        surfaces=job.sweeps(),
+        curves=trajectory_curves(job.motion, job.shape.trajectory_points()),
+        info=job.info,
+        inputs=job.inputs,
     )
 
 
 def _write_gltf(job: _Job) -> Path:
     vertices, triangles = job.shape.mesh()
     return export_gltf(
-        job.motion, vertices, triangles, job.path, fps=job.fps, mode=job.mode, info=job.info, inputs=job.inputs
+        job.motion,
+        vertices,
+        triangles,
+        job.path,
+        fps=job.fps,
+        mode=job.mode,
+        time_scale=job.time_scale,
+        keyframe_times=job.keyframe_times,
+        up=job.up,
+        units=job.units,
+        info=job.info,
+        inputs=job.inputs,
     )
 
 
@@ -149,10 +246,15 @@ def export_file(
     shape: Any,
     path: str | os.PathLike,
     *,
-    content: str = "sweep",
+    content: str | None = None,
+    profile: Any = None,
     fps: float = 24.0,
-    rigid: bool = False,
-    mode: str = "rigid",
+    mode: str = "affine",
+    time_scale: float = 1.0,
+    keyframe_times: ArrayLike | None = None,
+    up: str = "z",
+    units: str = "m",
+    rigid: bool | None = None,
     count: int = 9,
     nu: int = 64,
     nt: int = 64,
@@ -161,12 +263,21 @@ def export_file(
 ) -> Path:
     """Write a motion moving a shape to one file, its kind chosen by the suffix (``affmotion export``).
 
-    - ``.3dm``: the sweep of :meth:`Shape.profile <affmotion.shapes.Shape.profile>` as an exact NURBS surface
-      and the exact trajectories of (up to 64 of) the shape's points;
-    - ``.obj``, ``.ply``, ``.stl``: ``content="sweep"``, that sweep surface
-      sampled nu × nt; ``content="frames"``, the object at ``count`` instants;
-    - ``.usda``, ``.usdc``, ``.usd``: :func:`export_usd` (``rigid``, ``fps``);
-    - ``.glb``, ``.gltf``: :func:`export_gltf` (``mode``, ``fps``).
+    The curves swept are ``profile`` when given, else every curve of the
+    shape (:meth:`Shape.curves <affmotion.shapes.Shape.curves>`: each
+    polyline; none for a 3D mesh), one sweep surface each.
+
+    - ``.3dm``: the sweep surfaces as exact NURBS surfaces — or, for a 3D
+      shape without a profile, its mesh at ``count`` instants — and the
+      exact trajectories of (up to 64 of) the shape's points;
+    - ``.obj``, ``.ply``, ``.stl``: ``content="sweep"``, the sweep surfaces
+      sampled nu × nt each; ``content="frames"``, the object at ``count``
+      instants; by default the sweep when there are curves, else the frames;
+    - ``.usda``, ``.usdc``, ``.usd``: :func:`export_usd` — the moving mesh,
+      the sweep surfaces as ``NurbsPatch``\\ es and the trajectories;
+    - ``.glb``, ``.gltf``: :func:`export_gltf`.
+
+    See the module's conventions for ``up``, ``units`` and the time.
 
     Parameters
     ----------
@@ -174,13 +285,26 @@ def export_file(
     shape : affmotion.shapes.Shape
         The moving object (:meth:`~affmotion.shapes.Shape.mesh` makes its mesh).
     path : path-like
-    content : {"sweep", "frames"}, default "sweep"
+    content : {"sweep", "frames"}, optional
         What a mesh file holds.
+    profile : curve or sequence of curves, optional
+        Each a NurbsCurve, a scipy BSpline or a tuple (control_points,
+        weights, knots, degree), in the motion's dimension (or planar):
+        swept instead of the shape's curves.
     fps : float, default 24
-    rigid : bool, default False
-        USD: the rigidified motion as translate/orient instead of the matrix.
-    mode : {"rigid", "affine"}, default "rigid"
-        glTF: see :func:`export_gltf`.
+        USD and glTF samples per second.
+    mode : {"affine", "rigid"}, default "affine"
+        USD and glTF: the affine motion, or the rigidified one.
+    time_scale : float, default 1
+        Seconds per unit of the motion's parameter.
+    keyframe_times : array-like, shape (K,), optional
+        Parameters USD and glTF sample exactly (the motion file's
+        ``keyframe_times``).
+    up : {"z", "y"}, default "z"
+    units : str, default "m"
+        One of :data:`UNITS`.
+    rigid : bool, optional
+        Deprecated: ``mode="rigid"``.
     count : int, default 9
     nu, nt : int, default 64
     info : mapping, optional
@@ -194,16 +318,82 @@ def export_file(
     ------
     InputError
         For an unknown suffix (the message lists :data:`EXPORT_SUFFIXES`),
-        a ``shape`` that is not a Shape, and as the writers do.
+        a ``shape`` that is not a Shape, ``content="sweep"`` with nothing to
+        sweep, and as the writers do.
     ImportError
         Without the optional package a format needs, naming the ``pip install``.
     """
-    content = check_choice(content, "content", ("sweep", "frames"))
+    content = check_choice(content, "content", ("sweep", "frames", None))
+    mode = check_choice(mode, "mode", ("affine", "rigid"))
+    if rigid is not None:
+        _deprecated("export_file(rigid=...)", "mode='rigid'")
+        mode = "rigid" if rigid else mode
     suffix = Path(path).suffix.lower()
     if suffix not in _WRITERS:
         raise InputError(f"Cannot export to {suffix or 'a file without suffix'}: use {', '.join(EXPORT_SUFFIXES)}.")
-    job = _Job(motion, _check_shape(shape), path, content, fps, rigid, mode, count, nu, nt, info, tuple(inputs))
+    shape = _check_shape(shape)
+    curves = shape.curves() if profile is None else _profiles(profile)
+    keys = None if keyframe_times is None else check_array(keyframe_times, "keyframe_times", ndim=1)
+    job = _Job(
+        motion, shape, path, content, curves, fps, mode, check_time_scale(time_scale), keys, check_up(up),
+        check_units(units), count, nu, nt, info, tuple(inputs),
+    )  # fmt: skip
     return _WRITERS[suffix](job)
+
+
+def _profiles(profile: Any) -> tuple[NurbsCurve, ...]:
+    """One profile or several, each as :func:`affmotion.sweep.as_profile` takes it."""
+    if isinstance(profile, (NurbsCurve, BSpline)) or (
+        isinstance(profile, tuple) and len(profile) == 4 and isinstance(profile[3], (int, np.integer))
+    ):
+        return (as_profile(profile),)
+    curves = tuple(as_profile(p) for p in profile)
+    if not curves:
+        raise InputError("Expected `profile` to hold at least one curve, got none.")
+    return curves
+
+
+def load_profiles(path: str | os.PathLike) -> tuple[NurbsCurve, ...]:
+    """Read profile curves from JSON (``affmotion export --profile FILE``).
+
+    The file holds one curve ``{"control_points": [[x, y(, z)], …], "knots":
+    […], "degree": p, "weights": […] (optional)}``, a list of such curves,
+    ``{"curves": [...]}``, or polylines ``{"polylines": [[[x, y], …], …]}``
+    (each a degree-1 curve, as :meth:`Shape.curves
+    <affmotion.shapes.Shape.curves>` makes them).
+
+    Parameters
+    ----------
+    path : path-like
+
+    Returns
+    -------
+    tuple of NurbsCurve
+
+    Raises
+    ------
+    InputError
+        Naming the file and what in it is wrong.
+    """
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, ValueError) as error:
+        raise InputError(f"{path}: cannot read a profile: {error}") from None
+    if isinstance(data, dict) and "polylines" in data:
+        return Shape.from_dict({"polylines": data["polylines"]}, name=f"{path}").curves()
+    items = data.get("curves", data) if isinstance(data, dict) and "control_points" not in data else data
+    items = [items] if isinstance(items, dict) else items
+    if not isinstance(items, list) or not items:
+        raise InputError(f"{path}: expected a curve, a list of curves, {{'curves': [...]}} or {{'polylines': [...]}}.")
+    curves = []
+    for k, item in enumerate(items):
+        if not isinstance(item, dict) or not {"control_points", "knots", "degree"} <= set(item):
+            raise InputError(f"{path}: curve {k}: expected fields 'control_points', 'knots', 'degree' (and 'weights').")
+        try:
+            curves.append(NurbsCurve(item["control_points"], item.get("weights"), item["knots"], item["degree"]))
+        except InputError as error:
+            raise InputError(f"{path}: curve {k}: {error}") from None
+    return tuple(curves)
 
 
 # --- deprecated names ---------------------------------------------------------------------

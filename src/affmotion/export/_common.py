@@ -19,15 +19,21 @@ from numpy.typing import ArrayLike
 from scipy.spatial.transform import Rotation
 
 from .._affine import apply_rows
-from .._validation import check_array, check_motion
+from .._validation import check_array, check_motion, check_number
 from .._version import __version__
 from ..errors import InputError
 from ..io import frame_times
 
 __all__ = [
+    "UNITS",
     "Info",
+    "animation_times",
+    "change_of_basis",
     "check_mesh",
     "check_suffix",
+    "check_time_scale",
+    "check_units",
+    "check_up",
     "comment_lines",
     "lift",
     "lift_matrices",
@@ -41,6 +47,102 @@ __all__ = [
 ]
 
 Info = Mapping[str, Any] | None
+
+# The length units an export may declare: name -> metres per unit. Every format below has a
+# field for each of them (USD metersPerUnit, the .3dm unit system; glTF is metres by
+# specification, so its writer scales to metres).
+UNITS: dict[str, float] = {"m": 1.0, "cm": 0.01, "mm": 0.001, "km": 1000.0, "in": 0.0254, "ft": 0.3048}
+_UNIT_NAMES = {"metres": "m", "meters": "m", "centimetres": "cm", "centimeters": "cm", "millimetres": "mm",
+               "millimeters": "mm", "kilometres": "km", "kilometers": "km", "inches": "in", "feet": "ft"}  # fmt: skip
+
+
+def check_units(units: Any) -> str:
+    """The unit name (a key of :data:`UNITS`) of ``units``, also spelt out ("metres", "millimeters")."""
+    name = _UNIT_NAMES.get(units, units) if isinstance(units, str) else units
+    if name not in UNITS:
+        raise InputError(f"Expected `units` to be one of {', '.join(UNITS)}, got {units!r}.")
+    return name
+
+
+def check_up(up: Any) -> str:
+    """``"z"`` or ``"y"``: which axis of the input points up."""
+    if up not in ("z", "y"):
+        raise InputError(f"Expected `up` to be 'z' or 'y' (the axis that points up in the input), got {up!r}.")
+    return up
+
+
+def check_time_scale(time_scale: Any) -> float:
+    """A positive, finite number of seconds per unit of the motion's parameter."""
+    return check_number(
+        time_scale, "time_scale", sign="positive", expected="a positive number of seconds per unit of t"
+    )
+
+
+def change_of_basis(source: str, target: str) -> np.ndarray:
+    """The rotation C (3, 3) taking coordinates with ``source`` up to coordinates with ``target`` up.
+
+    Z-up to Y-up is −90° about x: (x, y, z) ↦ (x, z, −y), so +z goes to +y and
+    +y (forward in a Z-up scene) to −z, as Blender's glTF exporter does; Y-up
+    to Z-up is its inverse (transpose). A point p becomes C p and a motion
+    matrix M becomes C M C⁻¹, so that the moved point C (M p) is the same.
+    """
+    if source == target:
+        return np.eye(3)
+    z_to_y = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
+    return z_to_y if (source, target) == ("z", "y") else z_to_y.T
+
+
+def animation_times(
+    domain: tuple[float, float], fps: float, time_scale: float = 1.0, keyframe_times: ArrayLike | None = None
+) -> np.ndarray:
+    """The parameters an animation samples: a regular grid and every keyframe time, exactly.
+
+    The grid is :func:`affmotion.io.frame_times` at ``fps · time_scale``
+    samples per unit of t (``fps`` per second when one unit lasts
+    ``time_scale`` seconds), from the start a of the domain to its end b.
+    Every keyframe time inside [a, b] is added as it is, so the animation
+    passes through the keyframes exactly; a grid point closer than 1/1000 of
+    a frame to a keyframe time is dropped, so that no two samples nearly
+    coincide.
+
+    Parameters
+    ----------
+    domain : (float, float)
+    fps : float
+        Samples per second, > 0.
+    time_scale : float, default 1
+        Seconds per unit of the motion's parameter.
+    keyframe_times : array-like, shape (K,), optional
+
+    Returns
+    -------
+    times : ndarray, shape (F,)
+        Increasing parameters t, from a to b.
+
+    Raises
+    ------
+    InputError
+        As :func:`affmotion.io.frame_times`; for keyframe times that are not
+        finite numbers.
+
+    Examples
+    --------
+    >>> from affmotion.export import animation_times
+    >>> animation_times((10.0, 11.0), fps=4, keyframe_times=[10.0, 10.3, 11.0]).tolist()
+    [10.0, 10.25, 10.3, 10.5, 10.75, 11.0]
+    """
+    rate = check_number(fps, "fps", sign="positive") * check_time_scale(time_scale)
+    _, grid = frame_times(domain, rate)
+    if keyframe_times is None:
+        return grid
+    keys = check_array(keyframe_times, "keyframe_times", ndim=1)
+    a, b = grid[0], grid[-1]
+    keys = keys[(keys >= a) & (keys <= b)]
+    if keys.size == 0:
+        return grid
+    gap = np.min(np.abs(grid[:, None] - keys[None, :]), axis=1)
+    keep = gap > 1e-3 / rate
+    return np.unique(np.concatenate([grid[keep], keys]))
 
 
 def require(module: str, package: str, extra: str) -> ModuleType:
@@ -131,10 +233,12 @@ def lift_matrices(matrices: np.ndarray) -> np.ndarray:
     return out
 
 
-def sample(motion: object, fps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Frame numbers (F,), times (F,) (:func:`affmotion.io.frame_times`) and the motion's matrices (F, 4, 4)."""
-    frames, times = frame_times(motion.domain, fps)
-    return frames, times, lift_matrices(np.asarray(motion(times), dtype=float))
+def sample(
+    motion: object, fps: float, time_scale: float = 1.0, keyframe_times: ArrayLike | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """The sample times (F,) of :func:`animation_times` and the motion's matrices (F, 4, 4) there."""
+    times = animation_times(motion.domain, fps, time_scale, keyframe_times)
+    return times, lift_matrices(np.asarray(motion(times), dtype=float).reshape(len(times), *(motion.dim + 1,) * 2))
 
 
 def move(motion: object, vertices: np.ndarray, times: np.ndarray) -> np.ndarray:

@@ -138,7 +138,7 @@ def export_mesh(
 
 
 def export_sweep_mesh(
-    surface: SweepSurface,
+    surface: SweepSurface | Iterable[SweepSurface],
     path: str | os.PathLike,
     *,
     nu: int = 64,
@@ -146,11 +146,13 @@ def export_sweep_mesh(
     info: Info = None,
     inputs: Iterable[str | os.PathLike] = (),
 ) -> Path:
-    """Write a sweep surface sampled on an nu × nt grid (:meth:`SweepSurface.mesh`) as OBJ, PLY or STL.
+    """Write sweep surfaces sampled on an nu × nt grid each (:meth:`SweepSurface.mesh`) as OBJ, PLY or STL.
 
     Parameters
     ----------
-    surface : SweepSurface
+    surface : SweepSurface or iterable of SweepSurface
+        Several are written as one mesh, surface k's vertices numbered from
+        ``k · nu · nt``.
     path : path-like
         ``.obj``, ``.ply`` or ``.stl``.
     nu, nt : int, default 64
@@ -162,10 +164,17 @@ def export_sweep_mesh(
     -------
     Path
     """
-    if not isinstance(surface, SweepSurface):
-        raise InputError(f"Expected `surface` to be a SweepSurface, got {type(surface).__name__}.")
+    surfaces = [surface] if isinstance(surface, SweepSurface) else list(surface)
+    for s in surfaces:
+        if not isinstance(s, SweepSurface):
+            raise InputError(f"Expected `surface` to be a SweepSurface or several, got {type(s).__name__}.")
+    if not surfaces:
+        raise InputError("Expected `surface` to be a SweepSurface or several, got none.")
     check_suffix(path, MESH_SUFFIXES, "a mesh")
-    vertices, triangles = surface.mesh(nu, nt)
+    meshes = [s.mesh(nu, nt) for s in surfaces]
+    offsets = np.cumsum([0] + [len(v) for v, _ in meshes[:-1]])
+    vertices = np.concatenate([v for v, _ in meshes])
+    triangles = np.concatenate([f + k for (_, f), k in zip(meshes, offsets)])
     return export_mesh(vertices, triangles, path, info=info, inputs=inputs)
 
 

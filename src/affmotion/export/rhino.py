@@ -1,9 +1,11 @@
 """Exact NURBS geometry as a Rhino / OpenNURBS ``.3dm`` file (needs ``affmotion[rhino]``: rhino3dm).
 
-The sweep surface becomes a ``NurbsSurface`` and point trajectories
+Sweep surfaces become ``NurbsSurface``\\ s and point trajectories
 (:meth:`AffineSplineMotion.trajectory <affmotion.AffineSplineMotion.trajectory>`)
-``NurbsCurve``\\ s with the very same control points, weights and knots.
-rhino3dm is imported only when a file is written.
+``NurbsCurve``\\ s with the very same control points, weights and knots;
+a moving mesh becomes ``Mesh``\\ es at instants. Rhino is Z-up: Y-up input
+is turned to Z-up (exactly: NURBS are affinely invariant); the model's unit
+system is the input's. rhino3dm is imported only when a file is written.
 """
 
 from __future__ import annotations
@@ -24,11 +26,31 @@ from ..errors import InputError
 from ..io import write_atomic_with
 from ..motion import AffineSplineMotion
 from ..sweep import NurbsCurve, SweepSurface, as_profile
-from ._common import Info, check_suffix, comment_lines, lift, metadata, require
+from ._common import (
+    Info,
+    change_of_basis,
+    check_mesh,
+    check_suffix,
+    check_units,
+    check_up,
+    comment_lines,
+    lift,
+    metadata,
+    require,
+)
 
 __all__ = ["RHINO_SUFFIXES", "export_3dm", "trajectory_curves"]
 
 RHINO_SUFFIXES = (".3dm",)
+# affmotion's unit names (export.UNITS) -> the name of rhino3dm.UnitSystem's member
+_RHINO_UNITS = {
+    "m": "Meters",
+    "cm": "Centimeters",
+    "mm": "Millimeters",
+    "km": "Kilometers",
+    "in": "Inches",
+    "ft": "Feet",
+}
 _RHINO_VERSION = 7  # the .3dm archive version written: Rhino 7 and later open it
 
 
@@ -67,10 +89,10 @@ def trajectory_curves(motion: AffineSplineMotion, points: ArrayLike) -> tuple[BS
     return tuple(motion.trajectory(point) for point in lift(x, d))
 
 
-def _rhino_curve(rhino: ModuleType, curve: NurbsCurve) -> Any:
+def _rhino_curve(rhino: ModuleType, curve: NurbsCurve, basis: np.ndarray) -> Any:
     n, p = curve.control_points.shape[0], curve.degree
     out = rhino.NurbsCurve(3, curve.rational, p + 1, n)
-    points = lift(curve.control_points, 3)
+    points = lift(curve.control_points, 3) @ basis.T
     weights = np.ones(n) if curve.weights is None else curve.weights
     for i, ((x, y, z), w) in enumerate(zip((points * weights[:, None]).tolist(), weights.tolist())):
         out.Points[i] = rhino.Point4d(x, y, z, w)  # homogeneous (w x, w y, w z, w)
@@ -79,11 +101,11 @@ def _rhino_curve(rhino: ModuleType, curve: NurbsCurve) -> Any:
     return out
 
 
-def _rhino_surface(rhino: ModuleType, surface: SweepSurface) -> Any:
+def _rhino_surface(rhino: ModuleType, surface: SweepSurface, basis: np.ndarray) -> Any:
     n_u, n_t, _ = surface.control_points.shape
     p, q = surface.degree_u, surface.degree_t
     out = rhino.NurbsSurface.Create(3, surface.rational, p + 1, q + 1, n_u, n_t)
-    points = lift(surface.control_points, 3)
+    points = lift(surface.control_points, 3) @ basis.T
     weights = np.ones((n_u, n_t)) if surface.weights is None else surface.weights
     homogeneous = (points * weights[..., None]).tolist()
     w = weights.tolist()
@@ -98,32 +120,55 @@ def _rhino_surface(rhino: ModuleType, surface: SweepSurface) -> Any:
     return out
 
 
+def _rhino_mesh(rhino: ModuleType, vertices: np.ndarray, triangles: np.ndarray, basis: np.ndarray) -> Any:
+    out = rhino.Mesh()
+    for x, y, z in (vertices @ basis.T).tolist():
+        out.Vertices.Add(x, y, z)
+    for a, b, c in triangles.tolist():
+        out.Faces.AddFace(a, b, c)
+    out.Normals.ComputeNormals()
+    return out
+
+
 def export_3dm(
     path: str | os.PathLike,
     *,
-    surface: SweepSurface | None = None,
+    surface: SweepSurface | Iterable[SweepSurface] | None = None,
     curves: Iterable[Any] = (),
+    meshes: Iterable[tuple[str, ArrayLike, ArrayLike]] = (),
+    up: str = "z",
+    units: str = "m",
     info: Info = None,
     inputs: Iterable[str | os.PathLike] = (),
 ) -> Path:
     """Write exact NURBS geometry as a Rhino / OpenNURBS ``.3dm`` file (needs ``affmotion[rhino]``).
 
-    The sweep surface becomes a ``NurbsSurface`` (u the profile's parameter,
+    Each sweep surface becomes a ``NurbsSurface`` (u the profile's parameter,
     v = t), each curve a ``NurbsCurve``: the same control points, weights
     and knots, so Rhino evaluates the very same geometry. OpenNURBS keeps
     n + degree − 1 knots, the full vector without its first and last entry.
-    Planar geometry is lifted to z = 0. The file is a version-7 archive.
+    Planar geometry is lifted to z = 0. The model's unit system is
+    ``units``; Rhino is Z-up, so Y-up input (``up="y"``) is turned by
+    :func:`change_of_basis` (exactly: the control points turn, the knots and
+    weights stay). The file is a version-7 archive.
 
     Parameters
     ----------
     path : path-like
         ``.3dm``.
-    surface : SweepSurface, optional
-        Named ``"sweep surface"``.
+    surface : SweepSurface or iterable of SweepSurface, optional
+        Named ``"sweep surface"`` (one) or ``"sweep surface k"`` (several).
     curves : iterable
         Each a scipy.interpolate.BSpline (points (n, d)), a NurbsCurve or a
         tuple ``(control_points, weights, knots, degree)`` — e.g. from
         :func:`trajectory_curves`; named ``"trajectory k"``.
+    meshes : iterable of (str, array-like (V, 3), array-like (F, 3))
+        Named triangle meshes, e.g. the object at instants.
+    up : {"z", "y"}, default "z"
+        The axis pointing up in the input.
+    units : str, default "m"
+        The input's length unit (:data:`~affmotion.export.UNITS`), written
+        as the model's unit system.
     info : mapping, optional
         Stored as JSON in the document user text ``"affmotion"`` and each
         object's user string ``"affmotion"``, and summarised in the file's
@@ -143,12 +188,17 @@ def export_3dm(
         dimensions.
     """
     check_suffix(path, RHINO_SUFFIXES, "NURBS geometry")
-    if surface is not None and not isinstance(surface, SweepSurface):
-        raise InputError(f"Expected `surface` to be a SweepSurface, got {type(surface).__name__}.")
+    surfaces = [] if surface is None else [surface] if isinstance(surface, SweepSurface) else list(surface)
+    for s in surfaces:
+        if not isinstance(s, SweepSurface):
+            raise InputError(f"Expected `surface` to be a SweepSurface or several, got {type(s).__name__}.")
     profiles = [as_profile(c) for c in curves]
-    if surface is None and not profiles:
-        raise InputError("Nothing to write: give a `surface`, `curves`, or both.")
-    dims = ([("surface", surface.dim)] if surface is not None else []) + [("curves", c.dim) for c in profiles]
+    solids = [(str(name), *check_mesh(v, f)) for name, v, f in meshes]
+    if not (surfaces or profiles or solids):
+        raise InputError("Nothing to write: give a `surface`, `curves` or `meshes`.")
+    basis = change_of_basis(check_up(up), "z")
+    units = check_units(units)
+    dims = [("surface", s.dim) for s in surfaces] + [("curves", c.dim) for c in profiles]
     for name, dim in dims:
         if dim > 3:
             raise InputError(f"Expected `{name}` in at most 3 dimensions for a .3dm file, got {dim}.")
@@ -160,6 +210,7 @@ def export_3dm(
     model.ApplicationDetails = "; ".join(comment_lines(info))
     model.ApplicationUrl = "https://pypi.org/project/affmotion/"
     model.Strings["affmotion"] = text
+    model.Settings.ModelUnitSystem = getattr(rhino.UnitSystem, _RHINO_UNITS[units])
 
     def attributes(name: str) -> Any:
         a = rhino.ObjectAttributes()
@@ -167,10 +218,13 @@ def export_3dm(
         a.SetUserString("affmotion", text)
         return a
 
-    if surface is not None:
-        model.Objects.AddSurface(_rhino_surface(rhino, surface), attributes("sweep surface"))
+    for k, s in enumerate(surfaces):
+        name = "sweep surface" if len(surfaces) == 1 else f"sweep surface {k}"
+        model.Objects.AddSurface(_rhino_surface(rhino, s, basis), attributes(name))
     for k, curve in enumerate(profiles):
-        model.Objects.AddCurve(_rhino_curve(rhino, curve), attributes(f"trajectory {k}"))
+        model.Objects.AddCurve(_rhino_curve(rhino, curve, basis), attributes(f"trajectory {k}"))
+    for name, v, f in solids:
+        model.Objects.AddMesh(_rhino_mesh(rhino, v, f, basis), attributes(name))
 
     def write(temporary: str) -> None:
         if not model.Write(temporary, _RHINO_VERSION):

@@ -2,16 +2,18 @@
 
 An ``Xform`` animated by the full affine matrix (``xformOp:transform``) or
 by the rigidified motion (``xformOp:translate`` and ``xformOp:orient``),
-with the object's ``Mesh`` under it; frame k is time code k. usd-core
-(``pxr``) is imported only when a stage is written.
+with the object's ``Mesh`` under it; beside it, unanimated, the exact sweep
+surfaces as ``NurbsPatch``\\ es and point trajectories as ``NurbsCurves``.
+The time code is the motion's parameter t itself. usd-core (``pxr``) is
+imported only when a stage is written.
 """
 
 from __future__ import annotations
 
 import importlib
 import json
-import math
 import os
+import warnings
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
@@ -23,11 +25,17 @@ from .._validation import check_motion
 from .._version import __version__
 from ..errors import InputError
 from ..io import write_atomic_with
+from ..sweep import NurbsCurve, SweepSurface, as_profile
 from ._common import (
+    UNITS,
     Info,
     check_mesh,
     check_suffix,
+    check_time_scale,
+    check_units,
+    check_up,
     comment_lines,
+    lift,
     metadata,
     quaternions,
     require,
@@ -48,7 +56,13 @@ def export_usd(
     *,
     fps: float = 24.0,
     rigid: bool = False,
-    meters_per_unit: float = 1.0,
+    time_scale: float = 1.0,
+    keyframe_times: ArrayLike | None = None,
+    up: str = "z",
+    units: str = "m",
+    surfaces: Iterable[SweepSurface] = (),
+    curves: Iterable[Any] = (),
+    meters_per_unit: float | None = None,
     info: Info = None,
     inputs: Iterable[str | os.PathLike] = (),
 ) -> Path:
@@ -56,29 +70,51 @@ def export_usd(
 
     ``/affmotion`` (the default prim) holds the ``Xform`` ``/affmotion/motion``
     and under it the ``Mesh`` ``object`` (the vertices as given, in the
-    object's frame). The Xform is animated at ``fps``: by default its
-    ``xformOp:transform`` holds the full affine matrix at every frame, as a
+    object's frame). The Xform is animated: by default its
+    ``xformOp:transform`` holds the full affine matrix at every sample, as a
     double ``matrix4d`` — transposed, because USD multiplies row vectors;
     with ``rigid=True`` the rigidified motion ``x ↦ v(t) + U(t) x``
     (:func:`affmotion.rigidify`) as ``xformOp:translate`` and
-    ``xformOp:orient`` (double3 and quatd). Frame k is time code k; the stage
-    has ``timeCodesPerSecond = framesPerSecond = fps``, start and end time
-    codes, up axis Z, ``metersPerUnit``, and says what made it in ``customLayerData["affmotion"]``
-    and its ``doc``.
+    ``xformOp:orient`` (double3 and quatd).
+
+    Beside the Xform, not animated: each sweep surface as the exact
+    ``NurbsPatch`` ``/affmotion/sweep_k`` (u the profile's parameter, v = t;
+    the same knots, weights and control points — as USD's float3 — with u
+    varying fastest in ``points``), and the curves as one ``NurbsCurves``
+    ``/affmotion/trajectories``.
+
+    Conventions: the time code is the motion's parameter t (samples at
+    :func:`animation_times`: a grid of ``fps`` per second and every keyframe
+    time exactly), with ``timeCodesPerSecond = 1 / time_scale``,
+    ``framesPerSecond = fps``, ``startTimeCode`` and ``endTimeCode`` the
+    ends of the domain. The stage keeps the input's axes and units and says
+    which: ``upAxis = up`` and ``metersPerUnit`` of ``units``. What made it is
+    in ``customLayerData["affmotion"]`` and the layer's ``doc``.
 
     Parameters
     ----------
     motion : object with the motion protocol
-        ``motion(t)``, ``domain`` (in seconds), ``dim`` (2 or 3; a planar
-        motion keeps z).
+        ``motion(t)``, ``domain``, ``dim`` (2 or 3; a planar motion keeps z).
     vertices : array-like, shape (V, 3) or (V, 2)
     triangles : array-like of int, shape (F, 3)
     path : path-like
         ``.usda`` (text), ``.usdc`` or ``.usd`` (binary crate).
     fps : float, default 24
+        Samples per second.
     rigid : bool, default False
-    meters_per_unit : float, default 1
-        The length of the motion's unit in metres (stage metadata).
+    time_scale : float, default 1
+        Seconds per unit of t.
+    keyframe_times : array-like, shape (K,), optional
+        Parameters sampled exactly (time codes of their own).
+    up : {"z", "y"}, default "z"
+        The axis pointing up in the input.
+    units : str, default "m"
+        The input's length unit, one of :data:`~affmotion.export.UNITS`.
+    surfaces : iterable of SweepSurface
+    curves : iterable
+        Each a scipy BSpline, NurbsCurve or tuple (see :func:`export_3dm`).
+    meters_per_unit : float, optional
+        Deprecated: give ``units``.
     info : mapping, optional
     inputs : iterable of path-like
 
@@ -91,42 +127,61 @@ def export_usd(
     ImportError
         Without usd-core; the message names ``pip install 'affmotion[usd]'``.
     InputError
-        For another suffix or bad shapes; with ``rigid=True`` where
+        For another suffix, bad shapes or options; with ``rigid=True`` where
         det A(t) <= 0 (no rotation is nearest), naming t.
     """
     check_suffix(path, USD_SUFFIXES, "a USD stage")
     check_motion(motion, dims=(2, 3))
     v, f = check_mesh(vertices, triangles)
-    if not (isinstance(meters_per_unit, (int, float)) and math.isfinite(meters_per_unit) and meters_per_unit > 0):
-        raise InputError(f"Expected a positive `meters_per_unit`, got {meters_per_unit!r}.")
-    frames, times, matrices = sample(motion, fps)
+    up, units, time_scale = check_up(up), check_units(units), check_time_scale(time_scale)
+    scale = UNITS[units]
+    if meters_per_unit is not None:
+        warnings.warn("export_usd(meters_per_unit=...) is deprecated: give units='m', 'mm', ….", DeprecationWarning, 2)
+        if not (isinstance(meters_per_unit, (int, float)) and np.isfinite(meters_per_unit) and meters_per_unit > 0):
+            raise InputError(f"Expected a positive `meters_per_unit`, got {meters_per_unit!r}.")
+        scale = float(meters_per_unit)
+    patches = [_check_surface(s) for s in surfaces]
+    profiles = [as_profile(c) for c in curves]
+    times, matrices = sample(motion, fps, time_scale, keyframe_times)
     if rigid:
         matrices = rigid_matrices(motion, times)
     Usd = require("pxr.Usd", "usd-core", "usd")
     UsdGeom = importlib.import_module("pxr.UsdGeom")
 
     stage = Usd.Stage.CreateInMemory()
-    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z)
-    UsdGeom.SetStageMetersPerUnit(stage, float(meters_per_unit))
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z if up == "z" else UsdGeom.Tokens.y)
+    UsdGeom.SetStageMetersPerUnit(stage, scale)
     root = UsdGeom.Xform.Define(stage, "/affmotion")
     stage.SetDefaultPrim(root.GetPrim())
-    _animate(UsdGeom.Xform.Define(stage, "/affmotion/motion"), frames, matrices, rigid)
+    _animate(UsdGeom.Xform.Define(stage, "/affmotion/motion"), times, matrices, rigid)
     _add_mesh(stage, v, f)
-    stage.SetTimeCodesPerSecond(float(fps))
+    for k, surface in enumerate(patches):
+        _add_patch(stage, f"/affmotion/sweep_{k}", surface)
+    if profiles:
+        _add_curves(stage, "/affmotion/trajectories", profiles)
+    stage.SetTimeCodesPerSecond(1.0 / time_scale)
     stage.SetFramesPerSecond(float(fps))
-    stage.SetStartTimeCode(0.0)
-    stage.SetEndTimeCode(float(frames[-1]))
+    stage.SetStartTimeCode(float(times[0]))
+    stage.SetEndTimeCode(float(times[-1]))
     layer = stage.GetRootLayer()
-    _describe(layer, times, rigid, info)
+    _describe(layer, times, rigid, time_scale, up, units, info)
     return write_atomic_with(path, lambda temporary: _usd_export(layer, temporary), inputs=inputs)
 
 
-def _animate(xform: Any, frames: np.ndarray, matrices: np.ndarray, rigid: bool) -> None:
-    """Time samples at frames (F,) of the full matrices (F, 4, 4), or of translate/orient where ``rigid``."""
+def _check_surface(surface: Any) -> SweepSurface:
+    if not isinstance(surface, SweepSurface):
+        raise InputError(f"Expected `surfaces` to hold SweepSurfaces, got {type(surface).__name__}.")
+    if surface.dim > 3:
+        raise InputError(f"Expected `surfaces` in at most 3 dimensions for USD, got {surface.dim}.")
+    return surface
+
+
+def _animate(xform: Any, times: np.ndarray, matrices: np.ndarray, rigid: bool) -> None:
+    """Time samples at time codes t (F,) of the full matrices (F, 4, 4), or of translate/orient where ``rigid``."""
     from pxr import Gf, Usd, UsdGeom
 
     precision = UsdGeom.XformOp.PrecisionDouble
-    codes = [Usd.TimeCode(float(k)) for k in frames]
+    codes = [Usd.TimeCode(float(t)) for t in times]
     if rigid:
         translate, orient = xform.AddTranslateOp(precision), xform.AddOrientOp(precision)
         quats = quaternions(matrices[:, :3, :3]).tolist()
@@ -137,6 +192,55 @@ def _animate(xform: Any, frames: np.ndarray, matrices: np.ndarray, rigid: bool) 
         transform = xform.AddTransformOp(precision)
         for code, m in zip(codes, np.swapaxes(matrices, 1, 2).tolist()):  # USD multiplies row vectors
             transform.Set(Gf.Matrix4d(m), code)
+
+
+def _add_patch(stage: Any, path: str, surface: SweepSurface) -> None:
+    """A ``NurbsPatch`` with the surface's knots, orders, ranges, control points (u fastest) and weights."""
+    from pxr import UsdGeom, Vt
+
+    n_u, n_t, _ = surface.control_points.shape
+    # USD lists the control points row by row of v, u varying fastest (as RenderMan's NuPatch).
+    points = np.swapaxes(lift(surface.control_points, 3), 0, 1).reshape(-1, 3)
+    patch = UsdGeom.NurbsPatch.Define(stage, path)
+    patch.CreateUVertexCountAttr(int(n_u))
+    patch.CreateVVertexCountAttr(int(n_t))
+    patch.CreateUOrderAttr(int(surface.degree_u + 1))
+    patch.CreateVOrderAttr(int(surface.degree_t + 1))
+    patch.CreateUKnotsAttr(Vt.DoubleArray.FromNumpy(np.asarray(surface.knots_u, dtype=float)))
+    patch.CreateVKnotsAttr(Vt.DoubleArray.FromNumpy(np.asarray(surface.knots_t, dtype=float)))
+    patch.CreateURangeAttr(surface.domain_u)
+    patch.CreateVRangeAttr(surface.domain_t)
+    patch.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(points.astype(np.float32)))
+    if surface.weights is not None:
+        patch.CreatePointWeightsAttr(Vt.DoubleArray.FromNumpy(np.ascontiguousarray(surface.weights.T).ravel()))
+    # Positive weights keep the surface in the convex hull of its control points: a valid extent.
+    patch.CreateExtentAttr(
+        Vt.Vec3fArray.FromNumpy(np.stack([points.min(axis=0), points.max(axis=0)]).astype(np.float32))
+    )
+    patch.CreateDoubleSidedAttr(True)
+
+
+def _add_curves(stage: Any, path: str, curves: list[NurbsCurve]) -> None:
+    """One ``NurbsCurves`` prim holding every curve: counts, orders, concatenated knots, ranges, points, weights."""
+    from pxr import Gf, UsdGeom, Vt
+
+    prim = UsdGeom.NurbsCurves.Define(stage, path)
+    points = np.concatenate([lift(c.control_points, 3) for c in curves])
+    prim.CreateCurveVertexCountsAttr(Vt.IntArray([int(c.control_points.shape[0]) for c in curves]))
+    prim.CreateOrderAttr(Vt.IntArray([c.degree + 1 for c in curves]))
+    prim.CreateKnotsAttr(Vt.DoubleArray.FromNumpy(np.concatenate([c.knots for c in curves])))
+    prim.CreateRangesAttr(Vt.Vec2dArray([Gf.Vec2d(*c.domain) for c in curves]))
+    prim.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(points.astype(np.float32)))
+    if any(c.rational for c in curves):
+        weights = np.concatenate(
+            [np.ones(c.control_points.shape[0]) if c.weights is None else c.weights for c in curves]
+        )
+        prim.CreatePointWeightsAttr(Vt.DoubleArray.FromNumpy(weights))
+    prim.CreateWidthsAttr(Vt.FloatArray([0.0]))
+    prim.SetWidthsInterpolation(UsdGeom.Tokens.constant)
+    prim.CreateExtentAttr(
+        Vt.Vec3fArray.FromNumpy(np.stack([points.min(axis=0), points.max(axis=0)]).astype(np.float32))
+    )
 
 
 def _add_mesh(stage: Any, vertices: np.ndarray, triangles: np.ndarray) -> None:
@@ -153,16 +257,18 @@ def _add_mesh(stage: Any, vertices: np.ndarray, triangles: np.ndarray) -> None:
     mesh.CreateDoubleSidedAttr(True)
 
 
-def _describe(layer: Any, times: np.ndarray, rigid: bool, info: Info) -> None:
+def _describe(layer: Any, times: np.ndarray, rigid: bool, time_scale: float, up: str, units: str, info: Info) -> None:
     """What made the stage: the layer's ``documentation`` and ``customLayerData["affmotion"]``."""
-    layer.documentation = (
-        "; ".join(comment_lines(info)) + f"; {'rigidified' if rigid else 'affine'} motion, time = a + frame / fps"
-    )
+    time = f"time code = t, the motion's parameter; seconds = {time_scale!r} · t"
+    layer.documentation = "; ".join(comment_lines(info)) + f"; {'rigidified' if rigid else 'affine'} motion; {time}"
     layer.customLayerData = {
         "affmotion": {
             "version": __version__,
             "motion": "rigidified" if rigid else "affine",
             "domain": f"[{float(times[0])!r}, {float(times[-1])!r}]",
+            "time": time,
+            "axes": f"{up.upper()}-up, as the input",
+            "units": units,
             "info": json.dumps(metadata(info)),
         }
     }
