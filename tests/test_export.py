@@ -757,3 +757,156 @@ def test_rigidifiable_says_whether_the_rigid_exports_can_sample() -> None:
             assert rigidifiable(motion, fps)
     with pytest.raises(ValueError, match="to be a motion"):
         rigidifiable(object())
+
+
+# --- issue 12: units, time, every curve, the exact sweep in USD ---------------------------
+
+
+@pytest.mark.parametrize("units", ["m", "mm", "in"])
+def test_every_exporter_writes_its_units(tmp_path: Path, units: str) -> None:
+    for module in ("rhino3dm", "pxr.Usd", "pygltflib"):
+        pytest.importorskip(module)
+    rhino3dm = pytest.importorskip("rhino3dm")
+    ex = examples.get("fig3")
+    motion = minimize_distortion(ex.keyframes, ex.objective, **ex.options).motion
+    model = rhino3dm.File3dm.Read(str(export_file(motion, ex.shape, tmp_path / "u.3dm", units=units)))
+    names = {"m": "Meters", "mm": "Millimeters", "in": "Inches"}
+    assert model.Settings.ModelUnitSystem == getattr(rhino3dm.UnitSystem, names[units])
+    _, UsdGeom, stage = open_usd(export_file(motion, ex.shape, tmp_path / "u.usda", units=units))
+    assert UsdGeom.GetStageMetersPerUnit(stage) == {"m": 1.0, "mm": 0.001, "in": 0.0254}[units]
+    gltf, accessor = read_gltf(export_file(motion, ex.shape, tmp_path / "u.glb", units=units))
+    vertices, _ = ex.shape.mesh()
+    scale = {"m": 1.0, "mm": 0.001, "in": 0.0254}[units]
+    np.testing.assert_allclose(
+        accessor(gltf.meshes[0].primitives[0].attributes.POSITION), scale * vertices @ Z_TO_Y[:3, :3].T, atol=1e-7
+    )
+    comments, _, _ = parse_obj(export_file(motion, ex.shape, tmp_path / "u.obj", units=units, nu=3, nt=3))
+    assert f"units: {units}" in comments
+
+
+def test_usd_time_codes_are_the_keyframe_times(tmp_path: Path) -> None:
+    # Keyframes at t = 10..13: time codes 10..13 (not 0..72), each keyframe time a sample of its own.
+    pytest.importorskip("pxr.Usd")
+    motion = random_motion(17, domain=(10.0, 13.0))
+    keys = np.array([10.0, 10.52773897, 11.61361732, 12.16806127, 13.0])
+    path = export_usd(motion, *cube(), tmp_path / "k.usda", fps=24, time_scale=0.5, keyframe_times=keys)
+    Usd, UsdGeom, stage = open_usd(path)
+    assert stage.GetStartTimeCode() == 10.0 and stage.GetEndTimeCode() == 13.0
+    assert stage.GetTimeCodesPerSecond() == 2.0 and stage.GetFramesPerSecond() == 24.0  # 0.5 s per unit of t
+    xform = UsdGeom.Xformable(stage.GetPrimAtPath("/affmotion/motion"))
+    samples = np.array(xform.GetOrderedXformOps()[0].GetAttr().GetTimeSamples())
+    np.testing.assert_array_equal(samples, animation_times(motion.domain, 24, 0.5, keys))
+    assert np.all(np.isin(keys, samples))
+    assert np.allclose(np.diff(samples[~np.isin(samples, keys)])[:3], 1 / 12)  # 12 samples per unit of t
+    for t in keys:
+        theirs = np.array(xform.ComputeLocalToWorldTransform(Usd.TimeCode(float(t)))).T
+        np.testing.assert_allclose(theirs, motion(t), rtol=0, atol=1e-13 * np.abs(motion(t)).max())
+
+
+def test_animation_times_hold_every_keyframe_time_exactly() -> None:
+    keys = [0.0, 0.52773897, 2.61361732, 2.6251, 3.16806127, 4.0]
+    times = animation_times((0.0, 4.0), 24, 1.0, keys)
+    assert np.all(np.isin(keys, times)) and np.all(np.diff(times) > 0)
+    grid = frame_times((0.0, 4.0), 24)[1]
+    assert set(times) - set(keys) <= set(grid) and len(times) >= len(grid)
+    assert np.min(np.diff(times)) > 1e-3 / 24
+    np.testing.assert_array_equal(animation_times((0.0, 4.0), 24), grid)  # without keyframes: the frame grid
+
+
+def test_sweeps_sweep_every_curve_of_the_object(tmp_path: Path) -> None:
+    rhino3dm = pytest.importorskip("rhino3dm")
+    ex = examples.get("fig3")  # eight ellipses: eight surfaces, not one
+    motion = minimize_distortion(ex.keyframes, ex.objective, **ex.options).motion
+    curves = ex.shape.curves()
+    assert len(curves) == 8
+    model = rhino3dm.File3dm.Read(str(export_file(motion, ex.shape, tmp_path / "r.3dm")))
+    objects = {o.Attributes.Name: o.Geometry for o in model.Objects}
+    rng = np.random.default_rng(18)
+    for k, curve in enumerate(curves):
+        srf = objects[f"sweep surface {k}"]
+        u, t = rng.uniform(*curve.domain, 20), rng.uniform(*motion.domain, 20)
+        theirs = np.array([[p.X, p.Y, p.Z] for p in (srf.PointAt(a, b) for a, b in zip(u, t))])
+        ours = np.array([motion.apply(curve(a)[None], [b])[0, 0] for a, b in zip(u, t)])  # v(t) + A(t) C(u)
+        np.testing.assert_allclose(theirs[:, :2], ours, atol=1e-12)
+    _, v, f = parse_obj(export_file(motion, ex.shape, tmp_path / "s.obj", nu=4, nt=3))
+    assert len(v) == 8 * 4 * 3 and len(f) == 8 * 2 * 3 * 2
+    cube_ex = examples.get("fig5")  # a mesh: the moving mesh, not a tube through the bounding box
+    cube_motion = minimize_distortion(cube_ex.keyframes, cube_ex.objective, **cube_ex.options).motion
+    model = rhino3dm.File3dm.Read(str(export_file(cube_motion, cube_ex.shape, tmp_path / "c.3dm", count=4)))
+    kinds = sorted({o.Attributes.Name.rsplit(" ", 1)[0].split(" at ")[0] for o in model.Objects})
+    assert kinds == ["object", "trajectory"]
+    meshes = [o.Geometry for o in model.Objects if o.Attributes.Name.startswith("object at")]
+    t = np.linspace(*cube_motion.domain, 4)
+    vertices, _ = cube_ex.shape.mesh()
+    for mesh, moved in zip(meshes, cube_motion.apply(vertices, t)):
+        theirs = np.array([[p.X, p.Y, p.Z] for p in mesh.Vertices])
+        np.testing.assert_allclose(theirs, moved, atol=1e-6)  # rhino3dm meshes keep float vertices
+    # A profile given explicitly is swept instead.
+    circle = NurbsCurve.circle(0.2, (0.0, 0.0, 0.5))
+    model = rhino3dm.File3dm.Read(str(export_file(cube_motion, cube_ex.shape, tmp_path / "p.3dm", profile=circle)))
+    assert "sweep surface" in {o.Attributes.Name for o in model.Objects}
+
+
+def test_3dm_y_up_input_is_turned_to_z_up(tmp_path: Path) -> None:
+    rhino3dm = pytest.importorskip("rhino3dm")
+    curve = NurbsCurve(np.array([[0.0, 1.0, 0.0], [0.0, 2.0, 0.0]]), None, [0, 0, 1, 1], 1)
+    model = rhino3dm.File3dm.Read(str(export_3dm(tmp_path / "y.3dm", curves=[curve], up="y")))
+    (obj,) = model.Objects
+    p = obj.Geometry.PointAt(1.0)
+    assert (p.X, p.Y, p.Z) == (0.0, 0.0, 2.0)  # up is up
+
+
+def de_boor_surface(knots_u, p, knots_v, q, homogeneous, u, v) -> np.ndarray:
+    """A tensor-product NURBS surface point, evaluated with scipy's BSpline (no affmotion code)."""
+    from scipy.interpolate import BSpline
+
+    n_u, n_v, c = homogeneous.shape
+    along_u = BSpline(knots_u, homogeneous.reshape(n_u, n_v * c), p)(u).reshape(n_v, c)
+    h = BSpline(knots_v, along_u, q)(v)
+    return h[:3] / h[3]
+
+
+def test_usd_holds_the_exact_sweeps_and_trajectories(tmp_path: Path) -> None:
+    pytest.importorskip("pxr.Usd")
+    from scipy.interpolate import BSpline
+
+    ex = examples.get("fig3")
+    result = minimize_distortion(ex.keyframes, ex.objective, **ex.options)
+    motion = result.motion
+    profile = NurbsCurve.circle(0.3, (0.1, 0.0))  # rational: weights read back too
+    path = export_file(motion, ex.shape, tmp_path / "x.usda", profile=[profile, ex.shape.curves()[0]])
+    _, UsdGeom, stage = open_usd(path)
+    rng = np.random.default_rng(19)
+    for k, curve in enumerate([profile, ex.shape.curves()[0]]):
+        surface = sweep(motion, curve)
+        patch = UsdGeom.NurbsPatch(stage.GetPrimAtPath(f"/affmotion/sweep_{k}"))
+        n_u, n_v = patch.GetUVertexCountAttr().Get(), patch.GetVVertexCountAttr().Get()
+        p, q = patch.GetUOrderAttr().Get() - 1, patch.GetVOrderAttr().Get() - 1
+        knots_u, knots_v = np.array(patch.GetUKnotsAttr().Get()), np.array(patch.GetVKnotsAttr().Get())
+        assert (p, q) == (surface.degree_u, surface.degree_t)
+        np.testing.assert_array_equal(knots_u, surface.knots_u)
+        np.testing.assert_array_equal(knots_v, surface.knots_t)
+        assert tuple(patch.GetVRangeAttr().Get()) == motion.domain
+        points = np.array(patch.GetPointsAttr().Get(), dtype=float).reshape(n_v, n_u, 3)  # u varies fastest
+        weights = patch.GetPointWeightsAttr().Get()
+        w = np.ones((n_v, n_u)) if weights is None else np.array(weights).reshape(n_v, n_u)
+        assert (weights is not None) == curve.rational
+        homogeneous = np.swapaxes(np.concatenate([points * w[..., None], w[..., None]], axis=-1), 0, 1)
+        u, t = rng.uniform(*surface.domain_u, 30), rng.uniform(*surface.domain_t, 30)
+        theirs = np.array([de_boor_surface(knots_u, p, knots_v, q, homogeneous, a, b) for a, b in zip(u, t)])
+        ours = surface(u, t)
+        np.testing.assert_allclose(theirs[:, :2], ours, rtol=0, atol=1e-6 * np.abs(ours).max())  # float3 points
+        assert np.all(theirs[:, 2] == 0)
+    trajectories = UsdGeom.NurbsCurves(stage.GetPrimAtPath("/affmotion/trajectories"))
+    counts = np.array(trajectories.GetCurveVertexCountsAttr().Get())
+    orders = np.array(trajectories.GetOrderAttr().Get())
+    knots = np.array(trajectories.GetKnotsAttr().Get())
+    points = np.array(trajectories.GetPointsAttr().Get(), dtype=float)
+    chosen = ex.shape.trajectory_points()
+    assert len(counts) == len(chosen)
+    t = np.linspace(*motion.domain, 11)
+    k0 = p0 = 0
+    for count, order, x in zip(counts, orders, chosen):
+        curve = BSpline(knots[k0 : k0 + count + order], points[p0 : p0 + count], order - 1)
+        np.testing.assert_allclose(curve(t)[:, :2], motion.apply(x[None], t)[:, 0], atol=1e-6)
+        k0, p0 = k0 + count + order, p0 + count
