@@ -124,7 +124,7 @@ def svd_factors(linear: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     >>> from affmotion.export import svd_factors
     >>> a = np.array([[[2.0, 1.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]]])
     >>> u, sigma, v = svd_factors(a)
-    >>> np.allclose(u[0] * sigma[0] @ v[0].T, a[0]), np.linalg.det(u[0]).round(12), (sigma < 0).sum()
+    >>> bool(np.allclose(u[0] * sigma[0] @ v[0].T, a[0])), float(np.linalg.det(u[0]).round(12)), int((sigma < 0).sum())
     (True, 1.0, 1)
     """
     a = np.asarray(linear, dtype=float)
