@@ -51,6 +51,11 @@ and translations are cumulative sums of Gaussian steps, stretches uniform in
    banded Cholesky does not depend on the values.
 5. Evaluation: frames per second of ``motion(t)`` for our optimised spline and
    the baselines.
+6. Cold start: wall seconds of fresh processes, imports included: ``affmotion
+   --help``, the fig5 pipeline (neither may load numba), and a random walk
+   large enough for the compiled kernels, with an empty numba cache (the
+   one-off compilation), then with that cache warm, and with the kernels off
+   (``AFFMOTION_KERNELS=numpy``).
 
 Targets: the issue's goals ("The optimiser on rough and large data"), each
 with its measured number and met / MISSED, or "n/a (quick)" / "not run" when
@@ -431,6 +436,49 @@ def evaluation(samples: int, repeats: int):
     return table(title, [(key, key) for key in records[0]], records), records
 
 
+# --- 6. cold start -----------------------------------------------------------------------
+
+_COLD = {
+    "affmotion --help": "from affmotion.cli import main\ntry:\n    main(['--help'])\nexcept SystemExit:\n    pass",
+    "fig5 pipeline": "from affmotion import examples, minimize_distortion\nminimize_distortion(examples.get('fig5').keyframes)",
+}
+
+
+def _random_walk_run(count: int) -> str:
+    return (
+        f"import sys; sys.path.insert(0, {str(Path(__file__).parent)!r})\n"
+        "from bench import random_walk\nfrom affmotion import minimize_distortion\n"
+        f"minimize_distortion(random_walk({count}), knots_per_interval=1)"
+    )
+
+
+def cold_start(count: int) -> tuple[str, list[dict]]:
+    """Wall seconds of fresh processes: imports, and numba's compilation (empty cache) or loading (warm cache)."""
+    import tempfile
+
+    def run(code: str, **env) -> tuple[float, bool]:
+        script = code + "\nimport sys\nprint('numba' in sys.modules)"
+        start = time.perf_counter()
+        done = subprocess.run(
+            [sys.executable, "-c", script], capture_output=True, text=True, check=True, env=os.environ | env
+        )
+        return time.perf_counter() - start, done.stdout.strip().endswith("True")
+
+    records = []
+    with tempfile.TemporaryDirectory() as cache:
+        cases = [
+            *((name, code, {}) for name, code in _COLD.items()),
+            (f"random walk M = {count}, empty numba cache", _random_walk_run(count), {"NUMBA_CACHE_DIR": cache}),
+            (f"random walk M = {count}, warm numba cache", _random_walk_run(count), {"NUMBA_CACHE_DIR": cache}),
+            (f"random walk M = {count}, NumPy only", _random_walk_run(count), {"AFFMOTION_KERNELS": "numpy"}),
+        ]
+        for name, code, env in cases:
+            seconds, numba = run(code, **env)
+            records.append({"process": name, "wall s": seconds, "numba loaded": numba})
+    title = "6. Cold start: fresh processes (Python start and imports included)"
+    return table(title, [(key, key) for key in records[0]], records), records
+
+
 # --- targets ------------------------------------------------------------------------------
 
 
@@ -509,6 +557,7 @@ def sections(quick: bool, repeats: int) -> list[tuple[str, object]]:
         ("peers", lambda: peers([4, 30] if quick else [4, 100, 1000], repeats, 5.0 if quick else 120.0)),
         ("floor", lambda: floor([20] if quick else [200, 2000, 10000], repeats)),
         ("evaluation", lambda: evaluation(10_000 if quick else 1_000_000, repeats)),
+        ("cold start", lambda: cold_start(200 if quick else 1000)),
     ]
 
 

@@ -8,7 +8,7 @@ from pathlib import Path
 
 SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "bench.py"
 
-TITLES = ("1. Paper-size cases", "2. Scaling", "3. Peers", "4. Floor", "5. Evaluation", "Targets")
+TITLES = ("1. Paper-size cases", "2. Scaling", "3. Peers", "4. Floor", "5. Evaluation", "6. Cold start", "Targets")
 KEYS = {
     "paper": {"example", "M", "total ms", "slowest Newton solve ms", "Newton its"},
     "scaling": {
@@ -26,6 +26,7 @@ KEYS = {
     "peers": {"generator", "M", "unknowns", "ours ms", "our its", "peers", "fastest peer", "speed-up"},
     "floor": {"generator", "M", "unknowns", "half band", "Newton it ms", "cholesky+solve ms", "ratio"},
     "evaluation": {"method", "frames / s", "µs / frame", "ours / this"},
+    "cold start": {"process", "wall s", "numba loaded"},
     "targets": {"target", "measured", "goal", "status"},
 }
 PEERS = {"L-BFGS-B", "trust-krylov", "Newton-CG", "trust-constr"}

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
@@ -41,6 +41,9 @@ def random_walk(count: int, seed: int = 0) -> Keyframes:
 
 @settings(max_examples=15, deadline=None)
 @given(exponent=st.floats(-100, 100))
+@example(exponent=74.59375)  # the value is above 1e300, its bound below
+@example(exponent=77.5)
+@example(exponent=-76.0)
 def test_results_are_covariant_under_scaling(exponent):
     s = 10.0**exponent
     keys = FIG3.keyframes.resolved()
@@ -49,13 +52,16 @@ def test_results_are_covariant_under_scaling(exponent):
     assert result.converged
     assert result.ratio == pytest.approx(BASE.ratio, rel=1e-9)
     np.testing.assert_allclose(result.motion.coefficients / s, BASE.motion.coefficients, rtol=0, atol=1e-9)
-    with np.errstate(over="ignore", under="ignore"):
-        expected = float(BASE.value * np.float64(s) ** 4)
-    if 1e-300 < expected < 1e300:  # s⁴ R* fits a float
-        assert result.value == pytest.approx(expected, rel=1e-9)
-        assert result.lower_bound == pytest.approx(BASE.lower_bound * s**4, rel=1e-9)
-    elif expected >= 1e300 or expected == 0:
-        assert result.value >= result.lower_bound >= min(expected, 1e300) or result.value == result.lower_bound == 0
+    assert result.value >= result.lower_bound
+    for got, base in ((result.value, BASE.value), (result.lower_bound, BASE.lower_bound)):
+        with np.errstate(over="ignore", under="ignore"):
+            expected = float(base * np.float64(s) ** 4)
+        if 1e-300 < expected < np.inf:  # s⁴ R* is a normal float: to 1e-9
+            assert got == pytest.approx(expected, rel=1e-9)
+        elif expected == np.inf:
+            assert got >= 1e300
+        else:  # subnormal or zero
+            assert 0.0 <= got <= 1e-290
 
 
 @pytest.mark.parametrize("offset", [10.0, 1e6, 1e15])
