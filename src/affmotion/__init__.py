@@ -15,9 +15,9 @@ from .interpolation import interpolate
 from .keyframes import Keyframes
 from .motion import AffineSplineMotion, Motion
 from .objectives import Objective
-from .optimization import OptimizationResult, optimize
+from .optimization import Iteration, OptimizationResult, optimize
 from .parameterization import parameterize
-from .pipeline import DistortionResult, Stage, minimize_distortion
+from .pipeline import DistortionResult, NewtonProgress, Stage, minimize_distortion
 from .problem import ReducedProblem
 from .rigid import rigidify
 from .rigidity import Rigidity, rigidity_lower_bound
@@ -33,8 +33,10 @@ __all__ = [
     "Energy",
     "FileFormatError",
     "InputError",
+    "Iteration",
     "Keyframes",
     "Motion",
+    "NewtonProgress",
     "NurbsCurve",
     "Objective",
     "OptimizationResult",

@@ -27,6 +27,7 @@ References
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -44,7 +45,7 @@ from .motion import AffineSplineMotion
 from .objectives import Objective
 from .problem import ReducedProblem
 
-__all__ = ["OptimizationResult", "optimize"]
+__all__ = ["Iteration", "OptimizationResult", "optimize"]
 
 
 @dataclass(frozen=True)
@@ -86,6 +87,27 @@ class OptimizationResult:
     gradient_history: tuple[float, ...] = field(repr=False)
 
 
+class Iteration(NamedTuple):
+    """Where a Newton iteration stands, as :func:`optimize` reports it to its ``callback``.
+
+    Attributes
+    ----------
+    iteration : int
+        Newton steps taken so far: 0 for the start.
+    max_iter : int
+        The budget of steps.
+    value : float
+        The objective now.
+    gradient_norm : float
+        Norm of the reduced gradient now.
+    """
+
+    iteration: int
+    max_iter: int
+    value: float
+    gradient_norm: float
+
+
 def optimize(
     motion: AffineSplineMotion,
     keyframes: Keyframes,
@@ -95,6 +117,7 @@ def optimize(
     max_iter: int = 50,
     tol: float = 1e-10,
     damping: float = 1.0,
+    callback: Callable[[Iteration], None] | None = None,
 ) -> OptimizationResult:
     """Minimise an objective over the motions that interpolate the keyframes.
 
@@ -120,6 +143,10 @@ def optimize(
         initial value, or when the Newton decrement reaches rounding level.
     damping : float, default 1.0
         The paper's λ in (0, 1]: the first step length tried by the line search.
+    callback : callable, optional
+        Called with an :class:`Iteration` at the start and after every Newton
+        step (progress displays); it costs nothing the iteration does not
+        compute anyway.
 
     Returns
     -------
@@ -153,7 +180,7 @@ def optimize(
         raise InputError(f"Expected `keyframes` to be Keyframes, got {type(keyframes).__name__}.")
     problem = ReducedProblem(motion, keyframes.resolved(times), objective)
     with threadpool_limits(limits=1, user_api="blas"):
-        return _newton(problem, max_iter, tol, damping)
+        return _newton(problem, max_iter, tol, damping, callback)
 
 
 def _polyval(c: np.ndarray, alpha):
@@ -286,7 +313,9 @@ class _Damping:
         self.mu[self.mu < self.OFF] = 0.0
 
 
-def _newton(problem: ReducedProblem, max_iter: int, tol: float, damping: float) -> OptimizationResult:
+def _newton(
+    problem: ReducedProblem, max_iter: int, tol: float, damping: float, callback: Callable[[Iteration], None] | None
+) -> OptimizationResult:
     x = problem.x0.copy()
     evaluation = problem.evaluate(x, gauss_newton=_GAUSS_NEWTON > 0)
     history = [evaluation.value]
@@ -296,6 +325,8 @@ def _newton(problem: ReducedProblem, max_iter: int, tol: float, damping: float) 
     while True:
         gradient = evaluation.gradient
         grad_history.append(float(np.linalg.norm(gradient)))
+        if callback is not None:
+            callback(Iteration(iterations, max_iter, history[-1], grad_history[-1]))
         gauss_newton = iterations < _GAUSS_NEWTON
         stop = _stopping_rule(problem, x, gradient, grad_history, history, tol, gauss_newton)
         if stop is not None:

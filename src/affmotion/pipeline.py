@@ -30,11 +30,11 @@ from .keyframes import Keyframes
 from .motion import AffineSplineMotion
 from .normalization import Normalization
 from .objectives import Objective
-from .optimization import optimize
+from .optimization import Iteration, optimize
 from .problem import MAX_DEGREE
 from .rigidity import Rigidity
 
-__all__ = ["INSERTIONS", "REFINEMENTS", "DistortionResult", "Stage", "minimize_distortion"]
+__all__ = ["INSERTIONS", "REFINEMENTS", "DistortionResult", "NewtonProgress", "Stage", "minimize_distortion"]
 
 REFINEMENTS = ("uniform", "adaptive", "maximum", "none")
 INSERTIONS = ("all", "one")
@@ -65,6 +65,9 @@ class Stage:
         value / lower_bound, computed where neither over- nor underflows (see
         :mod:`affmotion.normalization`): 1 is optimal, ``inf`` when the bound is
         0 and the value is not.
+    message : str
+        Why the Newton iteration stopped (:attr:`OptimizationResult.message`);
+        empty for the start.
     """
 
     action: str
@@ -76,6 +79,41 @@ class Stage:
     converged: bool
     seconds: float
     ratio: float = float("nan")
+    message: str = ""
+
+
+@dataclass(frozen=True)
+class NewtonProgress:
+    """Where :func:`minimize_distortion` stands inside a stage's Newton iteration (progress displays).
+
+    Attributes
+    ----------
+    stage : int
+        The number of the stage running, from 1 (the start is stage 1, so
+        the first Newton stage is 2).
+    action : str
+        What the stage does, as :attr:`Stage.action`.
+    iteration : int
+        Newton steps of this stage so far: 0 at its start.
+    max_iter : int
+        The stage's budget of steps.
+    value : float
+        The stage's objective now.
+    gradient_norm : float
+        Norm of the reduced gradient now, in the problem's own units
+        (:mod:`affmotion.normalization`).
+    run : str
+        ``"uniform"`` for the uniform comparison run of ``refine="adaptive"``,
+        else empty.
+    """
+
+    stage: int
+    action: str
+    iteration: int
+    max_iter: int
+    value: float
+    gradient_norm: float
+    run: str = ""
 
 
 @dataclass(frozen=True)
@@ -229,6 +267,7 @@ def minimize_distortion(
     target_ratio: float | None = None,
     max_knots: int | None = None,
     callback: Callable[[Stage], None] | None = None,
+    on_iteration: Callable[[NewtonProgress], None] | None = None,
 ) -> DistortionResult:
     """Interpolate keyframes by a low-distortion affine spline motion.
 
@@ -294,6 +333,9 @@ def minimize_distortion(
     callback : callable, optional
         Called with each :class:`Stage` when it ends (progress reports); with
         ``"adaptive"``, those of the adaptive run.
+    on_iteration : callable, optional
+        Called with a :class:`NewtonProgress` at the start of every Newton
+        stage and after each of its steps (with ``"adaptive"``, of both runs).
 
     Returns
     -------
@@ -327,12 +369,13 @@ def minimize_distortion(
         damping=damping,
         target_ratio=target_ratio,
         max_knots=max_knots,
+        on_iteration=on_iteration,
     )
     if refine == "adaptive" and knots_per_interval and isinstance(keyframes, Keyframes) and len(keyframes) > 2:
         # Both placements, the better kept (the uniform one without progress reports); the
         # keyframe parameters are worked out once for both.
         keyframes, options["times"] = keyframes.resolved(times), None
-        uniform = _minimize(keyframes, objective, refine="uniform", callback=None, **options)
+        uniform = _minimize(keyframes, objective, refine="uniform", callback=None, run="uniform", **options)
         adaptive = _minimize(keyframes, objective, refine="adaptive", callback=callback, **options)
         return adaptive if adaptive.value < uniform.value else uniform
     return _minimize(keyframes, objective, refine=refine, callback=callback, **options)
@@ -358,6 +401,8 @@ def _minimize(
     target_ratio,
     max_knots,
     callback,
+    on_iteration,
+    run="",
 ) -> DistortionResult:
     """:func:`minimize_distortion` with one knot placement."""
     degree = check_positive_int(degree, "degree", minimum=1)
@@ -366,6 +411,7 @@ def _minimize(
     rounds = check_positive_int(knots_per_interval, "knots_per_interval") if refine != "none" else 0
     target, budget = _target(target_ratio, max_knots, len(keyframes))
     runner = _Stages(keys, objective, callback, dict(max_iter=max_iter, tol=tol, damping=damping))
+    runner.on_iteration, runner.run_name = on_iteration, run
     work = runner.keyframes  # in the problem's own units; every motion below is too
     started = time.perf_counter()
     if len(work) == 2:
@@ -445,6 +491,8 @@ class _Stages:
         self.callback = callback
         self.options = options
         self.stages: list[Stage] = []
+        self.on_iteration: Callable[[NewtonProgress], None] | None = None
+        self.run_name = ""
         self._goals: dict[int, tuple[Objective, Objective, float, float]] = {}
 
     def normalized(self, goal: Objective) -> tuple[Objective, float, float]:
@@ -465,7 +513,7 @@ class _Stages:
         _, log_factor, bound = self.normalized(goal)
         return _scaled(bound, log_factor), bound
 
-    def _record(self, action, motion, goal, value, iterations, converged, started) -> None:
+    def _record(self, action, motion, goal, value, iterations, converged, started, message="") -> None:
         (bound, scaled_bound), log_factor = self.bound(goal), self.normalized(goal)[1]
         seconds = time.perf_counter() - started
         ratio = value / scaled_bound if scaled_bound > 0 else (1.0 if value == 0 else float("inf"))
@@ -479,6 +527,7 @@ class _Stages:
             converged,
             seconds,
             ratio,
+            message,
         )
         self.stages.append(stage)
         if self.callback is not None:
@@ -490,10 +539,25 @@ class _Stages:
 
     def run(self, motion: AffineSplineMotion, action: str, goal: Objective) -> AffineSplineMotion:
         started = time.perf_counter()
-        scaled = self.normalized(goal)[0]
-        result = optimize(motion, self.keyframes, scaled, **self.options)
-        self._record(action, result.motion, goal, result.value, result.iterations, result.converged, started)
+        scaled, log_factor, _ = self.normalized(goal)
+        report = None
+        if self.on_iteration is not None:
+            report = self._reporter(action, log_factor)
+        result = optimize(motion, self.keyframes, scaled, callback=report, **self.options)
+        self._record(
+            action, result.motion, goal, result.value, result.iterations, result.converged, started, result.message
+        )
         return result.motion
+
+    def _reporter(self, action: str, log_factor: float) -> Callable[[Iteration], None]:
+        """The optimizer's callback: each step as a NewtonProgress, the value in the user's units."""
+        stage, notify, run = len(self.stages) + 1, self.on_iteration, self.run_name
+
+        def report(step: Iteration) -> None:
+            value = _scaled(step.value, log_factor)
+            notify(NewtonProgress(stage, action, step.iteration, step.max_iter, value, step.gradient_norm, run))
+
+        return report
 
 
 def _scaled(value: float, log_factor: float) -> float:

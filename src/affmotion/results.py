@@ -119,6 +119,7 @@ def motion_info(result: DistortionResult, options: dict[str, Any]) -> dict[str, 
                 converged=s.converged,
                 seconds=s.seconds,
                 ratio=_finite(s.ratio),
+                message=s.message,
             )
             for s in result.stages
         ],
