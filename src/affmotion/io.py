@@ -19,7 +19,14 @@ JSON (``.json``), documented in the README::
 
 Times are given for every keyframe or for none. NumPy files hold homogeneous
 matrices: ``.npy`` an array (M, d+1, d+1); ``.npz`` the arrays ``matrices``
-(M, d+1, d+1) and optionally ``times`` (M,).
+(M, d+1, d+1) and optionally ``times`` (M,). CSV files (``.csv``, such as
+``affmotion sample`` writes) have a header row and one row per keyframe:
+optionally ``t`` (the time) and ``frame`` (ignored), and the matrix entries
+``m00, m01, …`` — all (d+1)² of them, or the first d rows. NumPy and CSV files
+cannot hold test vectors, weights, test points, masses or a shape (and
+``.npy`` no times): :func:`save_keyframes` refuses to drop them unless told to.
+:func:`read_scene` reads the same formats from bytes (standard input),
+telling them apart by their first bytes.
 
 Motion files
 ------------
@@ -45,6 +52,10 @@ number, got '1' (a string).``
 
 Every writer goes through :func:`write_atomic_with`: a temporary file in the
 same folder, then a rename, and never onto a file the user named as input.
+The temporary's name carries the writing process's id
+(``.out.json.affmotion-4242-k3j2h1ab.tmp.json``), so that a later write into
+the folder recognises and removes those of processes that died (killed
+mid-write) while it leaves those of running ones alone.
 """
 
 from __future__ import annotations
@@ -55,6 +66,7 @@ import io as _io
 import json
 import math
 import os
+import re
 import tempfile
 import zipfile
 import zlib
@@ -88,6 +100,7 @@ __all__ = [
     "VERSION",
     "Scene",
     "check_not_input",
+    "dropped_by",
     "frame_times",
     "keyframes_to_json",
     "load_keyframes",
@@ -96,6 +109,9 @@ __all__ = [
     "load_motion_with_info",
     "load_scene",
     "motion_to_json",
+    "read_motion_with_info",
+    "read_scene",
+    "remove_stale_temporaries",
     "samples_to_text",
     "save_keyframes",
     "save_motion",
@@ -169,9 +185,12 @@ def write_atomic_with(
     folder = target.parent
     if not folder.is_dir():
         raise FileNotFoundError(f"Cannot write {str(target)!r}: the folder {str(folder)!r} does not exist.")
-    handle, temporary = tempfile.mkstemp(dir=folder, prefix=f".{target.stem}.", suffix=f".tmp{target.suffix.lower()}")
-    os.close(handle)
+    remove_stale_temporaries(folder)
+    handle, temporary = tempfile.mkstemp(
+        dir=folder, prefix=f".{target.name}.{_TEMPORARY_MARK}-{os.getpid()}-", suffix=f".tmp{target.suffix.lower()}"
+    )
     try:
+        os.close(handle)
         write(temporary)
         if target.exists():
             mode = target.stat().st_mode & 0o777
@@ -186,6 +205,55 @@ def write_atomic_with(
             os.unlink(temporary)
         raise
     return target
+
+
+# What marks a temporary of write_atomic_with: ".{name}.affmotion-{pid}-{8 random}.tmp{suffix}".
+_TEMPORARY_MARK = "affmotion"
+_TEMPORARY = re.compile(rf"\..+\.{_TEMPORARY_MARK}-(?P<pid>[0-9]+)-[a-z0-9_]{{8}}\.tmp(\.[^.]*)?")
+
+
+def _process_alive(pid: int) -> bool:
+    """Whether a process of this id runs (on this machine); True when unsure, so nothing live is removed."""
+    if pid <= 0:
+        return True
+    try:
+        os.kill(pid, 0)  # signal 0: only asks whether the process exists
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OSError, OverflowError):
+        return True  # it exists under another user, or the question cannot be asked
+    return True
+
+
+def remove_stale_temporaries(folder: str | os.PathLike) -> list[Path]:
+    """Remove the temporaries that writers of processes no longer running left in ``folder``.
+
+    :func:`write_atomic_with` removes its temporary on every failure it sees,
+    but a process killed outright (SIGKILL, a power cut) cannot; its
+    temporary's name carries its process id, by which a later write
+    recognises it. Temporaries of running processes — a concurrent write —
+    are left alone, and so is every file not named like a temporary.
+
+    Parameters
+    ----------
+    folder : path-like
+
+    Returns
+    -------
+    list of Path
+        The files removed.
+    """
+    removed = []
+    with contextlib.suppress(OSError), os.scandir(folder) as entries:
+        for entry in entries:
+            match = _TEMPORARY.fullmatch(entry.name)
+            if match is None or _process_alive(int(match["pid"])):
+                continue
+            with contextlib.suppress(OSError):  # gone already, or not ours to remove
+                if entry.is_file(follow_symlinks=False):
+                    os.unlink(entry.path)
+                    removed.append(Path(entry.path))
+    return removed
 
 
 def write_atomic(path: str | os.PathLike, data: str | bytes, *, inputs: Iterable[str | os.PathLike] = ()) -> Path:
@@ -255,7 +323,11 @@ def keyframes_to_json(scene: Scene | Keyframes) -> str:
 
 
 def save_keyframes(
-    scene: Scene | Keyframes, path: str | os.PathLike, *, inputs: Iterable[str | os.PathLike] = ()
+    scene: Scene | Keyframes,
+    path: str | os.PathLike,
+    *,
+    inputs: Iterable[str | os.PathLike] = (),
+    force: bool = False,
 ) -> Path:
     """Write keyframes (with a scene's extras) as a JSON keyframe file, or as .npy / .npz.
 
@@ -266,16 +338,31 @@ def save_keyframes(
         ``.json``, ``.npy`` or ``.npz``.
     inputs : iterable of path-like
         Files that must not be overwritten.
+    force : bool, default False
+        Write a NumPy file even where it cannot hold what ``scene`` says
+        (:func:`dropped_by`), dropping that.
 
     Returns
     -------
     Path
+
+    Raises
+    ------
+    InputError
+        For another suffix, or a NumPy file that would drop the times, test
+        vectors, weights, test points, masses or shape, without ``force``.
     """
     target = Path(path)
     keys = scene.keyframes if isinstance(scene, Scene) else scene
     suffix = target.suffix.lower()
     if suffix == ".json":
         return write_atomic(target, keyframes_to_json(scene), inputs=inputs)
+    lost = dropped_by(scene, suffix)
+    if lost and not force:
+        raise InputError(
+            f"Refusing to write {target}: a {suffix} file cannot hold the {', '.join(lost)}; "
+            "write .json to keep them, or force the write to drop them."
+        )
     buffer = _io.BytesIO()
     if suffix == ".npy":
         np.save(buffer, keys.matrices)
@@ -289,6 +376,32 @@ def save_keyframes(
             f"Cannot write keyframes as {target.suffix or 'a file without suffix'}: use .json, .npy or .npz."
         )
     return write_atomic(target, buffer.getvalue(), inputs=inputs)
+
+
+def dropped_by(scene: Scene | Keyframes, suffix: str) -> list[str]:
+    """What of ``scene`` a keyframe file of this suffix cannot hold, in words (empty for ``.json``).
+
+    Parameters
+    ----------
+    scene : Scene or Keyframes
+    suffix : str
+        ``".json"``, ``".npy"``, ``".npz"`` or ``".csv"``.
+
+    Returns
+    -------
+    list of str
+        E.g. ``["times", "test vectors"]``.
+    """
+    suffix = suffix.lower()
+    if suffix == ".json":
+        return []
+    if isinstance(scene, Keyframes):
+        scene = Scene(scene)
+    lost = ["times"] if suffix == ".npy" and scene.keyframes.times is not None else []
+    for name in ("test_vectors", "weights", "test_points", "masses", "shape"):
+        if getattr(scene, name) is not None:
+            lost.append(name.replace("_", " "))
+    return lost
 
 
 def motion_to_json(
@@ -490,12 +603,25 @@ def _nesting(data: Any) -> int:
 def _read_json(source: Path) -> tuple[dict[str, Any], Where]:
     """The top-level object of a JSON file, and where it is (for messages)."""
     where = Where.file(source)
+    return _parse_json(_read_text(source, where), where), where
+
+
+def _read_text(source: Path, where: Where) -> str:
     try:
-        text = source.read_text(encoding="utf-8")
+        return _decoded(source.read_bytes(), where)
     except FileNotFoundError:
         raise where.problem("no such file") from None
+
+
+def _decoded(data: bytes, where: Where) -> str:
+    try:
+        return data.decode("utf-8")
     except UnicodeDecodeError:
         raise where.problem("not a text (UTF-8) file") from None
+
+
+def _parse_json(text: str, where: Where) -> dict[str, Any]:
+    """The top-level object of a JSON text."""
     too_deep = f"nested too deeply (more than {_MAX_NESTING} levels of arrays and objects)"
     try:
         data = json.loads(text, parse_constant=float, parse_int=_parse_int, object_pairs_hook=_unique_fields)
@@ -508,7 +634,7 @@ def _read_json(source: Path) -> tuple[dict[str, Any], Where]:
     if _nesting(data) > _MAX_NESTING:
         raise where.problem(too_deep)
     check_mapping(data, where, expected="a JSON object at the top")
-    return data, where
+    return data
 
 
 def _required(data: Mapping[str, Any], where: Where, key: str, expected: str) -> Any:
@@ -560,14 +686,126 @@ def load_scene(path: str | os.PathLike, *, allow_unknown_fields: bool = False) -
     """
     source = Path(path)
     suffix = source.suffix.lower()
+    where = Where.file(source)
     if suffix in (".npy", ".npz"):
-        return Scene(_load_numpy(source, allow_unknown_fields))
+        return Scene(_load_numpy(source, where, allow_unknown_fields))
+    if suffix == ".csv":
+        return Scene(_keyframes_from_csv(_read_text(source, where), where, allow_unknown_fields))
     if suffix != ".json":
-        raise FileFormatError(f"{source}: unknown keyframe file type {source.suffix!r}; expected .json, .npy or .npz")
-    data, where = _read_json(source)
-    d = _check_header(data, where, KEYFRAME_FORMAT, _KEYFRAME_FILE_FIELDS, allow_unknown_fields)
-    keys = _read_keyframes(data, where, d, allow_unknown_fields)
-    return Scene(keys, **_read_extras(data, where, d, allow_unknown_fields))
+        raise FileFormatError(
+            f"{source}: unknown keyframe file type {source.suffix!r}; expected .json, .npy, .npz or .csv"
+        )
+    return _scene_from_json(_parse_json(_read_text(source, where), where), where, allow_unknown_fields)
+
+
+def read_scene(data: bytes, name: str = "<stdin>", *, allow_unknown_fields: bool = False) -> Scene:
+    """Read a keyframe file's contents (standard input, say), its format told by its first bytes.
+
+    ``.npy`` and ``.npz`` by their signatures, JSON by a ``{`` first, CSV
+    otherwise; then as :func:`load_scene`.
+
+    Parameters
+    ----------
+    data : bytes
+    name : str, default "<stdin>"
+        Where the bytes came from, for messages.
+    allow_unknown_fields : bool, default False
+
+    Returns
+    -------
+    Scene
+
+    Raises
+    ------
+    FileFormatError
+        As :func:`load_scene`, naming ``name``.
+    """
+    where = Where.file(name)
+    if data.startswith(_NPY_SIGNATURE) or data[:4] in _ZIP_SIGNATURES:
+        return Scene(_load_numpy(data, where, allow_unknown_fields))
+    if not data.strip():
+        raise where.problem("empty: expected a keyframe file (JSON, CSV, .npy or .npz)")
+    text = _decoded(data, where)
+    if text.lstrip("\ufeff \t\r\n").startswith("{"):
+        return _scene_from_json(_parse_json(text, where), where, allow_unknown_fields)
+    return Scene(_keyframes_from_csv(text, where, allow_unknown_fields))
+
+
+def _scene_from_json(data: dict[str, Any], where: Where, allow_unknown: bool) -> Scene:
+    d = _check_header(data, where, KEYFRAME_FORMAT, _KEYFRAME_FILE_FIELDS, allow_unknown)
+    keys = _read_keyframes(data, where, d, allow_unknown)
+    return Scene(keys, **_read_extras(data, where, d, allow_unknown))
+
+
+_CSV_ENTRY = re.compile(r"m([0-9])([0-9])")
+_CSV_NUMBER = re.compile(r"[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?")
+_CSV_OTHER_COLUMNS = ("frame", "t")
+
+
+def _keyframes_from_csv(text: str, where: Where, allow_unknown: bool) -> Keyframes:
+    """Keyframes from CSV: a header, then per keyframe ``t`` (optional) and the matrix entries ``mRC``.
+
+    The entries are all (d+1)² of the homogeneous matrix or its first d rows;
+    ``frame`` (as ``affmotion sample`` writes it) is ignored.
+    """
+    reader = csv.reader(_io.StringIO(text.removeprefix("\ufeff")))
+    try:
+        rows = [(reader.line_num, row) for row in reader if any(cell.strip() for cell in row)]
+    except csv.Error as error:
+        raise where.problem(f"not valid CSV: {error} (line {reader.line_num})") from None
+    if not rows:
+        raise where.problem("empty: expected a header row (t, m00, m01, …) and a row per keyframe")
+    header = [cell.strip() for cell in rows[0][1]]
+    if len(set(header)) != len(header):
+        twice = next(name for i, name in enumerate(header) if name in header[:i])
+        raise where.problem(f'the column "{twice}" appears twice')
+    entries = {(int(m[1]), int(m[2])): j for j, m in enumerate(map(_CSV_ENTRY.fullmatch, header)) if m}
+    if not entries:
+        raise where.problem(f"no matrix columns (m00, m01, …) in the header {','.join(header)!r}")
+    size = max(max(key) for key in entries) + 1
+    grid = [f"m{r}{c}" for r in range(size) for c in range(size)]
+    check_mapping(
+        dict.fromkeys(name for name in header if name not in grid),
+        where,
+        fields=_CSV_OTHER_COLUMNS,
+        allow_unknown=allow_unknown,
+        what="column",
+    )
+    missing = [f"m{r}{c}" for r in range(size - 1) for c in range(size) if (r, c) not in entries]
+    if missing or size < 2:
+        raise where.problem(
+            f"the matrix columns are incomplete: missing {', '.join(missing) or 'm01'} "
+            f"(expected m00 … m{size - 2}{size - 1}, the last row optional)"
+        )
+    last_row = [entries.get((size - 1, c)) for c in range(size)]
+    if any(j is None for j in last_row) and any(j is not None for j in last_row):
+        given = [f"m{size - 1}{c}" for c, j in enumerate(last_row) if j is not None]
+        raise where.problem(f"give the whole last matrix row or none of it, got only {', '.join(given)}")
+    time_column = header.index("t") if "t" in header else None
+    matrices = np.zeros((len(rows) - 1, size, size))
+    matrices[:, size - 1, size - 1] = 1.0  # the last row [0, …, 0, 1] where the file leaves it out
+    times = np.zeros(len(rows) - 1)
+    for i, (line, row) in enumerate(rows[1:]):
+        if len(row) != len(header):
+            raise Where(f"line {line}", where.source, "field").error(f"{len(header)} columns", str(len(row)))
+        for (r, c), j in entries.items():
+            matrices[i, r, c] = _csv_number(row[j], where, line, header[j])
+        if time_column is not None:
+            times[i] = _csv_number(row[time_column], where, line, "t")
+    try:
+        return Keyframes(matrices, times=times if time_column is not None else None)
+    except ValueError as error:
+        raise where.problem(str(error)) from None
+
+
+def _csv_number(cell: str, where: Where, line: int, column: str) -> float:
+    text = cell.strip()
+    if not _CSV_NUMBER.fullmatch(text):
+        raise Where(f"line {line}, column {column}", where.source, "field").error("a real number", repr(cell))
+    value = float(text)
+    if not math.isfinite(value):  # digits beyond a float's range
+        raise Where(f"line {line}, column {column}", where.source, "field").error("a real number", repr(cell))
+    return value
 
 
 def _read_keyframes(data: Mapping[str, Any], where: Where, d: int, allow_unknown: bool) -> Keyframes:
@@ -645,8 +883,7 @@ def _read_extras(data: Mapping[str, Any], where: Where, d: int, allow_unknown: b
     return extras
 
 
-def _load_numpy(source: Path, allow_unknown: bool) -> Keyframes:
-    where = Where.file(source)
+def _load_numpy(source: Path | bytes, where: Where, allow_unknown: bool) -> Keyframes:
     arrays = _read_numpy(source, where, allow_unknown)
     at = where.field("matrices")
     matrices = check_array(arrays["matrices"], at, ndim=3, expected="shape (M, d+1, d+1)")
@@ -659,13 +896,16 @@ def _load_numpy(source: Path, allow_unknown: bool) -> Keyframes:
         raise at.problem(str(error)) from None
 
 
-def _read_numpy(source: Path, where: Where, allow_unknown: bool) -> dict[str, np.ndarray]:
-    """The arrays of a .npy file (``matrices``) or of an .npz archive, by name."""
-    try:
-        with open(source, "rb") as stream:
-            head = stream.read(len(_NPY_SIGNATURE))
-    except FileNotFoundError:
-        raise where.problem("no such file") from None
+def _read_numpy(source: Path | bytes, where: Where, allow_unknown: bool) -> dict[str, np.ndarray]:
+    """The arrays of a .npy file (``matrices``) or of an .npz archive, by name; a file or its bytes."""
+    if isinstance(source, bytes):
+        head, source = source[: len(_NPY_SIGNATURE)], _io.BytesIO(source)
+    else:
+        try:
+            with open(source, "rb") as stream:
+                head = stream.read(len(_NPY_SIGNATURE))
+        except FileNotFoundError:
+            raise where.problem("no such file") from None
     if not head.startswith(_NPY_SIGNATURE) and head[:4] not in _ZIP_SIGNATURES:
         raise where.problem("not a NumPy file: it starts with neither the .npy nor the .npz (zip) signature")
     try:
@@ -727,8 +967,35 @@ def load_motion_with_info(
     return _load_motion(Path(path), allow_unknown_fields)
 
 
+def read_motion_with_info(
+    data: bytes, name: str = "<stdin>", *, allow_unknown_fields: bool = False
+) -> tuple[AffineSplineMotion, dict[str, Any]]:
+    """The motion and its ``info`` from a motion file's contents (standard input, say).
+
+    Parameters
+    ----------
+    data : bytes
+    name : str, default "<stdin>"
+        Where the bytes came from, for messages.
+    allow_unknown_fields : bool, default False
+
+    Returns
+    -------
+    motion : AffineSplineMotion
+    info : dict
+    """
+    where = Where.file(name)
+    return _motion_from_json(_parse_json(_decoded(data, where), where), where, allow_unknown_fields)
+
+
 def _load_motion(source: Path, allow_unknown: bool) -> tuple[AffineSplineMotion, dict[str, Any]]:
     data, where = _read_json(source)
+    return _motion_from_json(data, where, allow_unknown)
+
+
+def _motion_from_json(
+    data: dict[str, Any], where: Where, allow_unknown: bool
+) -> tuple[AffineSplineMotion, dict[str, Any]]:
     d = _check_header(data, where, MOTION_FORMAT, _MOTION_FILE_FIELDS, allow_unknown)
     degree = _positive_integer(data, where, "degree")
     knots = check_array(_required(data, where, "knots", "an array"), where.field("knots"), shape=(None,))
