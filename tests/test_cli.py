@@ -49,14 +49,14 @@ def test_optimize_json_output(workspace, capsys):
     assert report["keyframe_error"] < 1e-12
 
 
-def test_progress_bar_on_many_keyframes(tmp_path, capsys):
+def test_no_progress_display_off_a_terminal(tmp_path, capsys):
     from affmotion import Keyframes
 
     angles = np.linspace(0, 20, 220)
     linear = np.stack([[[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]] for a in angles]) * 1.1
     path = save_keyframes(Keyframes(linear=linear, translation=np.c_[angles, np.sin(angles)]), tmp_path / "many.json")
     assert main(["optimize", str(path), "-o", str(tmp_path / "m.json")]) == 0
-    assert "stage 2/2" in capsys.readouterr().err
+    assert capsys.readouterr().err == ""  # stderr is no terminal here: no redraws in logs
     assert main(["optimize", str(path), "-o", str(tmp_path / "m.json"), "--quiet"]) == 0
     assert capsys.readouterr() == ("", "")
 

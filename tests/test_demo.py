@@ -22,6 +22,7 @@ def test_run_writes_the_files_and_the_summary(tmp_path: Path, capsys: pytest.Cap
     assert "fig2:" in printed and "keyframes met to" in printed and str(summary) in printed
     names = sorted(p.name for p in summary.parent.iterdir())
     assert names == [
+        ".affmotion-demo.json",  # the manifest: what the demo wrote here
         "fig2-inner-products.png",
         "fig2-keyframes.json",
         "fig2-motion.json",

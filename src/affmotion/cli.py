@@ -1,17 +1,24 @@
 """The ``affmotion`` command: a thin layer over the library.
 
 ``main(argv)`` returns the exit code: 0 on success, 2 for bad usage or input,
-1 for a computation that failed. Errors print one line without a traceback
-(``--debug`` shows it).
+1 for a computation that failed (or, with ``--strict``, did not converge),
+130 when interrupted (Ctrl-C). Errors print one line without a traceback
+(``--debug``, before or after the subcommand, shows it). A file argument
+``-`` is standard input (keyframes, motions) or standard output (``-o -``);
+the messages then go to standard error.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import os
 import sys
+import traceback
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 
@@ -22,22 +29,180 @@ from .io import (
     Scene,
     check_not_input,
     frame_times,
-    load_motion,
     load_motion_with_info,
     load_scene,
+    motion_to_json,
+    read_motion_with_info,
+    read_scene,
     samples_to_text,
-    save_motion,
+    save_keyframes,
     write_atomic,
 )
 from .objectives import Objective
-from .pipeline import INSERTIONS, REFINEMENTS, Stage, minimize_distortion
+from .pipeline import INSERTIONS, REFINEMENTS, DistortionResult, NewtonProgress, minimize_distortion
 from .results import keyframe_error, motion_info, stage_table
 from .rigidity import Rigidity
 
 __all__ = ["build_parser", "main"]
 
-# Above this many keyframes `optimize` shows a progress bar (unless --quiet).
-_PROGRESS_FROM = 200
+# The file name that means standard input or output.
+STDIO = "-"
+# The progress display appears only after this many seconds: quick runs never show it.
+_PROGRESS_DELAY = 0.5
+# Subcommands whose output format comes from the file name: no `-o -` for them.
+_NAMED_OUTPUT_ONLY = ("plot", "snapshot", "animate", "export", "demo")
+
+
+# --- standard input and output ----------------------------------------------------------
+
+
+def _is_stdio(path: Any) -> bool:
+    return str(path) == STDIO
+
+
+def _files(*paths: Any) -> list[str]:
+    """The paths that name files (not standard input or output, not None): what an output must not replace."""
+    return [str(p) for p in paths if p is not None and not _is_stdio(p)]
+
+
+def _messages(args: argparse.Namespace) -> IO[str]:
+    """Where the human messages go: standard error when standard output carries the data."""
+    return sys.stderr if _is_stdio(getattr(args, "output", None)) else sys.stdout
+
+
+def _load_scene(path: str, args: argparse.Namespace) -> Scene:
+    if _is_stdio(path):
+        return read_scene(sys.stdin.buffer.read(), allow_unknown_fields=args.allow_unknown_fields)
+    return load_scene(path, allow_unknown_fields=args.allow_unknown_fields)
+
+
+def _load_motion_with_info(path: str, args: argparse.Namespace):
+    if _is_stdio(path):
+        return read_motion_with_info(sys.stdin.buffer.read(), allow_unknown_fields=args.allow_unknown_fields)
+    return load_motion_with_info(path, allow_unknown_fields=args.allow_unknown_fields)
+
+
+def _write_text(path: str, text: str, inputs: list[str]) -> str:
+    """Write ``text`` to the file ``path`` atomically, or to standard output for ``-``; say where it went."""
+    if _is_stdio(path):
+        sys.stdout.write(text)
+        sys.stdout.flush()
+        return "standard output"
+    check_not_input(path, inputs)
+    write_atomic(path, text, inputs=inputs)
+    return str(path)
+
+
+def _check_suffix(path: str, allowed: tuple[str, ...], what: str) -> None:
+    """Refuse, before any work, an output whose suffix names a format this subcommand cannot write."""
+    if _is_stdio(path):
+        return
+    suffix = Path(path).suffix.lower()
+    if suffix not in allowed:
+        raise InputError(
+            f"Cannot write {what} as {suffix or 'a file without suffix'} ({path}): use {' or '.join(allowed)}, "
+            "or - for standard output."
+        )
+
+
+# --- progress and convergence -----------------------------------------------------------
+
+
+def _on_terminal(stream: Any) -> bool:
+    """Whether ``stream`` is a terminal someone watches (not a log file or pipe)."""
+    try:
+        return bool(stream.isatty())
+    except (AttributeError, ValueError):  # no isatty, or closed
+        return False
+
+
+def _progress_wanted(args: argparse.Namespace, stream: Any) -> bool:
+    """A live display only for a person at a terminal, and not with --quiet or --json."""
+    return not args.quiet and not args.json and _on_terminal(stream)
+
+
+class _Progress:
+    """The live display of ``optimize`` on a terminal (tqdm): stage, Newton step, value, gradient norm, time left.
+
+    One bar per Newton stage, over its budget of steps; the time left is
+    tqdm's, from the measured time per step, so it bounds the stage from above
+    (Newton usually stops before the budget). It appears only after
+    ``_PROGRESS_DELAY`` seconds, so quick runs never show it.
+    """
+
+    def __init__(self, stages: int, stream: IO[str]) -> None:
+        self.stages, self.stream = stages, stream
+        self.current: tuple[str, int] | None = None
+        self.bar: Any = None
+
+    def _open(self, step: NewtonProgress) -> Any:
+        from tqdm import tqdm  # here, not at the top: `affmotion --help` stays fast
+
+        run = f" ({step.run} run)" if step.run else ""
+        # A terminal that reports no size (a bare pseudo-terminal) gets a fixed one, or tqdm draws nothing.
+        width = _terminal_width(self.stream)
+        return tqdm(
+            total=step.max_iter,
+            desc=f"stage {step.stage}/{max(self.stages, step.stage)}{run}: {step.action}",
+            file=self.stream,
+            delay=_PROGRESS_DELAY,
+            leave=False,
+            ncols=None if width else 160,
+            nrows=None if width else 20,
+            dynamic_ncols=bool(width),
+            unit="step",
+            bar_format="{desc} | Newton {n_fmt}/{total_fmt} {bar:10} {elapsed}, up to {remaining} left, "
+            "{rate_inv_fmt}{postfix}",
+        )
+
+    def __call__(self, step: NewtonProgress) -> None:
+        key = (step.run, step.stage)
+        if key != self.current:
+            # A bar per stage (not tqdm's reset, which draws at once): a stage shorter than the delay stays silent.
+            self.close()
+            self.current, self.bar = key, self._open(step)
+        self.bar.set_postfix_str(f"value {step.value:.10g}, |gradient| {step.gradient_norm:.1e}", refresh=False)
+        self.bar.update(step.iteration - self.bar.n)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
+
+
+def _terminal_width(stream: Any) -> int:
+    try:
+        return os.get_terminal_size(stream.fileno()).columns
+    except (AttributeError, ValueError, OSError):  # no file descriptor (a test's stand-in), or not a terminal
+        return 0
+
+
+@contextlib.contextmanager
+def _progress(args: argparse.Namespace, stages: int) -> Iterator[_Progress | None]:
+    """The progress display (or None where it is not wanted), closed however the run ends."""
+    if not _progress_wanted(args, sys.stderr):
+        yield None
+        return
+    display = _Progress(stages, sys.stderr)
+    try:
+        yield display
+    finally:
+        display.close()
+
+
+def _convergence_warnings(result: DistortionResult, budget: int) -> list[str]:
+    """One sentence per stage whose Newton iteration did not converge, naming the stage."""
+    lines = []
+    for number, stage in enumerate(result.stages, 1):
+        if stage.converged:
+            continue
+        hint = " (raise --max-iter)" if stage.iterations >= budget else ""
+        lines.append(
+            f"stage {number} ({stage.action}) did not converge: {stage.message or 'stopped'} after "
+            f"{stage.iterations} Newton steps{hint}; the motion meets the keyframes but its distortion may "
+            "not be minimal"
+        )
+    return lines
 
 
 # --- shared option groups ---------------------------------------------------------------
@@ -53,10 +218,11 @@ def _add_method_options(p: argparse.ArgumentParser) -> None:
     )
     g.add_argument(
         "--energy",
-        type=float,
-        nargs="+",
-        metavar="W",
-        help="after the rigidity, add the energy of the test points with these weights, raised in turn (eq. 14)",
+        type=_weights,
+        action="append",
+        metavar="W[,W...]",
+        help="after the rigidity, add the energy of the test points with these weights, raised in turn (eq. 14); "
+        "comma-separated or repeated: --energy 0.1,1 or --energy 0.1 --energy 1",
     )
     g.add_argument(
         "--degree",
@@ -117,6 +283,14 @@ def _add_refinement_options(g: argparse._ArgumentGroup) -> None:
     )
 
 
+def _weights(text: str) -> list[float]:
+    """The energy weights of one --energy: numbers separated by commas."""
+    try:
+        return [float(part) for part in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected numbers separated by commas, got {text!r}") from None
+
+
 def _objective(args: argparse.Namespace, scene: Scene) -> Objective:
     return Rigidity(scene.test_vectors, scene.weights, order=1 if args.rigidity == "r" else 2)
 
@@ -138,29 +312,11 @@ def _method_options(args: argparse.Namespace, scene: Scene) -> dict[str, Any]:
             raise InputError("--times given, but the keyframe file has its own times")
         options["times"] = args.times
     if args.energy:
-        options["energy"] = list(args.energy)
+        options["energy"] = [w for group in args.energy for w in group]
         if scene.test_points is not None:
             options["energy_points"] = scene.test_points
             options["energy_masses"] = scene.masses
     return options
-
-
-class _Progress:
-    """A one-line progress bar on stderr, redrawn after each stage."""
-
-    def __init__(self, total: int, enabled: bool) -> None:
-        self.total, self.done, self.enabled = total, 0, enabled
-
-    def __call__(self, stage: Stage) -> None:
-        self.done += 1
-        if self.enabled:
-            filled = int(30 * self.done / self.total)
-            sys.stderr.write(
-                f"\r[{'#' * filled}{'.' * (30 - filled)}] stage {self.done}/{self.total}: {stage.action:<24}"
-            )
-            if self.done == self.total:
-                sys.stderr.write("\n")
-            sys.stderr.flush()
 
 
 def _stage_count(keys, options: dict[str, Any]) -> int:
@@ -178,43 +334,95 @@ def _stage_count(keys, options: dict[str, Any]) -> int:
 
 
 def _command_optimize(args: argparse.Namespace) -> int:
-    check_not_input(args.output, [args.keyframes])
-    scene = load_scene(args.keyframes, allow_unknown_fields=args.allow_unknown_fields)
+    if _is_stdio(args.output) and args.json:
+        raise InputError("--json and -o - both write to standard output; give -o a file name")
+    _check_suffix(args.output, (".json",), "a motion")
+    inputs = _files(args.keyframes)
+    if not _is_stdio(args.output):
+        check_not_input(args.output, inputs)
+    scene = _load_scene(args.keyframes, args)
     options = _method_options(args, scene)
-    progress = _Progress(
-        _stage_count(scene.keyframes, options),
-        not args.quiet and not args.json and len(scene.keyframes) >= _PROGRESS_FROM,
-    )
-    result = minimize_distortion(scene.keyframes, _objective(args, scene), callback=progress, **options)
+    with _progress(args, _stage_count(scene.keyframes, options)) as progress:
+        result = minimize_distortion(scene.keyframes, _objective(args, scene), on_iteration=progress, **options)
     recorded = {k: v for k, v in options.items() if k not in ("energy_points", "energy_masses")}
     info = motion_info(result, recorded)
-    save_motion(result.motion, args.output, info=info, keyframe_times=result.times, inputs=[args.keyframes])
+    where = _write_text(args.output, motion_to_json(result.motion, info, keyframe_times=result.times), inputs)
+    warnings = _convergence_warnings(result, args.max_iter)
+    failed = args.strict and not result.converged
+    for line in warnings:  # on stderr even with --quiet: the user must not take the motion for an optimum
+        print(f"affmotion: {'error' if failed else 'warning'}: {line}", file=sys.stderr)
     error = keyframe_error(result, scene.keyframes)
     if args.json:
-        print(
-            json.dumps(
-                {"output": str(args.output), "keyframe_error": error, "keyframe_times": result.times.tolist(), **info},
-                indent=1,
-            )
-        )
+        report = {
+            "output": where,
+            "converged": result.converged,
+            "ratio": info["ratio"],
+            "target_reached": result.target_reached,
+            "warnings": warnings,
+            "keyframe_error": error,
+            "keyframe_times": result.times.tolist(),
+            **info,
+        }
+        print(json.dumps(report, indent=1))
     elif not args.quiet:
-        print(stage_table(result.stages, ""))
-        print(f"keyframes met to {error:.1e}; motion written to {args.output}")
-    return 0
+        out = _messages(args)
+        print(stage_table(result.stages, ""), file=out)
+        print(f"keyframes met to {error:.1e}; motion written to {where}", file=out)
+    return 1 if failed else 0
 
 
 def _command_compare(args: argparse.Namespace) -> int:
     from .comparison import compare
 
-    if args.markdown:
-        check_not_input(args.markdown, [args.keyframes])
-    scene = load_scene(args.keyframes, allow_unknown_fields=args.allow_unknown_fields)
+    markdown_out = args.markdown is not None and _is_stdio(args.markdown)
+    if markdown_out and args.json:
+        raise InputError("--json and --markdown - both write to standard output; give --markdown a file name")
+    inputs = _files(args.keyframes)
+    if args.markdown and not markdown_out:
+        check_not_input(args.markdown, inputs)
+    scene = _load_scene(args.keyframes, args)
     options = _method_options(args, scene)
     table = compare(scene.keyframes, objective=_objective(args, scene), **options)
-    print(table)
+    if args.json:
+        print(json.dumps(table.to_dict(), indent=1, default=_json_value))
+    elif not markdown_out:
+        print(table)
     if args.markdown:
-        write_atomic(args.markdown, table.to_markdown() + "\n", inputs=[args.keyframes])
-        print(f"table written to {args.markdown}")
+        where = _write_text(args.markdown, table.to_markdown() + "\n", inputs)
+        if not markdown_out:
+            print(f"table written to {where}", file=sys.stderr if args.json else sys.stdout)
+    return 0
+
+
+def _json_value(value: Any) -> Any:
+    """What json cannot write itself: NumPy numbers and arrays; anything else as its repr."""
+    if isinstance(value, (np.floating, np.integer, np.bool_)):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    return repr(value)
+
+
+def _command_convert(args: argparse.Namespace) -> int:
+    inputs = _files(args.keyframes)
+    if _is_stdio(args.output):
+        from .io import keyframes_to_json
+
+        scene = _load_scene(args.keyframes, args)
+        _write_text(args.output, keyframes_to_json(scene), inputs)
+        return 0
+    _check_suffix(args.output, (".json", ".npy", ".npz"), "keyframes")
+    check_not_input(args.output, inputs)
+    scene = _load_scene(args.keyframes, args)
+    from .io import dropped_by
+
+    lost = dropped_by(scene, Path(args.output).suffix)
+    path = save_keyframes(scene, args.output, inputs=inputs, force=args.force)
+    if lost:
+        print(
+            f"affmotion: warning: {args.output} does not hold the {', '.join(lost)} (dropped, --force)", file=sys.stderr
+        )
+    print(f"{len(scene.keyframes)} keyframes written to {path}")
     return 0
 
 
@@ -349,16 +557,20 @@ def _command_export(args: argparse.Namespace) -> int:
 
 
 def _command_sample(args: argparse.Namespace) -> int:
-    check_not_input(args.output, [args.motion])
-    suffix = Path(args.output).suffix.lower()
-    if suffix not in (".csv", ".json"):
-        raise InputError(f"cannot write samples as {suffix or 'a file without suffix'}: use .csv or .json")
-    motion = load_motion(args.motion, allow_unknown_fields=args.allow_unknown_fields)
-    if args.fps is None and args.count is None:
-        raise InputError("give --fps or --count")
-    _, times = frame_times(motion.domain, args.fps, count=args.count)
-    write_atomic(args.output, samples_to_text(times, motion(times), suffix), inputs=[args.motion])
-    print(f"{times.size} frames written to {args.output}")
+    if _is_stdio(args.output):
+        suffix = f".{args.format or 'csv'}"
+    else:
+        suffix = Path(args.output).suffix.lower()
+        if suffix not in (".csv", ".json"):
+            raise InputError(f"cannot write samples as {suffix or 'a file without suffix'}: use .csv or .json")
+        if args.format is not None and suffix != f".{args.format}":
+            raise InputError(f"--format {args.format} but the output {args.output} is {suffix}")
+        check_not_input(args.output, _files(args.motion))
+    motion, _ = _load_motion_with_info(args.motion, args)
+    fps = 30.0 if args.fps is None and args.count is None else args.fps
+    _, times = frame_times(motion.domain, fps, count=args.count)
+    where = _write_text(args.output, samples_to_text(times, motion(times), suffix), _files(args.motion))
+    print(f"{times.size} frames written to {where}", file=_messages(args))
     return 0
 
 
@@ -371,7 +583,14 @@ def _command_examples(args: argparse.Namespace) -> int:
 def _command_demo(args: argparse.Namespace) -> int:
     from .demo import run
 
-    run(args.output, args.examples or None, animate=args.animate, export=not args.no_export, quiet=args.quiet)
+    run(
+        args.output,
+        args.examples or None,
+        animate=args.animate,
+        export=not args.no_export,
+        quiet=args.quiet,
+        force=args.force,
+    )
     return 0
 
 
@@ -398,6 +617,9 @@ def _add_figure_options(p: argparse.ArgumentParser, motion_help: str) -> None:
     _add_reading_options(p)
 
 
+_KEYS_HELP = "keyframe file: .json, .npy, .npz or .csv (t, m00, m01, …); - reads standard input"
+
+
 def _add_optimize_parser(sub: argparse._SubParsersAction) -> None:
     """The ``optimize`` subcommand."""
     p = sub.add_parser(
@@ -405,11 +627,20 @@ def _add_optimize_parser(sub: argparse._SubParsersAction) -> None:
         help="optimise a motion through keyframes",
         description="Interpolate the keyframes, refine and minimise the distortion; write the motion as JSON.",
     )
-    p.add_argument("keyframes", metavar="KEYS", help="keyframe file (.json, .npy or .npz)")
-    p.add_argument("-o", "--output", required=True, metavar="MOTION.json", help="motion file to write")
+    p.add_argument("keyframes", metavar="KEYS", help=_KEYS_HELP)
+    p.add_argument(
+        "-o", "--output", required=True, metavar="MOTION.json", help="motion file to write (- for standard output)"
+    )
     _add_method_options(p)
-    p.add_argument("-q", "--quiet", action="store_true", help="print nothing on success")
-    p.add_argument("--json", action="store_true", help="print the stages and values as JSON")
+    p.add_argument("-q", "--quiet", action="store_true", help="print nothing on success (warnings still go to stderr)")
+    p.add_argument(
+        "--json",
+        action="store_true",
+        help="print a JSON report: output, converged, ratio, target_reached, warnings, keyframe_error, stages, …",
+    )
+    p.add_argument(
+        "--strict", action="store_true", help="exit with 1 when a Newton stage did not converge (the motion is written)"
+    )
     _add_reading_options(p)
     p.set_defaults(run=_command_optimize)
 
@@ -422,8 +653,9 @@ def _add_compare_parser(sub: argparse._SubParsersAction) -> None:
         description="One table: distortion measures and evaluation speed of the optimised motion and of "
         "componentwise, polar (Shoemake–Duff) and matrix-log (Alexa) interpolation.",
     )
-    p.add_argument("keyframes", metavar="KEYS", help="keyframe file (.json, .npy or .npz)")
-    p.add_argument("--markdown", metavar="FILE", help="also write the table as Markdown")
+    p.add_argument("keyframes", metavar="KEYS", help=_KEYS_HELP)
+    p.add_argument("--markdown", metavar="FILE", help="also write the table as Markdown (- for standard output only)")
+    p.add_argument("--json", action="store_true", help="print the table as JSON (Comparison.to_dict)")
     _add_method_options(p)
     _add_reading_options(p)
     p.set_defaults(run=_command_compare)
@@ -506,13 +738,30 @@ def _add_export_parser(sub: argparse._SubParsersAction) -> None:
 def _add_sample_parser(sub: argparse._SubParsersAction) -> None:
     """The ``sample`` subcommand."""
     p = sub.add_parser("sample", help="write per-frame homogeneous matrices as CSV or JSON")
-    p.add_argument("motion", help="motion file")
-    p.add_argument("-o", "--output", required=True, help="file to write: .csv or .json")
+    p.add_argument("motion", help="motion file (- reads standard input)")
+    p.add_argument("-o", "--output", required=True, help="file to write: .csv or .json (- for standard output)")
+    p.add_argument("--format", choices=("csv", "json"), help="for -o -: what to write (default csv)")
     how = p.add_mutually_exclusive_group()
-    how.add_argument("--fps", type=float, help="frames per unit of the parameter, from the start")
+    how.add_argument("--fps", type=float, help="frames per unit of the parameter, from the start (default 30)")
     how.add_argument("--count", type=int, help="this many frames, evenly spaced, ends included")
     _add_reading_options(p)
     p.set_defaults(run=_command_sample)
+
+
+def _add_convert_parser(sub: argparse._SubParsersAction) -> None:
+    """The ``convert`` subcommand."""
+    p = sub.add_parser(
+        "convert",
+        help="convert a keyframe file (.json, .npy, .npz, .csv or stdin) to .json, .npy or .npz",
+        description="Read keyframes in any format affmotion reads and write them as a keyframe file. NumPy files "
+        "cannot hold test vectors, weights, test points, masses or a shape (.npy no times either): writing one "
+        "that would drop them is refused without --force.",
+    )
+    p.add_argument("keyframes", metavar="KEYS", help=_KEYS_HELP)
+    p.add_argument("-o", "--output", required=True, help="file to write: .json, .npy or .npz (- for JSON on stdout)")
+    p.add_argument("--force", action="store_true", help="write a NumPy file even where it drops what it cannot hold")
+    _add_reading_options(p)
+    p.set_defaults(run=_command_convert)
 
 
 def _add_examples_parser(sub: argparse._SubParsersAction) -> None:
@@ -542,6 +791,11 @@ def _add_demo_parser(sub: argparse._SubParsersAction) -> None:
         "--no-export", action="store_true", help="skip the exports (.3dm sweep, OBJ meshes, USD and glTF animations)"
     )
     p.add_argument("-q", "--quiet", action="store_true", help="print only where the output went")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="overwrite files in the folder that an earlier demo did not write (default: refuse)",
+    )
     p.set_defaults(run=_command_demo)
 
 
@@ -552,7 +806,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Smooth, low-distortion affine spline motions through keyframes (Hyun, Jüttler, Kim 2002).",
     )
     parser.add_argument("--version", action="version", version=f"affmotion {__version__}")
-    parser.add_argument("--debug", action="store_true", help="show the full traceback of an error")
+    _add_debug_option(parser, default=False)
     _add_reading_options(parser, default=False)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
@@ -563,13 +817,33 @@ def build_parser() -> argparse.ArgumentParser:
     _add_animate_parser(sub)
     _add_export_parser(sub)
     _add_sample_parser(sub)
+    _add_convert_parser(sub)
     _add_examples_parser(sub)
     _add_demo_parser(sub)
+    for subcommand in sub.choices.values():  # --debug before the subcommand or after it
+        _add_debug_option(subcommand)
     return parser
 
 
+def _add_debug_option(p: argparse.ArgumentParser, default: Any = argparse.SUPPRESS) -> None:
+    # As --allow-unknown-fields: a default on the main parser only, so that the subcommand's does not overwrite it.
+    p.add_argument("--debug", action="store_true", default=default, help="show the full traceback of an error")
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Run the command line; returns the exit code (0 ok, 2 bad usage or input, 1 failed computation)."""
+    """Run the command line; returns the exit code.
+
+    0 ok, 1 failed computation (or unconverged with ``--strict``), 2 bad usage
+    or input, 130 interrupted (Ctrl-C).
+    """
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:  # before the arguments were parsed, or while the traceback of --debug printed
+        print("affmotion: interrupted", file=sys.stderr)
+        return 130
+
+
+def _main(argv: list[str] | None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
@@ -579,7 +853,19 @@ def main(argv: list[str] | None = None) -> int:
         for name in (getattr(args, "examples", None) or []) + (getattr(args, "animate", None) or []):
             if name not in examples.names():
                 raise InputError(f"unknown example {name!r}; the built-in ones are {', '.join(examples.names())}")
+        if args.command in _NAMED_OUTPUT_ONLY and _is_stdio(getattr(args, "output", None)):
+            raise InputError(
+                f"affmotion {args.command} cannot write to standard output (-o -): "
+                "the file name says what to write; give one"
+            )
         return args.run(args)
+    except KeyboardInterrupt:
+        # Ctrl-C: the shell's code for death by SIGINT (128 + 2) and one line; a file being written
+        # was removed on the way out (affmotion.io.write_atomic_with).
+        if args.debug:
+            traceback.print_exc()
+        print("affmotion: interrupted", file=sys.stderr)
+        return 130
     except (InputError, OSError, ImportError) as error:
         if args.debug:
             raise

@@ -13,11 +13,16 @@ interpolating motion can beat, and writes into one folder:
 and ``summary.md``, one table row per example. Figures need
 ``affmotion[plot]`` (matplotlib); an export whose optional package is
 missing is skipped.
+
+The folder's manifest ``.affmotion-demo.json`` lists the files the demo
+wrote there; a file of the same name as one the demo would write, but not in
+the manifest — the user's own — is not overwritten unless ``force``.
 """
 
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import time
 from collections.abc import Iterable, Sequence
@@ -35,7 +40,11 @@ from .pipeline import DistortionResult, minimize_distortion
 from .results import keyframe_error, motion_info, ratio_text, stage_table
 from .shapes import Shape
 
-__all__ = ["export_bundle", "run"]
+__all__ = ["MANIFEST", "export_bundle", "run"]
+
+# In the demo's folder: the files the demo wrote there, so that it never overwrites others.
+MANIFEST = ".affmotion-demo.json"
+_MANIFEST_FORMAT = "affmotion-demo-manifest"
 
 _SUMMARY_HEADER = (
     "| example | keyframes | dim | initial | optimised | lower bound | ratio | keyframe error | time (ms) |",
@@ -60,6 +69,7 @@ def run(
     animate: Iterable[str] = ("fig3", "fig4"),
     export: bool = True,
     quiet: bool = False,
+    force: bool = False,
 ) -> Path:
     """Run the built-in examples and write their keyframes, motions, figures, exports and a summary.
 
@@ -75,6 +85,9 @@ def run(
         Write :func:`export_bundle` for each example.
     quiet : bool, default False
         Print only where the output went, not each example's stages.
+    force : bool, default False
+        Overwrite files of the folder that the demo did not write (that its
+        manifest does not list); by default their names are refused.
 
     Returns
     -------
@@ -84,7 +97,8 @@ def run(
     Raises
     ------
     InputError
-        For an unknown example, or an ``output`` that exists and is not a folder.
+        For an unknown example, an ``output`` that exists and is not a folder,
+        or files there the demo would overwrite but did not write (without ``force``).
     ImportError
         Without matplotlib.
 
@@ -106,14 +120,69 @@ def run(
     chosen = list(examples.names() if names is None else names)
     for name in chosen:
         examples.get(name)  # InputError for an unknown name, before any work
-    out.mkdir(parents=True, exist_ok=True)
     animated = set(animate)
-    rows = [
-        _run_example(examples.get(name), out, animate=name in animated, export=export, quiet=quiet) for name in chosen
-    ]
+    owned = _owned(out)
+    planned = {name: _planned_files(name, animate=name in animated, export=export) for name in chosen}
+    if not force:
+        _refuse_foreign(out, owned, [file for files in planned.values() for file in files] + ["summary.md"])
+    out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for name in chosen:
+        rows.append(_run_example(examples.get(name), out, animate=name in animated, export=export, quiet=quiet))
+        # After every example, so that an interrupted demo still knows the files it wrote.
+        owned |= {file for file in planned[name] if (out / file).exists()}
+        _write_manifest(out, owned)
     summary = write_atomic(out / "summary.md", _summary(rows))
+    _write_manifest(out, owned | {"summary.md"})
     print(f"\nFigures, motions and the summary table ({summary}) written to {out}/")
     return summary
+
+
+def _planned_files(name: str, *, animate: bool, export: bool) -> list[str]:
+    """The names of the files the demo may write for the example ``name``."""
+    files = [f"{name}-keyframes.json", f"{name}-motion.json", f"{name}-inner-products.png", f"{name}-snapshot.png"]
+    if export:
+        files += [filename for filename, _ in _bundle_jobs(name).values()]
+    if animate:
+        files.append(f"{name}.gif")
+    return files
+
+
+def _owned(out: Path) -> set[str]:
+    """The files the manifest of ``out`` lists: those an earlier demo wrote there."""
+    try:
+        data = json.loads((out / MANIFEST).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return set()
+    if not (isinstance(data, dict) and data.get("format") == _MANIFEST_FORMAT and isinstance(data.get("files"), list)):
+        return set()
+    return {name for name in data["files"] if isinstance(name, str)}
+
+
+def _refuse_foreign(out: Path, owned: set[str], planned: list[str]) -> None:
+    """Raise InputError naming the files the demo would overwrite without having written them."""
+    manifest = out / MANIFEST
+    foreign = [name for name in planned if name not in owned and (out / name).exists()]
+    if manifest.exists() and not _is_manifest(manifest):  # a file of the user's under the manifest's name
+        foreign.insert(0, MANIFEST)
+    if foreign:
+        shown = ", ".join(foreign[:4]) + (f" and {len(foreign) - 4} more" if len(foreign) > 4 else "")
+        raise InputError(
+            f"Refusing to overwrite {shown} in {out}: the demo did not write them (its manifest {MANIFEST} "
+            "does not list them). Choose another folder, or force it (--force) to overwrite them."
+        )
+
+
+def _is_manifest(path: Path) -> bool:
+    try:
+        return json.loads(path.read_text(encoding="utf-8")).get("format") == _MANIFEST_FORMAT
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
+def _write_manifest(out: Path, owned: set[str]) -> None:
+    data = {"format": _MANIFEST_FORMAT, "version": 1, "files": sorted(owned)}
+    write_atomic(out / MANIFEST, json.dumps(data, indent=1) + "\n")
 
 
 def _run_example(ex: examples.Example, out: Path, *, animate: bool, export: bool, quiet: bool) -> _Row:
@@ -194,6 +263,17 @@ def _summary(rows: Sequence[_Row]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _bundle_jobs(name: str) -> dict[str, tuple[str, dict[str, Any]]]:
+    """The files of :func:`export_bundle`: kind -> (file name, options of export_file)."""
+    return {
+        "3dm": (f"{name}-sweep.3dm", {}),
+        "sweep": (f"{name}-sweep.obj", {"content": "sweep"}),
+        "frames": (f"{name}-frames.obj", {"content": "frames"}),
+        "usd": (f"{name}.usda", {}),
+        "gltf": (f"{name}.glb", {}),
+    }
+
+
 def export_bundle(
     motion: AffineSplineMotion,
     shape: Shape,
@@ -237,13 +317,7 @@ def export_bundle(
     """
     out = Path(folder)
     inputs = tuple(inputs)
-    jobs = {
-        "3dm": (f"{name}-sweep.3dm", {}),
-        "sweep": (f"{name}-sweep.obj", {"content": "sweep"}),
-        "frames": (f"{name}-frames.obj", {"content": "frames"}),
-        "usd": (f"{name}.usda", {}),
-        "gltf": (f"{name}.glb", {}),
-    }
+    jobs = _bundle_jobs(name)
     if not rigidifiable(motion, fps):
         del jobs["gltf"]
     written: dict[str, Path] = {}
