@@ -508,3 +508,128 @@ def test_motion_files_carry_keyframe_times_and_version_1_files_still_load(tmp_pa
     old.write_text(json.dumps(data))
     with pytest.raises(FileFormatError, match="strictly increasing"):
         load_motion_with_info(old)
+
+
+# --- CSV keyframes, bytes from standard input, what NumPy files drop, temporaries ---------------
+
+
+def test_csv_keyframes_read_what_sample_writes(tmp_path):
+    from affmotion.io import load_scene
+
+    keys = random_keys(np.random.default_rng(7), count=4, d=3)
+    path = tmp_path / "frames.csv"
+    path.write_text(samples_to_text(keys.times, keys.matrices, ".csv"))
+    back = load_scene(path).keyframes
+    assert np.array_equal(back.matrices, keys.matrices) and np.array_equal(back.times, keys.times)
+    # The first d rows alone, no frame column, no times, columns in any order, blank lines skipped.
+    rows = ["m01,m00,m02,m10,m11,m12", "0,1,0,0,1,0", "", "-1,0,3,1,0,1", "-1,0,5,1,0,0"]
+    path.write_text("\n".join(rows) + "\n")
+    back = load_scene(path).keyframes
+    path.write_text("\n".join(["time," + rows[0], "0," + rows[1], "2.5," + rows[3], "3," + rows[4]]) + "\n")
+    assert load_scene(path).keyframes.times.tolist() == [0.0, 2.5, 3.0]
+    assert back.times is None and np.array_equal(back.matrices[1], [[0, -1, 3], [1, 0, 1], [0, 0, 1]])
+
+
+@pytest.mark.parametrize(
+    "text, match",
+    [
+        ("t,m00,m01,m02,m10,m11\n0,1,0,0,0,1\n1,1,0,0,0,1\n", r"incomplete: missing m12"),
+        (
+            "t,m00,m01,m02,m10,m11,m12\n0,1,0,0,0,1,0\n1,1,x,0,0,1,0\n",
+            r"line 3, column m01: expected a real number, got 'x'",
+        ),
+        ("t,m00,m01,m02,m10,m11,m12\n0,1,0,0,0,1,0\n1,1,0\n", r"line 3: expected 7 columns, got 3"),
+        (
+            "colour,m00,m01,m02,m10,m11,m12\n0,1,0,0,0,1,0\n1,1,0,0,0,1,0\n",
+            r'unknown column "colour" \(known columns: "frame", "t", "time"\)',
+        ),
+        ("t,time,m00,m01,m02,m10,m11,m12\n0,0,1,0,0,0,1,0\n", r'both "t" and "time"'),
+        ("t,m00,m01,m02,m10,m11,m12,m20\n0,1,0,0,0,1,0,0\n", r"whole last matrix row or none of it"),
+        ("t,m00,m01,m02,m10,m11,m12\n1,1,0,0,0,1,0\n0,1,0,0,0,1,0\n", r"frames.csv: .*increasing"),
+        ("a,b\n1,2\n", r"no matrix columns"),
+        ("", r"empty"),
+    ],
+)
+def test_csv_keyframe_errors_name_the_file_line_and_column(tmp_path, text, match):
+    from affmotion.io import load_scene
+
+    path = tmp_path / "frames.csv"
+    path.write_text(text)
+    with pytest.raises(FileFormatError, match=match):
+        load_scene(path)
+
+
+def test_read_scene_tells_the_formats_apart_by_their_bytes(tmp_path):
+    from affmotion.io import read_scene
+
+    keys = random_keys(np.random.default_rng(8))
+    for suffix in (".json", ".npz"):
+        data = save_keyframes(keys, tmp_path / f"k{suffix}").read_bytes()
+        assert np.array_equal(read_scene(data).keyframes.times, keys.times)
+    npy = save_keyframes(keys, tmp_path / "k.npy", force=True)  # the times dropped
+    assert np.array_equal(read_scene(npy.read_bytes()).keyframes.matrices, keys.matrices)
+    csv_text = samples_to_text(keys.times, keys.matrices, ".csv").encode()
+    assert np.array_equal(read_scene(csv_text).keyframes.matrices, keys.matrices)
+    with pytest.raises(FileFormatError, match="<stdin>: empty"):
+        read_scene(b"  \n")
+    with pytest.raises(FileFormatError, match="<stdin>: not valid JSON"):
+        read_scene(b'{"format": ')
+
+
+def test_numpy_files_refuse_to_drop_what_they_cannot_hold_unless_forced(tmp_path):
+    from affmotion.io import dropped_by, load_scene
+
+    keys = random_keys(np.random.default_rng(9), d=2)
+    scene = Scene(keys, test_vectors=np.eye(2), masses=None)
+    assert dropped_by(scene, ".npy") == ["times", "test vectors"] and dropped_by(scene, ".json") == []
+    with pytest.raises(ValueError, match=r"a \.npy file cannot hold the times, test vectors"):
+        save_keyframes(scene, tmp_path / "k.npy")
+    with pytest.raises(ValueError, match=r"a \.npz file cannot hold the test vectors"):
+        save_keyframes(scene, tmp_path / "k.npz")
+    assert list(tmp_path.iterdir()) == []
+    save_keyframes(keys, tmp_path / "k.npz")  # times only: an .npz holds them
+    back = load_scene(save_keyframes(scene, tmp_path / "k.npy", force=True)).keyframes
+    assert back.times is None and np.array_equal(back.matrices, keys.matrices)
+
+
+def test_temporaries_carry_the_pid_and_stale_ones_of_dead_processes_go(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    from affmotion.io import remove_stale_temporaries, write_atomic_with
+
+    names = []
+
+    def write(temporary):
+        names.append(os.path.basename(temporary))
+        with open(temporary, "w") as stream:
+            stream.write("{}")
+
+    write_atomic_with(tmp_path / "out.json", write)
+    assert names[0].startswith(f".out.json.affmotion-{os.getpid()}-") and names[0].endswith(".tmp.json")
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    pid = int(dead.stdout)
+    stale = tmp_path / f".out.json.affmotion-{pid}-abcd_123.tmp.json"
+    live = tmp_path / f".out.json.affmotion-{os.getpid()}-abcd_123.tmp.json"
+    other = tmp_path / f".out.json.someone-{pid}-abcd_123.tmp.json"
+    for path in (stale, live, other):
+        path.write_text("{")
+    assert remove_stale_temporaries(tmp_path) == [stale]
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["out.json", live.name, other.name])
+
+
+def test_a_failed_write_or_rename_leaves_no_temporary(tmp_path, monkeypatch):
+    import affmotion.io as io_module
+
+    def interrupted(temporary):
+        with open(temporary, "w") as stream:
+            stream.write("{")
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        io_module.write_atomic_with(tmp_path / "out.json", interrupted)
+    monkeypatch.setattr(io_module.os, "chmod", lambda *args: (_ for _ in ()).throw(PermissionError("no")))
+    with pytest.raises(PermissionError):
+        write_atomic(tmp_path / "out.json", "new")
+    assert list(tmp_path.iterdir()) == []

@@ -21,7 +21,7 @@ Times are given for every keyframe or for none. NumPy files hold homogeneous
 matrices: ``.npy`` an array (M, d+1, d+1); ``.npz`` the arrays ``matrices``
 (M, d+1, d+1) and optionally ``times`` (M,). CSV files (``.csv``, such as
 ``affmotion sample`` writes) have a header row and one row per keyframe:
-optionally ``t`` (the time) and ``frame`` (ignored), and the matrix entries
+optionally ``t`` (or ``time``) and ``frame`` (ignored), and the matrix entries
 ``m00, m01, …`` — all (d+1)² of them, or the first d rows. NumPy and CSV files
 cannot hold test vectors, weights, test points, masses or a shape (and
 ``.npy`` no times): :func:`save_keyframes` refuses to drop them unless told to.
@@ -739,11 +739,11 @@ def _scene_from_json(data: dict[str, Any], where: Where, allow_unknown: bool) ->
 
 _CSV_ENTRY = re.compile(r"m([0-9])([0-9])")
 _CSV_NUMBER = re.compile(r"[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?")
-_CSV_OTHER_COLUMNS = ("frame", "t")
+_CSV_OTHER_COLUMNS = ("frame", "t", "time")
 
 
 def _keyframes_from_csv(text: str, where: Where, allow_unknown: bool) -> Keyframes:
-    """Keyframes from CSV: a header, then per keyframe ``t`` (optional) and the matrix entries ``mRC``.
+    """Keyframes from CSV: a header, then per keyframe ``t`` or ``time`` (optional) and the matrix entries ``mRC``.
 
     The entries are all (d+1)² of the homogeneous matrix or its first d rows;
     ``frame`` (as ``affmotion sample`` writes it) is ignored.
@@ -781,7 +781,10 @@ def _keyframes_from_csv(text: str, where: Where, allow_unknown: bool) -> Keyfram
     if any(j is None for j in last_row) and any(j is not None for j in last_row):
         given = [f"m{size - 1}{c}" for c, j in enumerate(last_row) if j is not None]
         raise where.problem(f"give the whole last matrix row or none of it, got only {', '.join(given)}")
-    time_column = header.index("t") if "t" in header else None
+    if "t" in header and "time" in header:
+        raise where.problem('both "t" and "time" columns; give the times once')
+    time_name = "t" if "t" in header else "time" if "time" in header else None
+    time_column = header.index(time_name) if time_name else None
     matrices = np.zeros((len(rows) - 1, size, size))
     matrices[:, size - 1, size - 1] = 1.0  # the last row [0, …, 0, 1] where the file leaves it out
     times = np.zeros(len(rows) - 1)
@@ -791,7 +794,7 @@ def _keyframes_from_csv(text: str, where: Where, allow_unknown: bool) -> Keyfram
         for (r, c), j in entries.items():
             matrices[i, r, c] = _csv_number(row[j], where, line, header[j])
         if time_column is not None:
-            times[i] = _csv_number(row[time_column], where, line, "t")
+            times[i] = _csv_number(row[time_column], where, line, time_name)
     try:
         return Keyframes(matrices, times=times if time_column is not None else None)
     except ValueError as error:
