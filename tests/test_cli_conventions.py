@@ -234,6 +234,8 @@ def test_ctrl_c_exits_130_with_one_line(tmp_path):
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         env=_env(),
+        # A test run started in the background inherits SIGINT ignored (and so would the child): undo that.
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     time.sleep(3.0)  # well inside the Newton iterations (about 15 s in all)
     assert process.poll() is None
