@@ -152,6 +152,23 @@ def test_progress_on_a_pseudo_terminal_and_not_in_the_pipe(tmp_path):
 # --- 9: conventions --------------------------------------------------------------------------------
 
 
+def test_a_reader_that_leaves_early_ends_the_run_quietly(fig3):
+    # `affmotion sample m.json -o - | head -1`: standard output closes under the writer. (Closed before
+    # the child writes: the end of a pipe closed in the middle of a write is not reported the same way
+    # on every kernel.)
+    _, _, motion = fig3
+    process = subprocess.Popen(
+        _command("sample", motion, "-o", "-", "--count", "20000"),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        env=_env(),
+    )
+    process.stdout.close()
+    err = process.stderr.read().decode()
+    assert process.wait(timeout=120) == 141
+    assert "Traceback" not in err and "Broken pipe" not in err
+
+
 def test_dash_is_stdout_and_stdin(fig3, tmp_path, monkeypatch, capsys):
     _, keys, _ = fig3
     monkeypatch.chdir(tmp_path)

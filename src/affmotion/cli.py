@@ -891,7 +891,7 @@ def main(argv: list[str] | None = None) -> int:
     """Run the command line; returns the exit code.
 
     0 ok, 1 failed computation (or unconverged with ``--strict``), 2 bad usage
-    or input, 130 interrupted (Ctrl-C).
+    or input, 130 interrupted (Ctrl-C), 141 standard output closed by its reader.
     """
     try:
         return _main(argv)
@@ -923,6 +923,12 @@ def _main(argv: list[str] | None) -> int:
             traceback.print_exc()
         print("affmotion: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # The reader of standard output left (`affmotion sample m.json -o - | head`): stop quietly, as
+        # a Unix tool killed by SIGPIPE would (128 + 13), and keep Python from complaining at exit.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 141
     except (InputError, OSError, ImportError) as error:
         if args.debug:
             raise
