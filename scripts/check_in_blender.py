@@ -11,9 +11,10 @@ How Blender maps the files' times to frames (Blender 5.0):
 
 - glTF: seconds x the scene's frame rate (24 in an empty scene), not shifted;
   the seconds are ``time_scale · t``, so frame = 24 · time_scale · t.
-- USD: frame = time code = t. Blender reads time codes as frames and ignores
-  the stage's ``timeCodesPerSecond`` and ``framesPerSecond``; it sets the
-  scene's range to the stage's start and end time codes.
+- USD: frame = time code = fps · time_scale · t (our time codes are frames at
+  the export's fps). Blender reads time codes as frames and ignores the
+  stage's ``timeCodesPerSecond`` and ``framesPerSecond``; it sets the scene's
+  range to the stage's start and end time codes.
 
 Axes: Blender is Z-up; its glTF importer turns glTF's Y-up back to Z-up, and a
 Z-up stage is imported as it is, so both matrices are compared with M(t) in
@@ -51,6 +52,7 @@ except ImportError:  # pragma: no cover - a manual check
 
 from affmotion import rigidify
 from affmotion.export import UNITS, animation_times
+from affmotion.export.usd import time_codes
 from affmotion.io import load_keyframes, load_motion
 
 
@@ -193,7 +195,7 @@ def check_gltf(path: Path, motion: object, times: np.ndarray, time_scale: float,
     return out, mesh_points(obj), times
 
 
-def check_usd(path: Path, motion: object, times: np.ndarray, metres: float):
+def check_usd(path: Path, motion: object, times: np.ndarray, metres: float, fps: float, time_scale: float):
     """Import the stage; the mesh that the transform cache of /affmotion/motion moves."""
     empty_scene()
     quietly(bpy.ops.wm.usd_import, filepath=str(path))
@@ -217,8 +219,9 @@ def check_usd(path: Path, motion: object, times: np.ndarray, metres: float):
     out.samples = len(times)
     root = chain(obj)[-1]
     out.notes.append(f"root {root.name} scale {root.scale[0]:g}")
-    out.at_samples, out.midway = compare(obj, motion, times, lambda t: t, metres, True)
-    out.frames = f"{times[0]:g}..{times[-1]:g} ({frame_range()})"
+    frame_of = lambda t: float(time_codes(t, fps, time_scale))  # noqa: E731
+    out.at_samples, out.midway = compare(obj, motion, times, frame_of, metres, True)
+    out.frames = f"{frame_of(times[0]):g}..{frame_of(times[-1]):g} ({frame_range()})"
     return out, mesh_points(obj)
 
 
@@ -253,7 +256,7 @@ def check(
         row, points["glb"], times = check_gltf(glb, motion, times, time_scale, metres, rigid)
         rows.append(row)
     if usd is not None:
-        row, points["usd"] = check_usd(usd, motion, times, metres)
+        row, points["usd"] = check_usd(usd, motion, times, metres, export_fps, time_scale)
         rows.append(row)
     if len(points) == 2:
         gap = vertex_gap(points["glb"], metres * points["usd"] if points["usd"] is not None else None)

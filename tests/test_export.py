@@ -310,17 +310,18 @@ def test_usd_affine_transform_matches_motion(tmp_path: Path, suffix: str) -> Non
     fps = 10.0
     path = export_usd(motion, vertices, triangles, tmp_path / f"m{suffix}", fps=fps, info=INFO)
     Usd, UsdGeom, stage = open_usd(path)
-    assert stage.GetTimeCodesPerSecond() == 1 and stage.GetFramesPerSecond() == fps  # time code = t
-    assert stage.GetStartTimeCode() == 0.5 and stage.GetEndTimeCode() == 2.0
+    assert stage.GetTimeCodesPerSecond() == fps and stage.GetFramesPerSecond() == fps  # time codes are frames
+    assert stage.GetStartTimeCode() == 0.5 * fps and stage.GetEndTimeCode() == 2.0 * fps
     assert UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.z
     prim = stage.GetPrimAtPath("/affmotion/motion")
     xform = UsdGeom.Xformable(prim)
     op = xform.GetOrderedXformOps()
     assert [o.GetOpName() for o in op] == ["xformOp:transform"]
-    samples = op[0].GetAttr().GetTimeSamples()
-    np.testing.assert_array_equal(samples, frame_times(motion.domain, fps)[1])
-    for t in samples:
-        theirs = np.array(xform.ComputeLocalToWorldTransform(Usd.TimeCode(t)))
+    samples = np.array(op[0].GetAttr().GetTimeSamples())
+    times = frame_times(motion.domain, fps)[1]
+    np.testing.assert_allclose(samples, times * fps, rtol=1e-15)
+    for code, t in zip(samples, times):
+        theirs = np.array(xform.ComputeLocalToWorldTransform(Usd.TimeCode(code)))
         ours = motion(t).T  # USD: row vectors
         assert relative_error(theirs, ours) <= 1e-12, t
     mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/affmotion/motion/object"))
@@ -340,12 +341,12 @@ def test_usd_fractional_last_frame_and_planar_motion(tmp_path: Path) -> None:
     path = export_usd(motion, square, [[0, 1, 2], [0, 2, 3]], tmp_path / "flat.usda", fps=20)
     Usd, UsdGeom, stage = open_usd(path)
     xform = UsdGeom.Xformable(stage.GetPrimAtPath("/affmotion/motion"))
-    samples = xform.GetOrderedXformOps()[0].GetAttr().GetTimeSamples()
+    samples = np.array(xform.GetOrderedXformOps()[0].GetAttr().GetTimeSamples())
     _, times = frame_times(motion.domain, 20)
-    np.testing.assert_array_equal(samples, times)
-    assert samples[-1] == 1.07 and stage.GetEndTimeCode() == 1.07
-    for t in times:
-        m = np.array(xform.ComputeLocalToWorldTransform(Usd.TimeCode(t))).T
+    np.testing.assert_allclose(samples, times * 20, rtol=1e-15)
+    assert samples[-1] == pytest.approx(21.4, rel=1e-15) and stage.GetEndTimeCode() == samples[-1]
+    for code, t in zip(samples, times):
+        m = np.array(xform.ComputeLocalToWorldTransform(Usd.TimeCode(code))).T
         h = motion(t)
         assert relative_error(m[np.ix_([0, 1, 3], [0, 1, 3])], h) <= 1e-12
         np.testing.assert_array_equal(m[2], [0, 0, 1, 0])
@@ -365,7 +366,7 @@ def test_usd_rigid_translate_orient(tmp_path: Path) -> None:
     rigid = rigidify(motion)
     _, times = frame_times(motion.domain, 24)
     for t in times:
-        theirs = np.array(xform.ComputeLocalToWorldTransform(Usd.TimeCode(t)))
+        theirs = np.array(xform.ComputeLocalToWorldTransform(Usd.TimeCode(24 * t)))
         assert relative_error(theirs, rigid(t).T) <= 1e-12, t
     assert stage.GetRootLayer().customLayerData["affmotion"]["motion"] == "rigidified"
 
@@ -785,21 +786,24 @@ def test_every_exporter_writes_its_units(tmp_path: Path, units: str) -> None:
 
 
 def test_usd_time_codes_are_the_keyframe_times(tmp_path: Path) -> None:
-    # Keyframes at t = 10..13: time codes 10..13 (not 0..72), each keyframe time a sample of its own.
+    # Keyframes at t = 10..13, 0.5 s per unit of t, 24 fps: they play from 5 s to 6.5 s, frames 120..156
+    # (not time codes 0..72), each keyframe time a sample of its own.
     pytest.importorskip("pxr.Usd")
     motion = random_motion(17, domain=(10.0, 13.0))
     keys = np.array([10.0, 10.52773897, 11.61361732, 12.16806127, 13.0])
     path = export_usd(motion, *cube(), tmp_path / "k.usda", fps=24, time_scale=0.5, keyframe_times=keys)
     Usd, UsdGeom, stage = open_usd(path)
-    assert stage.GetStartTimeCode() == 10.0 and stage.GetEndTimeCode() == 13.0
-    assert stage.GetTimeCodesPerSecond() == 2.0 and stage.GetFramesPerSecond() == 24.0  # 0.5 s per unit of t
+    assert stage.GetStartTimeCode() == 120.0 and stage.GetEndTimeCode() == 156.0
+    assert stage.GetTimeCodesPerSecond() == 24.0 and stage.GetFramesPerSecond() == 24.0
     xform = UsdGeom.Xformable(stage.GetPrimAtPath("/affmotion/motion"))
     samples = np.array(xform.GetOrderedXformOps()[0].GetAttr().GetTimeSamples())
-    np.testing.assert_array_equal(samples, animation_times(motion.domain, 24, 0.5, keys))
-    assert np.all(np.isin(keys, samples))
-    assert np.allclose(np.diff(samples[~np.isin(samples, keys)])[:3], 1 / 12)  # 12 samples per unit of t
-    for t in keys:
-        theirs = np.array(xform.ComputeLocalToWorldTransform(Usd.TimeCode(float(t)))).T
+    seconds = samples / stage.GetTimeCodesPerSecond()
+    np.testing.assert_allclose(seconds, 0.5 * animation_times(motion.domain, 24, 0.5, keys), rtol=1e-15)
+    codes = keys * 12.0  # 24 frames a second, half a second per unit of t
+    assert np.all(np.isin(codes, samples))
+    assert np.allclose(np.diff(samples[~np.isin(samples, codes)])[:3], 1.0)  # a sample every frame
+    for t, code in zip(keys, codes):
+        theirs = np.array(xform.ComputeLocalToWorldTransform(Usd.TimeCode(float(code)))).T
         np.testing.assert_allclose(theirs, motion(t), rtol=0, atol=1e-13 * np.abs(motion(t)).max())
 
 

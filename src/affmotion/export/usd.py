@@ -43,7 +43,7 @@ from ._common import (
     sample,
 )
 
-__all__ = ["USD_SUFFIXES", "export_usd"]
+__all__ = ["USD_SUFFIXES", "export_usd", "time_codes"]
 
 USD_SUFFIXES = (".usda", ".usdc", ".usd")
 
@@ -83,11 +83,14 @@ def export_usd(
     varying fastest in ``points``), and the curves as one ``NurbsCurves``
     ``/affmotion/trajectories``.
 
-    Conventions: the time code is the motion's parameter t (samples at
-    :func:`animation_times`: a grid of ``fps`` per second and every keyframe
-    time exactly), with ``timeCodesPerSecond = 1 / time_scale``,
-    ``framesPerSecond = fps``, ``startTimeCode`` and ``endTimeCode`` the
-    ends of the domain. The stage keeps the input's axes and units and says
+    Conventions: time codes are frames at ``fps``, from t = 0: the sample at
+    the motion's parameter t has the time code ``fps · time_scale · t``
+    (:func:`time_codes`), with ``timeCodesPerSecond = framesPerSecond = fps``,
+    so it plays at ``time_scale · t`` seconds, time offset kept, both where
+    the reader honours ``timeCodesPerSecond`` (usdview) and where it reads
+    time codes as frames (Blender). Samples at :func:`animation_times`: a
+    grid of ``fps`` per second and every keyframe time exactly;
+    ``startTimeCode`` and ``endTimeCode`` are the ends of the domain. The stage keeps the input's axes and units and says
     which: ``upAxis = up`` and ``metersPerUnit`` of ``units``. What made it is
     in ``customLayerData["affmotion"]`` and the layer's ``doc``.
 
@@ -153,18 +156,19 @@ def export_usd(
     UsdGeom.SetStageMetersPerUnit(stage, scale)
     root = UsdGeom.Xform.Define(stage, "/affmotion")
     stage.SetDefaultPrim(root.GetPrim())
-    _animate(UsdGeom.Xform.Define(stage, "/affmotion/motion"), times, matrices, rigid)
+    codes = time_codes(times, fps, time_scale)
+    _animate(UsdGeom.Xform.Define(stage, "/affmotion/motion"), codes, matrices, rigid)
     _add_mesh(stage, v, f)
     for k, surface in enumerate(patches):
         _add_patch(stage, f"/affmotion/sweep_{k}", surface)
     if profiles:
         _add_curves(stage, "/affmotion/trajectories", profiles)
-    stage.SetTimeCodesPerSecond(1.0 / time_scale)
+    stage.SetTimeCodesPerSecond(float(fps))
     stage.SetFramesPerSecond(float(fps))
-    stage.SetStartTimeCode(float(times[0]))
-    stage.SetEndTimeCode(float(times[-1]))
+    stage.SetStartTimeCode(float(codes[0]))
+    stage.SetEndTimeCode(float(codes[-1]))
     layer = stage.GetRootLayer()
-    _describe(layer, times, rigid, time_scale, up, units, info)
+    _describe(layer, times, rigid, fps, time_scale, up, units, info)
     return write_atomic_with(path, lambda temporary: _usd_export(layer, temporary), inputs=inputs)
 
 
@@ -176,12 +180,34 @@ def _check_surface(surface: Any) -> SweepSurface:
     return surface
 
 
-def _animate(xform: Any, times: np.ndarray, matrices: np.ndarray, rigid: bool) -> None:
-    """Time samples at time codes t (F,) of the full matrices (F, 4, 4), or of translate/orient where ``rigid``."""
+def time_codes(times: ArrayLike, fps: float, time_scale: float = 1.0) -> np.ndarray:
+    """The USD time codes (frames at ``fps``) of motion parameters: ``fps · time_scale · t``.
+
+    Parameters
+    ----------
+    times : array-like, shape (F,)
+    fps : float
+    time_scale : float, default 1
+        Seconds per unit of t.
+
+    Returns
+    -------
+    ndarray, shape (F,)
+
+    Examples
+    --------
+    >>> time_codes([10.0, 10.5, 13.0], fps=24)   # keyframes at t = 10..13 play from 10 s on
+    array([240., 252., 312.])
+    """
+    return np.asarray(times, dtype=float) * (float(fps) * float(time_scale))
+
+
+def _animate(xform: Any, codes: np.ndarray, matrices: np.ndarray, rigid: bool) -> None:
+    """Time samples at the time codes (F,) of the full matrices (F, 4, 4), or of translate/orient where ``rigid``."""
     from pxr import Gf, Usd, UsdGeom
 
     precision = UsdGeom.XformOp.PrecisionDouble
-    codes = [Usd.TimeCode(float(t)) for t in times]
+    codes = [Usd.TimeCode(float(code)) for code in codes]
     if rigid:
         translate, orient = xform.AddTranslateOp(precision), xform.AddOrientOp(precision)
         quats = quaternions(matrices[:, :3, :3]).tolist()
@@ -257,9 +283,14 @@ def _add_mesh(stage: Any, vertices: np.ndarray, triangles: np.ndarray) -> None:
     mesh.CreateDoubleSidedAttr(True)
 
 
-def _describe(layer: Any, times: np.ndarray, rigid: bool, time_scale: float, up: str, units: str, info: Info) -> None:
+def _describe(
+    layer: Any, times: np.ndarray, rigid: bool, fps: float, time_scale: float, up: str, units: str, info: Info
+) -> None:
     """What made the stage: the layer's ``documentation`` and ``customLayerData["affmotion"]``."""
-    time = f"time code = t, the motion's parameter; seconds = {time_scale!r} · t"
+    time = (
+        f"time code = {float(fps)!r} · {time_scale!r} · t (frames at {float(fps)!r} per second) for the motion's "
+        f"parameter t; seconds = {time_scale!r} · t"
+    )
     layer.documentation = "; ".join(comment_lines(info)) + f"; {'rigidified' if rigid else 'affine'} motion; {time}"
     layer.customLayerData = {
         "affmotion": {
