@@ -26,8 +26,8 @@ demo: $(STAMP)
 	$(BIN)/affmotion demo
 
 test: $(TSTAMP)
-	$(BIN)/ruff check src tests benchmarks
-	$(BIN)/ruff format --check src tests benchmarks
+	$(BIN)/ruff check src tests benchmarks scripts
+	$(BIN)/ruff format --check src tests benchmarks scripts
 	MPLBACKEND=Agg $(BIN)/python -m pytest
 
 bench: $(TSTAMP)
