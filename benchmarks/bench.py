@@ -344,6 +344,8 @@ def peers(sizes: list[int], repeats: int, budget: float):
 
 def newton_iteration_seconds(start, keys: Keyframes, objective, repeats: int) -> float:
     """Seconds of one Newton iteration: the difference of 3 and 1 iterations, per iteration (no set-up)."""
+    # Once untimed: what is worked out once per knot vector (quadrature basis, reduction layout) is set-up.
+    optimize(start, keys, objective, max_iter=1, tol=0.0)
     runs = {}
     for max_iter in (1, 3):
         runs[max_iter] = median_time(lambda: optimize(start, keys, objective, max_iter=max_iter, tol=0.0), repeats)
@@ -546,7 +548,7 @@ def scaling_plan(quick: bool) -> dict[tuple[str, int], list[int]]:
         ("smooth", 1): [200, 1000, 2000, 10000],
         ("random-walk", 1): [200, 1000, 2000, 10000],
         ("smooth", 3): [200, 1000, 2000, 10000],
-        ("random-walk", 3): [200, 2000],  # M = 10 000: 412 s, its 21 34 50 (last stage not converged)
+        ("random-walk", 3): [200, 2000, 10000],
     }
 
 
