@@ -3,6 +3,12 @@
 Imported only when a problem is large enough to use them; see that module
 for the notation and for when they run. Plain loops over spans, nodes and
 the small local indices, compiled once and cached on disk.
+
+The local arrays are flat 2-D scratch arrays whose last index runs over
+contiguous memory (a test vector's image y[α, i·d + r], a local gradient
+X[j, a·d + r], a product K[k·T + l, row·L + col]): the innermost loops then
+have a fixed unit stride, which LLVM vectorises, where 4-D indexing of
+3-element axes would leave scalar code full of index arithmetic.
 """
 
 import numba
@@ -12,45 +18,87 @@ jit = numba.njit(cache=True, nogil=True)
 
 
 @jit
-def _images(basis_node, aq, order, out):
-    """out[α, r, i] = Σ_a B[α, a] (A_a q)[r, i]."""
-    P, d, T = aq.shape
-    for alpha in range(order + 1):
-        for r in range(d):
-            for i in range(T):
-                acc = 0.0
-                for a in range(P):
-                    acc += basis_node[alpha, a] * aq[a, r, i]
-                out[alpha, r, i] = acc
-
-
-@jit
-def _gram_derivative(y, z, binomials, order, out):
-    """out[i, j] = Σ_α binom(order, α) Σ_r y[α, r, i] z[order − α, r, j]."""
-    d, T = y.shape[1], y.shape[2]
-    for i in range(T):
-        for j in range(T):
-            acc = 0.0
-            for alpha in range(order + 1):
-                beta = order - alpha
-                c = binomials[alpha]
-                for r in range(d):
-                    acc += c * y[alpha, r, i] * z[beta, r, j]
-            out[i, j] = acc
-
-
-@jit
 def _local_images(local_span, q, out):
-    """out[a, r, i] = (A_a q_i)[r]."""
+    """out[a, i·d + r] = (A_a q_i)[r]."""
     P, d, _ = local_span.shape
     T = q.shape[0]
     for a in range(P):
-        for r in range(d):
-            for i in range(T):
+        for i in range(T):
+            for r in range(d):
                 acc = 0.0
                 for c in range(d):
                     acc += local_span[a, r, c] * q[i, c]
-                out[a, r, i] = acc
+                out[a, i * d + r] = acc
+
+
+@jit
+def _images(basis_node, aq, out):
+    """out[α, i·d + r] = Σ_a B[α, a] (A_a q_i)[r]: Y_α, flat."""
+    O, P = basis_node.shape
+    n = aq.shape[1]
+    out[:, :] = 0.0
+    for alpha in range(O):
+        for a in range(P):
+            coefficient = basis_node[alpha, a]
+            for k in range(n):
+                out[alpha, k] += coefficient * aq[a, k]
+
+
+@jit
+def _hessian_plan(P, d, T, W, E, target, terms, term_pairs, term_coefficients, gauss_newton):
+    """Where each stored Hessian entry of a span comes from.
+
+    The entry H[(a,r,c), (b,r',e)] (b ≥ a, both linear entries kept) is
+    Σ_t C_t K_kl[(a,r), (b,r')] + δ_rr' second[a, b, c, e]; it goes to the
+    flat offset dst[n] of ``blocks[first:]`` and sums the scratch values
+    src[start[n]:start[n+1]] times coef[...] (scratch: K flat, then second).
+    Worked out once per call, so the per-span combination is one gather loop.
+    """
+    L = P * d
+    second_offset = T * T * L * L
+    width = term_pairs.shape[2]
+    most = P * P * d * d * d * d
+    dst = np.empty(most, dtype=np.int64)
+    start = np.empty(most + 1, dtype=np.int64)
+    src = np.empty(most * (width + 1), dtype=np.int64)
+    coef = np.empty(most * (width + 1))
+    n = 0
+    t_out = 0
+    start[0] = 0
+    for a in range(P):
+        for b in range(a, P):
+            for r in range(d):
+                row = a * d + r
+                for c in range(d):
+                    u = target[r * d + c]
+                    if u < 0:
+                        continue
+                    for rr in range(d):
+                        col = b * d + rr
+                        for e in range(d):
+                            v = target[rr * d + e]
+                            if v < 0:
+                                continue
+                            before = t_out
+                            for t in range(terms[c, e]):
+                                k = term_pairs[c, e, t, 0]
+                                l = term_pairs[c, e, t, 1]
+                                if k <= l:
+                                    src[t_out] = (k * T + l) * L * L + row * L + col
+                                else:  # K_kl = K_lkᵀ, and only k ≤ l is computed
+                                    src[t_out] = (l * T + k) * L * L + col * L + row
+                                coef[t_out] = term_coefficients[c, e, t]
+                                t_out += 1
+                            if rr == r and not gauss_newton:
+                                src[t_out] = second_offset + ((a * P + b) * d + c) * d + e
+                                coef[t_out] = 1.0
+                                t_out += 1
+                            if t_out == before:  # nothing to add
+                                continue
+                            dst[n] = ((a * W + (b - a)) * E + u) * E + v
+                            n += 1
+                            start[n] = t_out
+    return dst[:n], start[: n + 1], src[:t_out], coef[:t_out]
 
 
 @jit
@@ -77,25 +125,47 @@ def assemble(
     T, d = q.shape
     order = O - 1
     L = P * d
-    aq = np.empty((P, d, T))
-    y = np.empty((O, d, T))
+    W, E = blocks.shape[1], blocks.shape[2]
+    aq = np.empty((P, T * d))
+    y = np.empty((O, T * d))
+    partner = np.empty((O, T * d))  # P_α = binom(order, α) Y_(order−α)
     g = np.empty((T, T))
     phi = np.empty((T, T))
-    x = np.empty((T, P, d))
-    grad = np.empty((P, d, d))
-    K = np.empty((T, T, L, L))
-    second = np.empty((P, P, d, d))
-    psi = np.empty((d, d))
+    x = np.empty((T, L))  # X_j[a·d + r]
+    z = np.empty((T, L))  # Σ_nodes Σ_j Φ̄_ij X_j
+    bb = np.empty((P, P))
+    psi = np.empty(d * d)
+    qphi = np.empty((T, d))
+    second_offset = T * T * L * L
+    scratch = np.empty(second_offset + P * P * d * d)  # K_kl (k ≤ l), then second[a, b, c, e]
+    K = scratch[:second_offset].reshape(T * T, L * L)
+    second = scratch[second_offset:].reshape(P * P, d * d)
+    flat_blocks = blocks.reshape(-1)
+    span_size = W * E * E
+    # (empty without the Hessian: no entry is kept then)
+    dst, start, src, coef = _hessian_plan(P, d, T, W, E, target, terms, term_pairs, term_coefficients, gauss_newton)
     value = 0.0
     for s in range(S):
         _local_images(local[s], q, aq)
-        grad[:] = 0.0
-        K[:] = 0.0
-        second[:] = 0.0
+        z[:, :] = 0.0
+        if want_hessian:
+            scratch[:] = 0.0
         for node in range(m):
             omega = weights[s, node]
-            _images(basis[s, node], aq, order, y)
-            _gram_derivative(y, y, binomials, order, g)
+            basis_node = basis[s, node]
+            _images(basis_node, aq, y)
+            for alpha in range(O):
+                c_alpha = binomials[alpha]
+                for k in range(T * d):
+                    partner[alpha, k] = c_alpha * y[order - alpha, k]
+            # G_ij = Σ_α Σ_r Y_α[r, i] P_α[r, j]
+            for i in range(T):
+                for j in range(T):
+                    acc = 0.0
+                    for alpha in range(O):
+                        for r in range(d):
+                            acc += y[alpha, i * d + r] * partner[alpha, j * d + r]
+                    g[i, j] = acc
             for i in range(T):
                 for j in range(T):
                     value += omega * w[i, j] * g[i, j] * g[i, j]
@@ -104,86 +174,73 @@ def assemble(
             for i in range(T):
                 for j in range(T):
                     phi[i, j] = 2.0 * omega * (w[i, j] * g[i, j] + w[j, i] * g[j, i])
-            # X_j[a, r] = Σ_α B[α, a] binom(order, α) Y_(order−α)[r, j]
+            # X_j[a, r] = Σ_α B[α, a] P_α[r, j]
+            x[:, :] = 0.0
             for j in range(T):
-                for a in range(P):
-                    for r in range(d):
-                        acc = 0.0
-                        for alpha in range(O):
-                            acc += basis[s, node, alpha, a] * binomials[alpha] * y[order - alpha, r, j]
-                        x[j, a, r] = acc
+                for alpha in range(O):
+                    for a in range(P):
+                        coefficient = basis_node[alpha, a]
+                        for r in range(d):
+                            x[j, a * d + r] += coefficient * partner[alpha, j * d + r]
             if want_gradient:
-                for a in range(P):
-                    for r in range(d):
-                        for c in range(d):
-                            acc = 0.0
-                            for i in range(T):
-                                inner = 0.0
-                                for j in range(T):
-                                    inner += phi[i, j] * x[j, a, r]
-                                acc += q[i, c] * inner
-                            grad[a, r, c] += acc
+                # the gradient is Σ_i q_ic Σ_j Φ̄_ij X_j[a, r]; q_ic is applied once per span
+                for i in range(T):
+                    for j in range(T):
+                        coefficient = phi[i, j]
+                        for k in range(L):
+                            z[i, k] += coefficient * x[j, k]
             if want_hessian:
                 # K_kl = Σ_nodes 2ω X_k X_lᵀ over the (a, r) index
-                flat = x.reshape(T, L)
                 for k in range(T):
                     for l in range(k, T):  # K_lk = K_klᵀ
+                        pair = K[k * T + l]
                         for row in range(L):
-                            xa = 2.0 * omega * flat[k, row]
+                            xa = 2.0 * omega * x[k, row]
                             for col in range(L):
-                                K[k, l, row, col] += xa * flat[l, col]
+                                pair[row * L + col] += xa * x[l, col]
                 if not gauss_newton:
+                    # second[a, b, c, e] += Σ_α B[α, a] binom(order, α) B[order − α, b] · Σ_ij q_ic Φ̄_ij q_je
+                    for i in range(T):
+                        for e in range(d):
+                            acc = 0.0
+                            for j in range(T):
+                                acc += phi[i, j] * q[j, e]
+                            qphi[i, e] = acc
                     for c in range(d):
                         for e in range(d):
                             acc = 0.0
                             for i in range(T):
-                                for j in range(T):
-                                    acc += q[i, c] * phi[i, j] * q[j, e]
-                            psi[c, e] = acc
+                                acc += q[i, c] * qphi[i, e]
+                            psi[c * d + e] = acc
                     for a in range(P):
-                        for b in range(P):
-                            bb = 0.0
+                        for b in range(a, P):
+                            acc = 0.0
                             for alpha in range(O):
-                                bb += basis[s, node, alpha, a] * binomials[alpha] * basis[s, node, order - alpha, b]
-                            for c in range(d):
-                                for e in range(d):
-                                    second[a, b, c, e] += bb * psi[c, e]
+                                acc += basis_node[alpha, a] * binomials[alpha] * basis_node[order - alpha, b]
+                            bb[a, b] = acc
+                    for a in range(P):
+                        for b in range(a, P):
+                            coefficient = bb[a, b]
+                            row = second[a * P + b]
+                            for k in range(d * d):
+                                row[k] += coefficient * psi[k]
         first = spans[s] - p
         if want_gradient:
             for a in range(P):
                 for r in range(d):
                     for c in range(d):
-                        gradient[first + a, r, c] += grad[a, r, c]
+                        acc = 0.0
+                        for i in range(T):
+                            acc += q[i, c] * z[i, a * d + r]
+                        gradient[first + a, r, c] += acc
         if not want_hessian:
             continue
-        # H[(a,r,c), (b,r',e)] = Σ_(k,l) C[c,e,k,l] K_kl[(a,r), (b,r')] + δ_rr' second[a,b,c,e], C sparse;
-        # only the blocks b >= a are stored, and only the entries kept.
-        for a in range(P):
-            block_row = first + a
-            for b in range(a, P):
-                for r in range(d):
-                    row = a * d + r
-                    for c in range(d):
-                        u = target[r * d + c]
-                        if u < 0:
-                            continue
-                        for rr in range(d):
-                            col = b * d + rr
-                            for e in range(d):
-                                v = target[rr * d + e]
-                                if v < 0:
-                                    continue
-                                acc = 0.0
-                                for t in range(terms[c, e]):
-                                    k = term_pairs[c, e, t, 0]
-                                    l = term_pairs[c, e, t, 1]
-                                    if k <= l:
-                                        acc += term_coefficients[c, e, t] * K[k, l, row, col]
-                                    else:
-                                        acc += term_coefficients[c, e, t] * K[l, k, col, row]
-                                if rr == r and not gauss_newton:
-                                    acc += second[a, b, c, e]
-                                blocks[block_row, b - a, u, v] += acc
+        base = first * span_size
+        for n in range(dst.size):
+            acc = 0.0
+            for t in range(start[n], start[n + 1]):
+                acc += coef[t] * scratch[src[t]]
+            flat_blocks[base + dst[n]] += acc
     return value
 
 
@@ -193,32 +250,46 @@ def step_polynomial(basis, weights, local, step, q, w, binomials):
     T, d = q.shape
     order = O - 1
     out = np.zeros((S, 4))
-    aq = np.empty((P, d, T))
-    dq = np.empty((P, d, T))
-    y = np.empty((O, d, T))
-    dy = np.empty((O, d, T))
-    g = np.empty((T, T))
-    g1a = np.empty((T, T))
-    g1b = np.empty((T, T))
-    g2 = np.empty((T, T))
+    aq = np.empty((P, T * d))
+    dq = np.empty((P, T * d))
+    y = np.empty((O, T * d))
+    dy = np.empty((O, T * d))
     for s in range(S):
         _local_images(local[s], q, aq)
         _local_images(step[s], q, dq)
+        c1 = 0.0
+        c2 = 0.0
+        c3 = 0.0
+        c4 = 0.0
         for node in range(m):
             omega = weights[s, node]
-            _images(basis[s, node], aq, order, y)
-            _images(basis[s, node], dq, order, dy)
-            _gram_derivative(y, y, binomials, order, g)
-            _gram_derivative(y, dy, binomials, order, g1a)
-            _gram_derivative(dy, y, binomials, order, g1b)
-            _gram_derivative(dy, dy, binomials, order, g2)
-            # (g + α G1 + α² G2)² − g² = 2g G1 α + (2g G2 + G1²) α² + 2 G1 G2 α³ + G2² α⁴
+            _images(basis[s, node], aq, y)
+            _images(basis[s, node], dq, dy)
             for i in range(T):
                 for j in range(T):
+                    # g(C + αδ)_ij = g + α G1 + α² G2, from the bilinear form
+                    g0 = 0.0
+                    g1 = 0.0
+                    g2 = 0.0
+                    for alpha in range(O):
+                        beta = order - alpha
+                        c_alpha = binomials[alpha]
+                        for r in range(d):
+                            ya = y[alpha, i * d + r]
+                            da = dy[alpha, i * d + r]
+                            yb = c_alpha * y[beta, j * d + r]
+                            db = c_alpha * dy[beta, j * d + r]
+                            g0 += ya * yb
+                            g1 += ya * db + da * yb
+                            g2 += da * db
+                    # (g + α G1 + α² G2)² − g² = 2g G1 α + (2g G2 + G1²) α² + 2 G1 G2 α³ + G2² α⁴
                     ww = omega * w[i, j]
-                    g1 = g1a[i, j] + g1b[i, j]
-                    out[s, 0] += ww * 2.0 * g[i, j] * g1
-                    out[s, 1] += ww * (2.0 * g[i, j] * g2[i, j] + g1 * g1)
-                    out[s, 2] += ww * 2.0 * g1 * g2[i, j]
-                    out[s, 3] += ww * g2[i, j] * g2[i, j]
+                    c1 += ww * 2.0 * g0 * g1
+                    c2 += ww * (2.0 * g0 * g2 + g1 * g1)
+                    c3 += ww * 2.0 * g1 * g2
+                    c4 += ww * g2 * g2
+        out[s, 0] = c1
+        out[s, 1] = c2
+        out[s, 2] = c3
+        out[s, 3] = c4
     return out
