@@ -49,10 +49,11 @@ def _hessian_plan(P, d, T, W, E, target, terms, term_pairs, term_coefficients, g
     """Where each stored Hessian entry of a span comes from.
 
     The entry H[(a,r,c), (b,r',e)] (b ≥ a, both linear entries kept) is
-    Σ_t C_t K_kl[(a,r), (b,r')] + δ_rr' second[a, b, c, e]; it goes to the
-    flat offset dst[n] of ``blocks[first:]`` and sums the scratch values
-    src[start[n]:start[n+1]] times coef[...] (scratch: K flat, then second).
-    Worked out once per call, so the per-span combination is one gather loop.
+    Σ_t C_t K_kl[(a,r), (b,r')] + δ_rr' second[a, b, c, e]. Term n of the
+    plan adds coef[n] times the scratch value src[n] (scratch: K flat, then
+    second) to the flat offset dst[n] of ``blocks[first:]``; the terms
+    passes[t]:passes[t+1] are those of pass t. Worked out once per call, so
+    the per-span combination is a few gather loops.
     """
     L = P * d
     second_offset = T * T * L * L
@@ -98,7 +99,26 @@ def _hessian_plan(P, d, T, W, E, target, terms, term_pairs, term_coefficients, g
                             dst[n] = ((a * W + (b - a)) * E + u) * E + v
                             n += 1
                             start[n] = t_out
-    return dst[:n], start[: n + 1], src[:t_out], coef[:t_out]
+    # In passes, the t-th term of every entry in pass t: each pass is then one
+    # branch-free loop, where a variable count of terms per entry (1 or 2 for
+    # the unit axes) costs a mispredicted branch nearly every entry.
+    widest = 0
+    for k in range(n):
+        widest = max(widest, start[k + 1] - start[k])
+    passes = np.zeros(widest + 1, dtype=np.int64)
+    pass_dst = np.empty(t_out, dtype=np.int64)
+    pass_src = np.empty(t_out, dtype=np.int64)
+    pass_coef = np.empty(t_out)
+    t = 0
+    for level in range(widest):
+        for k in range(n):
+            if start[k] + level < start[k + 1]:
+                pass_dst[t] = dst[k]
+                pass_src[t] = src[start[k] + level]
+                pass_coef[t] = coef[start[k] + level]
+                t += 1
+        passes[level + 1] = t
+    return passes, pass_dst, pass_src, pass_coef
 
 
 @jit
@@ -143,7 +163,7 @@ def assemble(
     flat_blocks = blocks.reshape(-1)
     span_size = W * E * E
     # (empty without the Hessian: no entry is kept then)
-    dst, start, src, coef = _hessian_plan(P, d, T, W, E, target, terms, term_pairs, term_coefficients, gauss_newton)
+    passes, dst, src, coef = _hessian_plan(P, d, T, W, E, target, terms, term_pairs, term_coefficients, gauss_newton)
     value = 0.0
     for s in range(S):
         _local_images(local[s], q, aq)
@@ -236,11 +256,9 @@ def assemble(
         if not want_hessian:
             continue
         base = first * span_size
-        for n in range(dst.size):
-            acc = 0.0
-            for t in range(start[n], start[n + 1]):
-                acc += coef[t] * scratch[src[t]]
-            flat_blocks[base + dst[n]] += acc
+        for level in range(passes.size - 1):
+            for t in range(passes[level], passes[level + 1]):
+                flat_blocks[base + dst[t]] += coef[t] * scratch[src[t]]
     return value
 
 
