@@ -45,27 +45,18 @@ def _images(basis_node, aq, out):
 
 
 @jit
-def _hessian_plan(P, d, T, W, E, target, terms, term_pairs, term_coefficients, gauss_newton):
+def _hessian_plan(P, d, W, E, target):
     """Where each stored Hessian entry of a span comes from.
 
     The entry H[(a,r,c), (b,r',e)] (b ≥ a, both linear entries kept) is
-    Σ_t C_t K_kl[(a,r), (b,r')] + δ_rr' second[a, b, c, e]. Term n of the
-    plan adds coef[n] times the scratch value src[n] (scratch: K flat, then
-    second) to the flat offset dst[n] of ``blocks[first:]``; the terms
-    passes[t]:passes[t+1] are those of pass t. Worked out once per call, so
-    the per-span combination is a few gather loops.
+    M_ce[(a,r), (b,r')]; the plan's n-th entry adds the flat M value src[n]
+    to the flat offset dst[n] of ``blocks[first:]``. Worked out once per
+    call, so the per-span scatter is one branch-free gather loop.
     """
     L = P * d
-    second_offset = T * T * L * L
-    width = term_pairs.shape[2]
-    most = P * P * d * d * d * d
-    dst = np.empty(most, dtype=np.int64)
-    start = np.empty(most + 1, dtype=np.int64)
-    src = np.empty(most * (width + 1), dtype=np.int64)
-    coef = np.empty(most * (width + 1))
+    dst = np.empty(P * P * d**4, dtype=np.uint64)
+    src = np.empty(P * P * d**4, dtype=np.uint64)
     n = 0
-    t_out = 0
-    start[0] = 0
     for a in range(P):
         for b in range(a, P):
             for r in range(d):
@@ -80,45 +71,10 @@ def _hessian_plan(P, d, T, W, E, target, terms, term_pairs, term_coefficients, g
                             v = target[rr * d + e]
                             if v < 0:
                                 continue
-                            before = t_out
-                            for t in range(terms[c, e]):
-                                k = term_pairs[c, e, t, 0]
-                                l = term_pairs[c, e, t, 1]
-                                if k <= l:
-                                    src[t_out] = (k * T + l) * L * L + row * L + col
-                                else:  # K_kl = K_lkᵀ, and only k ≤ l is computed
-                                    src[t_out] = (l * T + k) * L * L + col * L + row
-                                coef[t_out] = term_coefficients[c, e, t]
-                                t_out += 1
-                            if rr == r and not gauss_newton:
-                                src[t_out] = second_offset + ((a * P + b) * d + c) * d + e
-                                coef[t_out] = 1.0
-                                t_out += 1
-                            if t_out == before:  # nothing to add
-                                continue
                             dst[n] = ((a * W + (b - a)) * E + u) * E + v
+                            src[n] = (c * d + e) * L * L + row * L + col
                             n += 1
-                            start[n] = t_out
-    # In passes, the t-th term of every entry in pass t: each pass is then one
-    # branch-free loop, where a variable count of terms per entry (1 or 2 for
-    # the unit axes) costs a mispredicted branch nearly every entry.
-    widest = 0
-    for k in range(n):
-        widest = max(widest, start[k + 1] - start[k])
-    passes = np.zeros(widest + 1, dtype=np.int64)
-    pass_dst = np.empty(t_out, dtype=np.int64)
-    pass_src = np.empty(t_out, dtype=np.int64)
-    pass_coef = np.empty(t_out)
-    t = 0
-    for level in range(widest):
-        for k in range(n):
-            if start[k] + level < start[k + 1]:
-                pass_dst[t] = dst[k]
-                pass_src[t] = src[start[k] + level]
-                pass_coef[t] = coef[start[k] + level]
-                t += 1
-        passes[level + 1] = t
-    return passes, pass_dst, pass_src, pass_coef
+    return dst[:n], src[:n]
 
 
 @jit
@@ -156,20 +112,20 @@ def assemble(
     bb = np.empty((P, P))
     psi = np.empty(d * d)
     qphi = np.empty((T, d))
-    second_offset = T * T * L * L
-    scratch = np.empty(second_offset + P * P * d * d)  # K_kl (k ≤ l), then second[a, b, c, e]
-    K = scratch[:second_offset].reshape(T * T, L * L)
-    second = scratch[second_offset:].reshape(P * P, d * d)
+    K = np.empty((T * T, L * L))  # K_kl, flat
+    second = np.empty((P * P, d * d))  # second[a, b, c, e]
+    M = np.empty((d * d, L * L))  # M_ce = Σ_kl C[c, e, k, l] K_kl + δ_rr' second[a, b, c, e]
     flat_blocks = blocks.reshape(-1)
     span_size = W * E * E
     # (empty without the Hessian: no entry is kept then)
-    passes, dst, src, coef = _hessian_plan(P, d, T, W, E, target, terms, term_pairs, term_coefficients, gauss_newton)
+    dst, src = _hessian_plan(P, d, W, E, target)
     value = 0.0
     for s in range(S):
         _local_images(local[s], q, aq)
         z[:, :] = 0.0
         if want_hessian:
-            scratch[:] = 0.0
+            K[:, :] = 0.0
+            second[:, :] = 0.0
         for node in range(m):
             omega = weights[s, node]
             basis_node = basis[s, node]
@@ -256,9 +212,31 @@ def assemble(
         if not want_hessian:
             continue
         base = first * span_size
-        for level in range(passes.size - 1):
-            for t in range(passes[level], passes[level + 1]):
-                flat_blocks[base + dst[t]] += coef[t] * scratch[src[t]]
+        for k in range(T):
+            for l in range(k):  # K_kl = K_lkᵀ
+                for row in range(L):
+                    for col in range(L):
+                        K[k * T + l, row * L + col] = K[l * T + k, col * L + row]
+        # Combined here with unit stride, the few terms of each block (c, e)
+        # leave a single gather per stored entry.
+        M[:, :] = 0.0
+        for c in range(d):
+            for e in range(d):
+                block = M[c * d + e]
+                for t in range(terms[c, e]):
+                    coefficient = term_coefficients[c, e, t]
+                    pair = K[term_pairs[c, e, t, 0] * T + term_pairs[c, e, t, 1]]
+                    for k in range(L * L):
+                        block[k] += coefficient * pair[k]
+                if not gauss_newton:
+                    for a in range(P):
+                        for b in range(a, P):
+                            extra = second[a * P + b, c * d + e]
+                            for r in range(d):
+                                block[(a * d + r) * L + b * d + r] += extra
+        flat_M = M.reshape(-1)
+        for t in range(dst.size):
+            flat_blocks[np.uint64(base) + dst[t]] += flat_M[src[t]]
     return value
 
 
