@@ -8,7 +8,10 @@ The local arrays are flat 2-D scratch arrays whose last index runs over
 contiguous memory (a test vector's image y[α, i·d + r], a local gradient
 X[j, a·d + r], a product K[k·T + l, row·L + col]): the innermost loops then
 have a fixed unit stride, which LLVM vectorises, where 4-D indexing of
-3-element axes would leave scalar code full of index arithmetic.
+3-element axes would leave scalar code full of index arithmetic. The
+Hessian of a span is first combined into one L × L matrix M_ce per block
+(c, e) of linear entries, then added into ``blocks`` by a gather plan worked
+out once per call.
 """
 
 import numba
