@@ -126,7 +126,9 @@ CONVERGENCE_CASES = [(FIG3, 1), (FIG3, 2), (STRETCH, 2)]
 @pytest.mark.parametrize(("keys", "order"), CONVERGENCE_CASES, ids=["fig3-R", "fig3-R*", "stretch-R*"])
 def test_quadratic_convergence(keys, order):
     start = interpolate(keys).insert_knots([0.5, 1.5, 2.5])
-    result = optimize(start, keys, Rigidity(order=order))
+    # tol=0: no stop on the value's convergence (by the Newton decrement), which comes a step before
+    # the gradient falls to 1e-8; this is about the rate of the steps down to the rounding floor.
+    result = optimize(start, keys, Rigidity(order=order), tol=0.0)
     assert isinstance(result, OptimizationResult)
     assert result.converged
     assert result.iterations >= 4  # a problem that needs several steps

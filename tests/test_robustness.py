@@ -85,6 +85,14 @@ def test_a_translation_of_everything_changes_nothing(shift):
     assert result.ratio == pytest.approx(base.ratio, rel=1e-9) and result.ratio >= 1.0
 
 
+def test_rough_keyframes_with_three_knots_per_interval_converge_in_a_bounded_number_of_steps():
+    # 8 / 17 / 12 steps (9 / 18 / 13 before the Newton-decrement rule), none stopped by stalling.
+    result = minimize_distortion(random_walk(200, seed=2).with_times("uniform"), knots_per_interval=3, refine="uniform")
+    for stage in result.stages[1:]:
+        assert stage.converged and stage.iterations <= 20, stage
+        assert "Newton decrement" in stage.message, stage
+
+
 def test_rough_keyframes_converge_in_a_bounded_number_of_steps():
     result = minimize_distortion(random_walk(300), knots_per_interval=2)
     for stage in result.stages[1:]:
@@ -112,6 +120,7 @@ def test_never_above_the_start_and_converged_means_the_rule_was_met(seed, order,
                 result.gradient_norm <= 1e-6 * result.initial_gradient_norm
                 or "rounding" in result.message
                 or "converged to 9 digits" in result.message
+                or "Newton decrement below tolerance" in result.message
             )
         else:
             assert result.iterations == max_iter or "could not" in result.message or "no decrease" in result.message

@@ -16,7 +16,9 @@ is solved again with more damping where the model was poor, each control point
 may take the step length its own spans accept, and the step continues along
 the downhill directions of negative curvature of the shifted regions. The
 value never increases; the iteration stops at the rounding level of the
-gradient or the Newton decrement, or when five steps change the value by less
+gradient or the Newton decrement, when an undamped exact Newton step that the
+quartic confirms span by span has a decrement (the decrease still to be had)
+below ``tol / 10`` of the value, or when five steps change the value by less
 than 5e-9 relative.
 
 References
@@ -140,7 +142,11 @@ def optimize(
         Newton steps at most.
     tol : float, default 1e-10
         Stop when the reduced gradient norm falls below ``tol`` times its
-        initial value, or when the Newton decrement reaches rounding level.
+        initial value, when the Newton decrement reaches rounding level, or
+        when the quadratic model is confirmed (exact Hessian, no damping, the
+        full step accepted) and half the Newton decrement, the decrease still
+        to be had, is below ``tol / 10`` of the value: the step it would take
+        changes only the 11th digit (``tol=0`` turns this off).
     damping : float, default 1.0
         The paper's λ in (0, 1]: the first step length tried by the line search.
     callback : callable, optional
@@ -334,7 +340,7 @@ def _newton(
             break
         if iterations >= max_iter:
             break
-        found = _newton_step(problem, x, evaluation, damping, regions, gauss_newton)
+        found = _newton_step(problem, x, evaluation, damping, regions, gauss_newton, tol)
         if isinstance(found, _Stop):
             # At the rounding floor of the line search, call it converged if the gradient fell far enough.
             converged, message = found.converged or grad_history[-1] <= 1e-6 * grad_history[0], found.message
@@ -387,11 +393,13 @@ _EPS = np.finfo(float).eps
 _STALL, _STALL_DIGITS = 5, 5e-9
 # Steps with the Gauss–Newton Hessian (positive semidefinite: no shift needed) before the exact one.
 _GAUSS_NEWTON = 3
+# Stop when the Newton decrement says less than this times tol of the value is left.
+_DECREMENT = 0.1
 # Solves again with more damping where the model was poor, per Newton step.
 _RETRIES = 3
 
 
-def _newton_step(problem, x, evaluation, damping, regions: _Damping, gauss_newton: bool):
+def _newton_step(problem, x, evaluation, damping, regions: _Damping, gauss_newton: bool, tol: float = 0.0):
     """(step, decrease) of one damped Newton step, or a _Stop saying why there is none.
 
     Where the quartic along the step says that a region's quadratic model was
@@ -417,6 +425,16 @@ def _newton_step(problem, x, evaluation, damping, regions: _Damping, gauss_newto
         spans_poly = problem.objective.step_polynomial(current, problem.full_step(direction))
         poor = regions.poor_spans(spans_poly)
         alpha, decrease = _line_search(spans_poly.sum(axis=0), slope, damping, extrapolate=shifted)
+        if (
+            attempt == 0
+            and not (shifted or gauss_newton or poor.any())
+            and alpha == damping
+            and -0.5 * slope <= _DECREMENT * tol * abs(evaluation.value)
+        ):
+            # An undamped exact Newton step that the quartic confirms span by span: the model is
+            # quadratic here, and half the Newton decrement, -slope / 2, is the decrease still to
+            # be had. Once that is far below the value's tolerance, the step is not worth taking.
+            return _Stop("Newton decrement below tolerance (the value is converged)", True)
         if (alpha is not None and alpha >= 0.5 * damping) or not poor.any() or attempt == _RETRIES:
             break
         regions.tighten(current, poor)
