@@ -143,9 +143,10 @@ def test_quadratic_convergence(keys, order):
     assert tail.size <= 5, g  # linear convergence would need many more steps
     assert tail[-1] <= 1e-8
     # The last three steps square the error up to a constant (which depends
-    # on the problem's curvature; fig3 with R needs about 120).
+    # on the problem's curvature; fig3 with R needs about 120), or reach the
+    # rounding floor of the gradient (about 1e-14 of its start here).
     for a, b in list(zip(tail[:-1], tail[1:]))[-3:]:
-        assert b <= 200.0 * a**2, (a, b, g)
+        assert b <= 200.0 * a**2 or b <= 1e-13, (a, b, g)
     # The last step at least squares the error.
     assert np.log(tail[-1]) / np.log(tail[-2]) >= 1.6, g
 

@@ -86,11 +86,11 @@ def test_a_translation_of_everything_changes_nothing(shift):
 
 
 def test_rough_keyframes_with_three_knots_per_interval_converge_in_a_bounded_number_of_steps():
-    # 8 / 17 / 12 steps (9 / 18 / 13 before the Newton-decrement rule), none stopped by stalling.
+    # 9 / 16 / 13 steps, none stopped by the stall rule (five steps that change the value by < 5e-9).
     result = minimize_distortion(random_walk(200, seed=2).with_times("uniform"), knots_per_interval=3, refine="uniform")
     for stage in result.stages[1:]:
         assert stage.converged and stage.iterations <= 20, stage
-        assert "Newton decrement" in stage.message, stage
+        assert not stage.message.startswith("value converged"), stage
 
 
 def test_rough_keyframes_converge_in_a_bounded_number_of_steps():

@@ -268,12 +268,14 @@ class _Damping:
     shift there grows (×4, from 1e-5) until it is; after each step, a region
     whose quadratic model predicted its actual change well (the quartic's
     c1 + c2 against c1 + … + c4, span by span) has μ divided by 10, and μ
-    below 1e-7 becomes 0 — the exact Newton step, and quadratic convergence,
+    below 1e-6 becomes 0 — the exact Newton step, and quadratic convergence,
     come back there — while a region whose model was poor gets max(4 μ, 1e-5).
     A few hard regions thus never slow down the others.
     """
 
-    FLOOR, GROW, SHRINK, OFF, RETRY = 1e-5, 4.0, 0.1, 1e-4, 16.0
+    # OFF: below 1e-4 the damping came off too early at M = 10 000 (three knots per interval: 37 steps
+    # in the last stage, 28 with 1e-6), where hard regions fell back to indefinite and were damped again.
+    FLOOR, GROW, SHRINK, OFF, RETRY = 1e-5, 4.0, 0.1, 1e-6, 16.0
 
     def __init__(self, problem: ReducedProblem) -> None:
         self.owner = problem.control_points()  # control point of each unknown
