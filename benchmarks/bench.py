@@ -44,9 +44,12 @@ and translations are cumulative sums of Gaussian steps, stretches uniform in
    time over ours.
 4. Floor: one Newton iteration of ``optimize`` against one
    ``scipy.linalg.cholesky_banded`` + ``cho_solve_banded`` of the reduced
-   Hessian (its own size and band). The iteration is
-   (t(max_iter=3) - t(max_iter=1)) / (its(3) - its(1)), which removes the set-up
-   and the final check. The Hessian is the one at the start; if it is not
+   Hessian (its own size and band). The iteration (``Newton it ms``, on which
+   the ratio stands) is the average over the whole run,
+   (t(run) - t(max_iter=1)) / (its(run) - 1), which removes the set-up and
+   the final check and counts every kind of step the run takes; beside it,
+   ``Gauss-Newton it ms`` is that of the second and third steps (Gauss–Newton,
+   the cheapest): (t(max_iter=3) - t(max_iter=1)) / 2. The Hessian is the one at the start; if it is not
    positive definite its diagonal is shifted (Gershgorin) - the work of a
    banded Cholesky does not depend on the values.
 5. Evaluation: frames per second of ``motion(t)`` for our optimised spline and
@@ -342,17 +345,28 @@ def peers(sizes: list[int], repeats: int, budget: float):
 # --- 4. the floor -------------------------------------------------------------------------
 
 
-def newton_iteration_seconds(start, keys: Keyframes, objective, repeats: int) -> float:
-    """Seconds of one Newton iteration: the difference of 3 and 1 iterations, per iteration (no set-up)."""
+def newton_iteration_seconds(start, keys: Keyframes, objective, repeats: int) -> tuple[float, float]:
+    """Seconds of one Newton iteration, without the set-up: (Gauss–Newton, average over the whole run).
+
+    The first is the difference of 3 and 1 iterations per iteration: the
+    second and third steps, Gauss–Newton ones (no second-order part, no
+    shift). The second is the difference of the whole run and 1 iteration
+    per iteration: the steps the run takes, exact Newton ones with their
+    retries, regional and negative-curvature steps included.
+    """
     # Once untimed: what is worked out once per knot vector (quadrature basis, reduction layout) is set-up.
     optimize(start, keys, objective, max_iter=1, tol=0.0)
     runs = {}
-    for max_iter in (1, 3):
-        runs[max_iter] = median_time(lambda: optimize(start, keys, objective, max_iter=max_iter, tol=0.0), repeats)
-    steps = runs[3][1].iterations - runs[1][1].iterations
-    if steps <= 0:  # converged in one step: time the whole run of that step
-        return runs[1][0] / max(runs[1][1].iterations, 1)
-    return (runs[3][0] - runs[1][0]) / steps
+    for max_iter, tol in ((1, 0.0), (3, 0.0), (50, 1e-10)):
+        runs[max_iter] = median_time(lambda: optimize(start, keys, objective, max_iter=max_iter, tol=tol), repeats)
+
+    def per_step(last: int) -> float:
+        steps = runs[last][1].iterations - runs[1][1].iterations
+        if steps <= 0:  # converged in one step: time the whole run of that step
+            return runs[1][0] / max(runs[1][1].iterations, 1)
+        return (runs[last][0] - runs[1][0]) / steps
+
+    return per_step(3), per_step(50)
 
 
 def positive_definite_band(banded: np.ndarray) -> tuple[np.ndarray, bool]:
@@ -378,7 +392,7 @@ def floor(sizes: list[int], repeats: int):
         for count in sizes:
             keys = make(count, seed=2).with_times("uniform")
             start, problem = reduced_problem(keys, objective)
-            iteration = newton_iteration_seconds(start, keys, objective, max(repeats, 3))
+            gauss_newton, iteration = newton_iteration_seconds(start, keys, objective, max(repeats, 3))
             banded, shifted = positive_definite_band(problem.banded_hessian(problem.x0))
             rhs = np.ones(banded.shape[1])
 
@@ -393,6 +407,7 @@ def floor(sizes: list[int], repeats: int):
                     "M": count,
                     "unknowns": banded.shape[1],
                     "half band": banded.shape[0] - 1,
+                    "Gauss-Newton it ms": gauss_newton * 1e3,
                     "Newton it ms": iteration * 1e3,
                     "cholesky+solve ms": solve_time * 1e3,
                     "ratio": iteration / solve_time,
@@ -563,6 +578,14 @@ def sections(quick: bool, repeats: int) -> list[tuple[str, object]]:
     ]
 
 
+def _numba_version() -> str:
+    try:
+        import numba
+    except ImportError:
+        return "not installed (kernels off)"
+    return numba.__version__
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="small sizes only (seconds, for CI)")
@@ -578,7 +601,8 @@ def main(argv=None) -> int:
     quick = args.quick
     header = (
         f"affmotion {affmotion.__version__} benchmarks, {date.today()}, Python {platform.python_version()}, "
-        f"NumPy {np.__version__}, SciPy {scipy.__version__}, {platform.machine()}, {os.cpu_count()} CPUs, "
+        f"NumPy {np.__version__}, SciPy {scipy.__version__}, numba {_numba_version()}, {platform.machine()}, "
+        f"{os.cpu_count()} CPUs, "
         "BLAS pinned to 1 thread" + (", --quick" if quick else "")
     )
     print(header)
