@@ -16,7 +16,16 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.interpolate import BSpline
 
-from affmotion import AffineSplineMotion, ComputationError, Energy, InputError, Keyframes, Rigidity, interpolate
+from affmotion import (
+    AffineSplineMotion,
+    ComputationError,
+    Energy,
+    InputError,
+    Keyframes,
+    Rigidity,
+    _kernels,
+    interpolate,
+)
 from affmotion._assembly import Assembly
 from affmotion.constraints import InterpolationConstraints
 
@@ -157,8 +166,13 @@ def test_coefficients_meet_keyframes_and_match_dense_solution(case):
     assert np.max(np.abs(moved.rows(t) - keys.coefficients)) <= 1e-12 * max(scale, 1.0)
 
 
+@pytest.mark.parametrize("compiled", [False, True], ids=["numpy", "numba"])
 @pytest.mark.parametrize("case", CASES, ids=case_id)
-def test_reduced_gradient_hessian_and_step(case):
+def test_reduced_gradient_hessian_and_step(case, compiled, monkeypatch):
+    # The reduction to banded storage has a compiled twin for large problems: here on every size.
+    if compiled and _kernels._compiled() is None:
+        pytest.skip("numba is not installed")
+    monkeypatch.setattr(_kernels, "MIN_SPANS", 1 if compiled else 10**12)
     rng = np.random.default_rng(zlib.crc32(("g" + case_id(case)).encode()))
     keys, t, motion, constraints, targets, active = build(rng, **case)
     B, Z = dense_oracle(motion, t, constraints)

@@ -1,11 +1,13 @@
-"""Compiled kernels for the rigidity on large motions (private; numba).
+"""Compiled kernels for the rigidity and the Hessian's reduction on large motions (private; numba).
 
 The NumPy formulation in :mod:`affmotion.rigidity` is exact and is the
 reference, but on thousands of spans it spends most of its time building and
 re-reading large intermediate arrays (one 36 × 36 local Hessian per span, in
 several passes). These kernels do the same arithmetic span by span in one
 pass and add straight into the block-banded storage of
-:class:`~affmotion._assembly.Assembly`.
+:class:`~affmotion._assembly.Assembly`; :func:`reduce_to_banded` takes that
+storage to the reduced Hessian's LAPACK banded storage in one pass too
+(:meth:`~affmotion.constraints.InterpolationConstraints.reduce_hessian`).
 
 They are used only where they pay: when numba imports and the motion has
 at least :data:`MIN_SPANS` nonempty spans. Small problems (the paper's figures) never
@@ -29,7 +31,7 @@ import os
 
 import numpy as np
 
-__all__ = ["MIN_SPANS", "available", "rigidity_assemble", "rigidity_step_polynomial"]
+__all__ = ["MIN_SPANS", "available", "large", "reduce_to_banded", "rigidity_assemble", "rigidity_step_polynomial"]
 
 # Below this many spans NumPy's overhead is small and loading numba (0.4 s) is not worth it.
 MIN_SPANS = 256
@@ -37,20 +39,24 @@ MIN_SPANS = 256
 
 @functools.cache
 def _compiled():
-    """The numba-compiled kernels, or None when numba is missing or switched off."""
+    """The module of numba-compiled kernels, or None when numba is missing or switched off."""
     if os.environ.get("AFFMOTION_KERNELS", "").lower() == "numpy":
         return None
     try:
         from . import _numba_kernels
     except ImportError:  # numba is not installed
         return None
-    return _numba_kernels.assemble, _numba_kernels.step_polynomial
+    return _numba_kernels
 
 
 def available(motion) -> bool:
     """Whether the compiled kernels will be used for this motion (enough spans, and numba there)."""
-    spans = int(np.count_nonzero(np.diff(motion.knots) > 0))
-    return spans >= MIN_SPANS and _compiled() is not None
+    return large(int(np.count_nonzero(np.diff(motion.knots) > 0)))
+
+
+def large(count: int) -> bool:
+    """Whether a problem of ``count`` spans (or control points) gets the compiled kernels."""
+    return count >= MIN_SPANS and _compiled() is not None
 
 
 def _binomials(order: int) -> np.ndarray:
@@ -70,7 +76,7 @@ def rigidity_assemble(acc, data, q: np.ndarray, w: np.ndarray, order: int, scale
     order : {1, 2}
     scale : float
     """
-    assemble, _ = _compiled()
+    assemble = _compiled().assemble
     d = q.shape[1]
     cols = d + 1
     # Where each linear entry (r, c) of a control matrix sits among the stored Hessian entries (−1: not kept).
@@ -154,7 +160,7 @@ def rigidity_step_polynomial(data, q: np.ndarray, w: np.ndarray, order: int) -> 
     -------
     ndarray, shape (S, 4)
     """
-    _, step_polynomial = _compiled()
+    step_polynomial = _compiled().step_polynomial
     d = q.shape[1]
     return step_polynomial(
         np.ascontiguousarray(data.basis[:, :, : order + 1]),
@@ -165,3 +171,36 @@ def rigidity_step_polynomial(data, q: np.ndarray, w: np.ndarray, order: int) -> 
         np.ascontiguousarray(w, dtype=float),
         _binomials(order),
     )
+
+
+def reduce_to_banded(blocks: np.ndarray, straight, flipped, band: int, n_free: int) -> np.ndarray:
+    """Zᵀ H Z in LAPACK lower banded storage, straight from the block storage (no intermediate blocks).
+
+    Parameters
+    ----------
+    blocks : ndarray, shape (n, width, E, E)
+        Block-banded upper storage of H over the optimised entries.
+    straight, flipped : scipy.sparse.csr_array, shape (n_free · band, n · width)
+        The reduction map of :meth:`~affmotion.constraints.InterpolationConstraints._reduction_map`:
+        reduced block (f, f + δ) at row f · band + δ gets Σ value · H_kl (straight) or H_klᵀ (flipped).
+    band : int
+    n_free : int
+
+    Returns
+    -------
+    ndarray, shape (band · E, n_free · E)
+    """
+    n, width, E, _ = blocks.shape
+    out = np.zeros((band * E, n_free * E))
+    _compiled().reduce_to_banded(
+        np.ascontiguousarray(blocks).reshape(n * width, E, E),
+        straight.indptr.astype(np.int64),
+        straight.indices.astype(np.int64),
+        straight.data,
+        flipped.indptr.astype(np.int64),
+        flipped.indices.astype(np.int64),
+        flipped.data,
+        band,
+        out,
+    )
+    return out

@@ -292,3 +292,30 @@ def step_polynomial(basis, weights, local, step, q, w, binomials):
         out[s, 2] = c3
         out[s, 3] = c4
     return out
+
+
+@jit
+def _add_reduced(blocks, indptr, indices, data, r_out, f, delta, transpose, out):
+    E = blocks.shape[1]
+    for p in range(indptr[r_out], indptr[r_out + 1]):
+        c = indices[p]
+        v = data[p]
+        for e1 in range(E):
+            row = f * E + e1
+            for e2 in range(E):
+                col = (f + delta) * E + e2
+                if col >= row:  # lower storage: H[col, row] = H[row, col]
+                    h = blocks[c, e2, e1] if transpose else blocks[c, e1, e2]
+                    out[col - row, row] += v * h
+
+
+@jit
+def reduce_to_banded(
+    blocks, straight_indptr, straight_indices, straight_data, flipped_indptr, flipped_indices, flipped_data, band, out
+):
+    """out += Zᵀ H Z in lower banded storage; see :func:`affmotion._kernels.reduce_to_banded`."""
+    for r_out in range(straight_indptr.size - 1):
+        f = r_out // band
+        delta = r_out - f * band
+        _add_reduced(blocks, straight_indptr, straight_indices, straight_data, r_out, f, delta, False, out)
+        _add_reduced(blocks, flipped_indptr, flipped_indices, flipped_data, r_out, f, delta, True, out)

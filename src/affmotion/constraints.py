@@ -32,6 +32,7 @@ import scipy.linalg as la
 import scipy.sparse as sp
 from scipy.interpolate import BSpline
 
+from . import _kernels
 from .errors import ComputationError, InputError
 
 __all__ = ["InterpolationConstraints"]
@@ -234,9 +235,11 @@ class InterpolationConstraints:
             act = self.active
             blocks = blocks[:, :, act][:, :, :, act]
             E = blocks.shape[2]
+        straight, flipped, band = self._reduction_map(width)
+        if _kernels.large(n):
+            return _kernels.reduce_to_banded(blocks, straight, flipped, band, self.n_free), band * E - 1
         sub = blocks.reshape(n * width, E * E)
         transposed = blocks.transpose(0, 1, 3, 2).reshape(n * width, E * E)
-        straight, flipped, band = self._reduction_map(width)
         reduced = (straight @ sub + flipped @ transposed).reshape(self.n_free, band, E, E)
         return _upper_blocks_to_lower_banded(reduced)
 
