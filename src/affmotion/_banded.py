@@ -64,15 +64,16 @@ def shifted_cholesky(
     width = max(segment or max(8 * u1, 256), u1)
     tau = np.array(shift, dtype=float)
     tries = np.zeros(size, dtype=int)
-    factor = np.zeros_like(banded)
     # Most calls need no new shift: then one LAPACK call over everything does it. Where a pivot
     # fails instead, the columns before it form a positive definite leading block; the first
     # segment stops short of the shift's window [k − u, k + u] around the failed pivot k.
-    trial = banded.copy()
+    # (Trials are made in Fortran order, so that LAPACK factors them in place instead of copying.)
+    trial = np.array(banded, order="F")
     trial[0] += tau
-    lower, info = lapack.dpbtrf(trial, lower=1)
+    lower, info = lapack.dpbtrf(trial, lower=1, overwrite_ab=1)
     if info == 0:
         return lower, tau, 0
+    factor = np.zeros_like(banded)
     first = info - 1 - u if info - 1 - u >= u1 else width
     failures = 0
     carry = None  # Schur correction (u × u) of the next segment's top-left block
@@ -80,11 +81,11 @@ def shifted_cholesky(
     while start < size:
         stop = min(size, start + (first if start == 0 else width))
         while True:
-            trial = banded[:, start:stop].copy()
+            trial = np.array(banded[:, start:stop], order="F")
             trial[0] += tau[start:stop]
             if carry is not None:
                 _subtract_lower(trial, carry)
-            lower, info = lapack.dpbtrf(trial, lower=1)
+            lower, info = lapack.dpbtrf(trial, lower=1, overwrite_ab=1)
             if info == 0:
                 break
             if info < 0:  # pragma: no cover - argument error, cannot happen for these arrays
