@@ -13,8 +13,9 @@ import sys
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
-from affmotion import Rigidity, _kernels, interpolate, optimize
+from affmotion import Keyframes, Rigidity, _kernels, interpolate, optimize
 from affmotion._assembly import Assembly
 from test_objectives import fd_gradient, random_motion, reference_value, rigidity_integrand
 
@@ -26,11 +27,6 @@ def compiled(monkeypatch):
     """Kernels on for every motion, however small."""
     monkeypatch.setattr(_kernels, "MIN_SPANS", 1)
     assert _kernels._compiled() is not None
-
-
-@pytest.fixture
-def numpy_only(monkeypatch):
-    monkeypatch.setattr(_kernels, "MIN_SPANS", 10**12)
 
 
 def assembled(objective, motion, entries=None, gauss_newton=False, hessian=True, gradient=True):
@@ -120,10 +116,6 @@ def test_step_polynomial_matches_numpy_and_differences(dim, monkeypatch):
 
 def test_optimize_agrees_with_and_without_kernels(monkeypatch):
     rng = np.random.default_rng(5)
-    from scipy.spatial.transform import Rotation
-
-    from affmotion import Keyframes
-
     count = 40
     rotation = Rotation.from_rotvec(np.cumsum(rng.normal(scale=0.25, size=(count, 3)), axis=0)).as_matrix()
     keys = Keyframes(

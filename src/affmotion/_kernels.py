@@ -63,13 +63,13 @@ def _binomials(order: int) -> np.ndarray:
     return np.array([1.0, 1.0]) if order == 1 else np.array([1.0, 2.0, 1.0])
 
 
-def rigidity_assemble(acc, data, q: np.ndarray, w: np.ndarray, order: int, scale: float) -> None:
-    """Add the rigidity of one chunk of spans into ``acc`` (value, and gradient and Hessian if kept).
+def rigidity_assemble(acc, chunks, q: np.ndarray, w: np.ndarray, order: int, scale: float) -> None:
+    """Add the rigidity of chunks of spans into ``acc`` (value, and gradient and Hessian if kept).
 
     Parameters
     ----------
     acc : Assembly
-    data : SpanData
+    chunks : iterable of SpanData
         basis (S, m, ≥order+1, p+1), weights (S, m), local (S, p+1, d, d+1).
     q : ndarray, shape (T, d)
     w : ndarray, shape (T, T)
@@ -79,6 +79,7 @@ def rigidity_assemble(acc, data, q: np.ndarray, w: np.ndarray, order: int, scale
     assemble = _compiled().assemble
     d = q.shape[1]
     cols = d + 1
+    # What depends on the entries, test vectors and weights only: worked out once for all chunks.
     # Where each linear entry (r, c) of a control matrix sits among the stored Hessian entries (−1: not kept).
     target = np.full(d * d, -1, dtype=np.int64)
     if acc.blocks is not None:
@@ -89,25 +90,27 @@ def rigidity_assemble(acc, data, q: np.ndarray, w: np.ndarray, order: int, scale
     terms, term_pairs, term_coefficients = _hessian_terms(q, w)
     gradient = acc.gradient if acc.gradient is not None else np.zeros((1, d, cols))
     blocks = acc.blocks if acc.blocks is not None else np.zeros((1, 1, 1, 1))
-    acc.value += assemble(
-        data.spans.astype(np.int64),
-        np.ascontiguousarray(data.basis[:, :, : order + 1]),
-        np.ascontiguousarray(data.weights) * scale,
-        np.ascontiguousarray(data.local[..., :d]),
-        np.ascontiguousarray(q, dtype=float),
-        np.ascontiguousarray(w, dtype=float),
-        _binomials(order),
-        acc.motion.degree,
-        gradient,
-        blocks,
-        target,
-        terms,
-        term_pairs,
-        term_coefficients,
-        acc.gradient is not None,
-        acc.blocks is not None,
-        bool(acc.gauss_newton),
-    )
+    q, w, binomials = np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(w, dtype=float), _binomials(order)
+    for data in chunks:
+        acc.value += assemble(
+            data.spans.astype(np.int64),
+            np.ascontiguousarray(data.basis[:, :, : order + 1]),
+            np.ascontiguousarray(data.weights) * scale,
+            np.ascontiguousarray(data.local[..., :d]),
+            q,
+            w,
+            binomials,
+            acc.motion.degree,
+            gradient,
+            blocks,
+            target,
+            terms,
+            term_pairs,
+            term_coefficients,
+            acc.gradient is not None,
+            acc.blocks is not None,
+            bool(acc.gauss_newton),
+        )
 
 
 def _hessian_terms(q: np.ndarray, w: np.ndarray):
@@ -145,12 +148,12 @@ def _hessian_terms(q: np.ndarray, w: np.ndarray):
     return terms.astype(np.int64), term_pairs, term_coefficients
 
 
-def rigidity_step_polynomial(data, q: np.ndarray, w: np.ndarray, order: int) -> np.ndarray:
+def rigidity_step_polynomial(chunks, q: np.ndarray, w: np.ndarray, order: int) -> np.ndarray:
     """Per span, the coefficients of α, α², α³, α⁴ in R(C + α δ) − R(C).
 
     Parameters
     ----------
-    data : SpanData
+    chunks : iterable of SpanData
         With ``step``, the step's local coefficients (S, p+1, d, d+1).
     q : ndarray, shape (T, d)
     w : ndarray, shape (T, T)
@@ -159,18 +162,24 @@ def rigidity_step_polynomial(data, q: np.ndarray, w: np.ndarray, order: int) -> 
     Returns
     -------
     ndarray, shape (S, 4)
+        Over the spans of all chunks, in order.
     """
     step_polynomial = _compiled().step_polynomial
     d = q.shape[1]
-    return step_polynomial(
-        np.ascontiguousarray(data.basis[:, :, : order + 1]),
-        np.ascontiguousarray(data.weights),
-        np.ascontiguousarray(data.local[..., :d]),
-        np.ascontiguousarray(data.step[..., :d]),
-        np.ascontiguousarray(q, dtype=float),
-        np.ascontiguousarray(w, dtype=float),
-        _binomials(order),
-    )
+    q, w, binomials = np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(w, dtype=float), _binomials(order)
+    parts = [
+        step_polynomial(
+            np.ascontiguousarray(data.basis[:, :, : order + 1]),
+            np.ascontiguousarray(data.weights),
+            np.ascontiguousarray(data.local[..., :d]),
+            np.ascontiguousarray(data.step[..., :d]),
+            q,
+            w,
+            binomials,
+        )
+        for data in chunks
+    ]
+    return np.concatenate(parts) if parts else np.zeros((0, 4))
 
 
 def reduce_to_banded(blocks: np.ndarray, straight, flipped, band: int, n_free: int) -> np.ndarray:

@@ -166,12 +166,11 @@ class Rigidity(Objective):
 
     def step_polynomial(self, motion: AffineSplineMotion, step: np.ndarray) -> np.ndarray:
         q, w = self.resolved(motion.dim)
+        chunks = span_data(motion, self.nodes_per_span(motion.degree), self.order, step)
+        if _kernels.available(motion):
+            return _kernels.rigidity_step_polynomial(chunks, q, w, self.order)
         parts = []
-        compiled = _kernels.available(motion)
-        for data in span_data(motion, self.nodes_per_span(motion.degree), self.order, step):
-            if compiled:
-                parts.append(_kernels.rigidity_step_polynomial(data, q, w, self.order))
-                continue
+        for data in chunks:
             y, partner = self._images(data, q)
             dy, dpartner = self._images(data, q, data.step)
             g = self._gram_derivative(y, partner)
@@ -187,11 +186,11 @@ class Rigidity(Objective):
         motion = acc.motion
         d, p = motion.dim, motion.degree
         q, w = self.resolved(d)
-        compiled = _kernels.available(motion)
-        for data in span_data(motion, self.nodes_per_span(p), self.order):
-            if compiled:
-                _kernels.rigidity_assemble(acc, data, q, w, self.order, scale)
-                continue
+        chunks = span_data(motion, self.nodes_per_span(p), self.order)
+        if _kernels.available(motion):
+            _kernels.rigidity_assemble(acc, chunks, q, w, self.order, scale)
+            return
+        for data in chunks:
             y, partner = self._images(data, q)
             g = self._gram_derivative(y, partner)  # (S, m, T, T)
             omega = scale * data.weights  # (S, m)
