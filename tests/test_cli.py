@@ -8,21 +8,11 @@ import pytest
 
 from affmotion import examples
 from affmotion.cli import main
-from affmotion.io import Scene, load_motion, load_motion_info, save_keyframes
+from affmotion.io import load_motion, load_motion_info, save_keyframes
 
 matplotlib.use("Agg")
 
 PNG = b"\x89PNG\r\n\x1a\n"
-
-
-@pytest.fixture(scope="module")
-def workspace(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("cli")
-    ex = examples.get("fig3")
-    keys = save_keyframes(Scene(ex.keyframes, shape=ex.shape), folder / "fig3.json")
-    motion = folder / "fig3-motion.json"
-    assert main(["optimize", str(keys), "-o", str(motion), "--quiet"]) == 0
-    return folder, keys, motion
 
 
 def test_optimize_writes_a_motion_that_meets_the_keyframes(workspace, capsys):

@@ -17,9 +17,9 @@ import numpy as np
 import pytest
 
 import affmotion
-from affmotion import Keyframes, cli, examples
+from affmotion import Keyframes, cli
 from affmotion.cli import main
-from affmotion.io import Scene, load_motion, load_scene, save_keyframes
+from affmotion.io import load_motion, load_scene, save_keyframes
 
 matplotlib.use("Agg")
 
@@ -47,21 +47,11 @@ def _temporaries(folder):
     return sorted(p.name for p in Path(folder).iterdir() if ".tmp" in p.name)
 
 
-@pytest.fixture(scope="module")
-def fig3(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("conventions")
-    ex = examples.get("fig3")
-    keys = save_keyframes(Scene(ex.keyframes, shape=ex.shape), folder / "fig3.json")
-    motion = folder / "fig3-motion.json"
-    assert main(["optimize", str(keys), "-o", str(motion), "--quiet"]) == 0
-    return folder, keys, motion
-
-
 # --- 7: non-convergence is reported ---------------------------------------------------------------
 
 
-def test_unconverged_stage_warns_on_stderr_naming_the_stage(fig3, capsys):
-    folder, keys, _ = fig3
+def test_unconverged_stage_warns_on_stderr_naming_the_stage(workspace, capsys):
+    folder, keys, _ = workspace
     out = folder / "short.json"
     assert main(["optimize", str(keys), "-o", str(out), "--max-iter", "1"]) == 0
     captured = capsys.readouterr()
@@ -73,8 +63,8 @@ def test_unconverged_stage_warns_on_stderr_naming_the_stage(fig3, capsys):
     assert json.loads(out.read_text())["info"]["converged"] is False
 
 
-def test_json_has_top_level_converged_and_ratio(fig3, capsys):
-    folder, keys, _ = fig3
+def test_json_has_top_level_converged_and_ratio(workspace, capsys):
+    folder, keys, _ = workspace
     assert main(["optimize", str(keys), "-o", str(folder / "j.json"), "--json", "--max-iter", "1"]) == 0
     report = json.loads(capsys.readouterr().out)
     assert report["converged"] is False and report["ratio"] > 1 and report["warnings"]
@@ -83,8 +73,8 @@ def test_json_has_top_level_converged_and_ratio(fig3, capsys):
     assert report["converged"] is True and 1 <= report["ratio"] < 2 and report["warnings"] == []
 
 
-def test_strict_turns_non_convergence_into_exit_1(fig3, capsys):
-    folder, keys, _ = fig3
+def test_strict_turns_non_convergence_into_exit_1(workspace, capsys):
+    folder, keys, _ = workspace
     out = folder / "strict.json"
     assert main(["optimize", str(keys), "-o", str(out), "--max-iter", "1", "--strict", "--quiet"]) == 1
     err = capsys.readouterr().err
@@ -152,11 +142,11 @@ def test_progress_on_a_pseudo_terminal_and_not_in_the_pipe(tmp_path):
 # --- 9: conventions --------------------------------------------------------------------------------
 
 
-def test_a_reader_that_leaves_early_ends_the_run_quietly(fig3):
+def test_a_reader_that_leaves_early_ends_the_run_quietly(workspace):
     # `affmotion sample m.json -o - | head -1`: standard output closes under the writer. (Closed before
     # the child writes: the end of a pipe closed in the middle of a write is not reported the same way
     # on every kernel.)
-    _, _, motion = fig3
+    _, _, motion = workspace
     process = subprocess.Popen(
         _command("sample", motion, "-o", "-", "--count", "20000"),
         stdout=subprocess.PIPE,
@@ -169,8 +159,8 @@ def test_a_reader_that_leaves_early_ends_the_run_quietly(fig3):
     assert "Traceback" not in err and "Broken pipe" not in err
 
 
-def test_dash_is_stdout_and_stdin(fig3, tmp_path, monkeypatch, capsys):
-    _, keys, _ = fig3
+def test_dash_is_stdout_and_stdin(workspace, tmp_path, monkeypatch, capsys):
+    _, keys, _ = workspace
     monkeypatch.chdir(tmp_path)
     monkeypatch.setattr(sys, "stdin", io.TextIOWrapper(io.BytesIO(keys.read_bytes())))
     assert main(["optimize", "-", "-o", "-"]) == 0
@@ -188,8 +178,8 @@ def test_dash_is_stdout_and_stdin(fig3, tmp_path, monkeypatch, capsys):
     assert "both write to standard output" in capsys.readouterr().err
 
 
-def test_a_pipeline_of_subprocesses(fig3, tmp_path):
-    _, keys, _ = fig3
+def test_a_pipeline_of_subprocesses(workspace, tmp_path):
+    _, keys, _ = workspace
     motion = subprocess.run(
         _command("optimize", "-", "-o", "-"), input=keys.read_bytes(), capture_output=True, env=_env(), check=True
     )
@@ -208,23 +198,23 @@ def test_debug_works_after_the_subcommand_too(tmp_path):
         main(["optimize", str(tmp_path / "missing.json"), "-o", str(tmp_path / "m.json"), "--debug"])
 
 
-def test_sample_defaults_to_30_fps(fig3):
-    folder, _, motion = fig3
+def test_sample_defaults_to_30_fps(workspace):
+    folder, _, motion = workspace
     out = folder / "default.json"
     assert main(["sample", str(motion), "-o", str(out)]) == 0
     times = json.loads(out.read_text())["times"]
     assert np.allclose(np.diff(times), 1 / 30)
 
 
-def test_compare_json(fig3, capsys):
-    _, keys, _ = fig3
+def test_compare_json(workspace, capsys):
+    _, keys, _ = workspace
     assert main(["compare", str(keys), "--json", "--target-ratio", "1.1"]) == 0
     table = json.loads(capsys.readouterr().out)
     assert set(table["rows"]) == {"componentwise", "polar", "matrix_log", "optimized"}
 
 
-def test_energy_weights_do_not_swallow_the_keyframe_file(fig3, capsys):
-    folder, keys, _ = fig3
+def test_energy_weights_do_not_swallow_the_keyframe_file(workspace, capsys):
+    folder, keys, _ = workspace
     for weights in (["--energy", "0.1,1"], ["--energy", "0.1", "--energy", "1"]):
         assert main(["optimize", *weights, str(keys), "-o", str(folder / "e.json"), "--json"]) == 0
         actions = [stage["action"] for stage in json.loads(capsys.readouterr().out)["stages"]]
@@ -234,16 +224,16 @@ def test_energy_weights_do_not_swallow_the_keyframe_file(fig3, capsys):
 
 
 @pytest.mark.parametrize("name", ["motion.npy", "motion.txt", "motion"])
-def test_optimize_refuses_a_suffix_it_cannot_write(fig3, tmp_path, capsys, name):
-    _, keys, _ = fig3
+def test_optimize_refuses_a_suffix_it_cannot_write(workspace, tmp_path, capsys, name):
+    _, keys, _ = workspace
     assert main(["optimize", str(keys), "-o", str(tmp_path / name)]) == 2
     err = capsys.readouterr().err
     assert "Cannot write a motion as" in err and ".json" in err and err.count("\n") == 1
     assert not (tmp_path / name).exists()
 
 
-def test_file_named_outputs_refuse_stdout(fig3, capsys):
-    _, _, motion = fig3
+def test_file_named_outputs_refuse_stdout(workspace, capsys):
+    _, _, motion = workspace
     assert main(["snapshot", str(motion), "-o", "-"]) == 2
     assert "cannot write to standard output" in capsys.readouterr().err
     assert main(["demo", "fig1", "-o", "-"]) == 2
@@ -272,8 +262,8 @@ def test_ctrl_c_exits_130_with_one_line(tmp_path):
 # --- 10: inputs users have -------------------------------------------------------------------------
 
 
-def test_the_csv_that_sample_writes_reads_as_keyframes(fig3, tmp_path, monkeypatch, capsys):
-    _, _, motion = fig3
+def test_the_csv_that_sample_writes_reads_as_keyframes(workspace, tmp_path, monkeypatch, capsys):
+    _, _, motion = workspace
     frames = tmp_path / "frames.csv"
     assert main(["sample", str(motion), "-o", str(frames), "--count", "6"]) == 0
     assert main(["optimize", str(frames), "-o", str(tmp_path / "again.json"), "--quiet"]) == 0
@@ -285,8 +275,8 @@ def test_the_csv_that_sample_writes_reads_as_keyframes(fig3, tmp_path, monkeypat
     assert np.array_equal(load_scene(tmp_path / "k.npz").keyframes.times, keys.times)
 
 
-def test_convert_to_numpy_refuses_to_drop_without_force(fig3, tmp_path, capsys):
-    _, keys, _ = fig3  # it has a shape
+def test_convert_to_numpy_refuses_to_drop_without_force(workspace, tmp_path, capsys):
+    _, keys, _ = workspace  # it has a shape
     out = tmp_path / "k.npz"
     assert main(["convert", str(keys), "-o", str(out)]) == 2
     assert "cannot hold the shape" in capsys.readouterr().err and not out.exists()
@@ -311,8 +301,8 @@ write_atomic_with(sys.argv[1], write)
 """
 
 
-def test_a_later_run_removes_the_temporary_of_a_killed_writer(fig3, tmp_path):
-    _, _, motion = fig3
+def test_a_later_run_removes_the_temporary_of_a_killed_writer(workspace, tmp_path):
+    _, _, motion = workspace
     target = tmp_path / "out.json"
     writer = subprocess.Popen(
         [sys.executable, "-c", _SLOW_WRITER, str(target)], stdout=subprocess.PIPE, text=True, env=_env()
