@@ -22,6 +22,7 @@ from .problem import ReducedProblem
 from .rigid import rigidify
 from .rigidity import Rigidity, rigidity_lower_bound
 from .shapes import Shape
+from .smoothness import Smoothness
 from .sweep import NurbsCurve, SweepSurface
 
 __all__ = [
@@ -43,6 +44,7 @@ __all__ = [
     "ReducedProblem",
     "Rigidity",
     "Shape",
+    "Smoothness",
     "Stage",
     "SweepSurface",
     "__version__",

@@ -11,6 +11,11 @@ Three interpolants of affine keyframes, all C2 and all meeting every keyframe:
     rotations ``U_i`` by a C2 rotation spline, the stretches ``S_i`` entry by
     entry by cubic splines, the translation by a cubic spline;
     ``A(t) = U(t) S(t)``.
+``rotation_spline``
+    For rigid keyframes: SciPy's :class:`~scipy.spatial.transform.RotationSpline`
+    through the rotations (in 2D the cubic spline of the angles, as for
+    ``polar``) and a cubic spline through the translations — what users of
+    rigid keyframes pick today; a rigid motion, the polar motion without stretch.
 ``matrix_log``
     Alexa (2002): ``A(t) = expm(L(t))`` with ``L`` the cubic spline through the
     principal logarithms ``logm(A_i)``.
@@ -72,7 +77,15 @@ from .motion import AffineSplineMotion, MotionBase
 
 END_CONDITIONS = ("natural", "not-a-knot", "clamped")
 
-__all__ = ["MatrixLogMotion", "PolarMotion", "componentwise", "matrix_log", "polar"]
+__all__ = [
+    "MatrixLogMotion",
+    "PolarMotion",
+    "RotationSplineMotion",
+    "componentwise",
+    "matrix_log",
+    "polar",
+    "rotation_spline",
+]
 
 
 # --- shared machinery ---------------------------------------------------------------
@@ -479,6 +492,83 @@ def polar(keyframes: Keyframes, *, times: ArrayLike | str | None = None, bc: str
         rates = ((angles[1] - angles[0]) / dt[0], (angles[-1] - angles[-2]) / dt[-1])
         rotation = CubicSpline(t, angles, bc_type=((1, rates[0]), (1, rates[1])))
     return PolarMotion._construct(t, translation, rotation, stretch, reflected, d)
+
+
+class RotationSplineMotion(PolarMotion):
+    """The rigid motion ``x ↦ v(t) + U(t) x`` of a rotation spline; made by :func:`rotation_spline`.
+
+    A :class:`PolarMotion` without stretch: ``factors`` gives U(t) and the identity.
+    """
+
+    __slots__ = ()
+
+    def __init__(self, *args: object, **kwargs: object) -> None:
+        raise TypeError("Make a RotationSplineMotion with affmotion.baselines.rotation_spline(keyframes).")
+
+    def factors(self, t: ArrayLike, nu: int = 0) -> tuple[np.ndarray, np.ndarray]:
+        """U(t) (or its nu-th derivative) and S(t) = I (or 0 for nu > 0), each shape (..., d, d)."""
+        u, _ = super().factors(t, nu)
+        return u, np.broadcast_to(np.eye(self._dim) if nu == 0 else np.zeros((self._dim, self._dim)), u.shape)
+
+    def _linear(self, x: np.ndarray, nu: int) -> np.ndarray:
+        return self._rotations(x, nu)[nu]
+
+
+def rotation_spline(
+    keyframes: Keyframes, *, times: ArrayLike | str | None = None, bc: str = "natural"
+) -> RotationSplineMotion:
+    """SciPy's RotationSpline through rigid keyframes, with a cubic spline for the translation (2D and 3D).
+
+    In 3D the rotations are :class:`scipy.spatial.transform.RotationSpline`
+    (C2 in the rotation, its angular rate and acceleration continuous); in 2D
+    the cubic spline of the unwrapped angles with the end conditions that
+    RotationSpline gives rotations about one axis (as :func:`polar`). The
+    translation is the cubic spline with end conditions ``bc``. A rigid
+    motion: A(t) is a rotation for every t.
+
+    Parameters
+    ----------
+    keyframes : Keyframes
+        M >= 2 rigid keyframes in R^2 or R^3: rotations (det > 0) with
+        max |AᵢᵀAᵢ − I| <= 1e-6.
+    times : array-like, shape (M,), or {"uniform", "chord", "centripetal"}, optional
+    bc : {"natural", "not-a-knot", "clamped"}, default "natural"
+        End conditions of the translation spline.
+
+    Returns
+    -------
+    RotationSplineMotion
+
+    Raises
+    ------
+    InputError
+        For keyframes that are not rigid, a dimension other than 2 or 3, or bad times or ``bc``.
+
+    See Also
+    --------
+    polar, affmotion.minimize_distortion (``rigid=True``)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from scipy.spatial.transform import Rotation
+    >>> from affmotion import Keyframes
+    >>> from affmotion.baselines import rotation_spline
+    >>> turns = Rotation.from_rotvec([[0, 0, 0], [0.7, 0, 0], [0.7, 0.7, 0]])
+    >>> motion = rotation_spline(Keyframes(linear=turns.as_matrix(), translation=np.eye(3)))
+    >>> a = motion.linear(np.linspace(0, 2, 9))
+    >>> bool(np.allclose(np.swapaxes(a, 1, 2) @ a, np.eye(3), atol=1e-14))
+    True
+    """
+    from .rigidmode import check_rigid_keyframes
+
+    _check_keyframes(keyframes)
+    check_rigid_keyframes(keyframes, "`rotation_spline`")
+    base = polar(keyframes, times=times, bc=bc)
+    self = RotationSplineMotion.__new__(RotationSplineMotion)
+    self._init_base(base.times, base.dim, base._translation)
+    self._set(_rotation=base._rotation, _stretch=None, _reflected=base.reflected)
+    return self
 
 
 # --- matrix logarithm (Alexa) ------------------------------------------------------------

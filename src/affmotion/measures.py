@@ -10,6 +10,10 @@ a user's own.
   derivatives) that the paper plots;
 - :func:`rigidity`: R and R* (eq. 12, 13), exactly for spline motions and by
   adaptive Gauss–Kronrod quadrature of the analytic derivatives otherwise;
+- :func:`angular_velocity`, :func:`angular_acceleration`: ω and ω̇ of any
+  motion's rigid projection (:func:`~affmotion.rigidify`), and
+  :func:`angular_acceleration_energy` ∫ |ω̇|² dt; :func:`point_energy`
+  Σ m_i ∫ |x_i''|² dt of test points, for any motion;
 - :func:`report`: R, R*, and sampled measures of how far A(t) is from a
   rotation, in one dict.
 
@@ -29,12 +33,25 @@ from numpy.typing import ArrayLike
 from scipy.integrate import IntegrationWarning
 
 from ._validation import check_array, check_choice, check_instance, check_motion, check_positive_int
+from .energy import Energy, unit_cube_corners
 from .errors import InputError
 from .keyframes import Keyframes
 from .motion import AffineSplineMotion
+from .rigid import rigidify
 from .rigidity import Rigidity
 
-__all__ = ["REPORT_KEYS", "gram", "integrate", "path_report", "report", "rigidity"]
+__all__ = [
+    "REPORT_KEYS",
+    "angular_acceleration",
+    "angular_acceleration_energy",
+    "angular_velocity",
+    "gram",
+    "integrate",
+    "path_report",
+    "point_energy",
+    "report",
+    "rigidity",
+]
 
 REPORT_KEYS = (
     "R",
@@ -330,6 +347,185 @@ def _fixed_kronrod(f, breaks: np.ndarray) -> float:
     x = (0.5 * (hi + lo))[:, None] + half[:, None] * _KRONROD_NODES
     y = np.asarray(f(x.ravel())).reshape(x.shape)
     return float(np.sum(half * (y @ _KRONROD_WEIGHTS)))
+
+
+# --- angular velocity and acceleration ----------------------------------------------------
+
+
+def _angular(motion: object, t: ArrayLike, nu: int, frame: str) -> np.ndarray:
+    """ω (nu = 1) or ω̇ (nu = 2) of the motion's rigid projection, in the space or body frame."""
+    check_motion(motion)
+    check_choice(frame, "frame", ("space", "body"))
+    d = motion.dim
+    if d not in (2, 3):
+        raise InputError(f"Angular velocities are defined in 2D and 3D, not in R^{d}.")
+    x = check_array(t, "t")
+    rigid = rigidify(motion)
+    flat = x.ravel()
+    u, u1 = rigid.linear(flat), rigid.linear(flat, 1)
+    ut = np.swapaxes(u, -1, -2)
+    body = ut @ u1  # Ω = Uᵀ U' (skew)
+    if nu == 2:
+        body = ut @ rigid.linear(flat, 2) - body @ body  # Ω̇ = Uᵀ U'' − Ω²
+    body = 0.5 * (body - np.swapaxes(body, -1, -2))
+    if d == 2:
+        return body[:, 1, 0].reshape(x.shape)
+    vector = np.stack([body[:, 2, 1], body[:, 0, 2], body[:, 1, 0]], axis=-1)
+    if frame == "space":  # ω_space = U ω_body, and likewise ω̇_space = U ω̇_body (as Ω ω = 0)
+        vector = np.einsum("nij,nj->ni", u, vector)
+    return vector.reshape(x.shape + (3,))
+
+
+def angular_velocity(motion: object, t: ArrayLike, *, frame: str = "space") -> np.ndarray:
+    """The angular velocity ω(t) of a motion's rigid projection x ↦ v(t) + U(t) x.
+
+    U(t) is the polar factor of A(t) (:func:`~affmotion.rigidify`; U = A for a
+    rigid motion). In the space frame ``U' Uᵀ = [ω]×``, in the body frame
+    ``Uᵀ U' = [ω]×``; in 2D the rate θ' of the angle, the same in both.
+
+    Parameters
+    ----------
+    motion : object with the motion protocol, in 2D or 3D
+    t : array-like, shape (...)
+        Parameters inside the domain.
+    frame : {"space", "body"}, default "space"
+
+    Returns
+    -------
+    omega : ndarray, shape (..., 3) in 3D, (...) in 2D
+
+    Raises
+    ------
+    InputError
+        For another dimension, t outside the domain, or where det A(t) <= 0.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from scipy.spatial.transform import Rotation
+    >>> from affmotion import Keyframes
+    >>> from affmotion.baselines import rotation_spline
+    >>> from affmotion.measures import angular_velocity
+    >>> turns = Rotation.from_rotvec([[0, 0, 0], [0, 0, 0.5], [0, 0, 1.0]])   # steadily about z
+    >>> motion = rotation_spline(Keyframes(linear=turns.as_matrix()))
+    >>> angular_velocity(motion, [0.5, 1.5]).round(12)
+    array([[0. , 0. , 0.5],
+           [0. , 0. , 0.5]])
+    """
+    return _angular(motion, t, 1, frame)
+
+
+def angular_acceleration(motion: object, t: ArrayLike, *, frame: str = "space") -> np.ndarray:
+    """The angular acceleration ω̇(t) of a motion's rigid projection (see :func:`angular_velocity`).
+
+    In the body frame ``[ω̇]× = Ω̇ = Uᵀ U'' − Ω²`` with ``Ω = Uᵀ U'``; in the
+    space frame ω̇ is U times the body one (the two have the same length).
+
+    Parameters
+    ----------
+    motion : object with the motion protocol, in 2D or 3D
+    t : array-like, shape (...)
+    frame : {"space", "body"}, default "space"
+
+    Returns
+    -------
+    alpha : ndarray, shape (..., 3) in 3D, (...) in 2D
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from affmotion import AffineSplineMotion
+    >>> from affmotion.measures import angular_acceleration
+    >>> # A(t) = [[1, −t], [t, 1]] = sqrt(1 + t²) rot(atan t): θ'' = −2t / (1 + t²)², −1/2 at t = 1
+    >>> motion = AffineSplineMotion.bezier([np.eye(3), [[1.0, -1.0, 0.0], [1.0, 1.0, 0.0], [0.0, 0.0, 1.0]]])
+    >>> angular_acceleration(motion, [0.0, 1.0]).round(12)
+    array([ 0. , -0.5])
+    """
+    return _angular(motion, t, 2, frame)
+
+
+def angular_acceleration_energy(motion: object, *, epsrel: float = 1e-10) -> float:
+    """∫ |ω̇(t)|² dt over the domain, ω̇ the angular acceleration of the rigid projection.
+
+    By adaptive Gauss–Kronrod quadrature (:func:`integrate`) piece by piece
+    between the motion's ``breakpoints``; the same for every kind of motion,
+    so values of different methods compare.
+
+    Parameters
+    ----------
+    motion : object with the motion protocol, in 2D or 3D
+    epsrel : float, default 1e-10
+
+    Returns
+    -------
+    float
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from affmotion import AffineSplineMotion
+    >>> from affmotion.measures import angular_acceleration_energy
+    >>> from scipy.integrate import quad
+    >>> # A(t) = [[1, −t], [t, 1]] = sqrt(1 + t²) rot(atan t): θ'' = −2t / (1 + t²)²
+    >>> motion = AffineSplineMotion.bezier([np.eye(3), [[1.0, -1.0, 0.0], [1.0, 1.0, 0.0], [0.0, 0.0, 1.0]]])
+    >>> exact, _ = quad(lambda t: 4 * t**2 / (1 + t**2) ** 4, 0.0, 1.0, epsabs=1e-14)
+    >>> bool(abs(angular_acceleration_energy(motion) - exact) < 1e-12)
+    True
+    """
+    check_motion(motion)
+
+    def integrand(x: np.ndarray) -> np.ndarray:
+        alpha = _angular(motion, x, 2, "body")
+        return alpha**2 if motion.dim == 2 else np.sum(alpha**2, axis=-1)
+
+    value, _ = integrate(integrand, _breakpoints(motion), epsrel=epsrel, epsabs=1e-300)
+    return float(value)
+
+
+def point_energy(
+    motion: object, points: ArrayLike | None = None, masses: ArrayLike | None = None, *, epsrel: float = 1e-10
+) -> float:
+    """Σ_i m_i ∫ |x_i''(t)|² dt of test points x_i(t) = v(t) + A(t) p_i, for any motion.
+
+    Exactly (:class:`~affmotion.Energy`) for an
+    :class:`~affmotion.AffineSplineMotion`, else by adaptive quadrature of the
+    analytic second derivatives.
+
+    Parameters
+    ----------
+    motion : object with the motion protocol
+    points : array-like, shape (P, d), optional
+        Default the unit cube's corners.
+    masses : array-like, shape (P,), optional
+        Default ones.
+
+    Returns
+    -------
+    float
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from affmotion import AffineSplineMotion
+    >>> from affmotion.measures import point_energy
+    >>> c = np.zeros((3, 2, 3)); c[:, :, :2] = np.eye(2); c[2, 0, 2] = 1.0   # v(t) = (t², 0)
+    >>> point_energy(AffineSplineMotion.bezier(c), [[0.0, 0.0]])
+    4.0
+    """
+    check_motion(motion)
+    energy = Energy(unit_cube_corners(motion.dim) if points is None else points, masses)
+    energy.validate(motion.dim)
+    if isinstance(motion, AffineSplineMotion):
+        return float(energy.value(motion))
+    homogeneous = np.hstack([energy.points, np.ones((energy.points.shape[0], 1))])
+
+    def integrand(x: np.ndarray) -> np.ndarray:
+        rows = np.concatenate([motion.linear(x, 2), motion.translation(x, 2)[..., None]], axis=-1)
+        accel = np.einsum("nrc,pc->npr", rows, homogeneous)
+        return np.einsum("p,npr->n", energy.masses, accel**2)
+
+    value, _ = integrate(integrand, _breakpoints(motion), epsrel=epsrel, epsabs=1e-300)
+    return float(value)
 
 
 # --- report ------------------------------------------------------------------------------

@@ -141,6 +141,9 @@ class DistortionResult:
     target_reached : bool or None
         With ``target_ratio``: whether the ratio got there within the knot
         budget (and elevation); None without a target.
+    rigid_motion : RigidMotion or None
+        With ``rigid=True``: the rigid projection ``rigidify(motion)`` of the
+        nearly rigid ``motion`` (:mod:`affmotion.rigidmode`); else None.
 
     Values and bounds scale with the problem (R* of keyframes scaled by s by
     s⁴) and may over- or underflow a float for extreme sizes; the motion and
@@ -157,6 +160,7 @@ class DistortionResult:
     objective: Objective = field(repr=False)
     keyframes: Keyframes = field(repr=False)
     target_reached: bool | None = None
+    rigid_motion: object | None = field(default=None, repr=False)
 
     @property
     def times(self) -> np.ndarray:
@@ -268,6 +272,7 @@ def minimize_distortion(
     max_knots: int | None = None,
     callback: Callable[[Stage], None] | None = None,
     on_iteration: Callable[[NewtonProgress], None] | None = None,
+    rigid: bool = False,
 ) -> DistortionResult:
     """Interpolate keyframes by a low-distortion affine spline motion.
 
@@ -336,6 +341,14 @@ def minimize_distortion(
     on_iteration : callable, optional
         Called with a :class:`NewtonProgress` at the start of every Newton
         stage and after each of its steps (with ``"adaptive"``, of both runs).
+    rigid : bool, default False
+        Rigid mode for rigid keyframes (:mod:`affmotion.rigidmode`): a quintic
+        motion minimising μ R* + :class:`~affmotion.Smoothness`, μ raised until
+        max ‖AᵀA − I‖₂ <= 1e-4, and its rigid projection as
+        :attr:`DistortionResult.rigid_motion`. Uses ``times``, ``bc``,
+        ``knots_per_interval``, ``max_iter``, ``tol``, ``damping``,
+        ``callback`` and ``on_iteration``; refuses the other options and
+        keyframes that are not rotations.
 
     Returns
     -------
@@ -354,6 +367,30 @@ def minimize_distortion(
     >>> print(f"{result.initial_value:.2f} -> {result.value:.2f}, bound {result.lower_bound:.2f}")
     27.22 -> 16.56, bound 16.55
     """
+    if rigid:
+        from .rigidmode import minimize_rigid
+
+        given = dict(objective=objective, elevate=elevate, energy=energy, target_ratio=target_ratio)
+        given.update(energy_points=energy_points, energy_masses=energy_masses, max_knots=max_knots)
+        clash = [k for k, v in given.items() if v is not None]
+        clash += [
+            k for k, v, d in (("degree", degree, 3), ("refine", refine, "uniform"), ("insert", insert, "all")) if v != d
+        ]
+        if clash:
+            raise InputError(
+                f"The rigid mode chooses its objective, degree and refinement itself; drop {', '.join(clash)}."
+            )
+        return minimize_rigid(
+            keyframes,
+            times=times,
+            bc=bc,
+            knots_per_interval=knots_per_interval,
+            max_iter=max_iter,
+            tol=tol,
+            damping=damping,
+            callback=callback,
+            on_iteration=on_iteration,
+        )
     options = dict(
         degree=degree,
         times=times,

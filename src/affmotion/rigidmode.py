@@ -1,0 +1,243 @@
+"""Rigid mode: a smooth, nearly rigid spline motion through rigid keyframes, and its rigid projection.
+
+The paper's §2.3 item 3: interpolate rigid keyframes by an affine spline
+motion close to rigid, then map it onto a rigid motion
+(:func:`~affmotion.rigidify`, the polar factor). The polynomial motion stays
+the exact B-spline / NURBS motion for CAD exports; its rigid projection is the
+motion for animation, with the smallest angular-acceleration energy ∫ |ω̇|² dt
+we can find.
+
+The rule (what ``minimize_distortion(keyframes, rigid=True)``, i.e. :func:`minimize_rigid`, does, in the problem's own units of
+:mod:`affmotion.normalization`, where R* and S scale alike, so the weights
+below are pure numbers):
+
+1. start from the C2 cubic interpolant (natural ends unless ``bc`` says
+   otherwise; for two keyframes the linear Bézier motion);
+2. insert ``knots_per_interval`` uniform knots into every keyframe interval
+   (default 1) and raise the degree to :data:`RIGID_DEGREE` = 5, without
+   optimising in between: a cubic C2 spline cannot be both nearly rigid and
+   smooth in A'' (it is piecewise linear), a quintic can (measured: R* of the
+   best quintic with one knot per interval is 10⁻⁶ of the best cubic's with three);
+3. minimise μ R* + S with :class:`~affmotion.Smoothness` (w_v = 0: the
+   translation stays the interpolant's natural cubic spline, which already has
+   the least ∫ |v''|² through the keyframes) for μ = 10, 100, 1000, …
+   (:data:`RIGID_WEIGHTS`), each stage starting from the last, until the
+   motion's deviation from rigid, max ‖A(t)ᵀA(t) − I‖₂ sampled on every knot
+   span, is at most :data:`RIGID_TOLERANCE` (10⁻⁴, ten times below the
+   10⁻³ asked for). The deviation falls like 1/μ, ∫ |ω̇|² of the projection
+   hardly changes once μ >= 100.
+
+Keyframes must be rigid: rotations (det > 0) with max |AᵢᵀAᵢ − I| <=
+:data:`KEYFRAME_TOLERANCE` (10⁻⁶); others are refused with an InputError naming
+the keyframe. The rigid projection meets each keyframe to its own deviation
+from rigid (to rounding error for exactly rigid keyframes).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ._validation import check_positive_int
+from .errors import InputError
+from .interpolation import interpolate
+from .keyframes import Keyframes
+from .motion import AffineSplineMotion
+from .rigid import rigidify
+from .rigidity import Rigidity
+from .smoothness import Smoothness
+
+if TYPE_CHECKING:
+    from .pipeline import DistortionResult, NewtonProgress, Stage
+
+__all__ = [
+    "KEYFRAME_TOLERANCE",
+    "RIGID_DEGREE",
+    "RIGID_TOLERANCE",
+    "RIGID_WEIGHTS",
+    "check_rigid_keyframes",
+    "deviation_from_rigid",
+    "minimize_rigid",
+]
+
+RIGID_DEGREE = 5
+"""The degree of the rigid mode's motion."""
+
+RIGID_WEIGHTS = (10.0, 100.0, 1e3, 1e4, 1e5, 1e6)
+"""The weights μ of R* in μ R* + S, raised in turn until the motion is rigid to :data:`RIGID_TOLERANCE`."""
+
+RIGID_TOLERANCE = 1e-4
+"""max ‖AᵀA − I‖₂ at which the rigid mode stops raising μ."""
+
+KEYFRAME_TOLERANCE = 1e-6
+"""Keyframes whose linear parts deviate more from a rotation (max |AᵀA − I|) are refused by the rigid mode."""
+
+_SAMPLES_PER_SPAN = 32
+
+
+def check_rigid_keyframes(keyframes: Keyframes, what: str = "The rigid mode") -> None:
+    """Raise InputError unless every keyframe's linear part is a rotation (to :data:`KEYFRAME_TOLERANCE`).
+
+    Parameters
+    ----------
+    keyframes : Keyframes
+    what : str, default "The rigid mode"
+        Who needs them, for the message.
+
+    Raises
+    ------
+    InputError
+        Naming the first keyframe that is not rigid, its deviation and determinant.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from affmotion import Keyframes
+    >>> from affmotion.rigidmode import check_rigid_keyframes
+    >>> check_rigid_keyframes(Keyframes(linear=[np.eye(2), [[0, -1], [1, 0]]]))
+    >>> check_rigid_keyframes(Keyframes(linear=[np.eye(2), [[0, -2], [1, 0]]]))  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    affmotion.errors.InputError: The rigid mode needs rigid keyframes, but keyframe 1 has max |AᵀA − I| = 3 (det 2); ...
+    """
+    a = keyframes.linear
+    d = keyframes.dim
+    deviation = np.abs(np.swapaxes(a, 1, 2) @ a - np.eye(d)).max(axis=(1, 2))
+    det = np.linalg.det(a)
+    bad = np.flatnonzero(~(deviation <= KEYFRAME_TOLERANCE) | ~(det > 0))
+    if bad.size:
+        i = int(bad[0])
+        raise InputError(
+            f"{what} needs rigid keyframes, but keyframe {i} has max |AᵀA − I| = {deviation[i]:.3g} "
+            f"(det {det[i]:.3g}); rotations (det > 0) to {KEYFRAME_TOLERANCE:g} are expected. Orthonormalise "
+            "them (scipy.spatial.transform.Rotation.from_matrix) or optimise without rigid mode."
+        )
+
+
+def deviation_from_rigid(motion: AffineSplineMotion, samples_per_span: int = _SAMPLES_PER_SPAN) -> float:
+    """max ‖A(t)ᵀA(t) − I‖₂ over ``samples_per_span`` equally spaced parameters of every knot span (ends included).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from affmotion import AffineSplineMotion
+    >>> from affmotion.rigidmode import deviation_from_rigid
+    >>> grow = AffineSplineMotion.bezier([np.eye(3), np.diag([2.0, 2.0, 1.0])])   # 2D, A(t) = (1 + t) I
+    >>> deviation_from_rigid(grow)   # at t = 1: |2² − 1|
+    3.0
+    """
+    breaks = motion.breakpoints
+    u = np.linspace(0.0, 1.0, samples_per_span)
+    t = (breaks[:-1, None] + np.diff(breaks)[:, None] * u).ravel()
+    a = motion.linear(t)
+    sigma = np.linalg.svd(a, compute_uv=False)
+    return float(np.max(np.abs(sigma**2 - 1.0)))
+
+
+def _start(keyframes: Keyframes, bc: str, knots_per_interval: int) -> tuple[AffineSplineMotion, AffineSplineMotion]:
+    """The interpolating start and the refined quintic the stages begin from."""
+    t = keyframes.times
+    if len(keyframes) == 2:
+        initial = AffineSplineMotion.bezier(keyframes.coefficients, domain=(t[0], t[1]))
+        motion = initial
+    else:
+        initial = interpolate(keyframes, 3, bc=bc)
+        motion = initial
+    if knots_per_interval:
+        j = np.arange(1, knots_per_interval + 1) / (knots_per_interval + 1)
+        motion = motion.insert_knots((t[:-1, None] + np.diff(t)[:, None] * j).ravel())
+    while motion.degree < RIGID_DEGREE:
+        motion = motion.elevate_degree()
+    return initial, motion
+
+
+def minimize_rigid(
+    keyframes: Keyframes,
+    *,
+    times: ArrayLike | str | None = None,
+    bc: str = "natural",
+    knots_per_interval: int = 1,
+    max_iter: int = 50,
+    tol: float = 1e-10,
+    damping: float = 1.0,
+    callback: Callable[[Stage], None] | None = None,
+    on_iteration: Callable[[NewtonProgress], None] | None = None,
+) -> DistortionResult:
+    """The rigid mode of :func:`~affmotion.minimize_distortion` (``rigid=True``): see the module docstring.
+
+    Parameters
+    ----------
+    keyframes : Keyframes
+        M >= 2 rigid keyframes.
+    times, bc, max_iter, tol, damping, callback, on_iteration
+        As for :func:`~affmotion.minimize_distortion`.
+    knots_per_interval : int, default 1
+        Uniform knots inserted into every keyframe interval (0 allowed).
+
+    Returns
+    -------
+    DistortionResult
+        ``motion`` the quintic spline motion (max ‖AᵀA − I‖₂ <= 1e-4 unless
+        μ = 10⁶ did not get there), ``rigid_motion`` its rigid projection
+        (:func:`~affmotion.rigidify`), ``objective`` the last μ R* + S. The lower
+        bound is μ times the R* bound (0 for rigid keyframes) plus 0 for S (none
+        known), so ``ratio`` is ``inf``.
+
+    Raises
+    ------
+    InputError
+        For keyframes that are not rigid (:func:`check_rigid_keyframes`), or bad options.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from scipy.spatial.transform import Rotation
+    >>> from affmotion import Keyframes, minimize_distortion
+    >>> turns = Rotation.from_rotvec([[0, 0, 0], [0.7, 0, 0], [0.7, 0.7, 0], [0.7, 0.7, 0.7]])
+    >>> keys = Keyframes(linear=turns.as_matrix(), translation=np.eye(4, 3), times=[0, 1, 2, 3])
+    >>> result = minimize_distortion(keys, rigid=True)
+    >>> [stage.action for stage in result.stages]
+    ['interpolate', 'rigid weight 10', 'rigid weight 100']
+    >>> result.motion.degree, bool(deviation_from_rigid(result.motion) <= 1e-4)
+    (5, True)
+    >>> rigid = result.rigid_motion                 # x -> v(t) + U(t) x, U(t) a rotation
+    >>> float(np.abs(rigid([0, 1, 2, 3]) - keys.matrices).max()) < 1e-12
+    True
+    """
+    from .pipeline import DistortionResult, _Stages
+
+    if not isinstance(keyframes, Keyframes):
+        raise InputError(f"Expected `keyframes` to be Keyframes, got {type(keyframes).__name__}.")
+    keys = keyframes.resolved(times)
+    check_rigid_keyframes(keys)
+    knots_per_interval = check_positive_int(knots_per_interval, "knots_per_interval")
+    started = time.perf_counter()
+    smooth = Smoothness()
+    first = RIGID_WEIGHTS[0] * Rigidity() + smooth
+    runner = _Stages(keys, first, callback, dict(max_iter=max_iter, tol=tol, damping=damping))
+    runner.on_iteration = on_iteration
+    work = runner.keyframes
+    initial, motion = _start(work, bc, knots_per_interval)
+    runner.record_start(initial, "interpolate" if len(work) > 2 else "linear", first, started)
+    objective = first
+    for mu in RIGID_WEIGHTS:
+        objective = first if mu == RIGID_WEIGHTS[0] else mu * Rigidity() + smooth
+        motion = runner.run(motion, f"rigid weight {mu:g}", objective)
+        if deviation_from_rigid(motion) <= RIGID_TOLERANCE:
+            break
+    restored = motion if runner.units.identity else runner.units.restore(motion)
+    return DistortionResult(
+        motion=restored,
+        value=float(runner.stages[-1].value),
+        initial=initial if runner.units.identity else runner.units.restore(initial),
+        initial_value=runner.value(objective, initial)[0],
+        lower_bound=runner.bound(objective)[0],
+        stages=tuple(runner.stages),
+        objective=objective,
+        keyframes=keys,
+        rigid_motion=rigidify(restored),
+    )
