@@ -344,10 +344,16 @@ def _command_optimize(args: argparse.Namespace) -> int:
         check_not_input(args.output, inputs)
     scene = _load_scene(args.keyframes, args)
     options = _method_options(args, scene)
-    with _progress(args, _stage_count(scene.keyframes, options)) as progress:
-        result = minimize_distortion(scene.keyframes, _objective(args, scene), on_iteration=progress, **options)
+    objective = None if args.rigid else _objective(args, scene)
+    stages = 3 if args.rigid else _stage_count(scene.keyframes, options)
+    with _progress(args, stages) as progress:
+        result = minimize_distortion(scene.keyframes, objective, on_iteration=progress, rigid=args.rigid, **options)
     recorded = {k: v for k, v in options.items() if k not in ("energy_points", "energy_masses")}
-    info = motion_info(result, recorded)
+    info = motion_info(result, {**recorded, "rigid": True} if args.rigid else recorded)
+    if args.rigid:
+        from .rigidmode import rigid_motion_info
+
+        info["rigid_motion"] = rigid_motion_info(result)
     where = _write_text(args.output, motion_to_json(result.motion, info, keyframe_times=result.times), inputs)
     warnings = _convergence_warnings(result, args.max_iter)
     failed = args.strict and not result.converged
@@ -370,6 +376,14 @@ def _command_optimize(args: argparse.Namespace) -> int:
         out = _messages(args)
         print(stage_table(result.stages, ""), file=out)
         print(f"keyframes met to {error:.1e}; motion written to {where}", file=out)
+        if args.rigid:
+            rigid = info["rigid_motion"]
+            print(
+                f"rigid motion (polar factor): keyframes met to {rigid['keyframe_error']:.1e}, ∫|ω̇|² = "
+                f"{rigid['angular_acceleration_energy']:.6g}; before it max |AᵀA − I| = "
+                f"{rigid['deviation_from_rigid']:.1e}",
+                file=out,
+            )
     return 1 if failed else 0
 
 
@@ -677,6 +691,12 @@ def _add_optimize_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--strict", action="store_true", help="exit with 1 when a Newton stage did not converge (the motion is written)"
+    )
+    p.add_argument(
+        "--rigid",
+        action="store_true",
+        help="rigid keyframes: a smooth, nearly rigid quintic motion (R* + smoothness) whose rigid projection is "
+        'the animation; the file\'s info["rigid_motion"] defines and measures it (affmotion.rigidmode)',
     )
     _add_reading_options(p)
     p.set_defaults(run=_command_optimize)

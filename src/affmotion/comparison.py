@@ -35,15 +35,23 @@ from .objectives import Objective
 from .pipeline import DistortionResult, minimize_distortion
 from .rigidity import Rigidity
 
-__all__ = ["METHODS", "Comparison", "ComparisonRow", "compare"]
+__all__ = ["ALL_METHODS", "METHODS", "RIGID_METHODS", "Comparison", "ComparisonRow", "compare"]
 
 METHODS = ("componentwise", "polar", "matrix_log", "optimized")
-"""The methods :func:`compare` knows, in its default order."""
+"""The methods :func:`compare` runs by default, in order (then :data:`RIGID_METHODS` for rigid keyframes)."""
+
+RIGID_METHODS = ("rotation_spline", "rigid")
+"""The methods for rigid keyframes: SciPy's RotationSpline (:func:`~affmotion.baselines.rotation_spline`)
+and the rigid mode (``minimize_distortion(rigid=True)``)."""
+
+ALL_METHODS = METHODS + RIGID_METHODS
+"""Every method :func:`compare` knows."""
 
 _BASELINES = {
     "componentwise": baselines.componentwise,
     "polar": baselines.polar,
     "matrix_log": baselines.matrix_log,
+    "rotation_spline": baselines.rotation_spline,
 }
 
 # (key, header) of the table's columns after "method"; the keys are those of to_dict().
@@ -58,6 +66,8 @@ COLUMNS = (
     ("det_max", "det max"),
     ("condition_max", "cond max"),
     ("keyframe_error", "key err"),
+    ("angular_acceleration_energy", "∫|ω̇|²"),
+    ("point_energy", "∫|a|²"),
     ("us_per_frame", "µs/frame"),
     ("build_seconds", "build s"),
 )
@@ -83,7 +93,16 @@ class ComparisonRow:
     error : str or None
         Why the method could not handle the keyframes.
     result : DistortionResult or None
-        For ``"optimized"``: everything :func:`~affmotion.minimize_distortion` returned.
+        For ``"optimized"`` and ``"rigid"``: everything :func:`~affmotion.minimize_distortion` returned.
+
+    The report holds, beside :func:`~affmotion.measures.report`'s keys,
+    ``angular_acceleration_energy`` (∫ |ω̇|² dt of the motion's rigid
+    projection, :func:`~affmotion.measures.angular_acceleration_energy`; None
+    where det A(t) <= 0 somewhere, or outside 2D and 3D) and ``point_energy``
+    (Σ ∫ |x_i''|² dt of the test points, :func:`~affmotion.measures.point_energy`).
+    For ``"rigid"`` the motion is the polynomial one, so ``identity_deviation``
+    is its deviation from rigid before the projection, and
+    ``angular_acceleration_energy`` that of ``result.rigid_motion``.
     """
 
     method: str
@@ -316,9 +335,28 @@ def _speed(motion: object, domain: tuple[float, float], count: int) -> float:
     return 1e6 * best / count
 
 
+def _rigid_measures(motion: object, points: Any) -> dict[str, float | None]:
+    """∫ |ω̇|² of the rigid projection (None where it has none) and the test points' ∫ |a|²."""
+    try:
+        omega = measures.angular_acceleration_energy(motion) if motion.dim in (2, 3) else None
+    except InputError:  # det A(t) <= 0 somewhere: no rotation to project onto
+        omega = None
+    return {"angular_acceleration_energy": omega, "point_energy": measures.point_energy(motion, points)}
+
+
+def _is_rigid(keyframes: Keyframes) -> bool:
+    from .rigidmode import check_rigid_keyframes
+
+    try:
+        check_rigid_keyframes(keyframes)
+    except InputError:
+        return False
+    return keyframes.dim in (2, 3)
+
+
 def compare(
     keyframes: Keyframes,
-    methods: tuple[str, ...] | list[str] = METHODS,
+    methods: tuple[str, ...] | list[str] | None = None,
     objective: Objective | None = None,
     *,
     samples: int = 2001,
@@ -331,9 +369,12 @@ def compare(
     ----------
     keyframes : Keyframes
         M >= 2 keyframes in R^d.
-    methods : sequence of str, default ("componentwise", "polar", "matrix_log", "optimized")
-        Any of :data:`METHODS`, each at most once; the rows keep this order.
-        ``"optimized"`` is :func:`~affmotion.minimize_distortion`; the others
+    methods : sequence of str, optional
+        Any of :data:`ALL_METHODS`, each at most once; the rows keep this order.
+        Default :data:`METHODS`, and :data:`RIGID_METHODS` after them when the
+        keyframes are rigid (rotations in 2D or 3D). ``"optimized"`` is
+        :func:`~affmotion.minimize_distortion`, ``"rigid"`` its rigid mode
+        (``rigid=True``, with ``bc`` and ``max_iter`` from ``options``); the others
         are the :mod:`~affmotion.baselines`.
     objective : Objective, optional
         For ``"optimized"``; default ``Rigidity(order=2)`` (R*). When it is a
@@ -391,12 +432,14 @@ def compare(
     """
     if not isinstance(keyframes, Keyframes):
         raise InputError(f"Expected `keyframes` to be Keyframes, got {type(keyframes).__name__}.")
+    if methods is None:
+        methods = METHODS + RIGID_METHODS if _is_rigid(keyframes) else METHODS
     if isinstance(methods, str):
         methods = (methods,)
     methods = tuple(methods)
     for name in methods:
-        if name not in METHODS:
-            raise InputError(f"Unknown method {name!r} in `methods`; choose from {', '.join(METHODS)}.")
+        if name not in ALL_METHODS:
+            raise InputError(f"Unknown method {name!r} in `methods`; choose from {', '.join(ALL_METHODS)}.")
     if len(set(methods)) != len(methods):
         raise InputError(f"Expected each method at most once in `methods`, got {list(methods)}.")
     if not methods:
@@ -428,10 +471,14 @@ def compare(
             if name == "optimized":
                 result = minimize_distortion(keyframes, objective, **{"target_ratio": TARGET_RATIO, **options})
                 motion = result.motion
+            elif name == "rigid":
+                result = minimize_distortion(keyframes, rigid=True, bc=bc, max_iter=options.get("max_iter", 50))
+                motion = result.motion
             else:
                 motion = _BASELINES[name](keyframes, bc=bc)
             build = time.perf_counter() - start
             numbers = measures.report(motion, keyframes, samples=samples, test_vectors=test_vectors, weights=weights)
+            numbers.update(_rigid_measures(motion, options.get("energy_points")))
             speed = _speed(motion, motion.domain, speed_samples)
         except AffmotionError as error:  # a method that cannot handle these keyframes says why in its row
             rows.append(ComparisonRow(name, error=str(error)))

@@ -62,6 +62,7 @@ __all__ = [
     "check_rigid_keyframes",
     "deviation_from_rigid",
     "minimize_rigid",
+    "rigid_motion_info",
 ]
 
 RIGID_DEGREE = 5
@@ -241,3 +242,47 @@ def minimize_rigid(
         keyframes=keys,
         rigid_motion=rigidify(restored),
     )
+
+
+RIGID_MOTION_DEFINITION = (
+    "x -> v(t) + U(t) x, U(t) the rotation of the polar decomposition A(t) = U(t) P(t) of this file's motion "
+    "(affmotion.rigidify(affmotion.io.load_motion(path)))"
+)
+"""How a motion file of the rigid mode defines its rigid motion (``info["rigid_motion"]["definition"]``)."""
+
+
+def rigid_motion_info(result: DistortionResult) -> dict[str, float | str]:
+    """What a motion file of the rigid mode records about its rigid motion (``info["rigid_motion"]``).
+
+    The rigid motion is not a polynomial spline, so the file keeps the
+    polynomial motion (bit for bit) and defines the rigid one from it:
+
+    ``definition``
+        :data:`RIGID_MOTION_DEFINITION`: the polar factor of A(t) with the translation v(t).
+    ``deviation_from_rigid``
+        max ‖A(t)ᵀA(t) − I‖₂ of the polynomial motion (:func:`deviation_from_rigid`).
+    ``angular_acceleration_energy``
+        ∫ |ω̇|² dt of the rigid motion (:func:`affmotion.measures.angular_acceleration_energy`).
+    ``keyframe_error``
+        The largest entry of |rigid(t_i) − K_i| over the keyframes.
+
+    Parameters
+    ----------
+    result : DistortionResult
+        Of ``minimize_distortion(..., rigid=True)``.
+
+    Returns
+    -------
+    dict
+    """
+    from .measures import angular_acceleration_energy
+
+    rigid = result.rigid_motion
+    if rigid is None:
+        raise InputError("Expected the result of minimize_distortion(..., rigid=True); it has no rigid motion.")
+    return {
+        "definition": RIGID_MOTION_DEFINITION,
+        "deviation_from_rigid": deviation_from_rigid(result.motion),
+        "angular_acceleration_energy": angular_acceleration_energy(rigid),
+        "keyframe_error": float(np.max(np.abs(rigid(result.times) - result.keyframes.matrices))),
+    }
