@@ -72,13 +72,14 @@ def test_rows_carry_reports_speed_and_the_result(tables):
     ex = examples.get("fig4")
     for row in table.rows:
         assert isinstance(row, ComparisonRow) and row.ok
-        assert tuple(row.report) == REPORT_KEYS
+        assert tuple(row.report) == REPORT_KEYS + ("angular_acceleration_energy", "point_energy")
         assert row.report["keyframe_error"] <= 1e-10
         assert row.us_per_frame > 0 and row.build_seconds > 0
         with pytest.raises(TypeError):
             row.report["R"] = 0.0  # read-only
     assert table["optimized"].result.motion is table["optimized"].motion
-    assert table["polar"].report == report(polar(ex.keyframes, times=table.times), ex.keyframes, times=table.times)
+    expected = report(polar(ex.keyframes, times=table.times), ex.keyframes, times=table.times)
+    assert {k: table["polar"].report[k] for k in REPORT_KEYS} == expected
     with pytest.raises(KeyError, match="No row 'slerp'"):
         table["slerp"]
     assert repr(table) == "<Comparison (componentwise, polar, matrix_log, optimized; 4 keyframes in R^3)>"

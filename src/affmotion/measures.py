@@ -478,7 +478,11 @@ def angular_acceleration_energy(motion: object, *, epsrel: float = 1e-10) -> flo
         alpha = _angular(motion, x, 2, "body")
         return alpha**2 if motion.dim == 2 else np.sum(alpha**2, axis=-1)
 
-    value, _ = integrate(integrand, _breakpoints(motion), epsrel=epsrel, epsabs=1e-300)
+    breaks = _breakpoints(motion)
+    # An absolute floor in the motion's own units (angles of order 1 per piece of length h), so
+    # that the rounding noise of a motion without angular acceleration is not chased.
+    h = (breaks[-1] - breaks[0]) / (breaks.size - 1)
+    value, _ = integrate(integrand, breaks, epsrel=epsrel, epsabs=1e-14 * (breaks[-1] - breaks[0]) / h**4)
     return float(value)
 
 
@@ -524,7 +528,15 @@ def point_energy(
         accel = np.einsum("nrc,pc->npr", rows, homogeneous)
         return np.einsum("p,npr->n", energy.masses, accel**2)
 
-    value, _ = integrate(integrand, _breakpoints(motion), epsrel=epsrel, epsabs=1e-300)
+    def speed(x: np.ndarray) -> np.ndarray:
+        rows = np.concatenate([motion.linear(x, 1), motion.translation(x, 1)[..., None]], axis=-1)
+        return np.einsum("p,npr->n", energy.masses, np.einsum("nrc,pc->npr", rows, homogeneous) ** 2)
+
+    breaks = _breakpoints(motion)
+    h = (breaks[-1] - breaks[0]) / (breaks.size - 1)
+    # The floor: 1e-14 of the natural scale ∫ Σ m |x'|² / h² (rounding noise of motions without acceleration).
+    epsabs = max(1e-14 * abs(_fixed_kronrod(speed, breaks)) / h**2, np.finfo(float).tiny)
+    value, _ = integrate(integrand, breaks, epsrel=epsrel, epsabs=epsabs)
     return float(value)
 
 
