@@ -14,8 +14,8 @@ below are pure numbers):
 1. start from the C2 cubic interpolant (natural ends unless ``bc`` says
    otherwise; for two keyframes the linear Bézier motion);
 2. insert ``knots_per_interval`` uniform knots into every keyframe interval
-   (default 1) and raise the degree to :data:`RIGID_DEGREE` = 5, without
-   optimising in between: a cubic C2 spline cannot be both nearly rigid and
+   (default 1) and raise the degree to :data:`RIGID_DEGREE` = 5 (for two
+   keyframes: raise, then insert), without optimising in between: a cubic C2 spline cannot be both nearly rigid and
    smooth in A'' (it is piecewise linear), a quintic can (measured: R* of the
    best quintic with one knot per interval is 10⁻⁶ of the best cubic's with three);
 3. minimise μ R* + S with :class:`~affmotion.Smoothness` (w_v = 0: the
@@ -142,15 +142,19 @@ def deviation_from_rigid(motion: AffineSplineMotion, samples_per_span: int = _SA
 def _start(keyframes: Keyframes, bc: str, knots_per_interval: int) -> tuple[AffineSplineMotion, AffineSplineMotion]:
     """The interpolating start and the refined quintic the stages begin from."""
     t = keyframes.times
+    j = np.arange(1, knots_per_interval + 1) / (knots_per_interval + 1)
+    new = (t[:-1, None] + np.diff(t)[:, None] * j).ravel()
     if len(keyframes) == 2:
+        # The linear Bézier motion: raised first, so that the new knots are simple (C4), not C0.
         initial = AffineSplineMotion.bezier(keyframes.coefficients, domain=(t[0], t[1]))
         motion = initial
-    else:
-        initial = interpolate(keyframes, 3, bc=bc)
-        motion = initial
-    if knots_per_interval:
-        j = np.arange(1, knots_per_interval + 1) / (knots_per_interval + 1)
-        motion = motion.insert_knots((t[:-1, None] + np.diff(t)[:, None] * j).ravel())
+        while motion.degree < RIGID_DEGREE:
+            motion = motion.elevate_degree()
+        return initial, motion.insert_knots(new) if new.size else motion
+    # Knots first, then the degree: every knot of multiplicity 3 (C2), which measured better than
+    # simple inserted knots (C4) on a quintic raised first (fewer Newton steps, lower ∫ |ω̇|²).
+    initial = interpolate(keyframes, 3, bc=bc)
+    motion = initial.insert_knots(new) if new.size else initial
     while motion.degree < RIGID_DEGREE:
         motion = motion.elevate_degree()
     return initial, motion
