@@ -203,22 +203,29 @@ class Smoothness(Objective):
             acc.add_gradient(data.spans, local)
         if acc.blocks is not None:
             # X_j[a, r] = ½ (B0_a A''[r, j] − B2_a A[r, j]);  ∂W_ij/∂A_a[r, c] = δ_ci X_j[a, r] − δ_cj X_i[a, r]
-            x = 0.5 * (np.einsum("sma,smrj->smjar", b0, a2) - np.einsum("sma,smrj->smjar", b2, a0))  # (S, m, j, a, r)
-            iu, ju = np.triu_indices(d, 1)
-            eye = np.eye(d)
-            jac = (
-                eye[iu][None, None, :, None, None, :] * x[:, :, ju, :, :, None]
-                - eye[ju][None, None, :, None, None, :] * x[:, :, iu, :, :, None]
-            )  # (S, m, pairs, a, r, c)
-            jac = jac * np.sqrt(2.0 * np.maximum(omega, 0.0))[:, :, None, None, None, None]
-            jac = jac.reshape(S, -1, n_local * d * d)
-            hessian = np.matmul(np.swapaxes(jac, 1, 2), jac).reshape(S, n_local, d, d, n_local, d, d)
+            x = 0.5 * (b0[:, :, None, :, None] * a2.transpose(0, 1, 3, 2)[:, :, :, None, :])
+            x -= 0.5 * (b2[:, :, None, :, None] * a0.transpose(0, 1, 3, 2)[:, :, :, None, :])  # (S, m, j, a, r)
+            # Gauss–Newton part 2 Σ_m ω Σ_{i<j} ∇W_ij ∇W_ijᵀ, expanded (the pairs i < j are half of all i ≠ j):
+            # block (c, c') = δ_cc' Σ_j K_jj − K_c'c with K_jk[(a, r), (b, r')] = Σ_m 2ω X_j[a, r] X_k[b, r'].
+            L = n_local * d
+            flat = x.reshape(S, -1, d * L) * np.sqrt(2.0 * np.maximum(omega, 0.0))[:, :, None]
+            k = np.matmul(np.swapaxes(flat, 1, 2), flat).reshape(S, d, n_local, d, d, n_local, d)
+            hessian = np.empty((S, n_local, d, d, n_local, d, d))
+            np.negative(k.transpose(0, 2, 3, 4, 5, 6, 1), out=hessian)  # (s, a, r, c, b, r', c') = −K_c'c
+            diagonal = np.einsum("sjarjbt->sarbt", k)
+            for c in range(d):
+                hessian[:, :, :, c, :, :, c] += diagonal
             if not acc.gauss_newton:
                 # 2 Σ_{i<j} W_ij ∇²W_ij = δ_rr' (B0_a B2_b − B0_b B2_a) W_cc'
-                cross = np.einsum("sm,sma,smb,smce->sacbe", omega, b0, b2, w)
+                weighted = np.swapaxes(b0 * omega[:, :, None], 1, 2)  # (S, a, m)
+                cross = np.matmul(weighted, (b2[:, :, :, None, None] * w[:, :, None]).reshape(S, -1, n_local * d * d))
+                cross = cross.reshape(S, n_local, n_local, d, d).transpose(0, 1, 3, 2, 4)  # (s, a, c, b, e)
                 second = cross - cross.transpose(0, 3, 2, 1, 4)
                 for r in range(d):
                     hessian[:, :, r, :, :, r, :] += second
+            hessian = hessian.reshape(S, n_local * d * d, n_local * d * d)
+            hessian += np.swapaxes(hessian, 1, 2).copy()  # symmetric to the last bit
+            hessian *= 0.5
             entries = (np.arange(d)[:, None] * (d + 1) + np.arange(d)).ravel()
             acc.add_hessian(data.spans, hessian.reshape(S, n_local, d * d, n_local, d * d), entries)
 
