@@ -249,3 +249,29 @@ def test_cli_optimize_rigid_refuses(tmp_path, capsys):
         main(["optimize", str(tmp_path / "ok.json"), "-o", str(tmp_path / "m.json"), "--rigid", "--degree", "5"]) == 2
     )
     assert "drop degree" in capsys.readouterr().err
+
+
+def test_cli_sample_rigid(tmp_path, capsys):
+    keys = random_rigid(2)
+    _write_keys(tmp_path / "keys.json", keys)
+    assert main(["optimize", str(tmp_path / "keys.json"), "-o", str(tmp_path / "m.json"), "--rigid", "-q"]) == 0
+    assert main(["sample", str(tmp_path / "m.json"), "-o", str(tmp_path / "f.json"), "--count", "11", "--rigid"]) == 0
+    capsys.readouterr()
+    data = json.loads((tmp_path / "f.json").read_text())
+    frames = np.array(data["matrices"])
+    expected = rigidify(load_motion(tmp_path / "m.json"))(np.array(data["times"]))
+    assert np.allclose(data["times"], np.linspace(0, 5, 11)) and np.allclose(frames, expected, atol=1e-15)
+    a = frames[:, :3, :3]
+    assert np.allclose(np.swapaxes(a, 1, 2) @ a, np.eye(3), atol=1e-13)
+
+
+def test_readme_rigid_example_prints_what_it_says(capsys):
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    section = text[text.index("## Rigid keyframes") :]
+    block = re.search(r"```py\n(.*?)```", section, re.S).group(1)
+    exec(compile(block, "README rigid block", "exec"), {})
+    quoted = re.search(r"# (\d+\.\d+ vs RotationSpline \d+\.\d+)", block).group(1)
+    assert capsys.readouterr().out.strip() == quoted

@@ -608,6 +608,10 @@ def _command_sample(args: argparse.Namespace) -> int:
     motion, _ = _load_motion_with_info(args.motion, args)
     fps = 30.0 if args.fps is None and args.count is None else args.fps
     _, times = frame_times(motion.domain, fps, count=args.count)
+    if args.rigid:
+        from .rigid import rigidify
+
+        motion = rigidify(motion)
     where = _write_text(args.output, samples_to_text(times, motion(times), suffix), _files(args.motion))
     print(f"{times.size} frames written to {where}", file=_messages(args))
     return 0
@@ -821,6 +825,9 @@ def _add_sample_parser(sub: argparse._SubParsersAction) -> None:
     how = p.add_mutually_exclusive_group()
     how.add_argument("--fps", type=float, help="frames per unit of the parameter, from the start (default 30)")
     how.add_argument("--count", type=int, help="this many frames, evenly spaced, ends included")
+    p.add_argument(
+        "--rigid", action="store_true", help="sample the motion's rigid projection (the polar factor; optimize --rigid)"
+    )
     _add_reading_options(p)
     p.set_defaults(run=_command_sample)
 

@@ -13,7 +13,11 @@ measure   integrand degree     nodes per span
 R         4p − 2               2p
 R*        4p − 4               2p − 1
 E         2p − 4               max(1, p − 1)
+S         4p − 4               2p − 1
 ========  ===================  =================
+
+(S: :class:`~affmotion.Smoothness`, the quartic stand-in for the angular
+acceleration energy of near-rigid motions, :mod:`affmotion.smoothness`.)
 
 Derivatives are analytic. A coefficient touches only the spans under its
 B-spline, so the Hessian is block banded: its blocks couple control points

@@ -32,6 +32,7 @@ from .normalization import Normalization
 from .objectives import Objective
 from .optimization import Iteration, optimize
 from .problem import MAX_DEGREE
+from .rigid import RigidMotion
 from .rigidity import Rigidity
 
 __all__ = ["INSERTIONS", "REFINEMENTS", "DistortionResult", "NewtonProgress", "Stage", "minimize_distortion"]
@@ -160,7 +161,7 @@ class DistortionResult:
     objective: Objective = field(repr=False)
     keyframes: Keyframes = field(repr=False)
     target_reached: bool | None = None
-    rigid_motion: object | None = field(default=None, repr=False)
+    rigid_motion: RigidMotion | None = field(default=None, repr=False)
 
     @property
     def times(self) -> np.ndarray:

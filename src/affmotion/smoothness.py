@@ -51,9 +51,13 @@ for the rotational term no bound better than 0 is known to us (the minimum of
 :meth:`Smoothness.lower_bound` adds 0 for it: a valid bound, not a certificate
 of near-optimality (value / bound is then ``inf`` when w_v = 0).
 
-Kernels. The NumPy assembly below is linear in the number of spans (one
-batched product per chunk of 4096 nodes); there is no numba kernel for it
-(see :mod:`affmotion._kernels`, used by the rigidity only).
+Kernels. The NumPy assembly below is linear in the number of spans (a few
+batched products per chunk of 4096 nodes); there is no numba kernel for it
+(:mod:`affmotion._kernels` serves the rigidity only). Measured on random rigid
+keyframes at degree 5 in 3D with the Hessian: about 55 µs per span from 400 to
+16 000 spans, some 3.3 times the compiled R* kernel's time (so a Newton step of
+the rigid mode spends most of its assembly here on large problems; paper-size
+problems never reach the kernels' threshold anyway).
 """
 
 from __future__ import annotations
