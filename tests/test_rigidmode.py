@@ -6,6 +6,8 @@ import json
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.interpolate import CubicSpline
 from scipy.spatial.transform import Rotation, RotationSpline
 
@@ -275,3 +277,20 @@ def test_readme_rigid_example_prints_what_it_says(capsys):
     exec(compile(block, "README rigid block", "exec"), {})
     quoted = re.search(r"# (\d+\.\d+ vs RotationSpline \d+\.\d+)", block).group(1)
     assert capsys.readouterr().out.strip() == quoted
+
+
+@settings(max_examples=8, deadline=None)
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    count=st.integers(3, 12),
+    step=st.sampled_from([0.2, 0.7, 1.2]),
+    uniform=st.booleans(),
+)
+def test_rigid_mode_invariants_on_random_rigid_keyframes(seed, count, step, uniform):
+    keys = random_rigid(seed, count=count, step=step, uniform=uniform)
+    result = minimize_distortion(keys, rigid=True)
+    assert np.abs(result.motion(keys.times) - keys.matrices).max() <= 1e-12
+    assert np.abs(result.rigid_motion(keys.times) - keys.matrices).max() <= 1e-12
+    assert dense_deviation(result.motion, 4001) <= 1e-3
+    ours = angular_acceleration_energy(result.rigid_motion)
+    assert ours <= 1.1 * angular_acceleration_energy(rotation_spline(keys))
