@@ -251,6 +251,15 @@ def test_cli_optimize_rigid_refuses(tmp_path, capsys):
         main(["optimize", str(tmp_path / "ok.json"), "-o", str(tmp_path / "m.json"), "--rigid", "--degree", "5"]) == 2
     )
     assert "drop degree" in capsys.readouterr().err
+    assert (
+        main(["optimize", str(tmp_path / "ok.json"), "-o", str(tmp_path / "m.json"), "--rigid", "--rigidity", "r"]) == 2
+    )
+    assert "drop --rigidity" in capsys.readouterr().err
+    assert (
+        main(["optimize", str(tmp_path / "ok.json"), "-o", str(tmp_path / "m.json"), "--rigid", "--energy", "1"]) == 2
+    )
+    assert "drop energy" in capsys.readouterr().err
+    assert not (tmp_path / "m.json").exists()
 
 
 def test_cli_sample_rigid(tmp_path, capsys):

@@ -344,6 +344,8 @@ def _command_optimize(args: argparse.Namespace) -> int:
         check_not_input(args.output, inputs)
     scene = _load_scene(args.keyframes, args)
     options = _method_options(args, scene)
+    if args.rigid and args.rigidity != "rstar":
+        raise InputError("--rigid minimises R* with the smoothness; drop --rigidity")
     objective = None if args.rigid else _objective(args, scene)
     stages = 3 if args.rigid else _stage_count(scene.keyframes, options)
     with _progress(args, stages) as progress:
