@@ -303,3 +303,13 @@ def test_rigid_mode_invariants_on_random_rigid_keyframes(seed, count, step, unif
     assert dense_deviation(result.motion, 4001) <= 1e-3
     ours = angular_acceleration_energy(result.rigid_motion)
     assert ours <= 1.1 * angular_acceleration_energy(rotation_spline(keys))
+
+
+def test_cli_plot_with_the_rotation_spline_baseline(tmp_path, capsys):
+    pytest.importorskip("matplotlib")
+    keys = random_rigid(2)
+    _write_keys(tmp_path / "keys.json", keys)
+    assert main(["optimize", str(tmp_path / "keys.json"), "-o", str(tmp_path / "m.json"), "--rigid", "-q"]) == 0
+    args = ["plot", str(tmp_path / "m.json"), "--keyframes", str(tmp_path / "keys.json"), "-o", str(tmp_path / "p.png")]
+    assert main([*args, "--baseline", "rotation_spline"]) == 0
+    assert (tmp_path / "p.png").stat().st_size > 0

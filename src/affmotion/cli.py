@@ -743,7 +743,7 @@ def _add_plot_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--baseline",
         action="append",
-        choices=("componentwise", "polar", "matrix_log"),
+        choices=("componentwise", "polar", "matrix_log", "rotation_spline"),
         help="overlay a baseline interpolation of the keyframes (repeatable; needs --keyframes)",
     )
     p.add_argument("--title", help="figure title")
