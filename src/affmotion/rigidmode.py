@@ -77,7 +77,7 @@ RIGID_TOLERANCE = 1e-4
 KEYFRAME_TOLERANCE = 1e-6
 """Keyframes whose linear parts deviate more from a rotation (max |AᵀA − I|) are refused by the rigid mode."""
 
-_SAMPLES_PER_SPAN = 32
+_SAMPLES_PER_SPAN = 16
 
 
 def check_rigid_keyframes(keyframes: Keyframes, what: str = "The rigid mode") -> None:
@@ -135,8 +135,8 @@ def deviation_from_rigid(motion: AffineSplineMotion, samples_per_span: int = _SA
     u = np.linspace(0.0, 1.0, samples_per_span)
     t = (breaks[:-1, None] + np.diff(breaks)[:, None] * u).ravel()
     a = motion.linear(t)
-    sigma = np.linalg.svd(a, compute_uv=False)
-    return float(np.max(np.abs(sigma**2 - 1.0)))
+    # ‖AᵀA − I‖₂ = max |λ(AᵀA) − 1|: the eigenvalues of a symmetric matrix, cheaper than an SVD
+    return float(np.max(np.abs(np.linalg.eigvalsh(np.swapaxes(a, -1, -2) @ a) - 1.0)))
 
 
 def _start(keyframes: Keyframes, bc: str, knots_per_interval: int) -> tuple[AffineSplineMotion, AffineSplineMotion]:

@@ -227,11 +227,13 @@ class Smoothness(Objective):
                 second = cross - cross.transpose(0, 3, 2, 1, 4)
                 for r in range(d):
                     hessian[:, :, r, :, :, r, :] += second
-            hessian = hessian.reshape(S, n_local * d * d, n_local * d * d)
-            hessian += np.swapaxes(hessian, 1, 2).copy()  # symmetric to the last bit
-            hessian *= 0.5
+            hessian = hessian.reshape(S, n_local, d * d, n_local, d * d)
+            for a in range(n_local):  # the diagonal blocks symmetric to the last bit (only b >= a are stored)
+                block = hessian[:, a, :, a, :]
+                block += np.swapaxes(block, 1, 2).copy()
+                block *= 0.5
             entries = (np.arange(d)[:, None] * (d + 1) + np.arange(d)).ravel()
-            acc.add_hessian(data.spans, hessian.reshape(S, n_local, d * d, n_local, d * d), entries)
+            acc.add_hessian(data.spans, hessian, entries)
 
     def __repr__(self) -> str:
         return f"Smoothness(translation_weight={self.translation_weight:g})"
