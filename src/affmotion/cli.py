@@ -344,10 +344,18 @@ def _command_optimize(args: argparse.Namespace) -> int:
         check_not_input(args.output, inputs)
     scene = _load_scene(args.keyframes, args)
     options = _method_options(args, scene)
-    with _progress(args, _stage_count(scene.keyframes, options)) as progress:
-        result = minimize_distortion(scene.keyframes, _objective(args, scene), on_iteration=progress, **options)
+    if args.rigid and args.rigidity != "rstar":
+        raise InputError("--rigid minimises R* with the smoothness; drop --rigidity")
+    objective = None if args.rigid else _objective(args, scene)
+    stages = 3 if args.rigid else _stage_count(scene.keyframes, options)
+    with _progress(args, stages) as progress:
+        result = minimize_distortion(scene.keyframes, objective, on_iteration=progress, rigid=args.rigid, **options)
     recorded = {k: v for k, v in options.items() if k not in ("energy_points", "energy_masses")}
-    info = motion_info(result, recorded)
+    info = motion_info(result, {**recorded, "rigid": True} if args.rigid else recorded)
+    if args.rigid:
+        from .rigidmode import rigid_motion_info
+
+        info["rigid_motion"] = rigid_motion_info(result)
     where = _write_text(args.output, motion_to_json(result.motion, info, keyframe_times=result.times), inputs)
     warnings = _convergence_warnings(result, args.max_iter)
     failed = args.strict and not result.converged
@@ -370,6 +378,14 @@ def _command_optimize(args: argparse.Namespace) -> int:
         out = _messages(args)
         print(stage_table(result.stages, ""), file=out)
         print(f"keyframes met to {error:.1e}; motion written to {where}", file=out)
+        if args.rigid:
+            rigid = info["rigid_motion"]
+            print(
+                f"rigid motion (polar factor): keyframes met to {rigid['keyframe_error']:.1e}, ∫|ω̇|² = "
+                f"{rigid['angular_acceleration_energy']:.6g}; before it max |AᵀA − I| = "
+                f"{rigid['deviation_from_rigid']:.1e}",
+                file=out,
+            )
     return 1 if failed else 0
 
 
@@ -594,6 +610,10 @@ def _command_sample(args: argparse.Namespace) -> int:
     motion, _ = _load_motion_with_info(args.motion, args)
     fps = 30.0 if args.fps is None and args.count is None else args.fps
     _, times = frame_times(motion.domain, fps, count=args.count)
+    if args.rigid:
+        from .rigid import rigidify
+
+        motion = rigidify(motion)
     where = _write_text(args.output, samples_to_text(times, motion(times), suffix), _files(args.motion))
     print(f"{times.size} frames written to {where}", file=_messages(args))
     return 0
@@ -678,6 +698,12 @@ def _add_optimize_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--strict", action="store_true", help="exit with 1 when a Newton stage did not converge (the motion is written)"
     )
+    p.add_argument(
+        "--rigid",
+        action="store_true",
+        help="rigid keyframes: a smooth, nearly rigid quintic motion (R* + smoothness) whose rigid projection is "
+        'the animation; the file\'s info["rigid_motion"] defines and measures it (affmotion.rigidmode)',
+    )
     _add_reading_options(p)
     p.set_defaults(run=_command_optimize)
 
@@ -717,7 +743,7 @@ def _add_plot_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--baseline",
         action="append",
-        choices=("componentwise", "polar", "matrix_log"),
+        choices=("componentwise", "polar", "matrix_log", "rotation_spline"),
         help="overlay a baseline interpolation of the keyframes (repeatable; needs --keyframes)",
     )
     p.add_argument("--title", help="figure title")
@@ -801,6 +827,9 @@ def _add_sample_parser(sub: argparse._SubParsersAction) -> None:
     how = p.add_mutually_exclusive_group()
     how.add_argument("--fps", type=float, help="frames per unit of the parameter, from the start (default 30)")
     how.add_argument("--count", type=int, help="this many frames, evenly spaced, ends included")
+    p.add_argument(
+        "--rigid", action="store_true", help="sample the motion's rigid projection (the polar factor; optimize --rigid)"
+    )
     _add_reading_options(p)
     p.set_defaults(run=_command_sample)
 
