@@ -9,6 +9,7 @@ rigidity and energy objectives while every keyframe stays interpolated.
 from . import baselines, measures
 from ._version import __version__
 from .comparison import Comparison, compare
+from .editing import EditSession
 from .energy import Energy
 from .errors import AffmotionError, ComputationError, FileFormatError, InputError
 from .interpolation import interpolate
@@ -30,6 +31,7 @@ __all__ = [
     "Comparison",
     "ComputationError",
     "DistortionResult",
+    "EditSession",
     "Energy",
     "FileFormatError",
     "InputError",

@@ -26,12 +26,23 @@ entry (r, c) of A_a is q_ic X_j[a, r] + q_jc X_i[a, r].
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import functools
 import os
+from collections.abc import Iterator
 
 import numpy as np
 
-__all__ = ["MIN_SPANS", "available", "large", "reduce_to_banded", "rigidity_assemble", "rigidity_step_polynomial"]
+__all__ = [
+    "MIN_SPANS",
+    "available",
+    "forced",
+    "large",
+    "reduce_to_banded",
+    "rigidity_assemble",
+    "rigidity_step_polynomial",
+]
 
 # Below this many spans NumPy's overhead is small and loading numba (0.4 s) is not worth it.
 MIN_SPANS = 256
@@ -49,14 +60,35 @@ def _compiled():
     return _numba_kernels
 
 
+# Set inside :func:`forced`: the compiled kernels also for small problems.
+_FORCED = contextvars.ContextVar("affmotion_kernels_forced", default=False)
+
+
+@contextlib.contextmanager
+def forced() -> Iterator[bool]:
+    """Use the compiled kernels for problems of any size inside this block (when numba is there).
+
+    For callers that evaluate the same small problem hundreds of times, where
+    loading numba once pays and NumPy's per-call overhead does not
+    (:class:`affmotion.EditSession`); yields whether the kernels are there.
+    """
+    token = _FORCED.set(True)
+    try:
+        yield _compiled() is not None
+    finally:
+        _FORCED.reset(token)
+
+
 def available(motion) -> bool:
     """Whether the compiled kernels will be used for this motion (enough spans, and numba there)."""
+    if _FORCED.get():
+        return _compiled() is not None
     return large(int(np.count_nonzero(np.diff(motion.knots) > 0)))
 
 
 def large(count: int) -> bool:
     """Whether a problem of ``count`` spans (or control points) gets the compiled kernels."""
-    return count >= MIN_SPANS and _compiled() is not None
+    return (count >= MIN_SPANS or _FORCED.get()) and _compiled() is not None
 
 
 def _binomials(order: int) -> np.ndarray:
@@ -87,7 +119,8 @@ def rigidity_assemble(acc, chunks, q: np.ndarray, w: np.ndarray, order: int, sca
         for r in range(d):
             for c in range(d):
                 target[r * d + c] = position.get(r * cols + c, -1)
-    terms, term_pairs, term_coefficients = _hessian_terms(q, w)
+    q, w = np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(w, dtype=float)
+    terms, term_pairs, term_coefficients = _cached_hessian_terms(q.tobytes(), w.tobytes(), q.shape, w.shape)
     gradient = acc.gradient if acc.gradient is not None else np.zeros((1, d, cols))
     blocks = acc.blocks if acc.blocks is not None else np.zeros((1, 1, 1, 1))
     q, w, binomials = np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(w, dtype=float), _binomials(order)
@@ -111,6 +144,17 @@ def rigidity_assemble(acc, chunks, q: np.ndarray, w: np.ndarray, order: int, sca
             acc.blocks is not None,
             bool(acc.gauss_newton),
         )
+
+
+@functools.lru_cache(maxsize=32)
+def _cached_hessian_terms(q: bytes, w: bytes, q_shape: tuple, w_shape: tuple):
+    """:func:`_hessian_terms` worked out once per test vectors and weights.
+
+    Every Newton step of a problem assembles with the same ones. The arrays are
+    shared: the kernels only read them (left writeable, so that numba compiles no
+    second, read-only specialisation).
+    """
+    return _hessian_terms(np.frombuffer(q).reshape(q_shape), np.frombuffer(w).reshape(w_shape))
 
 
 def _hessian_terms(q: np.ndarray, w: np.ndarray):

@@ -25,6 +25,7 @@ References
 
 from __future__ import annotations
 
+import copy
 import functools
 
 import numpy as np
@@ -93,7 +94,19 @@ class InterpolationConstraints:
         scatter = sp.csr_array((np.ones(pivots.size), (pivots, np.arange(pivots.size))), shape=(n, pivots.size))
         self.Z = (eye + scatter @ rows).tocsr()
         self.Z.sort_indices()
+        self._ZT = self.Z.T
         self._map = None
+
+    def with_targets(self, targets: np.ndarray) -> InterpolationConstraints:
+        """The same elimination through other keyframe values (M, D), sharing everything else.
+
+        The pivots, Z and the reduction map depend only on the knots, the
+        degree, the keyframe times and the active entries; an editor that moves
+        keyframes reuses them (unchecked shape).
+        """
+        other = copy.copy(self)
+        other.targets = targets
+        return other
 
     @staticmethod
     def _pivots(design: sp.csr_array):
@@ -158,7 +171,7 @@ class InterpolationConstraints:
 
     def reduce_gradient(self, gradient: np.ndarray) -> np.ndarray:
         """Zᵀ g over the active entries: (n, D) → (n_free, Da)."""
-        return self.Z.T @ gradient[:, self.active]
+        return self._ZT @ gradient[:, self.active]
 
     # --- the reduced Hessian ----------------------------------------------------------
 

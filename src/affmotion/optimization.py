@@ -322,10 +322,18 @@ class _Damping:
 
 
 def _newton(
-    problem: ReducedProblem, max_iter: int, tol: float, damping: float, callback: Callable[[Iteration], None] | None
+    problem: ReducedProblem,
+    max_iter: int,
+    tol: float,
+    damping: float,
+    callback: Callable[[Iteration], None] | None,
+    gauss_newton_steps: int | None = None,
 ) -> OptimizationResult:
+    """The iteration of :func:`optimize` on a problem; ``gauss_newton_steps`` (default 3) for a start
+    known to be near the optimum, where the exact Hessian from the first step converges faster."""
+    gauss_newton_steps = _GAUSS_NEWTON if gauss_newton_steps is None else gauss_newton_steps
     x = problem.x0.copy()
-    evaluation = problem.evaluate(x, gauss_newton=_GAUSS_NEWTON > 0)
+    evaluation = problem.evaluate(x, gauss_newton=gauss_newton_steps > 0)
     history = [evaluation.value]
     grad_history: list[float] = []
     message, converged, iterations = "reached max_iter", False, 0
@@ -335,7 +343,7 @@ def _newton(
         grad_history.append(float(np.linalg.norm(gradient)))
         if callback is not None:
             callback(Iteration(iterations, max_iter, history[-1], grad_history[-1]))
-        gauss_newton = iterations < _GAUSS_NEWTON
+        gauss_newton = iterations < gauss_newton_steps
         stop = _stopping_rule(problem, x, gradient, grad_history, history, tol, gauss_newton)
         if stop is not None:
             converged, message = stop.converged, stop.message
@@ -350,7 +358,7 @@ def _newton(
         step, decrease = found
         x = x + step
         iterations += 1
-        evaluation = problem.evaluate(x, gauss_newton=iterations < _GAUSS_NEWTON)
+        evaluation = problem.evaluate(x, gauss_newton=iterations < gauss_newton_steps)
         # The accumulated changes are more accurate than a fresh evaluation near the optimum.
         history.append(float(history[-1] + decrease))
     return OptimizationResult(

@@ -127,6 +127,32 @@ class ReducedProblem:
         self._banded: tuple[Assembly, np.ndarray] | None = None
         self._wants_hessian = False
 
+    def retargeted(self, keyframes: Keyframes, motion: AffineSplineMotion | None = None) -> ReducedProblem:
+        """The same problem through keyframes of other values, started from ``motion``.
+
+        The elimination of the keyframe conditions depends only on the knots,
+        the degree, the keyframe times and the objective's entries, so it is
+        reused: an interactive editor's fast path (:class:`affmotion.EditSession`).
+        Unchecked: ``keyframes`` must have this problem's count, dimension and
+        times, and ``motion`` (default this problem's start) its knots and degree.
+        """
+        motion = self._motion if motion is None else motion
+        n, d, cols = motion.coefficients.shape
+        other = object.__new__(ReducedProblem)
+        constraints = self._constraints.with_targets(keyframes.coefficients.reshape(len(keyframes), d * cols))
+        other._motion = motion
+        other._objective = self._objective
+        other._constraints = constraints
+        other._base = constraints.project(motion.coefficients.reshape(n, d * cols))
+        other._entries = self._entries
+        other._shape = self._shape
+        other._x0 = constraints.free_values(other._base).ravel()
+        other._x0.setflags(write=False)
+        other._cache = None
+        other._banded = None
+        other._wants_hessian = False
+        return other
+
     # --- what the problem is ---------------------------------------------------------
 
     @property
