@@ -599,6 +599,28 @@ def _command_sample(args: argparse.Namespace) -> int:
     return 0
 
 
+def _command_edit(args: argparse.Namespace) -> int:
+    from .editor import Editor
+    from .editor.server import run
+
+    if args.output is not None:
+        _check_suffix(args.output, (".json",), "a motion")
+        check_not_input(args.output, _files(args.keyframes))
+    if args.port is not None and not 0 <= args.port <= 65535:
+        raise InputError(f"--port must be in 0..65535, got {args.port}")
+    scene = load_scene(args.keyframes, allow_unknown_fields=args.allow_unknown_fields)
+    editor = Editor(
+        scene,
+        source=args.keyframes,
+        output=args.output,
+        knots_per_interval=args.knots_per_interval,
+        order=1 if args.rigidity == "r" else 2,
+        energy=args.energy,
+    )
+    run(editor, host=args.host, port=args.port or 0, open_browser=not args.no_browser)
+    return 0
+
+
 def _command_examples(args: argparse.Namespace) -> int:
     for name in examples.names():
         print(f"{name}  {examples.get(name).title}")
@@ -821,6 +843,29 @@ def _add_convert_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(run=_command_convert)
 
 
+def _add_edit_parser(sub: argparse._SubParsersAction) -> None:
+    """The ``edit`` subcommand."""
+    p = sub.add_parser(
+        "edit",
+        help="edit keyframes in the browser, the motion re-optimised as you drag",
+        description="Serve a local web page that shows the keyframes and the least-distortion motion through them; "
+        "dragging a keyframe's handles re-optimises the motion at once. Saving writes only the -o file and files "
+        "below the working directory, never the keyframe file. Needs affmotion[editor] (aiohttp).",
+    )
+    p.add_argument("keyframes", metavar="KEYS", help="keyframe file (.json, .npy, .npz or .csv)")
+    p.add_argument("-o", "--output", metavar="MOTION.json", help="motion file the page's save button writes")
+    p.add_argument("--port", type=int, default=0, help="port to listen on (default: a free one)")
+    p.add_argument("--host", default="127.0.0.1", help="address to listen on (default: %(default)s, this machine only)")
+    p.add_argument("--no-browser", action="store_true", help="only print the address; do not open a browser")
+    p.add_argument("--knots-per-interval", type=int, default=3, help="knots in every keyframe interval (default: 3)")
+    p.add_argument(
+        "--rigidity", choices=("r", "rstar"), default="rstar", help="r = R (eq. 12), rstar = R* (eq. 13; default)"
+    )
+    p.add_argument("--energy", type=float, default=0.0, help="weight of the test points' energy (default: 0)")
+    _add_reading_options(p)
+    p.set_defaults(run=_command_edit)
+
+
 def _add_examples_parser(sub: argparse._SubParsersAction) -> None:
     """The ``examples`` subcommand."""
     p = sub.add_parser("examples", help="list the built-in examples")
@@ -877,6 +922,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_convert_parser(sub)
     _add_examples_parser(sub)
     _add_demo_parser(sub)
+    _add_edit_parser(sub)
     for subcommand in sub.choices.values():  # --debug before the subcommand or after it
         _add_debug_option(subcommand)
     return parser

@@ -51,8 +51,9 @@ from .rigidity import Rigidity
 __all__ = ["EditSession"]
 
 # A keyframe whose linear part has a smallest singular value below this (relative to its largest)
-# is refused: the object would collapse to a line or a point there.
-SINGULAR = 1e-8
+# is refused: the object would collapse to a line or a point there (a handle dragged onto the
+# keyframe's centre stops a few 1e-8 short of zero).
+SINGULAR = 1e-6
 # Newton steps with the Gauss–Newton Hessian after a move: none, since the predicted start is near the
 # optimum, where the exact Hessian converges quadratically (measured: 2–4 steps against 4–5 with three).
 _GAUSS_NEWTON_STEPS = 0

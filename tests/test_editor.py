@@ -1,0 +1,254 @@
+"""The editor's protocol and server without a browser: messages, refusals, paths, the token, size limits."""
+
+import asyncio
+import json
+import re
+import urllib.error
+import urllib.request
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from affmotion import examples
+from affmotion.cli import main
+from affmotion.editor import Editor
+from affmotion.io import Scene, load_motion, load_scene, save_keyframes
+from editor_helpers import start_editor
+
+aiohttp = pytest.importorskip("aiohttp")
+
+
+@pytest.fixture
+def workspace(tmp_path, monkeypatch):
+    """A working directory with fig3's keyframes in keys.json; returns the folder."""
+    ex = examples.get("fig3")
+    save_keyframes(Scene(ex.keyframes.with_times("uniform"), shape=ex.shape), tmp_path / "keys.json")
+    monkeypatch.chdir(tmp_path)
+    return tmp_path
+
+
+@pytest.fixture
+def editor(workspace):
+    scene = load_scene(workspace / "keys.json")
+    return Editor(scene, source=workspace / "keys.json", knots_per_interval=2)
+
+
+def matrix_of(editor, i):
+    return editor.session.keyframes.matrices[i]
+
+
+def test_move_reply_and_motion_meet_the_new_keyframe(editor):
+    matrix = matrix_of(editor, 1).copy()
+    matrix[:2, :2] = matrix[:2, :2] @ np.array([[1.1, 0.2], [0.0, 0.9]])
+    matrix[:2, 2] += [0.5, -0.25]
+    reply = editor.handle({"type": "move", "index": 1, "matrix": matrix.tolist(), "seq": 3})
+    assert reply["type"] == "state" and reply["seq"] == 3 and reply["converged"]
+    np.testing.assert_array_equal(np.array(reply["keyframes"][1]), matrix)
+    frames, samples = np.array(reply["frames"]), np.array(reply["samples"])
+    np.testing.assert_allclose(frames, editor.session.motion(samples), atol=1e-15)
+    np.testing.assert_allclose(editor.session.motion(1.0), matrix, atol=1e-12)
+    # The inner products are those of the sampled motion: g_ij = (A q_i)·(A q_j) for the unit axes.
+    pairs = reply["inner"]["pairs"]
+    linear = frames[:, :2, :2]
+    for k, (i, j) in enumerate(pairs):
+        np.testing.assert_allclose(reply["inner"]["values"][k], linear[:, :, i].__mul__(linear[:, :, j]).sum(axis=1))
+    assert reply["ratio"] == pytest.approx(reply["value"] / reply["lower_bound"])
+    json.dumps(reply, allow_nan=False)  # what the server sends is strict JSON
+
+
+@pytest.mark.parametrize(
+    ("matrix", "match"),
+    [
+        ([[float("nan"), 0, 0], [0, 1, 0], [0, 0, 1]], "real number|finite"),
+        ([[None, 0, 0], [0, 1, 0], [0, 0, 1]], "real number"),
+        ([[1, 2, 0], [0.5, 1, 0], [0, 0, 1]], "singular"),
+        ([[1, 0, 0], [0, 1, 0], [1, 0, 1]], "not affine"),
+        ([[1, 0], [0, 1]], "shape"),
+        ("eye", "array|real number"),
+    ],
+)
+def test_bad_keyframes_are_refused_and_the_session_stays_usable(editor, matrix, match):
+    before = editor.session.motion.coefficients.copy()
+    reply = editor.handle({"type": "move", "index": 1, "matrix": matrix, "seq": 1})
+    assert reply["type"] == "error" and reply["seq"] == 1
+    assert re.search(match, reply["message"]), reply["message"]
+    np.testing.assert_array_equal(editor.session.motion.coefficients, before)
+    assert editor.handle({"type": "move", "index": 1, "matrix": matrix_of(editor, 2).tolist()})["type"] == "state"
+
+
+@pytest.mark.parametrize(
+    ("message", "match"),
+    [
+        ([1, 2], "JSON object"),
+        ({"type": "fly"}, "type"),
+        ({"type": "move", "index": 9, "matrix": np.eye(3).tolist()}, "index"),
+        ({"type": "move", "index": True, "matrix": np.eye(3).tolist()}, "index"),
+        ({"type": "remove", "index": -1}, "index"),
+        ({"type": "insert", "t": 7.0}, "strictly inside"),
+        ({"type": "configure", "order": 3}, "order"),
+        ({"type": "configure", "energy": -1}, "energy"),
+        ({"type": "configure", "knots_per_interval": 99}, "knots_per_interval"),
+        ({"type": "undo"}, "Nothing to undo"),
+        ({"type": "save", "what": "everything", "path": "a.json"}, "what"),
+    ],
+)
+def test_bad_messages_get_an_error_reply(editor, message, match):
+    reply = editor.handle(message)
+    assert reply["type"] == "error"
+    assert re.search(match, reply["message"]), reply["message"]
+
+
+def test_structural_edits_and_undo(editor):
+    assert len(editor.handle({"type": "insert", "t": 0.5})["keyframes"]) == 5
+    assert len(editor.handle({"type": "remove", "index": 0})["keyframes"]) == 4
+    state = editor.handle({"type": "configure", "order": 1, "energy": 0.5, "knots_per_interval": 1})
+    assert (state["order"], state["energy"], state["knots_per_interval"]) == (1, 0.5, 1)
+    assert "Energy" in repr(editor.session.objective)
+    state = editor.handle({"type": "undo"})
+    assert (state["order"], state["energy"], state["knots_per_interval"]) == (2, 0.0, 2)
+    assert editor.handle({"type": "redo"})["order"] == 1
+    assert editor.handle({"type": "undo"})["can_redo"]
+
+
+def test_save_writes_loadable_files_only_where_allowed(editor, workspace, tmp_path_factory):
+    editor.handle({"type": "move", "index": 2, "matrix": (matrix_of(editor, 2) + np.diag([0.1, 0, 0])).tolist()})
+    reply = editor.handle({"type": "save", "what": "motion", "path": "out/motion.json"})
+    assert reply["type"] == "error"  # no such folder: the OS says so, the session stays
+    (workspace / "out").mkdir()
+    reply = editor.handle({"type": "save", "what": "motion", "path": "out/motion.json"})
+    assert reply["type"] == "saved", reply
+    motion = load_motion(workspace / "out" / "motion.json")
+    np.testing.assert_array_equal(motion.coefficients, editor.session.motion.coefficients)
+    keys = editor.session.keyframes
+    np.testing.assert_allclose(motion(keys.times), keys.matrices, atol=1e-12)
+    reply = editor.handle({"type": "save", "what": "keyframes", "path": "edited.json"})
+    assert reply["type"] == "saved"
+    assert load_scene(workspace / "edited.json").keyframes == keys
+    assert load_scene(workspace / "edited.json").shape == editor.shape
+    original = (workspace / "keys.json").read_bytes()
+    outside = tmp_path_factory.mktemp("elsewhere") / "m.json"
+    for path, match in [
+        ("keys.json", "input file"),
+        (str(workspace / "keys.json"), "input file"),
+        ("../escape.json", "below the working directory"),
+        (str(outside), "below the working directory"),
+        ("out", "folder|ending"),
+        ("motion.txt", "ending in .json"),
+        ("", "file name"),
+    ]:
+        reply = editor.handle({"type": "save", "what": "motion", "path": path})
+        assert reply["type"] == "error" and re.search(match, reply["message"]), (path, reply)
+    assert (workspace / "keys.json").read_bytes() == original
+    assert not outside.exists() and not (workspace.parent / "escape.json").exists()
+    # The -o file may lie outside the working directory.
+    allowed = Editor(load_scene(workspace / "keys.json"), source=workspace / "keys.json", output=outside)
+    assert allowed.handle({"type": "save", "what": "motion", "path": str(outside)})["type"] == "saved"
+    assert load_motion(outside).dim == 2
+
+
+def test_export_uses_the_exporters(editor, workspace):
+    reply = editor.handle({"type": "export", "path": "sweep.obj"})
+    assert reply["type"] == "saved", reply
+    assert (workspace / "sweep.obj").read_text().lstrip().startswith(("#", "v", "o", "g", "mtllib"))
+    reply = editor.handle({"type": "export", "path": "keys.json"})
+    assert reply["type"] == "error"
+
+
+def test_setup_message(editor):
+    setup = editor.setup()
+    assert setup["dim"] == 2 and setup["shape"]["polylines"]
+    assert setup["paths"] == {"keyframes": "keys-edited.json", "motion": "motion.json", "export": "motion.glb"}
+
+
+# --- the server, as a subprocess ----------------------------------------------------------------
+
+
+@pytest.fixture
+def server(workspace):
+    """`affmotion edit keys.json -o out.json` on a free port; yields (root URL, token, process)."""
+    root, token, process = start_editor(workspace, "keys.json", "-o", "out.json")
+    try:
+        yield root, token, process
+    finally:
+        process.terminate()
+        process.wait(timeout=20)
+
+
+def status(url):
+    try:
+        with urllib.request.urlopen(url, timeout=10) as response:
+            return response.status, response.read()
+    except urllib.error.HTTPError as error:
+        return error.code, error.read()
+
+
+def test_server_needs_the_token_everywhere(server):
+    root, token, _ = server
+    assert status(f"{root}{token}/")[0] == 200
+    assert status(f"{root}{token}/static/editor.js")[0] == 200
+    assert status(f"{root}{token}/static/vendor/three/three.module.js")[0] == 200
+    for path in ("", "static/editor.js", "api/motion", "ws", f"{token[:-1]}x/", f"x{token}/api/state", "favicon.ico"):
+        code, body = status(root + path)
+        assert code == 403, path
+        assert b"editor.js" not in body and b"coefficients" not in body
+    assert status(f"{root}{token}/static/../protocol.py")[0] == 404
+    assert status(f"{root}{token}/static/%2e%2e/protocol.py")[0] == 404
+    code, body = status(f"{root}{token}/api/motion")
+    assert code == 200 and json.loads(body)["dimension"] == 2
+
+
+def test_websocket_token_origin_nan_and_size_limit(server):
+    root, token, _ = server
+
+    async def talk():
+        async with aiohttp.ClientSession() as client:
+            ws_url = root.replace("http", "ws") + token + "/ws"
+            with pytest.raises(aiohttp.WSServerHandshakeError) as refused:
+                await client.ws_connect(root.replace("http", "ws") + "ws")
+            assert refused.value.status == 403
+            with pytest.raises(aiohttp.WSServerHandshakeError) as foreign:
+                await client.ws_connect(ws_url, origin="http://evil.example")
+            assert foreign.value.status == 403
+            async with client.ws_connect(ws_url) as ws:
+                assert (await ws.receive_json())["type"] == "setup"
+                state = await ws.receive_json()
+                assert state["type"] == "state"
+                # A NaN keyframe (Python's json writes NaN for it) is refused with a message.
+                matrix = np.array(state["keyframes"][1])
+                matrix[0, 0] = np.nan
+                await ws.send_str(json.dumps({"type": "move", "index": 1, "matrix": matrix.tolist(), "seq": 5}))
+                reply = await ws.receive_json()
+                assert reply["type"] == "error" and reply["seq"] == 5 and "finite" in reply["message"]
+                await ws.send_str("{not json")
+                assert (await ws.receive_json())["type"] == "error"
+                # Still usable.
+                matrix[0, 0] = 1.3
+                await ws.send_json({"type": "move", "index": 1, "matrix": matrix.tolist(), "seq": 6})
+                reply = await ws.receive_json()
+                assert reply["type"] == "state" and reply["converged"]
+                # Too large a message: the server closes the connection.
+                await ws.send_str(json.dumps({"type": "state", "padding": "x" * 400_000}))
+                closing = await ws.receive()
+                assert closing.type in (aiohttp.WSMsgType.CLOSE, aiohttp.WSMsgType.CLOSED, aiohttp.WSMsgType.CLOSING)
+            # The server goes on serving.
+            async with client.ws_connect(ws_url) as ws:
+                assert (await ws.receive_json())["type"] == "setup"
+
+    asyncio.run(talk())
+    _, body = status(f"{root}{token}/api/keyframes")
+    assert json.loads(body)["matrices"][1][0][0] == 1.3
+
+
+def test_cli_refuses_bad_arguments(workspace, capsys):
+    assert main(["edit", "missing.json", "--no-browser"]) == 2
+    assert "missing.json" in capsys.readouterr().err
+    assert main(["edit", "keys.json", "-o", "keys.json", "--no-browser"]) == 2
+    assert "input" in capsys.readouterr().err
+    assert main(["edit", "keys.json", "-o", "motion.txt", "--no-browser"]) == 2
+    assert ".json" in capsys.readouterr().err
+    assert main(["edit", "keys.json", "--port", "70000", "--no-browser"]) == 2
+    assert "--port" in capsys.readouterr().err
+    assert main(["edit", "keys.json", "--knots-per-interval", "99", "--no-browser"]) == 2
+    assert "knots_per_interval" in capsys.readouterr().err
+    assert Path("keys.json").exists()
