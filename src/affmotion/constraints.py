@@ -96,6 +96,10 @@ class InterpolationConstraints:
         self.Z.sort_indices()
         self._ZT = self.Z.T
         self._map = None
+        # Index arrays of the free and pivot entries that are optimised, worked out once.
+        self._free_cells = np.ix_(self.free, np.flatnonzero(active))
+        self._pivot_cells = np.ix_(pivots, np.flatnonzero(active))
+        self._pivot_targets = None
 
     def with_targets(self, targets: np.ndarray) -> InterpolationConstraints:
         """The same elimination through other keyframe values (M, D), sharing everything else.
@@ -106,6 +110,7 @@ class InterpolationConstraints:
         """
         other = copy.copy(self)
         other.targets = targets
+        other._pivot_targets = None
         return other
 
     @staticmethod
@@ -156,17 +161,17 @@ class InterpolationConstraints:
     def coefficients(self, free: np.ndarray, base: np.ndarray) -> np.ndarray:
         """Full coefficients (n, D) from unknowns F (n_free, Da); inactive entries from ``base``."""
         out = base.copy()
-        act = self.active
-        out[np.ix_(self.free, act)] = free
-        out[np.ix_(self.pivots, act)] = self.pivot_rows @ free + self.pivot_weights @ self.targets[:, act]
+        if self._pivot_targets is None:  # W K over the active entries: fixed while the targets are
+            self._pivot_targets = self.pivot_weights @ self.targets[:, self.active]
+        out[self._free_cells] = free
+        out[self._pivot_cells] = self.pivot_rows @ free + self._pivot_targets
         return out
 
     def step(self, free_step: np.ndarray) -> np.ndarray:
         """The change of all coefficients (n, D) caused by a change (n_free, Da) of the unknowns."""
         out = np.zeros((self.n, self.active.size))
-        act = self.active
-        out[np.ix_(self.free, act)] = free_step
-        out[np.ix_(self.pivots, act)] = self.pivot_rows @ free_step
+        out[self._free_cells] = free_step
+        out[self._pivot_cells] = self.pivot_rows @ free_step
         return out
 
     def reduce_gradient(self, gradient: np.ndarray) -> np.ndarray:

@@ -13,7 +13,8 @@ and nothing else:
    S of the C2 interpolant (the predictor: ``C + S ΔK`` meets the new
    keyframes and is smooth, where changing the pivot control points alone
    would put a kink into the motion);
-2. the constraint-keeping Newton iteration of :func:`~affmotion.optimize`
+2. the constraint-keeping Newton iteration of :func:`~affmotion.optimize`, with one
+   Gauss–Newton step before the exact Hessian (three from a cold start),
    runs from there on the same knots.
 
 Structural edits (a keyframe inserted or removed, other times, another
@@ -54,9 +55,13 @@ __all__ = ["EditSession"]
 # is refused: the object would collapse to a line or a point there (a handle dragged onto the
 # keyframe's centre stops a few 1e-8 short of zero).
 SINGULAR = 1e-6
-# Newton steps with the Gauss–Newton Hessian after a move: none, since the predicted start is near the
-# optimum, where the exact Hessian converges quadratically (measured: 2–4 steps against 4–5 with three).
-_GAUSS_NEWTON_STEPS = 0
+# Newton steps with the Gauss–Newton Hessian after a move: one (optimize takes three from a cold start).
+# The predicted start is near the optimum, where the exact Hessian converges quadratically, but R*'s
+# exact Hessian is often indefinite there (nearly flat directions A -> Q(t) A, Q a rotation), and the
+# shift that then takes decays only by 10 a step; one positive semidefinite step first avoids most of
+# that. Measured over 200 small moves: median 3 / 4 / 3 / 4 steps on fig3 / fig4 / fig6 / fig7, against
+# 3 / 5 / 4 / 6 with none and 4 / 5 / 4 / 5 with three (and a lighter tail than either).
+_GAUSS_NEWTON_STEPS = 1
 
 
 @functools.cache
@@ -412,7 +417,7 @@ class EditSession:
     # --- internals -----------------------------------------------------------------
 
     def _optimize(self, problem: ReducedProblem) -> OptimizationResult:
-        """Newton from the problem's start, exact Hessian from the first step, compiled kernels, one BLAS thread."""
+        """Newton from the problem's start (one Gauss–Newton step), compiled kernels, one BLAS thread."""
         with _threadpools().limit(limits=1, user_api="blas"), _kernels.forced():
             return _newton(problem, self._max_iter, self._tol, 1.0, None, gauss_newton_steps=_GAUSS_NEWTON_STEPS)
 

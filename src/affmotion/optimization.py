@@ -329,8 +329,8 @@ def _newton(
     callback: Callable[[Iteration], None] | None,
     gauss_newton_steps: int | None = None,
 ) -> OptimizationResult:
-    """The iteration of :func:`optimize` on a problem; ``gauss_newton_steps`` (default 3) for a start
-    known to be near the optimum, where the exact Hessian from the first step converges faster."""
+    """The iteration of :func:`optimize` on a problem; fewer ``gauss_newton_steps`` (default 3) suit a
+    start known to be near the optimum (:class:`~affmotion.EditSession`), where the exact Hessian converges faster."""
     gauss_newton_steps = _GAUSS_NEWTON if gauss_newton_steps is None else gauss_newton_steps
     x = problem.x0.copy()
     evaluation = problem.evaluate(x, gauss_newton=gauss_newton_steps > 0)
