@@ -325,3 +325,31 @@ def _shared_session(keys):
     if "fig3" not in _SESSIONS:
         _SESSIONS["fig3"] = EditSession(keys, knots_per_interval=2)
     return _SESSIONS["fig3"]
+
+
+def test_readme_editing_example_runs(capsys):
+    import re
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    blocks = [b for b in re.findall(r"```py\n(.*?)```", readme, re.S) if "EditSession" in b]
+    assert blocks, "the README shows EditSession"
+    exec(compile(blocks[0], "README EditSession block", "exec"), {})
+    printed = capsys.readouterr().out
+    assert "converged True" in printed
+
+
+def test_merge_never_continues_across_an_undo_or_another_edit(fig3):
+    session = EditSession(fig3, knots_per_interval=1)
+    start = session.keyframes
+    session.move(1, linear=rot2(0.9))
+    first = session.keyframes
+    session.move(1, linear=rot2(1.0), merge=True)  # the same drag
+    session.undo()
+    assert session.keyframes == start
+    session.redo()
+    session.move(1, linear=rot2(1.1), merge=True)  # after a redo: a new step
+    session.undo()
+    np.testing.assert_array_equal(session.keyframes.linear[1], rot2(1.0))
+    session.undo()
+    assert session.keyframes == start and first != start

@@ -3,6 +3,7 @@
 import asyncio
 import json
 import re
+import signal
 import urllib.error
 import urllib.request
 from pathlib import Path
@@ -188,7 +189,8 @@ def test_server_needs_the_token_everywhere(server):
     assert status(f"{root}{token}/")[0] == 200
     assert status(f"{root}{token}/static/editor.js")[0] == 200
     assert status(f"{root}{token}/static/vendor/three/three.module.js")[0] == 200
-    for path in ("", "static/editor.js", "api/motion", "ws", f"{token[:-1]}x/", f"x{token}/api/state", "favicon.ico"):
+    wrong = token[:-1] + ("A" if token[-1] != "A" else "B")
+    for path in ("", "static/editor.js", "api/motion", "ws", f"{wrong}/", f"x{token}/api/state", "favicon.ico"):
         code, body = status(root + path)
         assert code == 403, path
         assert b"editor.js" not in body and b"coefficients" not in body
@@ -252,3 +254,17 @@ def test_cli_refuses_bad_arguments(workspace, capsys):
     assert main(["edit", "keys.json", "--knots-per-interval", "99", "--no-browser"]) == 2
     assert "knots_per_interval" in capsys.readouterr().err
     assert Path("keys.json").exists()
+
+
+def test_ctrl_c_stops_the_server_with_exit_code_130(workspace):
+    root, token, process = start_editor(workspace, "keys.json")
+    try:
+        assert status(f"{root}{token}/")[0] == 200
+        process.send_signal(signal.SIGINT)
+        _, err = process.communicate(timeout=20)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    assert process.returncode == 130
+    assert "affmotion: interrupted" in err
+    assert (workspace / "keys.json").exists() and not (workspace / "motion.json").exists()

@@ -234,3 +234,19 @@ def test_3d_gizmo_drag_moves_the_keyframe(editor_page):
     np.testing.assert_allclose(matrices[1][:3, :3], keys.linear[1], atol=1e-9)
     np.testing.assert_allclose(fetch_motion(base)(times), matrices, atol=1e-12)
     assert errors == []
+
+
+def test_two_drags_are_two_undo_steps(editor_page):
+    page, base, keys, _, errors = editor_page
+    for offset in ((40, 0), (0, 40)):
+        start = page.evaluate("window.__editor.handlePosition(2, 'translate')")
+        drag(page, start, offset, steps=8)
+    after_two = fetch_keyframes(base)[1][2]
+    page.click("#undo")
+    page.wait_for_function("window.__editor.idle() && window.__editor.server.can_redo", timeout=20_000)
+    after_one = fetch_keyframes(base)[1][2]
+    assert not np.allclose(after_one, after_two) and not np.allclose(after_one, keys.matrices[2])
+    page.click("#undo")
+    page.wait_for_function("!window.__editor.server.can_undo", timeout=20_000)
+    np.testing.assert_array_equal(fetch_keyframes(base)[1][2], keys.matrices[2])
+    assert errors == []

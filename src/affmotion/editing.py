@@ -172,6 +172,7 @@ class EditSession:
         self._state = _build(keyframes, objective, knots_per_interval, degree, "start")
         self._undo: list[_State] = []
         self._redo: list[_State] = []
+        self._last = ""  # the last edit, if it was a move ("move i"): what merge=True may continue
         # Load (and on a new machine compile) the kernels, and work out the reduction map, now
         # rather than at the first move.
         self._optimize(self._state.layout.problem[0])
@@ -275,8 +276,8 @@ class EditSession:
         translation : array-like, shape (d,), optional
             The new translation (default: unchanged).
         merge : bool, default False
-            This move continues the previous move of the same keyframe (a drag):
-            :meth:`undo` then goes back to before the whole drag.
+            This move continues the previous edit if that was a move of the same
+            keyframe (a drag): :meth:`undo` then goes back to before the whole drag.
 
         Returns
         -------
@@ -308,7 +309,8 @@ class EditSession:
         result = self._optimize(problem)
         layout.problem[0] = problem  # its reduction map is worked out now: the next move reuses it
         action = f"move {i}"
-        continued = merge and self._undo and state.action == action
+        # Only a move right after a move of the same keyframe continues it (not one after an undo).
+        continued = merge and self._undo and self._last == action
         self._push(
             _State(
                 new,
@@ -323,6 +325,7 @@ class EditSession:
             ),
             record=not continued,
         )
+        self._last = action
         return result.motion
 
     def insert(self, t: float, matrix: ArrayLike) -> AffineSplineMotion:
@@ -398,6 +401,7 @@ class EditSession:
             raise InputError("Nothing to undo.")
         self._redo.append(self._state)
         self._state = self._undo.pop()
+        self._last = ""
         return self._state.motion
 
     def redo(self) -> AffineSplineMotion:
@@ -412,6 +416,7 @@ class EditSession:
             raise InputError("Nothing to redo.")
         self._undo.append(self._state)
         self._state = self._redo.pop()
+        self._last = ""
         return self._state.motion
 
     # --- internals -----------------------------------------------------------------
@@ -433,6 +438,7 @@ class EditSession:
         options = dict(objective=layout.objective, knots_per_interval=layout.knots_per_interval, degree=layout.degree)
         options.update(changes)
         self._push(_build(keyframes, action=action, **options))
+        self._last = ""
         return self._state.motion
 
 

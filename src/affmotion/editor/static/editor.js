@@ -21,6 +21,7 @@ const app = {
   lastFrame: null,
   dirty: true,
   moves: 0,
+  continuing: false, // whether the next move continues a drag already sent
   errors: [],
   handlerTimes: [],
   drawTimes: [],     // ms of each redraw while dragging  // ms the page spent on each message from the server
@@ -44,14 +45,21 @@ function send(message) {
 }
 
 function sendMove(index, matrix) {
-  app.pending = { type: "move", index, matrix, drag: app.dragging };
+  app.pending = { type: "move", index, matrix };
   flush();
+}
+
+// The first move sent in a drag starts an undo step; the later ones continue it (drag: true).
+function startDrag() {
+  app.continuing = false;
 }
 
 function flush() {
   if (app.inflight || !app.pending || ws.readyState !== WebSocket.OPEN) return;
   const move = app.pending;
   app.pending = null;
+  move.drag = app.continuing;
+  app.continuing = true;
   app.inflight = { seq: send(move), sent: performance.now() };
 }
 
@@ -293,6 +301,7 @@ function setUp2d() {
     const hs = handles(hit.index);
     grab = { ...hit, start: [u, v], matrix: clone(keyMatrix(hit.index)), a1: hs.a1, a2: hs.a2 };
     app.dragging = true;
+    startDrag();
     app.view.locked = true;
     app.frameTimes = [];
     app.lastFrame = null;
@@ -350,6 +359,7 @@ async function setUp3d() {
     orbit.enabled = !event.value;
     app.dragging = event.value;
     if (event.value) {
+      startDrag();
       base = clone(keyMatrix(app.selected));
       app.frameTimes = []; app.lastFrame = null;
     } else {
