@@ -477,6 +477,12 @@ class AffineSplineMotion(MotionBase):
         """The same knots and degree with other control matrices (unchecked shape (n, d, d+1))."""
         return self.construct_fast(self._knots, coefficients, self._degree)
 
+    def _repr_html_(self) -> str:
+        """Jupyter's view: an animated SVG of a default shape moved by the motion (:func:`affmotion.display.motion_html`)."""
+        from .display import motion_html  # the presentation layer, loaded only when a notebook shows a motion
+
+        return motion_html(self)
+
     def __repr__(self) -> str:
         lo, hi = self.domain
         return (
