@@ -250,3 +250,30 @@ def test_two_drags_are_two_undo_steps(editor_page):
     page.wait_for_function("!window.__editor.server.can_undo", timeout=20_000)
     np.testing.assert_array_equal(fetch_keyframes(base)[1][2], keys.matrices[2])
     assert errors == []
+
+
+@pytest.mark.parametrize("editor_page", ["fig4"], indirect=True)
+def test_3d_gizmo_rotation_and_scale_act_about_the_keyframe_origin(editor_page):
+    page, base, keys, _, errors = editor_page
+    page.wait_for_function("window.__editor.three !== null", timeout=30_000)
+    page.select_option("#key-select", "2")
+    # What the gizmo does to its object during a drag, done directly: a turn about z by 0.3 and a
+    # stretch of x by 1.2, in the world's axes, about the keyframe's origin.
+    page.evaluate(
+        """() => {
+        const t = window.__editor.three;
+        t.gizmo.dispatchEvent({type: 'dragging-changed', value: true});
+        t.handle.rotation.z = 0.3;
+        t.handle.scale.x = 1.2;
+        t.gizmo.dispatchEvent({type: 'objectChange'});
+        t.gizmo.dispatchEvent({type: 'dragging-changed', value: false});
+    }"""
+    )
+    page.wait_for_function("window.__editor.idle() && window.__editor.server.can_undo", timeout=20_000)
+    times, matrices = fetch_keyframes(base)
+    c, s = np.cos(0.3), np.sin(0.3)
+    turn = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]) @ np.diag([1.2, 1.0, 1.0])
+    np.testing.assert_allclose(matrices[2][:3, :3], turn @ keys.linear[2], atol=1e-12)
+    np.testing.assert_allclose(matrices[2][:3, 3], keys.translation[2], atol=1e-12)
+    np.testing.assert_allclose(fetch_motion(base)(times), matrices, atol=1e-12)
+    assert errors == []
