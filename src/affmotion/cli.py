@@ -601,8 +601,9 @@ def _command_sample(args: argparse.Namespace) -> int:
 
 def _command_edit(args: argparse.Namespace) -> int:
     from .editor import Editor
-    from .editor.server import run
+    from .editor.server import _aiohttp, run
 
+    _aiohttp()  # "needs aiohttp: pip install 'affmotion[editor]'" before any work
     if args.output is not None:
         _check_suffix(args.output, (".json",), "a motion")
         check_not_input(args.output, _files(args.keyframes))
