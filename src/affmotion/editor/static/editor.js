@@ -391,7 +391,7 @@ async function setUp3d() {
   }
   const groups = { keys: new THREE.Group(), ghosts: new THREE.Group(), paths: new THREE.Group() };
   Object.values(groups).forEach((g) => scene.add(g));
-  app.three = { THREE, renderer, scene, camera, orbit, gizmo, handle, geometry, groups, placeHandle, framed: false };
+  app.three = { THREE, renderer, scene, camera, orbit, gizmo, handle, geometry, groups, placeHandle, framed: false, built: -1 };
   app.gizmoPosition = () => {  // the gizmo's centre in client coordinates (for tests)
     const p = handle.position.clone().project(camera);
     const rect = canvas.getBoundingClientRect();
@@ -425,25 +425,39 @@ function matrix4(THREE, m) {
 
 function syncThree() {
   const t = app.three, s = app.server, THREE = t.THREE;
-  for (const g of Object.values(t.groups)) {
-    for (const child of [...g.children]) { g.remove(child); if (child.geometry && child.geometry !== t.geometry) child.geometry.dispose(); }
+  const paths = app.setup.trajectory_points.map((p) => s.frames.map((m) => apply(m, p)));
+  if (t.built !== s.keyframes.length) {
+    // Build the meshes once per number of keyframes; later states only move them.
+    for (const g of Object.values(t.groups)) {
+      for (const child of [...g.children]) { g.remove(child); if (child.geometry !== t.geometry) child.geometry.dispose(); child.material.dispose(); }
+    }
+    s.keyframes.forEach((_, i) => {
+      const mesh = new THREE.Mesh(t.geometry, new THREE.MeshStandardMaterial({ color: COLOURS[i % COLOURS.length], side: THREE.DoubleSide }));
+      mesh.matrixAutoUpdate = false;
+      mesh.userData.index = i;
+      t.groups.keys.add(mesh);
+    });
+    const ghost = new THREE.MeshStandardMaterial({ color: 0x888888, transparent: true, opacity: 0.25, depthWrite: false });
+    for (const _ of s.ghosts) {
+      const mesh = new THREE.Mesh(t.geometry, ghost);
+      mesh.matrixAutoUpdate = false;
+      t.groups.ghosts.add(mesh);
+    }
+    const grey = new THREE.LineBasicMaterial({ color: 0x999999 });
+    for (const path of paths) {
+      const geometry = new THREE.BufferGeometry();
+      geometry.setAttribute("position", new THREE.Float32BufferAttribute(path.flat(), 3));
+      t.groups.paths.add(new THREE.Line(geometry, grey));
+    }
+    t.built = s.keyframes.length;
   }
-  s.keyframes.forEach((_, i) => {
-    const mesh = new THREE.Mesh(t.geometry, new THREE.MeshStandardMaterial({ color: COLOURS[i % COLOURS.length], side: THREE.DoubleSide }));
-    mesh.matrixAutoUpdate = false;
-    mesh.userData.index = i;
-    t.groups.keys.add(mesh);
+  t.groups.ghosts.children.forEach((mesh, k) => mesh.matrix.copy(matrix4(THREE, s.ghosts[k])));
+  t.groups.paths.children.forEach((line, k) => {
+    const position = line.geometry.attributes.position;
+    position.array.set(paths[k].flat());
+    position.needsUpdate = true;
+    line.geometry.computeBoundingSphere();
   });
-  for (const m of s.ghosts) {
-    const mesh = new THREE.Mesh(t.geometry, new THREE.MeshStandardMaterial({ color: 0x888888, transparent: true, opacity: 0.25, depthWrite: false }));
-    mesh.matrixAutoUpdate = false;
-    mesh.matrix.copy(matrix4(THREE, m));
-    t.groups.ghosts.add(mesh);
-  }
-  for (const p of app.setup.trajectory_points) {
-    const points = s.frames.map((m) => new THREE.Vector3(...apply(m, p)));
-    t.groups.paths.add(new THREE.Line(new THREE.BufferGeometry().setFromPoints(points), new THREE.LineBasicMaterial({ color: 0x999999 })));
-  }
   const select = $("key-select");
   if (select.options.length !== s.keyframes.length) {
     select.innerHTML = s.keyframes.map((_, i) => `<option value="${i}">${i} (t = ${s.times[i].toPrecision(3)})</option>`).join("");
