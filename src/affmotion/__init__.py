@@ -11,6 +11,7 @@ from ._version import __version__
 from .comparison import Comparison, compare
 from .energy import Energy
 from .errors import AffmotionError, ComputationError, FileFormatError, InputError
+from .fitting import FitResult, fit, fit_markers, markers_body
 from .interpolation import interpolate
 from .keyframes import Keyframes
 from .motion import AffineSplineMotion, Motion
@@ -32,6 +33,7 @@ __all__ = [
     "DistortionResult",
     "Energy",
     "FileFormatError",
+    "FitResult",
     "InputError",
     "Iteration",
     "Keyframes",
@@ -48,7 +50,10 @@ __all__ = [
     "__version__",
     "baselines",
     "compare",
+    "fit",
+    "fit_markers",
     "interpolate",
+    "markers_body",
     "measures",
     "minimize_distortion",
     "optimize",

@@ -1,0 +1,1011 @@
+"""Motion fitting: a smooth, low-distortion affine spline motion from noisy, gappy marker trajectories.
+
+The paper's §2.3 names motion fitting as an application of affine spline
+motions. Marker k of a body sits at body coordinates x_k; at time t_i its
+world position is v(t_i) + A(t_i) x_k = C(t_i) x̃_k with x̃_k = (x_k, 1) and
+C(t) = [A(t) | v(t)] = Σ_j N_j(t) C_j: *linear* in the control coefficients,
+with no rotation parameterisation at all. So
+
+    Φ(C) = F(C) + λ Ω(C),    F(C) = Σ_i Σ_k w_ik ‖C(t_i) x̃_k − m_ik‖²,
+
+where Ω is the paper's rigidity R or R* (optionally plus the energy E), a
+quartic, and F a quadratic whose Hessian 2 Σ_i w_ik (N(t_i) N(t_i)ᵀ) ⊗ x̃_k x̃_kᵀ
+is block banded like Ω's (each sample touches p + 1 control points; the d
+rows of C decouple in F). A gap (NaN) gets weight w_ik = 0, so the motion
+fills it. Φ is minimised over all coefficients (no interpolation
+constraints) by the exact banded Newton method of :mod:`affmotion.optimization`:
+the same banded Cholesky with a diagonal shift where the Hessian is
+indefinite, and the same exact quartic line search (F adds a quadratic to Ω's
+quartic along the step). The start is the minimiser of F + ε E of the body
+points (ε = 10⁻⁸ of the data's scale: a convex quadratic, solved in one
+banded step, which is well posed in gaps), close to the result.
+
+**The smoothing λ.** ``"gcv"`` minimises generalised cross-validation,
+V(λ) = N · RSS / (N − tr S)², N the number of observed coordinates, over
+log λ (a coarse grid, then Brent's method). S is the influence matrix of the
+fit at its solution: by the implicit function theorem the fitted values move
+with the data as S = J H⁻¹ 2 Jᵀ W, with H the exact Hessian of Φ there and J
+the data term's Jacobian, so tr S = tr(H⁻¹ H_F) (H_F = 2 Jᵀ W J, F's Hessian):
+computed exactly from the banded Cholesky factor of H by Takahashi's
+recurrence for the band of H⁻¹ (:mod:`affmotion._fit_kernels`), linear in the
+number of control points. ``{"noise": σ}`` takes the discrepancy principle:
+the λ with RSS = σ² (N − tr S). A float is λ itself.
+
+**The knots.** ``"auto"``: uniform in time, the spacing chosen by the GCV of
+the start (a regression spline) among 4 … 32 sample intervals; no interior
+knot is put inside a stretch of time where no marker is seen longer than the
+spacing (the spline bridges it with the knots on either side). An int gives
+that many uniform knot spans, an array the interior knots.
+
+**The body coordinates** (``body=None``). With an affine motion any affine
+change of body coordinates x = B y + b is absorbed by the motion
+(A ↦ A B, v ↦ v + A b): the marker positions cannot tell them apart, so a
+convention fixes them. R and R* are not changed by a constant B where the
+motion is rigid (the Gram matrix becomes Bᵀ AᵀA B, constant), but AᵀA − I and
+:func:`~affmotion.rigidify` are, so the body should be the markers' true
+rigid configuration: the Procrustes mean of the complete frames (each frame
+rotated onto the first complete one by the least-squares rotation, averaged,
+three rounds), centred at its centroid and turned into its principal axes
+(decreasing spread, right-handed).
+
+References
+----------
+.. [1] D.-E. Hyun, B. Jüttler, M.-S. Kim, "Minimizing the distortion of affine spline motions", 2002
+   (Sections 2–5, eq. 4–14; the docstrings call it "the paper").
+.. [2] P. Craven, G. Wahba, "Smoothing noisy data with spline functions", Numer. Math. 31, 1979.
+   https://doi.org/10.1007/BF01404567
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import scipy.linalg as la
+from numpy.typing import ArrayLike
+from scipy.optimize import brentq
+from threadpoolctl import threadpool_limits
+
+from . import _bspline
+from ._assembly import Assembly
+from ._banded import shifted_cholesky
+from ._fit_kernels import influence_trace
+from ._validation import check_array
+from .constraints import _upper_blocks_to_lower_banded
+from .energy import Energy, unit_cube_corners
+from .errors import InputError
+from .keyframes import Keyframes
+from .motion import AffineSplineMotion
+from .objectives import Objective
+from .optimization import _line_search
+from .rigidity import Rigidity
+
+__all__ = ["FitResult", "fit", "fit_markers", "frame_rigid_fits", "markers_body"]
+
+
+@dataclass(frozen=True)
+class FitResult:
+    """What :func:`fit_markers` (or :func:`fit`) found.
+
+    Attributes
+    ----------
+    motion : AffineSplineMotion
+        The fitted motion; marker k is at ``motion.apply(body[k], t)``.
+    body : ndarray, shape (K, d)
+        The markers' body coordinates (given, or estimated).
+    smoothing : float
+        λ, the weight of the objective against the data term.
+    residual_rms : ndarray, shape (K,)
+        Root mean square distance between each marker's fitted and measured
+        positions over the frames where it is seen (NaN for none).
+    dof : float
+        Effective degrees of freedom, tr S of the influence matrix.
+    value : float
+        The objective (R*, say) of ``motion``, without λ.
+    lower_bound : float
+        No motion through the fitted poses at the knots has a lower value
+        (the objective's certificate, :meth:`~affmotion.Objective.lower_bound`,
+        applied to the motion's own poses there): how close to the least
+        distortion of those poses the fit is.
+    converged : bool
+        Whether the Newton iteration at the final λ converged.
+    data_term : float
+        F, the weighted sum of squared residuals.
+    noise : float
+        The noise estimate sqrt(F / (N − dof)) per coordinate.
+    gcv : float
+        V(λ), the generalised cross-validation score.
+    times : ndarray, shape (T,)
+    residuals : ndarray, shape (T, K)
+        Distance of fitted to measured marker positions, NaN in gaps.
+    message : str
+    iterations : int
+        Newton steps at the final λ.
+    """
+
+    motion: AffineSplineMotion
+    body: np.ndarray
+    smoothing: float
+    energy: float
+    residual_rms: np.ndarray
+    dof: float
+    value: float
+    lower_bound: float
+    converged: bool
+    data_term: float
+    noise: float
+    gcv: float
+    times: np.ndarray = field(repr=False)
+    residuals: np.ndarray = field(repr=False)
+    message: str = ""
+    iterations: int = 0
+
+    def to_dict(self) -> dict[str, Any]:
+        """The scalars and per-marker numbers as JSON-ready Python values (for a motion file's ``info``)."""
+        return {
+            "smoothing": self.smoothing,
+            "energy": self.energy,
+            "dof": self.dof,
+            "value": self.value,
+            "lower_bound": self.lower_bound,
+            "converged": self.converged,
+            "data_term": self.data_term,
+            "noise": self.noise,
+            "gcv": self.gcv,
+            "iterations": self.iterations,
+            "message": self.message,
+            "body": self.body.tolist(),
+            "residual_rms": [None if not np.isfinite(x) else float(x) for x in self.residual_rms],
+        }
+
+
+# --- input -----------------------------------------------------------------------------------
+
+
+def _check_markers(markers: ArrayLike, times: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Markers (T, K, d), the weights (T, K) (0 in gaps) and the times (T,), checked."""
+    m = np.asarray(markers, dtype=float)
+    if m.ndim != 3 or m.shape[2] not in (2, 3):
+        raise InputError(f"Expected `markers` to have shape (T, K, d) with d = 2 or 3, got {m.shape}.")
+    T, _K, _d = m.shape
+    t = check_array(times, "times", shape=(T,))
+    if T < 2:
+        raise InputError(f"Expected at least 2 frames in `markers`, got {T}.")
+    steps = np.diff(t)
+    if np.any(steps <= 0):
+        i = int(np.argmax(steps <= 0))
+        raise InputError(
+            f"Expected increasing `times`, but times[{i + 1}] = {t[i + 1]!r} does not exceed times[{i}] = {t[i]!r}."
+        )
+    if np.any(np.isinf(m)):
+        raise InputError("Expected finite marker coordinates or NaN for gaps in `markers`, got infinity.")
+    seen = np.all(np.isfinite(m), axis=2)
+    never = np.flatnonzero(~seen.any(axis=0))
+    if never.size:
+        raise InputError(f"Marker {int(never[0])} of `markers` is NaN in every frame: it has no data to fit.")
+    return np.where(seen[..., None], m, 0.0), seen.astype(float), t
+
+
+def markers_body(markers: ArrayLike, rounds: int = 3) -> np.ndarray:
+    """The markers' body coordinates by the convention of :func:`fit_markers`.
+
+    The Procrustes mean of the frames that show every marker (each rotated
+    onto the first such frame by its least-squares rotation, averaged, and
+    again ``rounds`` times), centred at the centroid and turned into its
+    principal axes (decreasing spread, right-handed).
+
+    Parameters
+    ----------
+    markers : array-like, shape (T, K, d)
+        NaN for gaps.
+    rounds : int, default 3
+
+    Returns
+    -------
+    body : ndarray, shape (K, d)
+
+    Raises
+    ------
+    InputError
+        When no frame shows every marker, or the markers are fewer than 3 or
+        collinear in 3D (coincident in 2D): the motion is not determined.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> square = np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]]) * [2.0, 1.0]
+    >>> markers_body(square[None] + [5.0, 3.0]).round(12)   # centred, long axis first
+    array([[ 2.,  1.],
+           [-2.,  1.],
+           [-2., -1.],
+           [ 2., -1.]])
+    """
+    m = np.asarray(markers, dtype=float)
+    d = m.shape[2]
+    complete = np.flatnonzero(np.all(np.isfinite(m), axis=(1, 2)))
+    if complete.size == 0:
+        raise InputError("No frame of `markers` shows every marker: give the body coordinates as `body`.")
+    frames = m[complete]
+    frames = frames - frames.mean(axis=1, keepdims=True)
+    _check_spread(frames[0], "the markers")
+    reference = frames[0]
+    for _ in range(rounds):
+        reference = _rotate_onto(frames, reference).mean(axis=0)
+    reference = reference - reference.mean(axis=0)
+    _, _, vt = np.linalg.svd(reference, full_matrices=False)
+    # Each axis points to the side of the first marker that is off it; the last one makes the frame right-handed.
+    coordinates = reference @ vt.T
+    tol = 1e-12 * float(np.abs(coordinates).max())
+    for axis in range(d):
+        off = np.flatnonzero(np.abs(coordinates[:, axis]) > tol)
+        if off.size and coordinates[off[0], axis] < 0:
+            vt[axis] *= -1.0
+    if np.linalg.det(vt) < 0:
+        vt[-1] *= -1.0
+    return reference @ vt.T
+
+
+def _rotate_onto(frames: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """Each centred frame (F, K, d) turned by its least-squares rotation onto the centred reference (K, d)."""
+    h = np.einsum("fki,kj->fij", frames, reference)
+    u, _, vt = np.linalg.svd(h)
+    sign = np.sign(np.linalg.det(u @ vt))
+    u[:, :, -1] *= sign[:, None]
+    rotation = u @ vt  # frames @ rotation ≈ reference
+    return frames @ rotation
+
+
+# Principal extents of the body below this fraction of the largest are raised to it when normalising.
+_THIN = 0.1
+
+
+def _normalised_body(body: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Body coordinates y with equal spread along the principal axes, and M with [A_x | v_x] = [A_y | v_y] M.
+
+    x = c + B y with B = V diag(ẽ) / ē: c the centroid, V the principal axes, ẽ the
+    principal extents (raised to a tenth of the largest at least), ē their root
+    mean square (the overall size is kept). See :func:`fit_markers`.
+    """
+    _K, d = body.shape
+    centre = body.mean(axis=0)
+    _, singular, vt = np.linalg.svd(body - centre, full_matrices=True)
+    extents = np.zeros(d)
+    extents[: singular.size] = singular
+    extents = np.maximum(extents, _THIN * extents.max())
+    extents = extents / np.sqrt(np.mean(extents**2))
+    b = vt.T * extents  # V diag(ẽ/ē)
+    normalised = (body - centre) @ np.linalg.inv(b).T
+    frame = np.eye(d + 1)
+    frame[:d, :d] = np.linalg.inv(b)
+    frame[:d, d] = -np.linalg.inv(b) @ centre
+    return normalised, frame
+
+
+def _check_spread(points: np.ndarray, name: str) -> None:
+    """Raise unless the (centred) points span at least a line in 2D, a plane in 3D."""
+    K, d = points.shape
+    singular = np.linalg.svd(points - points.mean(axis=0), compute_uv=False)
+    scale = max(float(singular[0]) if singular.size else 0.0, np.finfo(float).tiny)
+    rank = int(np.sum(singular > 1e-9 * scale)) if singular[0] > 0 else 0
+    if rank < d - 1:
+        need = "3 non-collinear markers" if d == 3 else "2 distinct markers"
+        raise InputError(
+            f"Expected at least {need} for a motion in {d}D, got {K} marker(s) spanning "
+            f"{['a point', 'a line', 'a plane'][rank]} ({name})."
+        )
+
+
+# --- the data term ---------------------------------------------------------------------------
+
+
+class _DataTerm:
+    """F(C) = Σ_i Σ_k w_ik ‖C(t_i) x̃_k − m_ik‖² on a knot vector: value, gradient, banded Hessian, line polynomial.
+
+    Frames are grouped by knot span (they are sorted), so every sum over
+    frames is a ``np.add.reduceat`` over contiguous runs: no Python loop over
+    frames, only over the (p + 1)² local pairs.
+    """
+
+    def __init__(self, knots: np.ndarray, degree: int, times: np.ndarray, markers, weights, body) -> None:
+        self.knots, self.degree = knots, degree
+        p = degree
+        self.n = knots.size - p - 1
+        _T, K, d = markers.shape
+        self.d = d
+        self.spans = _bspline.find_spans(knots, p, times)
+        self.basis = _bspline.basis_derivatives(knots, p, times, self.spans, 0)[:, 0]  # (T, p+1)
+        self.index = self.spans[:, None] - p + np.arange(p + 1)  # (T, p+1)
+        self.starts = np.flatnonzero(np.r_[True, np.diff(self.spans) > 0])
+        self.groups = self.spans[self.starts]
+        self.homog = np.concatenate([body, np.ones((K, 1))], axis=1)  # x̃_k, (K, d+1)
+        self.markers, self.weights = markers, weights
+        self.times, self.body = times, body
+        # P_i = Σ_k w_ik x̃_k x̃_kᵀ (T, d+1, d+1)
+        moments = np.einsum("tk,kc,ke->tce", weights, self.homog, self.homog)
+        cols = d + 1
+        rows = np.zeros((self.n, p + 1, cols, cols))
+        for a in range(p + 1):
+            for b in range(a, p + 1):
+                part = (self.basis[:, a] * self.basis[:, b])[:, None, None] * moments
+                rows[self.groups - p + a, b - a] += 2.0 * np.add.reduceat(part, self.starts, axis=0)
+        D = d * cols
+        self.blocks = np.zeros((self.n, p + 1, D, D))
+        for r in range(d):
+            self.blocks[:, :, r * cols : (r + 1) * cols, r * cols : (r + 1) * cols] = rows
+        self.count = int(weights.sum()) * d  # observed coordinates
+
+    def evaluate(self, coefficients: np.ndarray) -> np.ndarray:
+        """C(t_i) for every frame, shape (T, d, d+1)."""
+        return np.einsum("ta,tarc->trc", self.basis, coefficients[self.index])
+
+    def residuals(self, coefficients: np.ndarray) -> np.ndarray:
+        """C(t_i) x̃_k − m_ik, shape (T, K, d) (meaningless where w_ik = 0)."""
+        return np.einsum("trc,kc->tkr", self.evaluate(coefficients), self.homog) - self.markers
+
+    def value_gradient(self, coefficients: np.ndarray) -> tuple[float, np.ndarray]:
+        res = self.residuals(coefficients)
+        value = float(np.einsum("tk,tkr->", self.weights, res**2))
+        # ∂F/∂C(t_i) = 2 Σ_k w_ik r_ik x̃_kᵀ, spread to the control points by the basis.
+        local = 2.0 * np.einsum("tk,tkr,kc->trc", self.weights, res, self.homog)
+        gradient = np.zeros((self.n, self.d, self.d + 1))
+        p = self.degree
+        for a in range(p + 1):
+            gradient[self.groups - p + a] += np.add.reduceat(self.basis[:, a, None, None] * local, self.starts, axis=0)
+        return value, gradient
+
+    def line(self, coefficients: np.ndarray, step: np.ndarray) -> np.ndarray:
+        """[c1, c2, 0, 0] with F(C + α δ) − F(C) = c1 α + c2 α²."""
+        res = self.residuals(coefficients)
+        moved = np.einsum("trc,kc->tkr", self.evaluate(step), self.homog)
+        c1 = 2.0 * float(np.einsum("tk,tkr,tkr->", self.weights, res, moved))
+        c2 = float(np.einsum("tk,tkr->", self.weights, moved**2))
+        return np.array([c1, c2, 0.0, 0.0])
+
+
+# --- Newton on Φ = F + λ Ω ---------------------------------------------------------------------
+
+
+@dataclass
+class _Solution:
+    coefficients: np.ndarray
+    value: float  # Φ
+    data: float  # F
+    converged: bool
+    message: str
+    iterations: int
+    factor: np.ndarray | None = None  # Cholesky factor of the exact Hessian at the solution (if PD)
+
+
+def _penalty(terms: list[tuple[float, Objective]]) -> Objective | None:
+    """Σ weight · objective over the terms with a positive weight (None for none)."""
+    kept = [(w, o) for w, o in terms if w > 0]
+    return sum((w * o for w, o in kept), start=0) if kept else None
+
+
+def _assemble(data: _DataTerm, penalty: Objective | None, coefficients, hessian=True, gauss_newton=False):
+    """Φ, F, ∇Φ (n, d, d+1) and the Hessian blocks of Φ at the coefficients."""
+    f, grad = data.value_gradient(coefficients)
+    blocks = data.blocks.copy() if hessian else None
+    phi = f
+    if penalty is not None:
+        motion = AffineSplineMotion.construct_fast(data.knots, coefficients, data.degree)
+        acc = Assembly(motion, gradient=True, hessian=hessian, gauss_newton=gauss_newton)
+        penalty.assemble(acc, 1.0)
+        phi += acc.value
+        grad = grad + acc.gradient
+        if hessian:
+            blocks += acc.blocks
+    return phi, f, grad, blocks
+
+
+def _factor(blocks: np.ndarray) -> tuple[np.ndarray | None, np.ndarray]:
+    """The lower banded Cholesky factor of the blocks' matrix (None if it is not positive definite), and the banded matrix."""
+    banded, _ = _upper_blocks_to_lower_banded(blocks)
+    factor, info = la.lapack.dpbtrf(banded, lower=1)
+    return (factor if info == 0 else None), banded
+
+
+def _shifted_factor(banded: np.ndarray) -> np.ndarray:
+    """The factor of the banded matrix with its diagonal raised where a pivot is not positive."""
+    diag = np.abs(banded[0])
+    scale = np.maximum(diag, 1e-12 * float(diag.max(initial=0.0)) + np.finfo(float).tiny)
+    factor, _, _ = shifted_cholesky(banded, np.zeros_like(scale), 1e-10 * scale)
+    return factor
+
+
+# Steps whose value changes less than this (relative), this many times in a row, end the iteration.
+_STALL, _STALL_DIGITS = 5, 1e-12
+
+
+def _newton(data, penalty, start, max_iter=50, tol=1e-12, quadratic=False) -> _Solution:
+    """Minimise F + penalty from ``start`` (n, d, d+1) by Newton's method with the exact quartic line search.
+
+    The exact Hessian where it is positive definite; where it is not (R* is not
+    convex), the Gauss–Newton one, positive semidefinite (and definite with the
+    data and energy terms), so no shift has to be guessed. Along the step Φ is a
+    known quartic, so the line search is exact. Stops when half the Newton
+    decrement gᵀH⁻¹g under the exact Hessian, the decrease still to be had, is
+    below ``tol`` of Φ, or when five steps change Φ by less than 1e-12 relative.
+    """
+    c = np.array(start, dtype=float)
+    message, converged = "reached max_iter", False
+    iterations = 0
+    tiny = np.finfo(float).tiny
+    history: list[float] = []
+    while True:
+        phi, f, grad, blocks = _assemble(data, penalty, c, True, False)
+        history.append(phi)
+        factor, banded = _factor(blocks)
+        exact = factor is not None
+        if not exact:
+            _, _, _, gn_blocks = _assemble(data, penalty, c, True, True)
+            factor, banded = _factor(gn_blocks)
+            if factor is None:
+                factor = _shifted_factor(banded)
+        flat = grad.ravel()
+        direction = -la.cho_solve_banded((factor, True), flat, check_finite=False)
+        slope = float(flat @ direction)
+        if -slope <= 2.0 * tol * max(phi, tiny) and exact:
+            converged, message = True, "Newton decrement below tolerance"
+            break
+        if -slope <= 1e-15 * max(phi, tiny):
+            converged, message = True, "Newton decrement at rounding level"
+            break
+        if len(history) > _STALL and history[-1 - _STALL] - history[-1] <= _STALL_DIGITS * abs(history[-1]):
+            converged, message = True, f"value converged ({_STALL} steps changed it less than 1e-12)"
+            break
+        if iterations >= max_iter:
+            break
+        step = direction.reshape(c.shape)
+        line = data.line(c, step)
+        if penalty is not None:
+            motion = AffineSplineMotion.construct_fast(data.knots, c, data.degree)
+            line = line + penalty.step_polynomial(motion, step).sum(axis=0)
+        alpha, change = _line_search(line, slope, 1.0, extrapolate=not exact)
+        if alpha is None:
+            converged, message = exact, "line search found no decrease (rounding floor)"
+            break
+        c = c + alpha * step
+        iterations += 1
+        if quadratic and alpha == 1.0 and exact:
+            # One full Newton step solves a quadratic: Φ and the factor there are known.
+            phi, f = phi + float(change), data.value_gradient(c)[0]
+            converged, message = True, "solved (quadratic)"
+            break
+    return _Solution(c, phi, f, converged, message, iterations, factor if exact else None)
+
+
+def _influence(data: _DataTerm, penalty, solution: _Solution) -> float:
+    """tr S = tr(H⁻¹ H_F) at the solution (exact Hessian; Gauss–Newton where it is not positive definite)."""
+    factor = solution.factor
+    if factor is None:
+        *_, blocks = _assemble(data, penalty, solution.coefficients, True, False)
+        factor, _ = _factor(blocks)
+        if factor is None:
+            *_, blocks = _assemble(data, penalty, solution.coefficients, True, True)
+            factor, banded = _factor(blocks)
+            if factor is None:
+                factor = _shifted_factor(banded)
+    return influence_trace(factor, data.blocks)
+
+
+# --- knots and the energy stage ------------------------------------------------------------------
+
+
+def _uniform_knots(times: np.ndarray, seen_frames: np.ndarray, spans: int, degree: int) -> np.ndarray:
+    """Uniform knots (``spans`` spans), without interior knots inside stretches with no data longer than a span."""
+    lo, hi = float(times[0]), float(times[-1])
+    interior = np.linspace(lo, hi, spans + 1)[1:-1]
+    observed = times[seen_frames]
+    if observed.size >= 2:
+        gaps = np.flatnonzero(np.diff(observed) > (hi - lo) / spans)
+        for g in gaps:
+            interior = interior[(interior <= observed[g]) | (interior >= observed[g + 1])]
+        # Stretches with no data at the ends of the domain.
+        interior = interior[(interior >= observed[0]) & (interior <= observed[-1])]
+    return np.concatenate([np.full(degree + 1, lo), interior, np.full(degree + 1, hi)])
+
+
+def _gcv_score(count: int, rss: float, dof: float) -> float:
+    return count * rss / max(count - dof, 1e-12) ** 2
+
+
+def _scale(data: _DataTerm, objective: Objective, coefficients: np.ndarray) -> float:
+    """tr H_F / tr H_Ω (Gauss–Newton) at the coefficients: the natural unit of Ω's weight."""
+    motion = AffineSplineMotion.construct_fast(data.knots, coefficients, data.degree)
+    acc = Assembly(motion, gradient=False, hessian=True, gauss_newton=True)
+    objective.assemble(acc, 1.0)
+    scale_f = float(np.trace(data.blocks[:, 0], axis1=1, axis2=2).sum())
+    scale_o = float(np.trace(acc.blocks[:, 0], axis1=1, axis2=2).sum())
+    return scale_f / scale_o if scale_o > 0 else 1.0
+
+
+@dataclass
+class _Choice:
+    """A weight chosen for a penalty: its value, the solution there, tr S and the GCV score."""
+
+    weight: float
+    solution: _Solution
+    dof: float
+    gcv: float
+
+
+def _choose_weight(data, solve_at, mode: str, sigma: float, grid: np.ndarray) -> _Choice:
+    """The weight 10^s (in the penalty's unit) by GCV (grid, then bounded Brent) or the discrepancy principle."""
+    cache: dict[float, _Choice] = {}
+
+    def at(s: float) -> _Choice:
+        s = float(s)
+        if s not in cache:
+            solution, dof = solve_at(s)
+            cache[s] = _Choice(s, solution, dof, _gcv_score(data.count, solution.data, dof))
+        return cache[s]
+
+    if mode == "gcv":
+        # A grid of log weights, then halving the step around the best point twice (five more solves).
+        scores = [at(s).gcv for s in grid]
+        best = float(grid[int(np.argmin(scores))])
+        step = float(abs(grid[1] - grid[0])) / 2.0
+        for _ in range(_REFINE):
+            for s in (best - step, best + step):
+                if grid.min() <= s <= grid.max():
+                    at(s)
+            best = min(cache.values(), key=lambda c: c.gcv).weight
+            step /= 2.0
+        return cache[best]
+
+    # The discrepancy principle: F = σ² (N − tr S), F growing with the weight.
+    def gap(s: float) -> float:
+        choice = at(s)
+        return np.log(max(choice.solution.data, 1e-300)) - np.log(sigma**2 * max(data.count - choice.dof, 1e-12))
+
+    lo, hi = float(grid.min()), float(grid.max())
+    if gap(hi) <= 0:
+        return at(hi)
+    if gap(lo) >= 0:
+        return at(lo)
+    return at(brentq(gap, lo, hi, xtol=0.02))
+
+
+_REFINE = 3
+_ENERGY_GRID = np.arange(-8.0, 2.01, 2.0)
+_RIGIDITY_GRID = np.arange(-6.0, 4.01, 2.0)
+
+
+def _block_matvec(blocks: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """H x for H in block-banded upper storage (n, w, D, D) and x (n, D)."""
+    n, w = blocks.shape[:2]
+    y = np.einsum("nij,nj->ni", blocks[:, 0], x)
+    for delta in range(1, w):
+        y[: n - delta] += np.einsum("nij,nj->ni", blocks[: n - delta, delta], x[delta:])
+        y[delta:] += np.einsum("nij,ni->nj", blocks[: n - delta, delta], x[: n - delta])
+    return y
+
+
+class _Quadratic(Objective):
+    """½ cᵀ H c for a fixed block-banded H: a quadratic objective (E) assembled once, for many solves."""
+
+    def __init__(self, blocks: np.ndarray) -> None:
+        self.blocks = blocks
+
+    @classmethod
+    def of(cls, objective: Objective, knots: np.ndarray, degree: int, shape: tuple[int, ...]) -> _Quadratic:
+        motion = AffineSplineMotion.construct_fast(knots, np.zeros(shape), degree)
+        acc = Assembly(motion, gradient=False, hessian=True)
+        objective.assemble(acc, 1.0)
+        return cls(acc.blocks)
+
+    def assemble(self, acc: Assembly, scale: float) -> None:
+        c = acc.motion.coefficients.reshape(self.blocks.shape[0], -1)
+        hc = _block_matvec(self.blocks, c)
+        acc.value += 0.5 * scale * float(np.sum(c * hc))
+        if acc.gradient is not None:
+            acc.gradient += scale * hc.reshape(acc.gradient.shape)
+        if acc.blocks is not None:
+            acc.blocks += scale * self.blocks
+
+    def step_polynomial(self, motion: AffineSplineMotion, step: np.ndarray) -> np.ndarray:
+        c = motion.coefficients.reshape(self.blocks.shape[0], -1)
+        delta = step.reshape(c.shape)
+        hd = _block_matvec(self.blocks, delta)
+        out = np.zeros((1, 4))  # the whole change on one row: callers sum over spans
+        out[0, 0] = float(np.sum(c * hd))
+        out[0, 1] = 0.5 * float(np.sum(delta * hd))
+        return out
+
+
+def _energy_stage(data: _DataTerm, energy: Objective, weight: float | None) -> tuple[float, _Choice]:
+    """μ and the minimiser of the convex quadratic F + μ E (μ by GCV unless given)."""
+    n, d = data.n, data.d
+    zero = np.zeros((n, d, d + 1))
+    unit = _scale(data, energy, zero)
+
+    def solve_at(s: float):
+        solution = _newton(data, unit * 10.0**s * energy, zero, quadratic=True)
+        return solution, influence_trace(solution.factor, data.blocks)
+
+    if weight is not None:
+        solution = _newton(data, weight * energy, zero, quadratic=True) if weight > 0 else None
+        if solution is None:
+            solution = _newton(data, 1e-12 * unit * energy, zero, quadratic=True)
+        dof = influence_trace(solution.factor, data.blocks)
+        return weight, _Choice(0.0, solution, dof, _gcv_score(data.count, solution.data, dof))
+    choice = _choose_weight(data, solve_at, "gcv", 0.0, _ENERGY_GRID)
+    return unit * 10.0**choice.weight, choice
+
+
+def _choose_knots(times, seen_frames, degree, make_data, energy, weight):
+    """Uniform knots, 4 … 16 samples a span, whose energy stage has the least GCV score (the coarsest within 1 %)."""
+    T = times.size
+    found = []
+    for per_span in (16, 11, 8, 6, 4):
+        spans = max(1, round((T - 1) / per_span))
+        knots = _uniform_knots(times, seen_frames, spans, degree)
+        data = make_data(knots)
+        if data.n * data.d * (data.d + 1) >= data.count:
+            continue
+        quadratic = _Quadratic.of(energy, knots, degree, (data.n, data.d, data.d + 1))
+        mu, choice = _energy_stage(data, quadratic, weight)
+        found.append((choice.gcv, knots, data, mu, choice, quadratic))
+        if len(found) >= 2 and found[-1][0] > found[-2][0]:
+            break  # past the minimum
+    if not found:
+        knots = _uniform_knots(times, seen_frames, 1, degree)
+        data = make_data(knots)
+        quadratic = _Quadratic.of(energy, knots, degree, (data.n, data.d, data.d + 1))
+        return (knots, data, *_energy_stage(data, quadratic, weight), quadratic)
+    best = min(g for g, *_ in found)
+    _, knots, data, mu, choice, quadratic = next(f for f in found if f[0] <= 1.01 * best)
+    return knots, data, mu, choice, quadratic
+
+
+# --- the public functions --------------------------------------------------------------------
+
+
+def fit_markers(
+    markers: ArrayLike,
+    times: ArrayLike,
+    *,
+    body: ArrayLike | None = None,
+    objective: Objective | None = None,
+    smoothing: str | float | dict = "gcv",
+    knots: str | int | ArrayLike = "auto",
+    degree: int = 3,
+    energy: str | float = "gcv",
+    max_iter: int = 50,
+) -> FitResult:
+    """Fit a smooth, low-distortion affine spline motion to marker trajectories.
+
+    Minimises Σ_ik w_ik ‖v(t_i) + A(t_i) x_k − m_ik‖² + λ Ω over the
+    coefficients of a spline motion (see :mod:`affmotion.fitting` for the
+    method, the choice of λ and knots, and the convention for ``body``).
+
+    Parameters
+    ----------
+    markers : array-like, shape (T, K, d)
+        Marker positions per frame; NaN (in any coordinate) marks a gap.
+    times : array-like, shape (T,)
+        Increasing sample times.
+    body : array-like, shape (K, d), optional
+        Body coordinates x_k of the markers; default :func:`markers_body`.
+    objective : Objective, optional
+        Ω; default ``Rigidity()`` (R*, eq. 13). E.g. ``Rigidity() + 0.1 * Energy(points)``.
+    smoothing : "gcv", float or {"noise": σ}, default "gcv"
+        How to choose λ: generalised cross-validation, λ itself, or the
+        discrepancy principle for coordinate noise σ (same units as ``markers``).
+    knots : "auto", int or array-like, default "auto"
+        Knot spans chosen by GCV, a number of uniform spans, or the interior knots.
+    degree : int, default 3
+    energy : "gcv" or float, default "gcv"
+        μ, the weight of the markers' energy E = Σ_k ∫ |x_k''|² (eq. 14 with the
+        body coordinates as test points): chosen by the GCV of the convex
+        problem F + μ E, or given (0 for none).
+    max_iter : int, default 50
+        Newton steps at most per λ.
+
+    Returns
+    -------
+    FitResult
+
+    Raises
+    ------
+    InputError
+        For markers of the wrong shape, a marker NaN in every frame, fewer
+        than 3 non-collinear markers in 3D (2 distinct in 2D), times that do
+        not increase, a bad ``smoothing`` or ``knots``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from affmotion import fit_markers
+    >>> t = np.linspace(0.0, 1.0, 101)
+    >>> body = np.array([[0.1, 0.0, 0.0], [0.0, 0.1, 0.0], [0.0, 0.0, 0.1], [0.0, 0.0, 0.0]])
+    >>> angle = 0.5 * t
+    >>> c, s = np.cos(angle), np.sin(angle)
+    >>> rot = np.zeros((101, 3, 3)); rot[:, 0, 0] = c; rot[:, 0, 1] = -s; rot[:, 1, 0] = s
+    >>> rot[:, 1, 1] = c; rot[:, 2, 2] = 1.0
+    >>> markers = np.einsum("trc,kc->tkr", rot, body) + np.stack([t, t**2, 0 * t], axis=1)[:, None]
+    >>> markers = markers + np.random.default_rng(0).normal(scale=1e-4, size=markers.shape)
+    >>> markers[40:60, 0] = np.nan                  # a gap of 20 frames in marker 0
+    >>> result = fit_markers(markers, t, body=body)
+    >>> result.converged, bool(result.residual_rms.max() < 2e-4)
+    (True, True)
+    >>> truth = np.einsum("trc,c->tr", rot[40:60], body[0]) + np.stack([t, t**2, 0 * t], axis=1)[40:60]
+    >>> bool(np.abs(result.motion.apply(body[:1], t[40:60])[:, 0] - truth).max() < 3e-4)   # the gap is filled
+    True
+    """
+    m, w, t = _check_markers(markers, times)
+    _T, K, d = m.shape
+    if body is None:
+        body = markers_body(np.asarray(markers, dtype=float))
+    else:
+        body = check_array(body, "body", shape=(K, d))
+        _check_spread(body, "`body`")
+    if isinstance(degree, bool) or not isinstance(degree, (int, np.integer)) or degree < 2:
+        raise InputError(f"Expected an integer `degree` >= 2 (R* needs a C1 motion), got {degree!r}.")
+    degree = int(degree)
+    objective = Rigidity() if objective is None else objective
+    if not isinstance(objective, Objective):
+        raise InputError(f"Expected `objective` to be an Objective, got {type(objective).__name__}.")
+    objective.validate(d)
+    mode, value = _check_smoothing(smoothing)
+    if energy != "gcv" and (
+        isinstance(energy, bool)
+        or not isinstance(energy, (int, float, np.floating, np.integer))
+        or not (np.isfinite(energy) and energy >= 0)
+    ):
+        raise InputError(f'Expected `energy` "gcv" or a finite, non-negative weight μ, got {energy!r}.')
+    weight = None if energy == "gcv" else float(energy)
+    seen_frames = w.any(axis=1)
+
+    normalised, frame = _normalised_body(body)
+    marker_energy = Energy(normalised)
+
+    def make_data(k: np.ndarray) -> _DataTerm:
+        return _DataTerm(k, degree, t, m, w, normalised)
+
+    with threadpool_limits(limits=1, user_api="blas"):
+        if isinstance(knots, str):
+            if knots != "auto":
+                raise InputError(f'Expected `knots` "auto", an int or an array of interior knots, got {knots!r}.')
+            knot_vector, data, mu, stage, quadratic = _choose_knots(
+                t, seen_frames, degree, make_data, marker_energy, weight
+            )
+        else:
+            knot_vector = _knot_vector(knots, t, seen_frames, degree)
+            data = make_data(knot_vector)
+            quadratic = _Quadratic.of(marker_energy, knot_vector, degree, (data.n, d, d + 1))
+            mu, stage = _energy_stage(data, quadratic, weight)
+        lam, choice = _rigidity_stage(data, objective, quadratic, mu, stage, mode, value, max_iter, body)
+    solution = choice.solution
+    coefficients = solution.coefficients
+    res = np.linalg.norm(data.residuals(coefficients), axis=2)
+    # Back from the normalised body coordinates to the body's: [A_x | v_x] = [A_y | v_y] M.
+    motion = AffineSplineMotion(knot_vector, coefficients @ frame, degree)
+    residuals = np.where(w > 0, res, np.nan)
+    with np.errstate(invalid="ignore"):
+        rms = np.sqrt(np.nanmean(residuals**2, axis=0))
+    breaks = motion.breakpoints
+    try:
+        bound = float(objective.lower_bound(Keyframes(matrices=motion(breaks)).with_times(breaks)))
+    except (NotImplementedError, InputError):  # pragma: no cover - objectives without a certificate
+        bound = float("nan")
+    return FitResult(
+        motion=motion,
+        body=np.asarray(body, dtype=float),
+        smoothing=float(lam),
+        energy=float(mu),
+        residual_rms=rms,
+        dof=float(choice.dof),
+        value=float(objective.value(motion)),
+        lower_bound=bound,
+        converged=bool(solution.converged),
+        data_term=float(solution.data),
+        noise=float(np.sqrt(solution.data / max(data.count - choice.dof, 1e-12))),
+        gcv=float(choice.gcv),
+        times=t,
+        residuals=residuals,
+        message=solution.message,
+        iterations=solution.iterations,
+    )
+
+
+def frame_rigid_fits(markers: np.ndarray, weights: np.ndarray, body: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-frame least-squares rigid fits (Kabsch / Söderkvist–Wedin) of the body onto the seen markers.
+
+    Parameters
+    ----------
+    markers : ndarray, shape (T, K, d)
+    weights : ndarray, shape (T, K)
+        1 where a marker is seen, 0 in gaps.
+    body : ndarray, shape (K, d)
+
+    Returns
+    -------
+    poses : ndarray, shape (T, d, d+1)
+        ``[U_i | v_i]`` with U_i a rotation, minimising Σ_k w_ik ‖U_i x_k + v_i − m_ik‖².
+    valid : ndarray of bool, shape (T,)
+        Frames where the seen markers determine the rotation (d of them, not collinear in 3D).
+    """
+    _T, _K, d = markers.shape
+    count = weights.sum(axis=1)
+    safe = np.maximum(count, 1.0)[:, None]
+    body_centre = weights @ body / safe  # (T, d)
+    marker_centre = np.einsum("tk,tkr->tr", weights, markers) / safe
+    x = body[None] - body_centre[:, None]
+    y = markers - marker_centre[:, None]
+    h = np.einsum("tk,tki,tkj->tij", weights, y, x)  # Σ w y xᵀ: U = argmax tr(Uᵀ h)
+    u, sigma, vt = np.linalg.svd(h)
+    sign = np.sign(np.linalg.det(u @ vt))
+    u[:, :, -1] *= np.where(sign == 0, 1.0, sign)[:, None]
+    rotation = u @ vt
+    scale = np.maximum(sigma[:, 0], np.finfo(float).tiny)
+    valid = (count >= d) & (sigma[:, d - 2] > 1e-6 * scale) if d == 3 else (count >= d) & (sigma[:, 0] > 0)
+    poses = np.concatenate([rotation, (marker_centre - np.einsum("trc,tc->tr", rotation, body_centre))[..., None]], 2)
+    return poses, valid
+
+
+def _rigid_start(data: _DataTerm, penalty: Objective | None, body: np.ndarray) -> np.ndarray:
+    """A near-rigid start: the spline nearest (on the markers) to the per-frame rigid fits, with the same penalty.
+
+    Frames where the seen markers do not determine a rotation get no weight
+    (the penalty bridges them). One banded solve.
+    """
+    poses, valid = frame_rigid_fits(data.markers, data.weights, body)  # rigid in the body's own coordinates
+    targets = np.einsum("trc,kc->tkr", poses, np.concatenate([body, np.ones((body.shape[0], 1))], axis=1))
+    weights = np.repeat(valid[:, None].astype(float), data.weights.shape[1], axis=1)
+    projected = _DataTerm(data.knots, data.degree, data.times, targets, weights, data.body)
+    zero = np.zeros((data.n, data.d, data.d + 1))
+    return _newton(projected, penalty, zero, quadratic=True).coefficients
+
+
+def _rigidity_stage(data, objective, energy, mu, stage: _Choice, mode, value, max_iter, body) -> tuple[float, _Choice]:
+    """λ and the minimiser of F + μ E + λ Ω.
+
+    R* is not convex: from the affine fit of the energy stage, a growing λ
+    shrinks A(t) (Ω falls with |A|⁴) instead of making it rigid. So every λ
+    starts from the rigid side: the largest λ from :func:`_rigid_start`, each
+    smaller one from the solution at the nearest larger λ solved (continuation
+    downwards), which follows the near-rigid minimum.
+    """
+    base = energy * mu if mu > 0 else None
+    rigid = _rigid_start(data, base, body)
+
+    def penalty_at(lam: float) -> Objective:
+        return objective * lam if base is None else base + lam * objective
+
+    if mode == "value":
+        if value == 0:
+            return 0.0, stage
+        penalty = penalty_at(value)
+        solution = _newton(data, penalty, rigid, max_iter)
+        dof = _influence(data, penalty, solution)
+        return value, _Choice(value, solution, dof, _gcv_score(data.count, solution.data, dof))
+    unit = _scale(data, objective, rigid)
+    solved: dict[float, _Solution] = {}
+
+    def solve_at(s: float):
+        above = [k for k in solved if k >= s]
+        start = solved[min(above)].coefficients if above else rigid
+        penalty = penalty_at(unit * 10.0**s)
+        solution = _newton(data, penalty, start, max_iter)
+        solved[s] = solution
+        return solution, _influence(data, penalty, solution)
+
+    choice = _choose_weight(data, solve_at, mode, value, _RIGIDITY_GRID[::-1])
+    return unit * 10.0**choice.weight, choice
+
+
+def _check_smoothing(smoothing) -> tuple[str, float]:
+    if isinstance(smoothing, str):
+        if smoothing != "gcv":
+            raise InputError(f'Expected `smoothing` "gcv", a non-negative number or {{"noise": σ}}, got {smoothing!r}.')
+        return "gcv", 0.0
+    if isinstance(smoothing, dict):
+        if set(smoothing) != {"noise"}:
+            raise InputError(f'Expected `smoothing` as {{"noise": σ}}, got the keys {sorted(smoothing)}.')
+        sigma = smoothing["noise"]
+        if isinstance(sigma, bool) or not isinstance(sigma, (int, float)) or not (np.isfinite(sigma) and sigma > 0):
+            raise InputError(f'Expected a positive, finite noise level in `smoothing={{"noise": σ}}`, got {sigma!r}.')
+        return "noise", float(sigma)
+    if isinstance(smoothing, bool) or not isinstance(smoothing, (int, float, np.floating, np.integer)):
+        raise InputError(f'Expected `smoothing` "gcv", a non-negative number or {{"noise": σ}}, got {smoothing!r}.')
+    if not (np.isfinite(smoothing) and smoothing >= 0):
+        raise InputError(f"Expected a finite, non-negative `smoothing` (λ), got {smoothing!r}.")
+    return "value", float(smoothing)
+
+
+def _knot_vector(knots, t: np.ndarray, seen_frames: np.ndarray, degree: int) -> np.ndarray:
+    lo, hi = float(t[0]), float(t[-1])
+    if isinstance(knots, (int, np.integer)) and not isinstance(knots, bool):
+        if knots < 1:
+            raise InputError(f"Expected a positive number of knot spans in `knots`, got {knots!r}.")
+        return _uniform_knots(t, seen_frames, int(knots), degree)
+    interior = check_array(knots, "knots", ndim=1)
+    if interior.size and (np.any(np.diff(interior) < 0) or interior[0] <= lo or interior[-1] >= hi):
+        raise InputError(f"Expected non-decreasing interior `knots` strictly inside ({lo:g}, {hi:g}).")
+    values, counts = np.unique(interior, return_counts=True)
+    if counts.size and counts.max() > degree - 1:
+        raise InputError(
+            f"Expected interior `knots` of multiplicity <= {degree - 1} (a C1 motion), but {values[counts.argmax()]:g} "
+            f"appears {counts.max()} times."
+        )
+    return np.concatenate([np.full(degree + 1, lo), interior, np.full(degree + 1, hi)])
+
+
+def fit(
+    poses: Keyframes | ArrayLike,
+    times: ArrayLike | None = None,
+    *,
+    points: ArrayLike | None = None,
+    objective: Objective | None = None,
+    smoothing: str | float | dict = "gcv",
+    knots: str | int | ArrayLike = "auto",
+    degree: int = 3,
+    energy: str | float = "gcv",
+    max_iter: int = 50,
+) -> FitResult:
+    """Fit a smooth, low-distortion affine spline motion to dense, noisy pose samples.
+
+    The poses are turned into the trajectories of test points (their images
+    under each pose) and fitted as markers by :func:`fit_markers` with
+    ``body=points``: the residual is measured on the test points.
+
+    Parameters
+    ----------
+    poses : Keyframes or array-like, shape (T, d+1, d+1)
+        Homogeneous pose matrices (``Keyframes`` bring their times); NaN marks a missing pose.
+    times : array-like, shape (T,), optional
+        Increasing sample times; default the keyframes' times.
+    points : array-like, shape (P, d), optional
+        Test points; default the corners of the unit cube [−1, 1]^d (not collinear, so
+        the residual sees the whole affine map).
+    objective, smoothing, knots, degree, energy, max_iter
+        As in :func:`fit_markers`.
+
+    Returns
+    -------
+    FitResult
+        ``body`` holds the test points.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from affmotion import Keyframes, fit
+    >>> t = np.linspace(0.0, 2.0, 201)
+    >>> c, s = np.cos(t), np.sin(t)
+    >>> poses = Keyframes(linear=np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], 1),
+    ...                   translation=np.stack([t, np.zeros_like(t)], -1), times=t)
+    >>> result = fit(poses)
+    >>> bool(np.abs(result.motion(t) - poses.matrices).max() < 1e-4)
+    True
+    """
+    if isinstance(poses, Keyframes):
+        if times is None:
+            if poses.times is None:
+                raise InputError("Expected `times`, or Keyframes with times, for the poses.")
+            times = poses.times
+        matrices = poses.matrices
+    else:
+        matrices = np.asarray(poses, dtype=float)
+        if matrices.ndim != 3 or matrices.shape[1] != matrices.shape[2] or matrices.shape[1] not in (3, 4):
+            raise InputError(f"Expected `poses` of shape (T, d+1, d+1) with d = 2 or 3, got {matrices.shape}.")
+        if times is None:
+            raise InputError("Expected `times` for the poses.")
+    d = matrices.shape[1] - 1
+    points = 2.0 * unit_cube_corners(d) - 1.0 if points is None else check_array(points, "points", ndim=2)
+    if points.shape[1] != d:
+        raise InputError(f"Expected `points` of shape (P, {d}), got {points.shape}.")
+    markers = np.einsum("trc,kc->tkr", matrices[:, :d, :d], points) + matrices[:, None, :d, d]
+    return fit_markers(
+        markers,
+        times,
+        body=points,
+        objective=objective,
+        smoothing=smoothing,
+        knots=knots,
+        degree=degree,
+        energy=energy,
+        max_iter=max_iter,
+    )
