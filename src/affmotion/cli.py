@@ -473,6 +473,17 @@ def _command_plot(args: argparse.Namespace) -> int:
         motion, info = load_motion_with_info(path, allow_unknown_fields=args.allow_unknown_fields)
         motions[labels[i] if i < len(labels) else Path(path).stem] = motion
         infos.append(info)
+    if args.residuals:
+        from .fit_plotting import residuals_figure
+
+        fits = [info.get("fit") for info in infos]
+        if any(f is None for f in fits):
+            missing = args.motions[[f is None for f in fits].index(True)]
+            raise InputError(f"--residuals: {missing} was not made by affmotion fit (its info has no fit)")
+        figure = residuals_figure(fits, list(motions), title=args.title, size=args.size, dpi=args.dpi)
+        _save_picture(figure, args)
+        print(f"figure written to {args.output}")
+        return 0
     scene, keys, times = _keyframes_for(args, infos[0])
     if args.initial:
         if keys is None:
@@ -599,6 +610,84 @@ def _command_sample(args: argparse.Namespace) -> int:
     return 0
 
 
+def _command_fit(args: argparse.Namespace) -> int:
+    from .fitting import fit, fit_markers, rigid_spline
+    from .mocap import load_markers, read_bvh
+
+    _check_suffix(args.output, (".json",), "a motion")
+    inputs = _files(args.data)
+    if not _is_stdio(args.output):
+        check_not_input(args.output, inputs)
+    smoothing = _fit_smoothing(args.smoothing)
+    knots: Any = "auto" if args.knots == "auto" else _fit_knots(args.knots)
+    options = {"smoothing": smoothing, "knots": knots, "degree": args.degree}
+    if Path(args.data).suffix.lower() == ".bvh":
+        if args.joint is None:
+            raise InputError(f"{args.data}: a BVH file holds joints; say which with --joint NAME")
+        if args.markers:
+            raise InputError("--markers picks markers of a .c3d or .csv file; for a BVH file give --joint")
+        result = fit(read_bvh(args.data, args.joint), **options)
+        labels = [f"test point {k}" for k in range(result.body.shape[0])]
+    else:
+        if args.joint is not None:
+            raise InputError(f"--joint is for BVH files; {args.data} holds markers (pick them with --markers)")
+        data = load_markers(args.data, args.markers)
+        result = fit_markers(data.markers, data.times, **options)
+        labels = list(data.labels)
+    motion = rigid_spline(result) if args.rigid else result.motion
+    residuals = [[None if not np.isfinite(x) else float(x) for x in row] for row in result.residuals]
+    info = {
+        "fit": {
+            **result.to_dict(),
+            "source": str(args.data),
+            "labels": labels,
+            "options": {"smoothing": args.smoothing, "knots": args.knots, "degree": args.degree, "rigid": args.rigid},
+            "times": result.times.tolist(),
+            "residuals": residuals,
+        },
+        "converged": result.converged,
+    }
+    where = _write_text(args.output, motion_to_json(motion, info), inputs)
+    failed = args.strict and not result.converged
+    if not result.converged:
+        print(
+            f"affmotion: {'error' if failed else 'warning'}: the fit did not converge: {result.message} "
+            f"after {result.iterations} Newton steps",
+            file=sys.stderr,
+        )
+    if not args.quiet:
+        out = _messages(args)
+        print(
+            f"fitted {len(labels)} markers over {result.times.size} frames: λ = {result.smoothing:.3g}, "
+            f"μ = {result.energy:.3g}, {result.dof:.1f} effective degrees of freedom, "
+            f"noise ≈ {result.noise:.3g} per coordinate",
+            file=out,
+        )
+        for label, rms in zip(labels, result.residual_rms):
+            print(f"  {label:>16}  residual RMS {rms:.3g}", file=out)
+        print(f"motion written to {where}" + (" (rigidified)" if args.rigid else ""), file=out)
+    return 1 if failed else 0
+
+
+def _fit_smoothing(text: str) -> Any:
+    """--smoothing: gcv, a number (λ) or noise=σ."""
+    if text == "gcv":
+        return "gcv"
+    try:
+        if text.startswith("noise="):
+            return {"noise": float(text[len("noise=") :])}
+        return float(text)
+    except ValueError:
+        raise InputError(f"--smoothing {text!r}: expected gcv, a number (λ) or noise=SIGMA") from None
+
+
+def _fit_knots(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise InputError(f"--knots {text!r}: expected auto or a number of knot spans") from None
+
+
 def _command_examples(args: argparse.Namespace) -> int:
     for name in examples.names():
         print(f"{name}  {examples.get(name).title}")
@@ -721,6 +810,9 @@ def _add_plot_parser(sub: argparse._SubParsersAction) -> None:
         help="overlay a baseline interpolation of the keyframes (repeatable; needs --keyframes)",
     )
     p.add_argument("--title", help="figure title")
+    p.add_argument(
+        "--residuals", action="store_true", help="a fit's residuals per marker over time (motions from affmotion fit)"
+    )
     _add_picture_options(p, "150")
     _add_reading_options(p)
     p.set_defaults(run=_command_plot)
@@ -821,6 +913,34 @@ def _add_convert_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(run=_command_convert)
 
 
+def _add_fit_parser(sub: argparse._SubParsersAction) -> None:
+    """The ``fit`` subcommand."""
+    p = sub.add_parser(
+        "fit",
+        help="fit a smooth, low-distortion motion to marker trajectories (.c3d, .csv) or joint poses (.bvh)",
+        description="Approximate noisy, gappy marker trajectories by an affine spline motion: least squares on "
+        "the markers plus the rigidity R* and the markers' energy, weights chosen by generalised cross-validation. "
+        "The motion file it writes is read by plot, snapshot, animate, export and sample.",
+    )
+    p.add_argument("data", metavar="DATA", help="markers (.c3d, .csv) or a BVH file (.bvh, with --joint)")
+    p.add_argument("-o", "--output", required=True, help="motion file (.json), or - for standard output")
+    p.add_argument("--markers", nargs="+", metavar="LABEL", help="the markers of the body (default all in the file)")
+    p.add_argument("--joint", metavar="NAME", help="BVH: the joint whose global poses to fit")
+    p.add_argument(
+        "--smoothing",
+        default="gcv",
+        metavar="gcv|VALUE|noise=SIGMA",
+        help="the rigidity's weight λ: by cross-validation (default), given, or from the noise level (metres)",
+    )
+    p.add_argument("--knots", default="auto", metavar="auto|N", help="uniform knot spans: chosen (default) or N")
+    p.add_argument("--degree", type=int, default=3, help="spline degree (default 3)")
+    p.add_argument("--rigid", action="store_true", help="write the rigidified fit (its nearest spline)")
+    p.add_argument("--strict", action="store_true", help="exit 1 when the Newton iteration did not converge")
+    p.add_argument("-q", "--quiet", action="store_true", help="no messages")
+    _add_reading_options(p)
+    p.set_defaults(run=_command_fit)
+
+
 def _add_examples_parser(sub: argparse._SubParsersAction) -> None:
     """The ``examples`` subcommand."""
     p = sub.add_parser("examples", help="list the built-in examples")
@@ -875,6 +995,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_export_parser(sub)
     _add_sample_parser(sub)
     _add_convert_parser(sub)
+    _add_fit_parser(sub)
     _add_examples_parser(sub)
     _add_demo_parser(sub)
     for subcommand in sub.choices.values():  # --debug before the subcommand or after it

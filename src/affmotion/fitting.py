@@ -81,7 +81,7 @@ from .objectives import Objective
 from .optimization import _line_search
 from .rigidity import Rigidity
 
-__all__ = ["FitResult", "fit", "fit_markers", "frame_rigid_fits", "markers_body"]
+__all__ = ["FitResult", "fit", "fit_markers", "frame_rigid_fits", "markers_body", "rigid_spline"]
 
 
 @dataclass(frozen=True)
@@ -1009,3 +1009,35 @@ def fit(
         energy=energy,
         max_iter=max_iter,
     )
+
+
+def rigid_spline(result: FitResult) -> AffineSplineMotion:
+    """The spline motion (the fit's knots and degree) nearest to the rigidified fit, for files that hold splines.
+
+    ``rigidify(result.motion)`` replaces A(t) by its rotation (polar factor);
+    that motion is no polynomial spline. This is the least-squares spline of
+    the markers it carries at every frame (gaps included), with the fit's
+    energy weight μ: near-rigid to the spline's approximation error.
+
+    Parameters
+    ----------
+    result : FitResult
+
+    Returns
+    -------
+    AffineSplineMotion
+    """
+    from .rigid import rigidify
+
+    motion = result.motion
+    targets = rigidify(motion).apply(result.body, result.times)
+    weights = np.ones(targets.shape[:2])
+    normalised, frame = _normalised_body(result.body)
+    data = _DataTerm(motion.knots, motion.degree, result.times, targets, weights, normalised)
+    shape = motion.coefficients.shape
+    penalty = None
+    if result.energy > 0:
+        penalty = result.energy * _Quadratic.of(Energy(normalised), motion.knots, motion.degree, shape)
+    with threadpool_limits(limits=1, user_api="blas"):
+        coefficients = _newton(data, penalty, np.zeros(shape), quadratic=True).coefficients
+    return AffineSplineMotion(motion.knots, coefficients @ frame, motion.degree)
