@@ -626,9 +626,8 @@ def _energy_stage(data: _DataTerm, energy: Objective, weight: float | None) -> t
         return solution, influence_trace(solution.factor, data.blocks)
 
     if weight is not None:
-        solution = _newton(data, weight * energy, zero, quadratic=True) if weight > 0 else None
-        if solution is None:
-            solution = _newton(data, 1e-12 * unit * energy, zero, quadratic=True)
+        # μ = 0: plain least squares (the diagonal shifted only where the data leave it singular).
+        solution = _newton(data, weight * energy if weight > 0 else None, zero, quadratic=True)
         dof = influence_trace(solution.factor, data.blocks)
         return weight, _Choice(0.0, solution, dof, _gcv_score(data.count, solution.data, dof))
     choice = _choose_weight(data, solve_at, "gcv", 0.0, _ENERGY_GRID)

@@ -1,0 +1,321 @@
+"""Motion fitting (affmotion.fitting): exactness, derivatives, the influence trace, gaps, bad input."""
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from affmotion import (
+    AffineSplineMotion,
+    Energy,
+    InputError,
+    Keyframes,
+    Rigidity,
+    fit,
+    fit_markers,
+    fitting,
+    markers_body,
+)
+from affmotion import _fit_kernels as kernels
+from affmotion._assembly import blocks_to_sparse
+
+BODY = np.array([[0.10, 0.00, 0.02], [-0.05, 0.08, 0.00], [-0.04, -0.07, 0.03], [0.01, 0.01, -0.09]])
+
+
+def spline_motion(rng, spans=6, degree=3, domain=(0.0, 2.0)):
+    """A random affine spline motion near the identity on uniform knots."""
+    lo, hi = domain
+    interior = np.linspace(lo, hi, spans + 1)[1:-1]
+    knots = np.concatenate([[lo] * (degree + 1), interior, [hi] * (degree + 1)])
+    n = knots.size - degree - 1
+    c = np.zeros((n, 3, 4))
+    c[:, :, :3] = np.eye(3) + 0.2 * rng.normal(size=(n, 3, 3))
+    c[:, :, 3] = rng.normal(size=(n, 3))
+    return AffineSplineMotion(knots, c, degree)
+
+
+def markers_of(motion, body, times):
+    return motion.apply(body, times)
+
+
+def rigid_truth(times):
+    """A smooth rigid motion: rotation vector and translation from a few sinusoids."""
+    rv = np.stack([0.4 * np.sin(1.3 * times), 0.3 * np.cos(0.9 * times + 0.4), 0.5 * np.sin(0.7 * times + 1.0)], 1)
+    v = np.stack([0.8 * times, 0.1 * np.sin(2.0 * times), 0.05 * np.cos(1.5 * times)], 1)
+    return Rotation.from_rotvec(rv).as_matrix(), v
+
+
+# --- exact recovery --------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("gaps", [False, True])
+def test_a_noise_free_motion_in_the_fitting_space_is_recovered_exactly(gaps):
+    rng = np.random.default_rng(1)
+    truth = spline_motion(rng)
+    t = np.linspace(0.0, 2.0, 241)
+    m = markers_of(truth, BODY, t)
+    if gaps:  # at the start, in the middle and at the end, one marker at a time
+        m[:20, 0] = np.nan
+        m[100:140, 1] = np.nan
+        m[-25:, 2] = np.nan
+    result = fit_markers(m, t, body=BODY, knots=truth.knots[4:-4], smoothing=0.0, energy=0.0)
+    assert np.abs(result.motion.coefficients - truth.coefficients).max() < 1e-9
+    assert np.nanmax(result.residuals) < 1e-10
+    # with nothing to smooth, the influence matrix is a projection onto the spline space: tr S = its dimension
+    assert result.dof == pytest.approx(truth.coefficients.size, rel=1e-8)
+
+
+def test_fit_of_poses_recovers_a_motion_in_the_fitting_space():
+    rng = np.random.default_rng(2)
+    truth = spline_motion(rng, spans=4)
+    t = np.linspace(0.0, 2.0, 101)
+    poses = Keyframes(matrices=truth(t), times=t)
+    result = fit(poses, knots=truth.knots[4:-4], smoothing=0.0, energy=0.0)
+    assert np.abs(result.motion(t) - truth(t)).max() < 1e-10
+    assert result.body.shape == (8, 3)
+
+
+# --- the data term ---------------------------------------------------------------------------
+
+
+def small_problem(seed=3, gaps=True):
+    rng = np.random.default_rng(seed)
+    truth = spline_motion(rng, spans=3)
+    t = np.sort(rng.uniform(0.0, 2.0, 60))
+    t[0], t[-1] = 0.0, 2.0
+    m = markers_of(truth, BODY, t) + 0.01 * rng.normal(size=(60, 4, 3))
+    w = np.ones((60, 4))
+    if gaps:
+        w[10:20, 1] = 0.0
+        m[10:20, 1] = 0.0
+    data = fitting._DataTerm(truth.knots, truth.degree, t, m, w, BODY)
+    return truth, data, rng
+
+
+def test_the_data_term_matches_a_direct_sum_and_its_gradient_finite_differences():
+    truth, data, rng = small_problem()
+    c = truth.coefficients + 0.05 * rng.normal(size=truth.coefficients.shape)
+    motion = truth.with_coefficients(c)
+    direct = np.sum(data.weights[..., None] * (motion.apply(BODY, data.times) - data.markers) ** 2)
+    value, gradient = data.value_gradient(c)
+    assert value == pytest.approx(direct, rel=1e-13)
+    h = 1e-6
+    numeric = np.zeros(c.size)
+    for i in range(c.size):
+        e = np.zeros(c.size)
+        e[i] = h
+        numeric[i] = (
+            data.value_gradient(c + e.reshape(c.shape))[0] - data.value_gradient(c - e.reshape(c.shape))[0]
+        ) / (2 * h)
+    assert np.abs(gradient.ravel() - numeric).max() < 1e-6 * max(1.0, np.abs(numeric).max())
+
+
+def test_the_data_term_hessian_is_the_finite_difference_of_its_gradient():
+    truth, data, _rng = small_problem()
+    c = truth.coefficients
+    hessian = blocks_to_sparse(data.blocks).toarray()
+    h = 1e-5
+    numeric = np.zeros((c.size, c.size))
+    for i in range(c.size):
+        e = np.zeros(c.size)
+        e[i] = h
+        plus = data.value_gradient(c + e.reshape(c.shape))[1].ravel()
+        minus = data.value_gradient(c - e.reshape(c.shape))[1].ravel()
+        numeric[:, i] = (plus - minus) / (2 * h)
+    assert np.abs(hessian - numeric).max() < 1e-6 * np.abs(hessian).max()
+    assert np.allclose(hessian, hessian.T)
+    assert np.linalg.eigvalsh(hessian).min() > -1e-10 * np.abs(hessian).max()  # positive semidefinite
+
+
+def test_the_line_polynomial_is_the_exact_change_along_a_step():
+    truth, data, rng = small_problem()
+    c = truth.coefficients
+    step = rng.normal(size=c.shape)
+    line = data.line(c, step)
+    for alpha in (0.3, -1.2, 2.0):
+        change = data.value_gradient(c + alpha * step)[0] - data.value_gradient(c)[0]
+        assert line[0] * alpha + line[1] * alpha**2 == pytest.approx(change, rel=1e-10)
+    assert line[2] == line[3] == 0.0
+
+
+def test_the_fixed_quadratic_energy_equals_the_energy():
+    truth, _data, rng = small_problem()
+    energy = Energy(BODY)
+    quadratic = fitting._Quadratic.of(energy, truth.knots, truth.degree, truth.coefficients.shape)
+    assert quadratic(truth) == pytest.approx(energy(truth), rel=1e-12)
+    assert np.allclose(quadratic.gradient(truth), energy.gradient(truth), rtol=1e-11, atol=1e-11)
+    step = rng.normal(size=truth.coefficients.shape)
+    assert quadratic.change(truth, step) == pytest.approx(energy.change(truth, step), rel=1e-10)
+
+
+# --- the influence trace ---------------------------------------------------------------------
+
+
+def dense_system(seed=4):
+    truth, data, _rng = small_problem(seed)
+    penalty = 1e-3 * Rigidity() + 1e-4 * Energy(BODY)
+    *_, blocks = fitting._assemble(data, penalty, truth.coefficients, True, True)
+    return data, blocks
+
+
+def test_takahashi_sweep_gives_the_trace_of_the_dense_inverse():
+    data, blocks = dense_system()
+    factor, _ = fitting._factor(blocks)
+    h = blocks_to_sparse(blocks).toarray()
+    hf = blocks_to_sparse(data.blocks).toarray()
+    dense = float(np.trace(np.linalg.solve(h, hf)))
+    lb = kernels.factor_blocks(factor, data.n, 12, data.degree)
+    assert kernels._sweep(lb, data.blocks) == pytest.approx(dense, rel=1e-10)
+    assert kernels._compiled()(lb, np.ascontiguousarray(data.blocks)) == pytest.approx(dense, rel=1e-10)
+    assert kernels.influence_trace(factor, data.blocks) == pytest.approx(dense, rel=1e-10)
+
+
+def test_factor_blocks_rebuild_the_cholesky_factor():
+    data, blocks = dense_system()
+    factor, _banded = fitting._factor(blocks)
+    lb = kernels.factor_blocks(factor, data.n, 12, data.degree)
+    n, D, p = data.n, 12, data.degree
+    dense = np.zeros((n * D, n * D))
+    for j in range(n):
+        for delta in range(p + 1):
+            if j + delta < n:
+                dense[(j + delta) * D : (j + delta + 1) * D, j * D : (j + 1) * D] = lb[j, delta]
+    h = blocks_to_sparse(blocks).toarray()
+    assert np.abs(dense @ dense.T - h).max() < 1e-10 * np.abs(h).max()
+
+
+def test_the_fit_reports_the_gcv_score_of_its_dense_influence_matrix():
+    rng = np.random.default_rng(5)
+    t = np.linspace(0.0, 2.0, 121)
+    rotation, v = rigid_truth(t)
+    m = np.einsum("trc,kc->tkr", rotation, BODY) + v[:, None] + 0.002 * rng.normal(size=(121, 4, 3))
+    result = fit_markers(m, t, body=BODY, knots=8, smoothing=1e-5, energy=1e-6)
+    # rebuild Φ's exact Hessian at the solution densely, in the normalised body coordinates the fit uses
+    normalised, frame = fitting._normalised_body(BODY)
+    data = fitting._DataTerm(result.motion.knots, 3, t, m, np.ones((121, 4)), normalised)
+    coefficients = result.motion.coefficients @ np.linalg.inv(frame)
+    quadratic = fitting._Quadratic.of(Energy(normalised), result.motion.knots, 3, coefficients.shape)
+    penalty = 1e-6 * quadratic + 1e-5 * Rigidity()
+    *_, gradient, blocks = fitting._assemble(data, penalty, coefficients, True, False)
+    assert np.abs(gradient).max() < 1e-8 * np.abs(data.value_gradient(coefficients)[1]).max() + 1e-12
+    h = blocks_to_sparse(blocks).toarray()
+    hf = blocks_to_sparse(data.blocks).toarray()
+    dof = float(np.trace(np.linalg.solve(h, hf)))
+    assert result.dof == pytest.approx(dof, rel=1e-8)
+    count = 121 * 4 * 3
+    rss = result.data_term
+    assert result.gcv == pytest.approx(count * rss / (count - dof) ** 2, rel=1e-8)
+    assert result.noise == pytest.approx(np.sqrt(rss / (count - dof)), rel=1e-8)
+
+
+# --- fitting noisy, gappy data ---------------------------------------------------------------
+
+
+def noisy_cluster(sigma=0.001, seed=6, frames=400):
+    rng = np.random.default_rng(seed)
+    t = np.arange(frames) / 100.0
+    rotation, v = rigid_truth(t)
+    true = np.einsum("trc,kc->tkr", rotation, BODY) + v[:, None]
+    m = true + sigma * rng.normal(size=true.shape)
+    gap = np.zeros(m.shape[:2], dtype=bool)
+    gap[:15, 0] = True  # start
+    gap[150:190, 1] = True  # middle, 40 frames
+    gap[-20:, 3] = True  # end
+    m[gap] = np.nan
+    return t, m, true, gap
+
+
+def test_gcv_fit_of_a_noisy_cluster_with_gaps_at_start_middle_and_end():
+    sigma = 0.001
+    t, m, true, gap = noisy_cluster(sigma)
+    result = fit_markers(m, t)
+    assert result.converged
+    # the estimated body is the true one up to a rigid motion: same pairwise distances
+    distance = np.linalg.norm(BODY[:, None] - BODY[None], axis=2)
+    estimated = np.linalg.norm(result.body[:, None] - result.body[None], axis=2)
+    assert np.abs(distance - estimated).max() < 3 * sigma
+    error = np.linalg.norm(result.motion.apply(result.body, t) - true, axis=2)
+    assert np.sqrt(np.mean(error[~gap] ** 2)) < sigma  # below the noise of one marker (√3 σ)
+    for rows, k in ((slice(0, 15), 0), (slice(150, 190), 1), (slice(-20, None), 3)):
+        assert np.sqrt(np.mean(error[rows, k] ** 2)) < 3 * sigma
+    assert result.noise == pytest.approx(sigma, rel=0.2)
+    assert np.isnan(result.residuals[gap]).all() and np.isfinite(result.residuals[~gap]).all()
+    assert result.residual_rms.shape == (4,)
+    assert 0 < result.lower_bound <= result.value * (1 + 1e-9)
+
+
+def test_the_noise_level_gives_the_discrepancy_principle():
+    sigma = 0.001
+    t, m, _, gap = noisy_cluster(sigma, seed=7, frames=300)
+    result = fit_markers(m, t, smoothing={"noise": sigma})
+    count = 3 * int((~gap).sum())
+    assert result.data_term == pytest.approx(sigma**2 * (count - result.dof), rel=0.05)
+
+
+def test_markers_body_is_the_shape_in_its_principal_frame():
+    rng = np.random.default_rng(8)
+    rotations = Rotation.random(20, random_state=9).as_matrix()
+    frames = np.einsum("trc,kc->tkr", rotations, BODY) + rng.normal(size=(20, 1, 3))
+    body = markers_body(frames)
+    assert np.abs(body.mean(axis=0)).max() < 1e-12
+    spread = body.T @ body
+    assert np.abs(spread - np.diag(np.diag(spread))).max() < 1e-12  # principal axes
+    assert np.all(np.diff(np.diag(spread)) <= 0)
+    # congruent to BODY: a rotation maps one onto the other
+    _, rmsd = Rotation.align_vectors(body, BODY - BODY.mean(axis=0))
+    assert rmsd < 1e-12
+
+
+def test_frame_rigid_fits_agree_with_scipy_align_vectors():
+    rng = np.random.default_rng(10)
+    rotations = Rotation.random(6, random_state=11)
+    m = np.einsum("trc,kc->tkr", rotations.as_matrix(), BODY) + 0.01 * rng.normal(size=(6, 4, 3))
+    w = np.ones((6, 4))
+    w[2, 1] = 0.0
+    poses, valid = fitting.frame_rigid_fits(m, w, BODY)
+    assert valid.all()
+    for i in range(6):
+        seen = w[i] > 0
+        x, y = BODY[seen], m[i, seen]
+        expected, _ = Rotation.align_vectors(y - y.mean(0), x - x.mean(0))
+        assert np.abs(poses[i, :, :3] - expected.as_matrix()).max() < 1e-10
+    w[3, :2] = 0.0  # two markers left: no rotation
+    assert not fitting.frame_rigid_fits(m, w, BODY)[1][3]
+
+
+# --- bad input -------------------------------------------------------------------------------
+
+
+def test_bad_input_is_named():
+    t = np.linspace(0, 1, 50)
+    m = np.zeros((50, 4, 3)) + BODY
+    with pytest.raises(InputError, match="3 non-collinear markers"):
+        fit_markers(m[:, :2], t)
+    collinear = np.stack([np.zeros(3), np.ones(3), 2 * np.ones(3)])
+    with pytest.raises(InputError, match="non-collinear.*a line"):
+        fit_markers(np.zeros((50, 3, 3)) + collinear, t)
+    lost = m.copy()
+    lost[:, 2] = np.nan
+    with pytest.raises(InputError, match="Marker 2 .* NaN in every frame"):
+        fit_markers(lost, t)
+    with pytest.raises(InputError, match=r"increasing `times`.*times\[10\]"):
+        fit_markers(m, np.r_[t[:10], t[8:48]])
+    with pytest.raises(InputError, match="shape"):
+        fit_markers(m[:, :, 0], t)
+    with pytest.raises(InputError, match="smoothing"):
+        fit_markers(m, t, smoothing="aic")
+    with pytest.raises(InputError, match="noise"):
+        fit_markers(m, t, smoothing={"noise": -1.0})
+    with pytest.raises(InputError, match="knots"):
+        fit_markers(m, t, knots="dense")
+    with pytest.raises(InputError, match="knots"):
+        fit_markers(m, t, knots=[0.5, 2.0])
+    with pytest.raises(InputError, match="degree"):
+        fit_markers(m, t, degree=1)
+    with pytest.raises(InputError, match="energy"):
+        fit_markers(m, t, energy=-1.0)
+    every = m.copy()
+    every[np.arange(50), np.arange(50) % 4] = np.nan
+    with pytest.raises(InputError, match="No frame .* shows every marker"):
+        fit_markers(every, t)
+    with pytest.raises(InputError, match="Expected `times`"):
+        fit(np.tile(np.eye(4), (5, 1, 1)))
