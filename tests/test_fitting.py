@@ -194,11 +194,13 @@ def test_the_fit_reports_the_gcv_score_of_its_dense_influence_matrix():
     data = fitting._DataTerm(result.motion.knots, 3, t, m, np.ones((121, 4)), normalised)
     coefficients = result.motion.coefficients @ np.linalg.inv(frame)
     quadratic = fitting._Quadratic.of(Energy(normalised), result.motion.knots, 3, coefficients.shape)
+    # the rigid prior's pseudo-observations join the data (they do not count in the trace or the RSS)
+    data = fitting._rigid_prior(data, fitting._rigid_start(data, 1e-6 * quadratic, BODY))
     penalty = 1e-6 * quadratic + 1e-5 * Rigidity()
     *_, gradient, blocks = fitting._assemble(data, penalty, coefficients, True, False)
     assert np.abs(gradient).max() < 1e-8 * np.abs(data.value_gradient(coefficients)[1]).max() + 1e-12
     h = blocks_to_sparse(blocks).toarray()
-    hf = blocks_to_sparse(data.blocks).toarray()
+    hf = blocks_to_sparse(data.real_blocks).toarray()
     dof = float(np.trace(np.linalg.solve(h, hf)))
     assert result.dof == pytest.approx(dof, rel=1e-8)
     count = 121 * 4 * 3

@@ -256,6 +256,9 @@ def _rotate_onto(frames: np.ndarray, reference: np.ndarray) -> np.ndarray:
     return frames @ rotation
 
 
+# Recordings longer than this many frames choose their knot spacing, μ and λ on a window this long.
+_WINDOW = 10_000
+
 # Principal extents of the body below this fraction of the largest are raised to it when normalising.
 _THIN = 0.1
 
@@ -304,7 +307,10 @@ class _DataTerm:
 
     Frames are grouped by knot span (they are sorted), so every sum over
     frames is a ``np.add.reduceat`` over contiguous runs: no Python loop over
-    frames, only over the (p + 1)² local pairs.
+    frames, only over the (p + 1)² local pairs. The first ``real`` points are
+    the markers; any after them are the rigid prior's pseudo-observations
+    (:func:`_rigid_prior`), which count in the value, gradient and Hessian but
+    not in :meth:`rss`, :attr:`count` or :attr:`real_blocks` (what GCV sees).
     """
 
     def __init__(self, knots: np.ndarray, degree: int, times: np.ndarray, markers, weights, body) -> None:
@@ -321,6 +327,8 @@ class _DataTerm:
         self.homog = np.concatenate([body, np.ones((K, 1))], axis=1)  # x̃_k, (K, d+1)
         self.markers, self.weights = markers, weights
         self.times, self.body = times, body
+        self._targets = np.ascontiguousarray(np.swapaxes(markers, 1, 2))  # (T, d, K)
+        self._w = weights[:, None, :]  # (T, 1, K)
         # P_i = Σ_k w_ik x̃_k x̃_kᵀ (T, d+1, d+1)
         moments = np.einsum("tk,kc,ke->tce", weights, self.homog, self.homog)
         cols = d + 1
@@ -333,21 +341,49 @@ class _DataTerm:
         self.blocks = np.zeros((self.n, p + 1, D, D))
         for r in range(d):
             self.blocks[:, :, r * cols : (r + 1) * cols, r * cols : (r + 1) * cols] = rows
+        self.real = K
+        self.real_blocks = self.blocks
         self.count = int(weights.sum()) * d  # observed coordinates
+        self._cache: tuple[np.ndarray, np.ndarray] | None = None
+
+    def with_prior(self, points: np.ndarray, targets: np.ndarray, weights: np.ndarray) -> _DataTerm:
+        """The same data term plus pseudo-observations of ``points`` (V, d) at ``targets`` (T, V, d)."""
+        body = np.concatenate([self.body, points])
+        markers = np.concatenate([self.markers, targets], axis=1)
+        joined = _DataTerm(
+            self.knots, self.degree, self.times, markers, np.concatenate([self.weights, weights], 1), body
+        )
+        joined.real, joined.real_blocks, joined.count = self.real, self.blocks, self.count
+        return joined
 
     def evaluate(self, coefficients: np.ndarray) -> np.ndarray:
         """C(t_i) for every frame, shape (T, d, d+1)."""
-        return np.einsum("ta,tarc->trc", self.basis, coefficients[self.index])
+        local = coefficients[self.index].reshape(self.index.shape[0], self.index.shape[1], -1)  # (T, p+1, D)
+        return np.matmul(self.basis[:, None, :], local).reshape(-1, self.d, self.d + 1)
+
+    def _residuals(self, coefficients: np.ndarray) -> np.ndarray:
+        """C(t_i) x̃_k − m_ik as (T, d, K), kept for the coefficients last asked about."""
+        if self._cache is not None and self._cache[0] is coefficients:
+            return self._cache[1]
+        res = np.matmul(self.evaluate(coefficients), self.homog.T) - self._targets
+        self._cache = (coefficients, res)
+        return res
 
     def residuals(self, coefficients: np.ndarray) -> np.ndarray:
-        """C(t_i) x̃_k − m_ik, shape (T, K, d) (meaningless where w_ik = 0)."""
-        return np.einsum("trc,kc->tkr", self.evaluate(coefficients), self.homog) - self.markers
+        """C(t_i) x̃_k − m_ik of the markers, shape (T, K, d) (meaningless where w_ik = 0)."""
+        return np.swapaxes(self._residuals(coefficients), 1, 2)[:, : self.real]
+
+    def rss(self, coefficients: np.ndarray) -> float:
+        """The markers' part of F (without the prior)."""
+        res = self._residuals(coefficients)[:, :, : self.real]
+        return float(np.sum(self._w[:, :, : self.real] * res * res))
 
     def value_gradient(self, coefficients: np.ndarray) -> tuple[float, np.ndarray]:
-        res = self.residuals(coefficients)
-        value = float(np.einsum("tk,tkr->", self.weights, res**2))
+        res = self._residuals(coefficients)
+        weighted = self._w * res
+        value = float(np.sum(weighted * res))
         # ∂F/∂C(t_i) = 2 Σ_k w_ik r_ik x̃_kᵀ, spread to the control points by the basis.
-        local = 2.0 * np.einsum("tk,tkr,kc->trc", self.weights, res, self.homog)
+        local = 2.0 * np.matmul(weighted, self.homog)  # (T, d, d+1)
         gradient = np.zeros((self.n, self.d, self.d + 1))
         p = self.degree
         for a in range(p + 1):
@@ -356,10 +392,11 @@ class _DataTerm:
 
     def line(self, coefficients: np.ndarray, step: np.ndarray) -> np.ndarray:
         """[c1, c2, 0, 0] with F(C + α δ) − F(C) = c1 α + c2 α²."""
-        res = self.residuals(coefficients)
-        moved = np.einsum("trc,kc->tkr", self.evaluate(step), self.homog)
-        c1 = 2.0 * float(np.einsum("tk,tkr,tkr->", self.weights, res, moved))
-        c2 = float(np.einsum("tk,tkr->", self.weights, moved**2))
+        res = self._residuals(coefficients)
+        moved = np.matmul(self.evaluate(step), self.homog.T)
+        weighted = self._w * moved
+        c1 = 2.0 * float(np.sum(weighted * res))
+        c2 = float(np.sum(weighted * moved))
         return np.array([c1, c2, 0.0, 0.0])
 
 
@@ -385,9 +422,9 @@ def _penalty(terms: list[tuple[float, Objective]]) -> Objective | None:
 
 def _assemble(data: _DataTerm, penalty: Objective | None, coefficients, hessian=True, gauss_newton=False):
     """Φ, F, ∇Φ (n, d, d+1) and the Hessian blocks of Φ at the coefficients."""
-    f, grad = data.value_gradient(coefficients)
+    phi, grad = data.value_gradient(coefficients)
+    f = data.rss(coefficients)
     blocks = data.blocks.copy() if hessian else None
-    phi = f
     if penalty is not None:
         motion = AffineSplineMotion.construct_fast(data.knots, coefficients, data.degree)
         acc = Assembly(motion, gradient=True, hessian=hessian, gauss_newton=gauss_newton)
@@ -470,7 +507,7 @@ def _newton(data, penalty, start, max_iter=50, tol=1e-12, quadratic=False) -> _S
         iterations += 1
         if quadratic and alpha == 1.0 and exact:
             # One full Newton step solves a quadratic: Φ and the factor there are known.
-            phi, f = phi + float(change), data.value_gradient(c)[0]
+            phi, f = phi + float(change), data.rss(c)
             converged, message = True, "solved (quadratic)"
             break
     return _Solution(c, phi, f, converged, message, iterations, factor if exact else None)
@@ -487,7 +524,7 @@ def _influence(data: _DataTerm, penalty, solution: _Solution) -> float:
             factor, banded = _factor(blocks)
             if factor is None:
                 factor = _shifted_factor(banded)
-    return influence_trace(factor, data.blocks)
+    return influence_trace(factor, data.real_blocks)
 
 
 # --- knots and the energy stage ------------------------------------------------------------------
@@ -623,12 +660,12 @@ def _energy_stage(data: _DataTerm, energy: Objective, weight: float | None) -> t
 
     def solve_at(s: float):
         solution = _newton(data, unit * 10.0**s * energy, zero, quadratic=True)
-        return solution, influence_trace(solution.factor, data.blocks)
+        return solution, influence_trace(solution.factor, data.real_blocks)
 
     if weight is not None:
         # μ = 0: plain least squares (the diagonal shifted only where the data leave it singular).
         solution = _newton(data, weight * energy if weight > 0 else None, zero, quadratic=True)
-        dof = influence_trace(solution.factor, data.blocks)
+        dof = influence_trace(solution.factor, data.real_blocks)
         return weight, _Choice(0.0, solution, dof, _gcv_score(data.count, solution.data, dof))
     choice = _choose_weight(data, solve_at, "gcv", 0.0, _ENERGY_GRID)
     return unit * 10.0**choice.weight, choice
@@ -764,10 +801,34 @@ def fit_markers(
     def make_data(k: np.ndarray) -> _DataTerm:
         return _DataTerm(k, degree, t, m, w, normalised)
 
+    if isinstance(knots, str) and knots != "auto":
+        raise InputError(f'Expected `knots` "auto", an int or an array of interior knots, got {knots!r}.')
+    chooses = isinstance(knots, str) or weight is None or mode != "value"
+    if m.shape[0] > _WINDOW and chooses and not isinstance(knots, np.ndarray | list | tuple):
+        # Long recordings: the knot spacing, μ and λ are chosen on a central window (the weights
+        # of integrals and of sums over frames both grow with the duration, so they carry over).
+        lo = (m.shape[0] - _WINDOW) // 2
+        part = slice(lo, lo + _WINDOW)
+        sub = fit_markers(
+            np.asarray(markers, dtype=float)[part],
+            t[part],
+            body=body,
+            objective=objective,
+            smoothing=smoothing,
+            knots=knots if isinstance(knots, str) else max(1, round(int(knots) * _WINDOW / m.shape[0])),
+            degree=degree,
+            energy=energy,
+            max_iter=max_iter,
+        )
+        window = sub.motion.knots
+        spacing = (window[-1] - window[0]) / max(1, np.unique(window).size - 1)
+        spans = int(knots) if not isinstance(knots, str) else max(1, round((t[-1] - t[0]) / spacing))
+        return fit_markers(
+            markers, t, body=body, objective=objective, smoothing=sub.smoothing, knots=spans,
+            degree=degree, energy=sub.energy, max_iter=max_iter,
+        )  # fmt: skip
     with threadpool_limits(limits=1, user_api="blas"):
         if isinstance(knots, str):
-            if knots != "auto":
-                raise InputError(f'Expected `knots` "auto", an int or an array of interior knots, got {knots!r}.')
             knot_vector, data, mu, stage, quadratic = _choose_knots(
                 t, seen_frames, degree, make_data, marker_energy, weight
             )
@@ -859,17 +920,40 @@ def _rigid_start(data: _DataTerm, penalty: Objective | None, body: np.ndarray) -
     return _newton(projected, penalty, zero, quadratic=True).coefficients
 
 
+# The weight of the rigid prior's pseudo-observations against a seen marker's: hidden markers, the body's axes.
+_PRIOR, _AXES = 1e-2, 1e-4
+
+
+def _rigid_prior(data: _DataTerm, rigid: np.ndarray) -> _DataTerm:
+    """Pseudo-observations of where the near-rigid start puts what no marker shows.
+
+    The hidden markers in their gaps (weight 10⁻² of a seen marker's), and the
+    points ±e_a of the normalised body's principal axes in every frame (10⁻⁴):
+    the directions the data leave free (through a gap that leaves fewer than
+    three markers, past the last frame a marker is seen, across a flat cluster)
+    then follow the per-frame rigid fits, bridged smoothly, instead of drifting;
+    where markers are seen the prior is too weak to move the fit.
+    """
+    d = data.d
+    axes = np.concatenate([np.eye(d), -np.eye(d)])
+    points = np.concatenate([data.body, axes])
+    homog = np.concatenate([points, np.ones((points.shape[0], 1))], axis=1)
+    targets = np.einsum("trc,kc->tkr", data.evaluate(rigid), homog)
+    weights = np.concatenate([_PRIOR * (1.0 - data.weights), _AXES * np.ones((data.times.size, 2 * d))], axis=1)
+    return data.with_prior(points, targets, weights)
+
+
 def _rigidity_stage(data, objective, energy, mu, stage: _Choice, mode, value, max_iter, body) -> tuple[float, _Choice]:
     """λ and the minimiser of F + μ E + λ Ω.
 
     R* is not convex: from the affine fit of the energy stage, a growing λ
-    shrinks A(t) (Ω falls with |A|⁴) instead of making it rigid. So every λ
-    starts from the rigid side: the largest λ from :func:`_rigid_start`, each
-    smaller one from the solution at the nearest larger λ solved (continuation
-    downwards), which follows the near-rigid minimum.
+    shrinks A(t) (Ω falls with |A|⁴) instead of making it rigid, and so does a
+    continuation from large λ down. So every λ starts from the rigid side,
+    :func:`_rigid_start`, and the rigid prior (:func:`_rigid_prior`) joins the data.
     """
     base = energy * mu if mu > 0 else None
     rigid = _rigid_start(data, base, body)
+    data = _rigid_prior(data, rigid)
 
     def penalty_at(lam: float) -> Objective:
         return objective * lam if base is None else base + lam * objective
@@ -882,17 +966,13 @@ def _rigidity_stage(data, objective, energy, mu, stage: _Choice, mode, value, ma
         dof = _influence(data, penalty, solution)
         return value, _Choice(value, solution, dof, _gcv_score(data.count, solution.data, dof))
     unit = _scale(data, objective, rigid)
-    solved: dict[float, _Solution] = {}
 
     def solve_at(s: float):
-        above = [k for k in solved if k >= s]
-        start = solved[min(above)].coefficients if above else rigid
         penalty = penalty_at(unit * 10.0**s)
-        solution = _newton(data, penalty, start, max_iter)
-        solved[s] = solution
+        solution = _newton(data, penalty, rigid, max_iter)
         return solution, _influence(data, penalty, solution)
 
-    choice = _choose_weight(data, solve_at, mode, value, _RIGIDITY_GRID[::-1])
+    choice = _choose_weight(data, solve_at, mode, value, _RIGIDITY_GRID)
     return unit * 10.0**choice.weight, choice
 
 
