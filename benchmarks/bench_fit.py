@@ -13,18 +13,23 @@ no per-frame rigid fit exists there).
 
 Methods:
   ours    ``fit_markers(markers, times)`` with its defaults (R*, GCV), and its
-          rigid projection ``rigidify(result.motion)`` (row "ours rigid");
+          rigid output ``rigid_spline(result)`` (row "ours rigid": what
+          ``affmotion fit --rigid`` writes; angular velocity from ``rigidify``);
   (a)     per-frame least-squares rigid fit (Kabsch / Söderkvist-Wedin, as
           ``Rotation.align_vectors``) on the markers seen, frames without one
           bridged by cubic interpolation, then a 4th-order zero-lag Butterworth
           low-pass at 6 Hz (2nd order, forward and backward: ``filtfilt``) of the
           positions and rotation vectors;
-  (b)     the same poses smoothed by ``scipy.interpolate.make_smoothing_spline``
-          (GCV) per component, over the frames that have a pose.
+  (b)     the same poses (bridged the same way) smoothed by
+          ``scipy.interpolate.make_smoothing_spline`` (GCV) per component (over
+          the frames with a pose only, their uneven spacing makes SciPy's GCV
+          choose a λ that flattens the signal, and so does a time axis in
+          seconds: the abscissa is the frame number).
 Every method's body is the same (``markers_body``, the Procrustes mean).
 
 Measures: marker RMS error against the truth (the 3D distance, in mm and in
-units of σ), outside the gaps and inside them; angular-velocity RMS error
+units of σ), outside the gaps and inside them (split by whether at least
+three markers are seen there); angular-velocity RMS error
 (rad/s; ours from the rigid projection's exact derivative, (a) and (b) from
 central differences of their rotations); max |AᵀA − I| over the frames
 (ours); seconds.
@@ -54,7 +59,7 @@ from threadpoolctl import threadpool_limits
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
 from affmotion import fit_markers, markers_body, rigidify
-from affmotion.fitting import frame_rigid_fits
+from affmotion.fitting import frame_rigid_fits, rigid_spline
 
 RATE = 100.0
 PELVIS = np.array([[0.12, 0.06, 0.00], [-0.12, 0.06, 0.00], [0.045, -0.11, 0.025], [-0.045, -0.11, 0.025]])
@@ -138,18 +143,24 @@ def baseline(m: np.ndarray, t: np.ndarray, body: np.ndarray, kind: str):
     poses, valid = frame_rigid_fits(np.where(w[..., None] > 0, m, 0.0), w, body)
     rv = unwrap_rotvecs(Rotation.from_matrix(poses[valid, :, :3]).as_rotvec())
     signal = np.concatenate([poses[valid, :, 3], rv], axis=1)
-    tv = t[valid]
+    full = make_interp_spline(t[valid], signal, k=3)(t)  # frames without a pose: bridged
     if kind == "a":
-        full = make_interp_spline(tv, signal, k=3)(t)  # frames without a pose: bridged
         b, a = butter(2, 6.0 / (RATE / 2))
         out = filtfilt(b, a, full, axis=0)
     else:
-        out = np.stack([make_smoothing_spline(tv, signal[:, j])(t) for j in range(6)], axis=1)
+        # On the whole frame grid, in frame numbers: over the frames with a pose only (uneven
+        # spacing), or in seconds, SciPy's GCV search misses its optimum and flattens the signal.
+        frame = np.arange(t.size, dtype=float)
+        out = np.stack([make_smoothing_spline(frame, full[:, j])(frame) for j in range(6)], axis=1)
     return Rotation.from_rotvec(out[:, 3:]).as_matrix(), out[:, :3], int((~valid).sum())
 
 
-def rms(x: np.ndarray) -> float:
-    return float(np.sqrt(np.mean(x**2))) if x.size else float("nan")
+def rms(x: np.ndarray) -> float | None:
+    return float(np.sqrt(np.mean(x**2))) if x.size else None
+
+
+def ratio(x: float | None, sigma: float) -> float | None:
+    return None if x is None else x / sigma
 
 
 def run_case(name: str, body: np.ndarray, sigma: float, frames: int, seed: int) -> list[dict]:
@@ -166,10 +177,20 @@ def run_case(name: str, body: np.ndarray, sigma: float, frames: int, seed: int) 
     u, du = rigid.linear(t), rigid.linear(t, 1)
     wv = du @ np.swapaxes(u, 1, 2)
     omega = 0.5 * np.stack([wv[:, 2, 1] - wv[:, 1, 2], wv[:, 0, 2] - wv[:, 2, 0], wv[:, 1, 0] - wv[:, 0, 1]], 1)
+    start = time.perf_counter()
+    rigid_fit = rigid_spline(result)  # what `affmotion fit --rigid` writes
+    rigid_s = ours_s + time.perf_counter() - start
+    ar = rigid_fit.linear(t)
     estimates = {
         "ours": (positions, omega, ours_s, deviation),
-        "ours rigid": (rigid.apply(result.body, t), omega, ours_s, 0.0),
+        "ours rigid": (
+            rigid_fit.apply(result.body, t),
+            omega,
+            rigid_s,
+            float(np.abs(np.swapaxes(ar, 1, 2) @ ar - np.eye(3)).max()),
+        ),
     }
+    few = (~gap).sum(axis=1) < 3  # frames with fewer than three markers: no per-frame rigid fit
     for kind, label in (("a", "(a) Kabsch+Butterworth"), ("b", "(b) Kabsch+smoothing spline")):
         start = time.perf_counter()
         rotations, translation, missing = baseline(m, t, est_body, kind)
@@ -187,8 +208,10 @@ def run_case(name: str, body: np.ndarray, sigma: float, frames: int, seed: int) 
                 "sigma mm": 1e3 * sigma,
                 "outside mm": 1e3 * rms(error[~gap]),
                 "outside / sigma": rms(error[~gap]) / sigma,
-                "gaps mm": 1e3 * rms(error[gap]),
-                "gaps / sigma": rms(error[gap]) / sigma,
+                "gaps mm": ratio(rms(error[gap]), 1e-3),
+                "gaps / sigma": ratio(rms(error[gap]), sigma),
+                "gaps, >=3 seen / sigma": ratio(rms(error[gap & ~few[:, None]]), sigma),
+                "gaps, <3 seen / sigma": ratio(rms(error[gap & few[:, None]]), sigma),
                 "omega rad/s": rms(np.linalg.norm(om - omega_true, axis=1)),
                 "max |AtA-I|": dev,
                 "s": seconds,
@@ -248,8 +271,24 @@ def targets(cases: list[dict], scale: list[dict], quick: bool) -> list[dict]:
     )
     worst = max(c["ours"]["outside / sigma"] for c in by_case.values())
     found.append(_target("ours outside gaps, worst case (RMS 3D error / sigma)", worst, "<= 0.5", worst <= 0.5))
-    worst_gap = max(c["ours"]["gaps / sigma"] for c in by_case.values())
-    found.append(_target("ours inside gaps (<= 50 frames), worst case (/ sigma)", worst_gap, "<= 3", worst_gap <= 3))
+    worst_gap = max(c["ours"]["gaps, >=3 seen / sigma"] or 0.0 for c in by_case.values())
+    found.append(
+        _target(
+            "ours inside gaps (<= 50 frames, >= 3 markers seen), worst case (/ sigma)",
+            worst_gap,
+            "<= 3",
+            worst_gap <= 3,
+        )
+    )
+    worst_few = max(c["ours"]["gaps, <3 seen / sigma"] or 0.0 for c in by_case.values())
+    found.append(
+        _target(
+            "ours inside gaps where < 3 markers are seen (no frame for (a), (b)), worst case",
+            worst_few,
+            "<= 3",
+            worst_few <= 3,
+        )
+    )
     loss = max(c["ours rigid"]["outside mm"] / c["ours"]["outside mm"] - 1 for c in by_case.values())
     found.append(_target("rigid projection's loss against the affine fit, worst case", loss, "<= 0.10", loss <= 0.10))
     big = [s for s in scale if s["frames"] == 100_000]
@@ -298,7 +337,17 @@ def main(argv=None) -> int:
     print(
         table(
             cases,
-            ["case", "method", "outside mm", "outside / sigma", "gaps / sigma", "omega rad/s", "max |AtA-I|", "s"],
+            [
+                "case",
+                "method",
+                "outside mm",
+                "outside / sigma",
+                "gaps, >=3 seen / sigma",
+                "gaps, <3 seen / sigma",
+                "omega rad/s",
+                "max |AtA-I|",
+                "s",
+            ],
         )
     )
     print("\n2. Scaling (4 markers, σ = 1 mm, gaps)")

@@ -17,6 +17,7 @@ CASE_KEYS = {
     "outside / sigma",
     "gaps mm",
     "gaps / sigma",
+    "gaps, >=3 seen / sigma",
     "omega rad/s",
     "max |AtA-I|",
     "s",
@@ -53,4 +54,4 @@ def test_quick_fit_benchmark_runs_and_writes_its_tables(tmp_path):
     assert [s["frames"] for s in results["scaling"]] == [1_500, 12_000]
     statuses = {r["status"] for r in results["targets"]}
     assert statuses <= {"met", "MISSED", "n/a (quick)"} and "n/a (quick)" in statuses
-    assert len(results["targets"]) == 6
+    assert len(results["targets"]) == 7

@@ -4,49 +4,70 @@ The paper's §2.3 names motion fitting as an application of affine spline
 motions. Marker k of a body sits at body coordinates x_k; at time t_i its
 world position is v(t_i) + A(t_i) x_k = C(t_i) x̃_k with x̃_k = (x_k, 1) and
 C(t) = [A(t) | v(t)] = Σ_j N_j(t) C_j: *linear* in the control coefficients,
-with no rotation parameterisation at all. So
+with no rotation parameterisation at all. The fit minimises
 
-    Φ(C) = F(C) + λ Ω(C),    F(C) = Σ_i Σ_k w_ik ‖C(t_i) x̃_k − m_ik‖²,
+    Φ(C) = F(C) + μ E(C) + λ Ω(C),    F(C) = Σ_i Σ_k w_ik ‖C(t_i) x̃_k − m_ik‖²,
 
-where Ω is the paper's rigidity R or R* (optionally plus the energy E), a
-quartic, and F a quadratic whose Hessian 2 Σ_i w_ik (N(t_i) N(t_i)ᵀ) ⊗ x̃_k x̃_kᵀ
-is block banded like Ω's (each sample touches p + 1 control points; the d
-rows of C decouple in F). A gap (NaN) gets weight w_ik = 0, so the motion
-fills it. Φ is minimised over all coefficients (no interpolation
-constraints) by the exact banded Newton method of :mod:`affmotion.optimization`:
-the same banded Cholesky with a diagonal shift where the Hessian is
-indefinite, and the same exact quartic line search (F adds a quadratic to Ω's
-quartic along the step). The start is the minimiser of F + ε E of the body
-points (ε = 10⁻⁸ of the data's scale: a convex quadratic, solved in one
-banded step, which is well posed in gaps), close to the result.
+with Ω the paper's rigidity R* (eq. 13; any :class:`~affmotion.Objective`),
+E the energy of the markers' trajectories (eq. 14 with the body coordinates
+as test points) and F a quadratic whose Hessian 2 Σ_i w_ik (N(t_i) N(t_i)ᵀ) ⊗
+x̃_k x̃_kᵀ is block banded like Ω's (each sample touches p + 1 control
+points; the d rows of C decouple in F). A gap (NaN) gets weight w_ik = 0, so
+the motion fills it. There are no interpolation constraints: Φ is minimised
+over all coefficients by Newton's method on the banded Hessian (the exact
+one where it is positive definite, else Gauss–Newton's) with the exact
+quartic line search of :mod:`affmotion.optimization`.
 
-**The smoothing λ.** ``"gcv"`` minimises generalised cross-validation,
-V(λ) = N · RSS / (N − tr S)², N the number of observed coordinates, over
-log λ (a coarse grid, then Brent's method). S is the influence matrix of the
-fit at its solution: by the implicit function theorem the fitted values move
-with the data as S = J H⁻¹ 2 Jᵀ W, with H the exact Hessian of Φ there and J
-the data term's Jacobian, so tr S = tr(H⁻¹ H_F) (H_F = 2 Jᵀ W J, F's Hessian):
-computed exactly from the banded Cholesky factor of H by Takahashi's
-recurrence for the band of H⁻¹ (:mod:`affmotion._fit_kernels`), linear in the
-number of control points. ``{"noise": σ}`` takes the discrepancy principle:
-the λ with RSS = σ² (N − tr S). A float is λ itself.
+**Stages.** (1) *Energy*: the convex quadratic F + μ E, μ by GCV (each μ one
+banded solve). (2) *A near-rigid start*: per-frame least-squares rotations
+(Kabsch / Söderkvist–Wedin, :func:`frame_rigid_fits`) where at least three
+markers are seen, and the spline nearest (with μ E) to the markers they carry.
+(3) *Rigidity*: F + μ E + λ Ω, λ by GCV (or as given), every λ solved from
+the start of (2). R* is not convex, and from an affine fit a large λ lowers
+it by shrinking A(t) (it falls with |A|⁴) rather than by making it rigid;
+started from the rigid side, Newton finds the near-rigid minimum. A weak
+prior joins the data in (3): pseudo-observations of the start's positions of
+the hidden markers in their gaps (weight 10⁻² of a seen marker's) and of the
+body's principal axes (10⁻⁴), so that what no marker shows (a gap leaving
+fewer than three markers, the direction across a flat cluster, the time past
+the last sight of a marker) follows the rigid start instead of drifting.
+The prior counts in neither the residuals nor the GCV.
 
-**The knots.** ``"auto"``: uniform in time, the spacing chosen by the GCV of
-the start (a regression spline) among 4 … 32 sample intervals; no interior
-knot is put inside a stretch of time where no marker is seen longer than the
-spacing (the spline bridges it with the knots on either side). An int gives
-that many uniform knot spans, an array the interior knots.
+**The weights μ and λ.** ``"gcv"`` minimises generalised cross-validation,
+V = N · RSS / (N − tr S)², N the number of observed coordinates, over log of
+the weight (a grid of even powers of ten in the weight's natural unit, the
+ratio of the traces of the Hessians, then three halvings of the step around
+the best). S is the influence matrix of the fit at its solution: by the
+implicit function theorem the fitted values move with the data as
+S = J H⁻¹ 2 Jᵀ W, with H the exact Hessian of Φ there (Gauss–Newton's if it is
+not positive definite) and J the data term's Jacobian, so tr S = tr(H⁻¹ H_F)
+with H_F = 2 Jᵀ W J: computed exactly from the banded Cholesky factor of H by
+Takahashi's recurrence for the band of H⁻¹ (:mod:`affmotion._fit_kernels`),
+linear in the number of control points. ``{"noise": σ}`` takes the
+discrepancy principle for λ: RSS = σ² (N − tr S). A float is λ itself.
+
+**The knots.** ``"auto"``: uniform in time, 16, 11, 8, 6 or 4 samples a span,
+the one whose energy stage has the least GCV score (the coarsest within 1 %
+of it); no interior knot is put inside a stretch of time without any marker
+longer than a span (the spline bridges it). An int gives that many uniform
+spans, an array the interior knots. Recordings longer than 10⁴ frames choose
+the spacing, μ and λ on their central 10⁴ frames and then solve once on all
+(the weights of integrals and of sums over frames both grow with the
+duration, so they carry over): the cost stays linear in the length.
 
 **The body coordinates** (``body=None``). With an affine motion any affine
 change of body coordinates x = B y + b is absorbed by the motion
 (A ↦ A B, v ↦ v + A b): the marker positions cannot tell them apart, so a
-convention fixes them. R and R* are not changed by a constant B where the
-motion is rigid (the Gram matrix becomes Bᵀ AᵀA B, constant), but AᵀA − I and
-:func:`~affmotion.rigidify` are, so the body should be the markers' true
-rigid configuration: the Procrustes mean of the complete frames (each frame
-rotated onto the first complete one by the least-squares rotation, averaged,
-three rounds), centred at its centroid and turned into its principal axes
-(decreasing spread, right-handed).
+convention fixes them: the markers' rigid configuration, the Procrustes mean
+of the complete frames (each frame rotated onto the first complete one by
+the least-squares rotation, averaged, three rounds), centred at its centroid
+and turned into its principal axes (decreasing spread, right-handed), so
+that a rigid motion has AᵀA = I. The fit itself works in *normalised* body
+coordinates, the principal extents made equal (a tenth of the largest at
+least): in a flat cluster (pelvis markers) A is otherwise barely seen across
+it, and R* would shrink it there for free. R* vanishes for rigid motions in
+either coordinates (a constant B turns AᵀA into Bᵀ AᵀA B); the motion
+returned is in the body coordinates.
 
 References
 ----------
@@ -1091,12 +1112,18 @@ def fit(
 
 
 def rigid_spline(result: FitResult) -> AffineSplineMotion:
-    """The spline motion (the fit's knots and degree) nearest to the rigidified fit, for files that hold splines.
+    """The near-rigid spline motion (the fit's knots and degree) nearest to the fit on its markers.
 
-    ``rigidify(result.motion)`` replaces A(t) by its rotation (polar factor);
-    that motion is no polynomial spline. This is the least-squares spline of
-    the markers it carries at every frame (gaps included), with the fit's
-    energy weight μ: near-rigid to the spline's approximation error.
+    At every frame, the rigid motion that best carries the body onto the
+    fitted markers (the least-squares rotation, :func:`frame_rigid_fits`, of the
+    markers seen there, or of all K as the fit filled them where fewer than
+    three are seen), then the
+    least-squares spline of the markers those rigid motions carry, with the
+    fit's energy weight μ: a spline rigid to its approximation error, which a
+    motion file can hold (``rigidify`` gives no polynomial spline). Weighing by
+    the markers rather than taking the polar factor of A(t) matters for a flat
+    cluster: there A(t) is barely seen across it, and its polar factor would
+    tilt with that.
 
     Parameters
     ----------
@@ -1106,11 +1133,15 @@ def rigid_spline(result: FitResult) -> AffineSplineMotion:
     -------
     AffineSplineMotion
     """
-    from .rigid import rigidify
-
     motion = result.motion
-    targets = rigidify(motion).apply(result.body, result.times)
-    weights = np.ones(targets.shape[:2])
+    fitted = motion.apply(result.body, result.times)
+    weights = np.ones(fitted.shape[:2])
+    # The markers seen carry the pose; where fewer than three are, the fit's fill-in does.
+    seen = np.isfinite(result.residuals)
+    few = seen.sum(axis=1) < 3
+    poses, _ = frame_rigid_fits(fitted, np.where(few[:, None], 1.0, seen.astype(float)), result.body)
+    homog = np.concatenate([result.body, np.ones((result.body.shape[0], 1))], axis=1)
+    targets = np.einsum("trc,kc->tkr", poses, homog)
     normalised, frame = _normalised_body(result.body)
     data = _DataTerm(motion.knots, motion.degree, result.times, targets, weights, normalised)
     shape = motion.coefficients.shape
