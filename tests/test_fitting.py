@@ -321,3 +321,30 @@ def test_bad_input_is_named():
         fit_markers(every, t)
     with pytest.raises(InputError, match="Expected `times`"):
         fit(np.tile(np.eye(4), (5, 1, 1)))
+
+
+def test_long_recordings_choose_their_weights_on_a_central_window(monkeypatch):
+    sigma = 0.001
+    t, m, true, gap = noisy_cluster(sigma, seed=12, frames=700)
+    monkeypatch.setattr(fitting, "_WINDOW", 300)
+    result = fit_markers(m, t)
+    window = fit_markers(m[200:500], t[200:500], body=result.body)
+    assert result.smoothing == window.smoothing and result.energy == window.energy
+    # the same knot spacing, over the whole recording
+    spacing = np.diff(np.unique(window.motion.knots)).mean()
+    assert np.diff(np.unique(result.motion.knots)).mean() == pytest.approx(spacing, rel=0.05)
+    error = np.linalg.norm(result.motion.apply(result.body, t) - true, axis=2)
+    assert np.sqrt(np.mean(error[~gap] ** 2)) < sigma
+
+
+def test_rigid_spline_is_near_rigid_and_near_the_fit():
+    sigma = 0.001
+    t, m, true, gap = noisy_cluster(sigma, seed=13, frames=300)
+    result = fit_markers(m, t)
+    rigid = fitting.rigid_spline(result)
+    a = rigid.linear(t)
+    assert np.abs(np.swapaxes(a, 1, 2) @ a - np.eye(3)).max() < 0.01
+    fitted = result.motion.apply(result.body, t)
+    assert np.sqrt(np.mean(np.sum((rigid.apply(result.body, t) - fitted) ** 2, axis=2))) < sigma
+    error = np.linalg.norm(rigid.apply(result.body, t) - true, axis=2)
+    assert np.sqrt(np.mean(error[~gap] ** 2)) < sigma

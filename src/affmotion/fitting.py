@@ -36,7 +36,7 @@ The prior counts in neither the residuals nor the GCV.
 **The weights μ and λ.** ``"gcv"`` minimises generalised cross-validation,
 V = N · RSS / (N − tr S)², N the number of observed coordinates, over log of
 the weight (a grid of even powers of ten in the weight's natural unit, the
-ratio of the traces of the Hessians, then three halvings of the step around
+ratio of the traces of the Hessians, then two halvings of the step around
 the best). S is the influence matrix of the fit at its solution: by the
 implicit function theorem the fitted values move with the data as
 S = J H⁻¹ 2 Jᵀ W, with H the exact Hessian of Φ there (Gauss–Newton's if it is
@@ -50,8 +50,8 @@ discrepancy principle for λ: RSS = σ² (N − tr S). A float is λ itself.
 the one whose energy stage has the least GCV score (the coarsest within 1 %
 of it); no interior knot is put inside a stretch of time without any marker
 longer than a span (the spline bridges it). An int gives that many uniform
-spans, an array the interior knots. Recordings longer than 10⁴ frames choose
-the spacing, μ and λ on their central 10⁴ frames and then solve once on all
+spans, an array the interior knots. Recordings longer than 5 000 frames choose
+the spacing, μ and λ on their central 5 000 frames and then solve once on all
 (the weights of integrals and of sums over frames both grow with the
 duration, so they carry over): the cost stays linear in the length.
 
@@ -278,7 +278,7 @@ def _rotate_onto(frames: np.ndarray, reference: np.ndarray) -> np.ndarray:
 
 
 # Recordings longer than this many frames choose their knot spacing, μ and λ on a window this long.
-_WINDOW = 10_000
+_WINDOW = 5_000
 
 # Principal extents of the body below this fraction of the largest are raised to it when normalising.
 _THIN = 0.1
@@ -351,7 +351,7 @@ class _DataTerm:
         self._targets = np.ascontiguousarray(np.swapaxes(markers, 1, 2))  # (T, d, K)
         self._w = weights[:, None, :]  # (T, 1, K)
         # P_i = Σ_k w_ik x̃_k x̃_kᵀ (T, d+1, d+1)
-        moments = np.einsum("tk,kc,ke->tce", weights, self.homog, self.homog)
+        moments = np.matmul(np.swapaxes(weights[:, :, None] * self.homog, 1, 2), self.homog)
         cols = d + 1
         rows = np.zeros((self.n, p + 1, cols, cols))
         for a in range(p + 1):
@@ -601,7 +601,7 @@ def _choose_weight(data, solve_at, mode: str, sigma: float, grid: np.ndarray) ->
         return cache[s]
 
     if mode == "gcv":
-        # A grid of log weights, then halving the step around the best point twice (five more solves).
+        # A grid of log weights, then halving the step around the best point (_REFINE times, two solves each).
         scores = [at(s).gcv for s in grid]
         best = float(grid[int(np.argmin(scores))])
         step = float(abs(grid[1] - grid[0])) / 2.0
@@ -626,7 +626,7 @@ def _choose_weight(data, solve_at, mode: str, sigma: float, grid: np.ndarray) ->
     return at(brentq(gap, lo, hi, xtol=0.02))
 
 
-_REFINE = 3
+_REFINE = 2
 _ENERGY_GRID = np.arange(-8.0, 2.01, 2.0)
 _RIGIDITY_GRID = np.arange(-6.0, 4.01, 2.0)
 
@@ -634,10 +634,12 @@ _RIGIDITY_GRID = np.arange(-6.0, 4.01, 2.0)
 def _block_matvec(blocks: np.ndarray, x: np.ndarray) -> np.ndarray:
     """H x for H in block-banded upper storage (n, w, D, D) and x (n, D)."""
     n, w = blocks.shape[:2]
-    y = np.einsum("nij,nj->ni", blocks[:, 0], x)
+    column = x[:, :, None]
+    y = np.matmul(blocks[:, 0], column)[:, :, 0]
     for delta in range(1, w):
-        y[: n - delta] += np.einsum("nij,nj->ni", blocks[: n - delta, delta], x[delta:])
-        y[delta:] += np.einsum("nij,ni->nj", blocks[: n - delta, delta], x[: n - delta])
+        part = blocks[: n - delta, delta]
+        y[: n - delta] += np.matmul(part, column[delta:])[:, :, 0]
+        y[delta:] += np.matmul(np.swapaxes(part, 1, 2), column[: n - delta])[:, :, 0]
     return y
 
 
