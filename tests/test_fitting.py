@@ -189,22 +189,27 @@ def test_the_fit_reports_the_gcv_score_of_its_dense_influence_matrix():
     rotation, v = rigid_truth(t)
     m = np.einsum("trc,kc->tkr", rotation, BODY) + v[:, None] + 0.002 * rng.normal(size=(121, 4, 3))
     result = fit_markers(m, t, body=BODY, knots=8, smoothing=1e-5, energy=1e-6)
-    # rebuild Φ's exact Hessian at the solution densely, in the normalised body coordinates the fit uses
+    # the same problem through the internal stages, in the normalised body coordinates the fit uses
     normalised, frame = fitting._normalised_body(BODY)
-    data = fitting._DataTerm(result.motion.knots, 3, t, m, np.ones((121, 4)), normalised)
-    coefficients = result.motion.coefficients @ np.linalg.inv(frame)
-    quadratic = fitting._Quadratic.of(Energy(normalised), result.motion.knots, 3, coefficients.shape)
-    # the rigid prior's pseudo-observations join the data (they do not count in the trace or the RSS)
-    data = fitting._rigid_prior(data, fitting._rigid_start(data, 1e-6 * quadratic, BODY))
-    penalty = 1e-6 * quadratic + 1e-5 * Rigidity()
-    *_, gradient, blocks = fitting._assemble(data, penalty, coefficients, True, False)
-    assert np.abs(gradient).max() < 1e-8 * np.abs(data.value_gradient(coefficients)[1]).max() + 1e-12
+    knots = result.motion.knots
+    data = fitting._DataTerm(knots, 3, t, m, np.ones((121, 4)), normalised)
+    quadratic = fitting._Quadratic.of(Energy(normalised), knots, 3, result.motion.coefficients.shape)
+    _, choice = fitting._rigidity_stage(data, Rigidity(), quadratic, 1e-6, None, "value", 1e-5, 50, BODY)
+    assert np.abs(choice.solution.coefficients @ frame - result.motion.coefficients).max() < 1e-12
+    final, penalty = choice.problem  # the data with the rigid prior's pseudo-observations, and μ E + λ R*
+    coefficients = choice.solution.coefficients
+    *_, gradient, blocks = fitting._assemble(final, penalty, coefficients, True, False)
+    start = np.abs(data.value_gradient(np.zeros_like(coefficients))[1]).max()
+    assert np.abs(gradient).max() < 1e-9 * start  # a stationary point
+    # tr S = tr(H⁻¹ H_F) with H Φ's exact Hessian and H_F that of the markers alone (not the prior), densely
     h = blocks_to_sparse(blocks).toarray()
-    hf = blocks_to_sparse(data.real_blocks).toarray()
+    hf = blocks_to_sparse(final.real_blocks).toarray()
+    assert np.abs(hf - blocks_to_sparse(data.blocks).toarray()).max() == 0.0
     dof = float(np.trace(np.linalg.solve(h, hf)))
     assert result.dof == pytest.approx(dof, rel=1e-8)
     count = 121 * 4 * 3
     rss = result.data_term
+    assert rss == pytest.approx(data.rss(coefficients), rel=1e-12)
     assert result.gcv == pytest.approx(count * rss / (count - dof) ** 2, rel=1e-8)
     assert result.noise == pytest.approx(np.sqrt(rss / (count - dof)), rel=1e-8)
 

@@ -587,6 +587,7 @@ class _Choice:
     solution: _Solution
     dof: float
     gcv: float
+    problem: tuple[_DataTerm, Objective | None] | None = None  # the final data term (with its prior) and penalty
 
 
 def _choose_weight(data, solve_at, mode: str, sigma: float, grid: np.ndarray) -> _Choice:
@@ -947,7 +948,7 @@ def _rigid_start(data: _DataTerm, penalty: Objective | None, body: np.ndarray) -
 _PRIOR, _AXES = 1e-2, 1e-4
 
 
-def _rigid_prior(data: _DataTerm, rigid: np.ndarray) -> _DataTerm:
+def _rigid_prior(data: _DataTerm, rigid: np.ndarray, axis_weight: float = _AXES) -> _DataTerm:
     """Pseudo-observations of where the near-rigid start puts what no marker shows.
 
     The hidden markers in their gaps (weight 10⁻² of a seen marker's), and the
@@ -962,7 +963,7 @@ def _rigid_prior(data: _DataTerm, rigid: np.ndarray) -> _DataTerm:
     points = np.concatenate([data.body, axes])
     homog = np.concatenate([points, np.ones((points.shape[0], 1))], axis=1)
     targets = np.einsum("trc,kc->tkr", data.evaluate(rigid), homog)
-    weights = np.concatenate([_PRIOR * (1.0 - data.weights), _AXES * np.ones((data.times.size, 2 * d))], axis=1)
+    weights = np.concatenate([_PRIOR * (1.0 - data.weights), axis_weight * np.ones((data.times.size, 2 * d))], axis=1)
     return data.with_prior(points, targets, weights)
 
 
@@ -975,6 +976,7 @@ def _rigidity_stage(data, objective, energy, mu, stage: _Choice, mode, value, ma
     :func:`_rigid_start`, and the rigid prior (:func:`_rigid_prior`) joins the data.
     """
     base = energy * mu if mu > 0 else None
+    real = data
     rigid = _rigid_start(data, base, body)
     data = _rigid_prior(data, rigid)
 
@@ -986,8 +988,7 @@ def _rigidity_stage(data, objective, energy, mu, stage: _Choice, mode, value, ma
             return 0.0, stage
         penalty = penalty_at(value)
         solution = _newton(data, penalty, rigid, max_iter)
-        dof = _influence(data, penalty, solution)
-        return value, _Choice(value, solution, dof, _gcv_score(data.count, solution.data, dof))
+        return value, _polish(real, penalty, base, solution, body, max_iter)
     unit = _scale(data, objective, rigid)
 
     def solve_at(s: float):
@@ -996,7 +997,36 @@ def _rigidity_stage(data, objective, energy, mu, stage: _Choice, mode, value, ma
         return solution, _influence(data, penalty, solution)
 
     choice = _choose_weight(data, solve_at, mode, value, _RIGIDITY_GRID)
-    return unit * 10.0**choice.weight, choice
+    lam = unit * 10.0**choice.weight
+    return lam, _polish(real, penalty_at(lam), base, choice.solution, body, max_iter)
+
+
+# The weight of the body's axes in the prior of the final solve (against a seen marker's).
+_POLISH = 0.1
+
+
+def _polish(data, penalty, energy_term, solution, body, max_iter) -> _Choice:
+    """The final solve: the prior taken from the rigid motion nearest the fit, the body's axes held to it firmer.
+
+    The per-frame rigid fits of the fitted markers (the seen ones carrying the
+    pose, the filled-in ones at 10⁻² settling what fewer than three seen leave
+    open), fitted by a spline with μ E, replace the start as the prior, with
+    the body's axes at 10⁻¹ of a marker's weight (instead of 10⁻⁴): the fit is
+    pulled towards the best rigid motion the data show rather than towards the
+    per-frame fits of the noisy markers, and its distortion across the body,
+    which the markers barely see, towards none. Newton from the solution, at
+    the same λ; tr S and the GCV score are those of this final problem.
+    """
+    fitted = np.swapaxes(np.matmul(data.evaluate(solution.coefficients), data.homog.T), 1, 2)  # the fit's markers
+    poses, _ = frame_rigid_fits(fitted, np.where(data.weights > 0, 1.0, _PRIOR), body)
+    homog = np.concatenate([body, np.ones((body.shape[0], 1))], axis=1)
+    targets = np.einsum("trc,kc->tkr", poses, homog)
+    guide = _DataTerm(data.knots, data.degree, data.times, targets, np.ones_like(data.weights), data.body)
+    rigid = _newton(guide, energy_term, solution.coefficients, quadratic=True).coefficients
+    prior = _rigid_prior(data, rigid, axis_weight=_POLISH)
+    final = _newton(prior, penalty, solution.coefficients, max_iter)
+    dof = _influence(prior, penalty, final)
+    return _Choice(0.0, final, dof, _gcv_score(data.count, final.data, dof), (prior, penalty))
 
 
 def _check_smoothing(smoothing) -> tuple[str, float]:
@@ -1118,8 +1148,9 @@ def rigid_spline(result: FitResult) -> AffineSplineMotion:
 
     At every frame, the rigid motion that best carries the body onto the
     fitted markers (the least-squares rotation, :func:`frame_rigid_fits`, of the
-    markers seen there, or of all K as the fit filled them where fewer than
-    three are seen), then the
+    markers seen there, with the fit's fill-in of the hidden ones at 10⁻² of
+    their weight: it settles only what fewer than three seen markers leave
+    open), then the
     least-squares spline of the markers those rigid motions carry, with the
     fit's energy weight μ: a spline rigid to its approximation error, which a
     motion file can hold (``rigidify`` gives no polynomial spline). Weighing by
@@ -1138,10 +1169,10 @@ def rigid_spline(result: FitResult) -> AffineSplineMotion:
     motion = result.motion
     fitted = motion.apply(result.body, result.times)
     weights = np.ones(fitted.shape[:2])
-    # The markers seen carry the pose; where fewer than three are, the fit's fill-in does.
+    # The markers seen carry the pose; the fit's fill-in of the hidden ones, at a hundredth of
+    # their weight, only settles what the seen ones leave open (fewer than three seen).
     seen = np.isfinite(result.residuals)
-    few = seen.sum(axis=1) < 3
-    poses, _ = frame_rigid_fits(fitted, np.where(few[:, None], 1.0, seen.astype(float)), result.body)
+    poses, _ = frame_rigid_fits(fitted, np.where(seen, 1.0, _PRIOR), result.body)
     homog = np.concatenate([result.body, np.ones((result.body.shape[0], 1))], axis=1)
     targets = np.einsum("trc,kc->tkr", poses, homog)
     normalised, frame = _normalised_body(result.body)
