@@ -31,7 +31,11 @@ the hidden markers in their gaps (weight 10⁻² of a seen marker's) and of the
 body's principal axes (10⁻⁴), so that what no marker shows (a gap leaving
 fewer than three markers, the direction across a flat cluster, the time past
 the last sight of a marker) follows the rigid start instead of drifting.
-The prior counts in neither the residuals nor the GCV.
+The prior counts in neither the residuals nor the GCV. (4) *Final solve*, at
+the chosen λ: the prior is taken instead from the rigid motion nearest the
+fit of (3) (per-frame rigid fits of its markers, the seen ones carrying the
+pose), with the body's axes held to it at 10⁻¹ of a marker's weight, so that
+the distortion the markers barely see is pulled towards none.
 
 **The weights μ and λ.** ``"gcv"`` minimises generalised cross-validation,
 V = N · RSS / (N − tr S)², N the number of observed coordinates, over log of
