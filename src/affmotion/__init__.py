@@ -12,6 +12,7 @@ from .comparison import Comparison, compare
 from .editing import EditSession
 from .energy import Energy
 from .errors import AffmotionError, ComputationError, FileFormatError, InputError
+from .fitting import FitResult, fit, fit_markers, markers_body
 from .interpolation import interpolate
 from .keyframes import Keyframes
 from .motion import AffineSplineMotion, Motion
@@ -35,6 +36,7 @@ __all__ = [
     "EditSession",
     "Energy",
     "FileFormatError",
+    "FitResult",
     "InputError",
     "Iteration",
     "Keyframes",
@@ -52,7 +54,10 @@ __all__ = [
     "__version__",
     "baselines",
     "compare",
+    "fit",
+    "fit_markers",
     "interpolate",
+    "markers_body",
     "measures",
     "minimize_distortion",
     "optimize",
