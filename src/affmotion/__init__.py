@@ -6,7 +6,7 @@ motion, refine it by knot insertion and degree elevation, and minimise
 rigidity and energy objectives while every keyframe stays interpolated.
 """
 
-from . import baselines, measures
+from . import baselines, batch, measures
 from ._version import __version__
 from .comparison import Comparison, compare
 from .energy import Energy
@@ -47,6 +47,7 @@ __all__ = [
     "SweepSurface",
     "__version__",
     "baselines",
+    "batch",
     "compare",
     "interpolate",
     "measures",

@@ -599,6 +599,52 @@ def _command_sample(args: argparse.Namespace) -> int:
     return 0
 
 
+def _command_batch(args: argparse.Namespace) -> int:
+    from . import batch
+
+    if _is_stdio(args.output):
+        raise InputError("affmotion batch writes a folder of outputs: give -o a folder name, not -")
+    if args.retries < 0:
+        raise InputError(f"--retries: expected a number >= 0, got {args.retries}")
+    task = batch.TASKS[args.task]
+    task.check_available()
+    progress = (
+        None
+        if args.quiet
+        else batch.Progress(sys.stderr if _on_terminal(sys.stderr) else sys.stdout, bar=_on_terminal(sys.stderr))
+    )
+    client = batch.connect(args.scheduler) if args.scheduler else None
+    try:
+        report = batch.run(
+            args.inputs,
+            args.task,
+            args.output,
+            client,
+            workers=args.workers,
+            retries=args.retries,
+            force=args.force,
+            progress=progress,
+            **task.options_from_args(args),
+        )
+    finally:
+        if progress is not None:
+            progress.close()
+        if client is not None:
+            client.close()
+    counts = report.counts()
+    if progress is not None and progress.use_bar:  # the bar is gone: say which failed
+        for entry in report.entries:
+            if entry.status != "ok":
+                print(f"{entry.input}: {entry.error}", file=sys.stderr)
+    if not args.quiet:
+        print(
+            f"{len(report.entries)} inputs: {counts['ok']} ok, {counts['unconverged']} unconverged, "
+            f"{counts['failed']} failed ({counts['skipped']} kept from an earlier run) in {report.seconds:.1f} s; "
+            f"report in {Path(args.output) / batch.REPORT_MARKDOWN}"
+        )
+    return report.exit_code
+
+
 def _command_examples(args: argparse.Namespace) -> int:
     for name in examples.names():
         print(f"{name}  {examples.get(name).title}")
@@ -821,6 +867,43 @@ def _add_convert_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(run=_command_convert)
 
 
+def _add_batch_parser(sub: argparse._SubParsersAction) -> None:
+    """The ``batch`` subcommand."""
+    from .batch import INSTALL_HINT, REPORT_JSON, REPORT_MARKDOWN, TASKS, add_task_options
+
+    p = sub.add_parser(
+        "batch",
+        help="run a task (optimize, fit) over many files, here or on a Dask cluster",
+        description="Run one task on every input on a Dask cluster (a local one of -j worker processes, one thread "
+        "each, unless --scheduler names a running one) and write one output per input into OUTDIR, with "
+        f"{REPORT_JSON} and {REPORT_MARKDOWN}. Inputs whose output is complete and was made from the same bytes "
+        "with the same options are skipped (--force recomputes). A bad input does not stop the batch; the exit code "
+        f"is 0 when every input is ok, 1 when any failed or did not converge, 2 for bad usage. Needs {INSTALL_HINT}.",
+    )
+    p.add_argument("inputs", nargs="+", metavar="INPUT", help="files or globs ('lib/**/*.json': expanded here too)")
+    p.add_argument("-o", "--output", required=True, metavar="OUTDIR", help="folder for the outputs and the report")
+    p.add_argument(
+        "--task", choices=tuple(TASKS), default="optimize", help="what to do with each file (default optimize)"
+    )
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("-j", "--workers", type=int, metavar="N", help="local worker processes (default: the cores)")
+    where.add_argument(
+        "--scheduler", metavar="ADDRESS", help="a running Dask scheduler (tcp://host:8786) instead of a local cluster"
+    )
+    p.add_argument(
+        "--retries",
+        type=int,
+        default=2,
+        metavar="K",
+        help="Dask's retries of a task; on a local cluster also the reruns of a task whose worker died (default 2)",
+    )
+    p.add_argument("--force", action="store_true", help="recompute inputs whose output is already complete")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress and no summary")
+    _add_reading_options(p)
+    add_task_options(p)
+    p.set_defaults(run=_command_batch)
+
+
 def _add_examples_parser(sub: argparse._SubParsersAction) -> None:
     """The ``examples`` subcommand."""
     p = sub.add_parser("examples", help="list the built-in examples")
@@ -877,6 +960,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_convert_parser(sub)
     _add_examples_parser(sub)
     _add_demo_parser(sub)
+    _add_batch_parser(sub)
     for subcommand in sub.choices.values():  # --debug before the subcommand or after it
         _add_debug_option(subcommand)
     return parser
@@ -929,21 +1013,34 @@ def _main(argv: list[str] | None) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 141
-    except (InputError, OSError, ImportError) as error:
+    except Exception as error:  # one line (a failure nobody foresaw too), the exit code by the error's type
         if args.debug:
             raise
-        print(f"affmotion: error: {error}", file=sys.stderr)
-        return 2
-    except ComputationError as error:
-        if args.debug:
-            raise
-        print(f"affmotion: computation failed: {error}", file=sys.stderr)
-        return 1
-    except Exception as error:  # a failure nobody foresaw: still one line, still exit 1
-        if args.debug:
-            raise
-        print(f"affmotion: computation failed: {type(error).__name__}: {error}", file=sys.stderr)
-        return 1
+        code, line = _error_line(error)
+        print(line, file=sys.stderr)
+        return code
+
+
+def _error_line(error: BaseException) -> tuple[int, str]:
+    """The exit code and the one line the command prints for an error (``affmotion batch`` reports the same line).
+
+    2 and ``affmotion: error: …`` for unusable input (InputError, OSError,
+    ImportError); 1 and ``affmotion: computation failed: …`` for anything else,
+    naming the type of an error nobody foresaw.
+
+    Examples
+    --------
+    >>> from affmotion import ComputationError, InputError
+    >>> _error_line(InputError("keys.json: empty"))
+    (2, 'affmotion: error: keys.json: empty')
+    >>> _error_line(ZeroDivisionError("division by zero"))
+    (1, 'affmotion: computation failed: ZeroDivisionError: division by zero')
+    """
+    if isinstance(error, (InputError, OSError, ImportError)):
+        return 2, f"affmotion: error: {error}"
+    if isinstance(error, ComputationError):
+        return 1, f"affmotion: computation failed: {error}"
+    return 1, f"affmotion: computation failed: {type(error).__name__}: {error}"
 
 
 if __name__ == "__main__":  # pragma: no cover
