@@ -274,8 +274,17 @@ class Task:
         return [a.dest for a in parser._actions]
 
     def options_from_args(self, args: argparse.Namespace) -> dict[str, Any]:
-        """The task's options from parsed command-line arguments."""
-        return {name: getattr(args, name) for name in self.option_names() if hasattr(args, name)}
+        """The task's options from parsed command-line arguments, as outputs record them.
+
+        A repeated list option is recorded as one list (``--energy 0.1
+        --energy 1`` as ``--energy 0.1,1``: the same weights raised in turn),
+        so that both spellings skip each other's outputs.
+        """
+        options = {name: getattr(args, name) for name in self.option_names() if hasattr(args, name)}
+        for name, value in options.items():
+            if isinstance(value, list) and all(isinstance(group, list) for group in value):
+                options[name] = [[item for group in value for item in group]]
+        return options
 
     def options_from_kwargs(self, options: Mapping[str, Any]) -> dict[str, Any]:
         """The task's options from keyword arguments named like the options' ``dest`` (``max_iter=20``).
@@ -297,11 +306,10 @@ class Task:
                 continue
             if isinstance(action, argparse._StoreTrueAction):
                 argv += [flag] if value else []
-            elif isinstance(action, argparse._AppendAction):
+            elif isinstance(action, argparse._AppendAction):  # energy=[0.1, 1] or [[0.1], [1]]: --energy 0.1,1
                 groups = value if isinstance(value, (list, tuple)) else [value]
-                for group in groups:
-                    words = group if isinstance(group, (list, tuple)) else [group]
-                    argv += [flag, ",".join(str(w) for w in words)]
+                words = [w for g in groups for w in (g if isinstance(g, (list, tuple)) else [g])]
+                argv += [flag, ",".join(str(w) for w in words)]
             else:
                 argv += [flag, str(value)]
         return self.options_from_args(parser.parse_args(argv))
@@ -618,7 +626,7 @@ def local_client(workers: int | None = None, *, retries: int = 2) -> Iterator[An
             n_workers=n,
             threads_per_worker=1,
             processes=True,
-            dashboard_address=None,
+            dashboard_address=":0",  # a free port (no warning when 8787 is taken); no dashboard without bokeh
             env=dict(WORKER_ENVIRONMENT),
             silence_logs=logging.ERROR,
         )
@@ -812,8 +820,8 @@ class Progress:
     line per finished input (``[3/200] ok keys.json 0.12 s``), which logs keep.
     """
 
-    def __init__(self, stream: IO[str], bar: bool) -> None:
-        self.stream, self.use_bar, self.bar = stream, bar, None
+    def __init__(self, stream: IO[str], bar: bool, *, mininterval: float = 0.1) -> None:
+        self.stream, self.use_bar, self.bar, self.mininterval = stream, bar, None, mininterval
 
     def __call__(self, entry: BatchEntry, counts: dict[str, int]) -> None:
         finished = counts["done"] + counts["failed"]
@@ -821,7 +829,15 @@ class Progress:
             if self.bar is None:
                 from tqdm import tqdm
 
-                self.bar = tqdm(total=counts["total"], file=self.stream, unit="file", desc="batch", leave=False)
+                self.bar = tqdm(
+                    total=counts["total"],
+                    file=self.stream,
+                    unit="file",
+                    desc="batch",
+                    leave=False,
+                    mininterval=self.mininterval,
+                    ncols=120,
+                )
             self.bar.set_postfix_str(
                 f"done {counts['done']}, failed {counts['failed']}, running {counts['running']}", refresh=False
             )

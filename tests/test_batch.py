@@ -1,0 +1,367 @@
+"""Batch runs (affmotion.batch, ``affmotion batch``) on a LocalCluster of 2 workers and on dask subprocesses.
+
+One cluster serves the module (``cluster``); the command line reaches it with
+``--scheduler``, and one test starts its own local cluster with ``-j``.
+"""
+
+import io
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import affmotion
+from affmotion import Keyframes, Rigidity, batch, examples, minimize_distortion
+from affmotion.cli import main
+from affmotion.io import Scene, load_motion_with_info, load_scene, save_keyframes
+
+distributed = pytest.importorskip("distributed")
+
+PACKAGE_ROOT = str(Path(affmotion.__file__).resolve().parents[1])
+GOOD = ("fig3", "fig4", "fig5", "fig6", "fig7")
+
+
+def _slow_scene():
+    """Keyframes whose file makes Newton converge slowly: the weights couple the test vectors only across.
+
+    With ``weights = [[0, 1], [1, 0]]`` the rigidity has only the cross term
+    (q1ᵀA″ᵀA″q2)², whose Hessian is singular along many directions, so Newton
+    converges linearly: this file needs about 200 steps (measured), 50 are allowed.
+    """
+    rng = np.random.default_rng(4)
+    keys = Keyframes(linear=rng.normal(size=(8, 2, 2)), translation=rng.normal(size=(8, 2)))
+    return Scene(keys, test_vectors=np.eye(2), weights=np.array([[0.0, 1.0], [1.0, 0.0]]))
+
+
+def _library(folder):
+    """Good keyframe files (the built-in examples), a corrupt one, a NaN one and a non-convergent one."""
+    folder.mkdir(parents=True, exist_ok=True)
+    for name in GOOD:
+        save_keyframes(Scene(examples.get(name).keyframes), folder / f"{name}.json")
+    (folder / "corrupt.json").write_text('{"format": "affmotion-keyframes", "version": 1, "keyfr')
+    matrices = np.tile(np.eye(3), (4, 1, 1))
+    matrices[2, 0, 1] = np.nan
+    np.save(folder / "nan.npy", matrices)
+    save_keyframes(_slow_scene(), folder / "slow.json")
+    return folder
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    """A LocalCluster of 2 worker processes (one thread each) and its client, for the whole module."""
+    with batch.local_client(2) as client:
+        yield client
+
+
+@pytest.fixture(scope="module")
+def library(tmp_path_factory):
+    return _library(tmp_path_factory.mktemp("library"))
+
+
+@pytest.fixture(scope="module")
+def first_run(cluster, library, tmp_path_factory):
+    """``affmotion batch 'library/*' -o out --scheduler …`` once: (exit code, out folder, report)."""
+    out = tmp_path_factory.mktemp("out")
+    code = main(["batch", str(library / "*"), "-o", str(out), "--scheduler", cluster.scheduler.address, "-q"])
+    return code, out, json.loads((out / batch.REPORT_JSON).read_text())
+
+
+def _by_name(report):
+    return {Path(e["input"]).name: e for e in report["entries"]}
+
+
+def _single_file_error(path, tmp_path, capsys):
+    """The line ``affmotion optimize`` prints for a bad input."""
+    capsys.readouterr()
+    assert main(["optimize", str(path), "-o", str(tmp_path / "single.json")]) == 2
+    return capsys.readouterr().err.strip()
+
+
+# --- a library with bad files -----------------------------------------------------------
+
+
+def test_good_outputs_present_loadable_and_those_of_optimize(first_run, library):
+    code, out, report = first_run
+    assert code == 1  # some inputs failed
+    entries = _by_name(report)
+    for name in GOOD:
+        entry = entries[f"{name}.json"]
+        assert entry["status"] == "ok" and entry["converged"] is True and entry["error"] is None
+        motion, info = load_motion_with_info(out / f"{name}.motion.json")
+        # independently: the same pipeline called directly gives the same motion
+        keys = load_scene(library / f"{name}.json").keyframes
+        result = minimize_distortion(keys, Rigidity(order=2))
+        np.testing.assert_allclose(motion.coefficients, result.motion.coefficients, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(motion(result.times), keys.matrices, atol=1e-10)
+        assert entry["value"] == pytest.approx(result.value, rel=1e-12) == info["value"]
+        record = info["batch"]
+        assert record["task"] == "optimize"
+        assert record["input_sha256"] == batch.file_sha256(library / f"{name}.json") == entry["input_sha256"]
+        assert record["options"] == report["options"]
+        assert entry["worker"] and entry["peak_mib"] > 10 and entry["seconds"] > 0
+    assert len({entries[f"{name}.json"]["worker"] for name in GOOD}) <= 2
+
+
+def test_bad_inputs_are_reported_with_the_single_file_commands_error(first_run, library, tmp_path, capsys):
+    _, out, report = first_run
+    entries = _by_name(report)
+    for name in ("corrupt.json", "nan.npy"):
+        entry = entries[name]
+        assert entry["status"] == "failed" and entry["output"] is None
+        assert entry["error"] == _single_file_error(library / name, tmp_path, capsys)
+    assert "not valid JSON" in entries["corrupt.json"]["error"]
+    assert "expected finite numbers, got nan" in entries["nan.npy"]["error"]
+    assert not (out / "corrupt.motion.json").exists() and not (out / "nan.motion.json").exists()
+    assert report["counts"] == {"ok": len(GOOD), "unconverged": 1, "failed": 2, "skipped": 0}
+
+
+def test_non_convergence_is_its_own_status_with_the_warning_and_a_written_motion(first_run):
+    _, out, report = first_run
+    entry = _by_name(report)["slow.json"]
+    assert entry["status"] == "unconverged" and entry["converged"] is False
+    assert entry["error"].startswith("affmotion: warning: stage 2 (insert 7 knots) did not converge: reached max_iter")
+    _, info = load_motion_with_info(out / "slow.motion.json")
+    assert info["converged"] is False and info["stages"][1]["iterations"] == 50
+
+
+def test_markdown_report_has_a_row_per_input(first_run):
+    _, out, report = first_run
+    text = (out / batch.REPORT_MARKDOWN).read_text()
+    assert "| input | status | value | ratio | converged | seconds | error |" in text
+    rows = [line for line in text.splitlines() if line.startswith("| ") and "input | status" not in line]
+    assert len(rows) == len(report["entries"]) == len(GOOD) + 3
+    assert any("| failed |" in row and "not valid JSON" in row for row in rows)
+
+
+def test_rerun_skips_everything_fast_and_force_recomputes(first_run, library):
+    _, out, before = first_run
+    stamps = {p.name: p.stat().st_mtime_ns for p in out.glob("*.motion.json")}
+    start = time.perf_counter()
+    # no client given: a cluster would be started only if some input needed work
+    report = batch.run([library / "*"], out_dir=out)
+    assert time.perf_counter() - start < 2.0
+    assert all(e.skipped for e in report.entries)
+    assert report.exit_code == 1  # the same failures, kept
+    assert {p.name: p.stat().st_mtime_ns for p in out.glob("*.motion.json")} == stamps
+    old = _by_name(before)
+    for entry in report.entries:
+        assert (entry.status, entry.value, entry.error) == tuple(
+            old[Path(entry.input).name][k] for k in ("status", "value", "error")
+        )
+
+
+def test_force_recomputes_everything(cluster, library, tmp_path):
+    out = tmp_path / "out"
+    batch.run([library / "fig3.json", library / "corrupt.json"], out_dir=out, client=cluster)
+    stamp = (out / "fig3.motion.json").stat().st_mtime_ns
+    report = batch.run([library / "fig3.json", library / "corrupt.json"], out_dir=out, client=cluster, force=True)
+    assert not any(e.skipped for e in report.entries)
+    assert (out / "fig3.motion.json").stat().st_mtime_ns != stamp
+    assert [e.status for e in report.entries] == ["ok", "failed"]
+
+
+def test_changed_input_or_options_are_recomputed(cluster, tmp_path):
+    lib = tmp_path / "lib"
+    lib.mkdir()
+    for name in ("fig3", "fig4"):
+        save_keyframes(Scene(examples.get(name).keyframes), lib / f"{name}.json")
+    out = tmp_path / "out"
+    batch.run([lib / "*.json"], out_dir=out, client=cluster)
+    save_keyframes(Scene(examples.get("fig5").keyframes), lib / "fig4.json")  # new content, same name
+    report = batch.run([lib / "*.json"], out_dir=out, client=cluster)
+    assert [e.skipped for e in report.entries] == [False, True][::-1]  # fig3 kept, fig4 redone
+    assert load_motion_with_info(out / "fig4.motion.json")[1]["batch"]["input_sha256"] == batch.file_sha256(
+        lib / "fig4.json"
+    )
+    report = batch.run([lib / "*.json"], out_dir=out, client=cluster, knots_per_interval=2)
+    assert not any(e.skipped for e in report.entries)
+    assert load_motion_with_info(out / "fig3.motion.json")[1]["options"]["knots_per_interval"] == 2
+
+
+def test_api_and_command_line_record_the_same_options(cluster, library, tmp_path):
+    out = tmp_path / "out"
+    assert (
+        main(["batch", str(library / "fig3.json"), "-o", str(out), "--scheduler", cluster.scheduler.address, "-q"])
+        + main(
+            ["batch", str(library / "fig4.json"), "-o", str(out), "--energy", "0.1,1", "--rigidity", "r", "-q"]
+            + ["--scheduler", cluster.scheduler.address]
+        )
+        == 0
+    )
+    report = batch.run([library / "fig3.json"], out_dir=out)  # API, default options: the CLI's output is kept
+    assert report.entries[0].skipped
+    options = load_motion_with_info(out / "fig4.motion.json")[1]["batch"]["options"]
+    assert options["energy"] == [[0.1, 1.0]] and options["rigidity"] == "r"
+    report = batch.run([library / "fig4.json"], out_dir=out, energy=[0.1, 1], rigidity="r")
+    assert report.entries[0].skipped
+
+
+def test_folders_below_the_common_folder_are_kept(cluster, tmp_path):
+    for trial in ("a", "b"):
+        (tmp_path / "lib" / trial).mkdir(parents=True)
+        save_keyframes(Scene(examples.get("fig3").keyframes), tmp_path / "lib" / trial / "keys.json")
+    report = batch.run([tmp_path / "lib" / "**" / "*.json"], out_dir=tmp_path / "out", client=cluster)
+    assert [Path(e.output).relative_to(tmp_path / "out").as_posix() for e in report.entries] == [
+        "a/keys.motion.json",
+        "b/keys.motion.json",
+    ]
+
+
+# --- a lost worker ----------------------------------------------------------------------
+
+
+def test_killing_a_worker_mid_batch_still_yields_every_output(cluster, tmp_path):
+    lib = tmp_path / "lib"
+    lib.mkdir()
+    rng = np.random.default_rng(1)
+    for i in range(16):  # about 0.1 s each
+        keys = Keyframes(linear=rng.normal(size=(12, 2, 2)), translation=rng.normal(size=(12, 2)))
+        save_keyframes(keys, lib / f"k{i:02d}.json")
+    pids = cluster.run(os.getpid)
+    killed = []
+
+    def kill_one(entry, counts):
+        if not killed:
+            victim = sorted(pids.values())[0]
+            os.kill(victim, signal.SIGKILL)
+            killed.append(victim)
+
+    report = batch.run(
+        [lib / "*.json"], out_dir=tmp_path / "out", client=cluster, progress=kill_one, knots_per_interval=3
+    )
+    assert killed and report.exit_code == 0
+    assert all(e.status == "ok" for e in report.entries)
+    for entry in report.entries:
+        load_motion_with_info(entry.output)
+    cluster.wait_for_workers(2, timeout=30)
+    assert killed[0] not in cluster.run(os.getpid).values()  # the nanny started a new worker process
+    assert not [p for p in (tmp_path / "out").iterdir() if ".tmp" in p.name]
+
+
+# --- dask scheduler and dask worker as processes ----------------------------------------
+
+
+def _free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_existing_cluster_of_dask_processes(library, tmp_path):
+    dask = shutil.which("dask", path=str(Path(sys.executable).parent)) or shutil.which("dask")
+    if dask is None:
+        pytest.skip("no dask command")
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    env = {**os.environ, "PYTHONPATH": PACKAGE_ROOT + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    quiet = dict(stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+    scheduler = subprocess.Popen(
+        [dask, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"], **quiet
+    )
+    worker = subprocess.Popen(
+        [dask, "worker", address, "--nthreads", "1", "--nworkers", "1", "--no-dashboard", "--host", "127.0.0.1"],
+        **quiet,
+    )
+    try:
+        with distributed.Client(address, timeout=30) as client:
+            client.wait_for_workers(1, timeout=30)
+        out = tmp_path / "out"
+        code = main(["batch", str(library / "fig*.json"), "-o", str(out), "--scheduler", address, "-q"])
+        assert code == 0
+        assert sorted(p.name for p in out.glob("*.motion.json")) == [f"{n}.motion.json" for n in GOOD]
+    finally:
+        for process in (worker, scheduler):
+            process.terminate()
+        for process in (worker, scheduler):
+            try:
+                process.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                process.kill()
+
+
+# --- the command line's own local cluster, progress, usage --------------------------------
+
+
+def test_local_cluster_of_the_command_line_and_line_progress(library, tmp_path, capsys):
+    out = tmp_path / "out"
+    code = main(["batch", str(library / "fig3.json"), str(library / "corrupt.json"), "-o", str(out), "-j", "1"])
+    assert code == 1
+    printed = capsys.readouterr().out.splitlines()
+    assert sorted(line.split()[0:2] for line in printed[:2]) == [["[1/2]", "failed"], ["[2/2]", "ok"]] or sorted(
+        line.split()[0:2] for line in printed[:2]
+    ) == [["[1/2]", "ok"], ["[2/2]", "failed"]]
+    assert printed[-1].startswith("2 inputs: 1 ok, 0 unconverged, 1 failed (0 kept from an earlier run)")
+    assert (out / "fig3.motion.json").is_file()
+
+
+def test_all_good_exits_zero(cluster, library, tmp_path):
+    code = main(
+        ["batch", str(library / "fig[35].json"), "-o", str(tmp_path), "--scheduler", cluster.scheduler.address, "-q"]
+    )
+    assert code == 0
+
+
+def test_bar_progress_on_a_terminal_shows_done_failed_running():
+    stream = io.StringIO()
+    progress = batch.Progress(stream, bar=True, mininterval=0)
+    progress(batch.BatchEntry("a.json", "ok", seconds=0.1), {"done": 1, "failed": 0, "running": 2, "total": 4})
+    progress(batch.BatchEntry("b.json", "failed"), {"done": 1, "failed": 1, "running": 2, "total": 4})
+    progress.close()
+    assert "2/4" in stream.getvalue() and "done 1, failed 1, running 2" in stream.getvalue()
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["nothing-here-*.json"], "no file matches"),
+        (["LIB", "-o", "-"], "give -o a folder name"),
+        (["LIB", "--task", "fit"], "the fit task needs motion fitting (affmotion.fit_markers"),
+        (["LIB", "--retries", "-1"], "--retries"),
+        (["LIBDIR"], "is a folder"),
+    ],
+)
+def test_usage_errors_exit_2_with_one_line(library, tmp_path, capsys, argv, message):
+    argv = [str(library / "fig3.json") if a == "LIB" else str(library) if a == "LIBDIR" else a for a in argv]
+    if "-o" not in argv:
+        argv += ["-o", str(tmp_path / "out")]
+    assert main(["batch", *argv]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err and err.count("\n") == 1
+
+
+def test_two_inputs_with_one_output_are_refused(tmp_path):
+    save_keyframes(Scene(examples.get("fig3").keyframes), tmp_path / "keys.json")
+    save_keyframes(examples.get("fig3").keyframes, tmp_path / "keys.npz")
+    with pytest.raises(affmotion.InputError, match=r"keys.json and .*keys.npz would both write"):
+        batch.run([tmp_path / "keys.*"], out_dir=tmp_path / "out")
+
+
+def test_unknown_or_bad_option_is_an_input_error_naming_it(library, tmp_path):
+    with pytest.raises(
+        affmotion.InputError, match=r"unknown option 'knots_per_intervall'.*did you mean 'knots_per_interval'"
+    ):
+        batch.run([library / "fig3.json"], out_dir=tmp_path, knots_per_intervall=2)
+    with pytest.raises(affmotion.InputError, match=r"--refine: invalid choice: 'sideways'"):
+        batch.run([library / "fig3.json"], out_dir=tmp_path, refine="sideways")
+
+
+def test_without_dask_the_command_names_the_pip_install(library, tmp_path, monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed now raises ImportError
+    assert main(["batch", str(library / "fig3.json"), "-o", str(tmp_path / "out")]) == 2
+    assert "pip install 'affmotion[batch]'" in capsys.readouterr().err
+
+
+def test_report_is_strict_json_with_every_field(first_run):
+    _, out, report = first_run
+    json.loads((out / batch.REPORT_JSON).read_text(), parse_constant=lambda c: pytest.fail(f"{c} in the report"))
+    assert report["format"] == "affmotion-batch-report" and report["task"] == "optimize"
+    fields = {"input", "status", "output", "skipped", "seconds", "value", "ratio", "converged", "error"}
+    assert all(fields <= set(e) for e in report["entries"])
