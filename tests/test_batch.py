@@ -365,3 +365,47 @@ def test_report_is_strict_json_with_every_field(first_run):
     assert report["format"] == "affmotion-batch-report" and report["task"] == "optimize"
     fields = {"input", "status", "output", "skipped", "seconds", "value", "ratio", "converged", "error"}
     assert all(fields <= set(e) for e in report["entries"])
+
+
+def test_a_rerun_chunk_keeps_the_files_it_wrote_since_the_batch_began(library, tmp_path):
+    """What a chunk does when Dask reruns it after its worker died: only the files not yet written."""
+    options = batch.TASKS["optimize"].options_from_kwargs({})
+    jobs = [
+        (str(library / f"{n}.json"), str(tmp_path / f"{n}.motion.json"), batch.file_sha256(library / f"{n}.json"))
+        for n in ("fig3", "fig4")
+    ]
+    begun = time.time() - 1
+    first = batch.process_files("optimize", jobs[:1], options, begun)
+    stamp = (tmp_path / "fig3.motion.json").stat().st_mtime_ns
+    again = batch.process_files("optimize", jobs, options, begun)
+    assert (tmp_path / "fig3.motion.json").stat().st_mtime_ns == stamp  # kept
+    assert again[0]["value"] == first[0]["value"] and again[0]["status"] == "ok"
+    assert again[1]["status"] == "ok" and again[1]["worker"] is not None  # computed
+    batch.process_files("optimize", jobs[:1], options, time.time() + 60)  # written before "since": recomputed
+    assert (tmp_path / "fig3.motion.json").stat().st_mtime_ns != stamp
+
+
+def test_ctrl_c_writes_the_report_so_far_and_the_next_run_finishes(cluster, library, tmp_path):
+    out = tmp_path / "out"
+    files = [library / f"{n}.json" for n in GOOD]
+
+    def interrupt(entry, counts):
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        batch.run(files, out_dir=out, client=cluster, chunk=1, progress=interrupt)
+    report = json.loads((out / batch.REPORT_JSON).read_text())
+    assert report["interrupted"] is True
+    assert any(e["error"] == "affmotion: interrupted" for e in report["entries"])
+    assert sum(e["status"] == "ok" for e in report["entries"]) >= 1
+    again = batch.run(files, out_dir=out, client=cluster)
+    assert again.exit_code == 0 and any(e.skipped for e in again.entries) and not again.interrupted
+
+
+def test_chunks_give_every_file_its_own_entry(cluster, library, tmp_path):
+    files = [library / f"{n}.json" for n in GOOD] + [library / "corrupt.json"]
+    report = batch.run(files, out_dir=tmp_path, client=cluster, chunk=4)
+    assert [e.status for e in report.entries] == ["ok"] * len(GOOD) + ["failed"]
+    assert len({e.output for e in report.entries[:-1]}) == len(GOOD)
+    with pytest.raises(affmotion.InputError, match="chunk of at least 1"):
+        batch.run(files, out_dir=tmp_path, chunk=0)

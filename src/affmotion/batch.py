@@ -51,6 +51,7 @@ import glob
 import hashlib
 import json
 import logging
+import math
 import os
 import resource
 import socket
@@ -154,6 +155,10 @@ class BatchReport:
     entries : tuple of BatchEntry
     seconds : float
         Wall time of the whole run (cluster start-up included).
+    interrupted : bool
+        True when the run was interrupted (Ctrl-C): the inputs not finished
+        are ``"failed"`` with the error ``affmotion: interrupted`` and are
+        computed by the next run.
     """
 
     task: str
@@ -679,6 +684,7 @@ def run(
     workers: int | None = None,
     retries: int = 2,
     force: bool = False,
+    chunk: int | None = None,
     progress: Callable[[BatchEntry, dict[str, int]], None] | None = None,
     **options: Any,
 ) -> BatchReport:
@@ -702,6 +708,10 @@ def run(
         task whose worker died is rerun elsewhere.
     force : bool, default False
         Recompute inputs whose output is already complete and matching.
+    chunk : int, optional
+        Files per Dask task; default :func:`chunk_size` (about 8 tasks per
+        worker thread, at most 16 files each), which spreads Dask's cost of a
+        task (milliseconds) over files that take milliseconds themselves.
     progress : callable, optional
         Called as ``progress(entry, counts)`` after each input finishes, with
         ``counts`` of ``done``, ``failed``, ``running`` and ``total``.
@@ -722,8 +732,10 @@ def run(
     ImportError
         Without dask.distributed (only when there is work to do and no ``client``).
     """
-    start = time.perf_counter()
+    start, start_wall = time.perf_counter(), time.time()
     spec = _task(task)
+    if chunk is not None and chunk < 1:
+        raise InputError(f"batch: expected a chunk of at least 1 file, got {chunk}")
     spec.check_available()
     opts = spec.options_from_kwargs(options)
     inputs = expand_inputs(paths)
@@ -755,7 +767,7 @@ def run(
     try:
         if todo:
             with _client_for(client, workers, retries) as c:
-                _compute(c, spec, opts, todo, inputs, outputs, hashes, entries, retries, progress)
+                _compute(c, spec, opts, todo, inputs, outputs, hashes, entries, retries, progress, chunk, start_wall)
     except KeyboardInterrupt:
         interrupted = True
         raise
@@ -778,6 +790,44 @@ def _client_for(client: Any, workers: int | None, retries: int) -> Iterator[Any]
         yield made
 
 
+def chunk_size(files: int, threads: int) -> int:
+    """Files per Dask task: enough to amortise a task's cost (milliseconds), few enough to balance the workers.
+
+    About 8 tasks per worker thread, 1 to 16 files each.
+
+    Examples
+    --------
+    >>> chunk_size(200, 1), chunk_size(200, 2), chunk_size(20, 2), chunk_size(100_000, 64)
+    (16, 12, 1, 16)
+    """
+    return int(min(max(files // (8 * max(threads, 1)), 1), 16))
+
+
+def process_files(
+    task: str, jobs: Sequence[tuple[str, str, str]], options: dict[str, Any], since: float = math.inf
+) -> list[dict[str, Any]]:
+    """:func:`process_one` for each ``(input, output, sha256)`` of a chunk: one Dask task.
+
+    An output already written since ``since`` (a time stamp, the batch's
+    start) from the same bytes and options is kept, not recomputed: a chunk
+    rerun after its worker died redoes only the files it had not finished.
+    """
+    spec = _task(task)
+    results = []
+    for path, output, sha in jobs:
+        target = Path(output)
+        info = None
+        with contextlib.suppress(OSError):
+            if target.stat().st_mtime >= since:
+                info = _kept(target, spec, sha, options)
+        if info is not None:
+            entry = asdict(_kept_entry(Path(path), target, info, sha, {}))
+            results.append({k: v for k, v in entry.items() if k not in ("input", "skipped", "input_sha256")})
+        else:
+            results.append(process_one(task, path, output, options))
+    return results
+
+
 def _compute(
     client: Any,
     spec: Task,
@@ -789,34 +839,43 @@ def _compute(
     entries: list[BatchEntry | None],
     retries: int,
     progress: Callable[[BatchEntry, dict[str, int]], None] | None,
+    chunk: int | None,
+    since: float,
 ) -> None:
-    """Submit every input of ``todo`` and fill ``entries`` as the results come."""
+    """Submit every input of ``todo`` in chunks and fill ``entries`` as the results come."""
     distributed = _distributed()
+    threads = max(sum(client.nthreads().values()), 1)
+    size = chunk or chunk_size(len(todo), threads)
+    chunks = [todo[k : k + size] for k in range(0, len(todo), size)]
     futures = client.map(
-        process_one,
-        [spec.name] * len(todo),
-        [str(inputs[i]) for i in todo],
-        [str(outputs[i]) for i in todo],
-        [opts] * len(todo),
+        process_files,
+        [spec.name] * len(chunks),
+        [[(str(inputs[i]), str(outputs[i]), hashes[i]) for i in part] for part in chunks],
+        [opts] * len(chunks),
+        [since] * len(chunks),
         retries=retries,
         pure=False,
     )
-    index = {future.key: i for future, i in zip(futures, todo)}
-    threads = max(sum(client.nthreads().values()), 1)
+    index = {future.key: part for future, part in zip(futures, chunks)}
     counts = {"done": 0, "failed": 0, "running": min(len(todo), threads), "total": len(todo)}
     try:
         for future in distributed.as_completed(futures):
-            i = index[future.key]
+            part = index[future.key]
             try:
-                result = future.result()
-                entry = BatchEntry(input=str(inputs[i]), skipped=False, input_sha256=hashes[i], **result)
+                results = future.result()
+                done = [
+                    BatchEntry(input=str(inputs[i]), skipped=False, input_sha256=hashes[i], **result)
+                    for i, result in zip(part, results)
+                ]
             except Exception as error:  # the worker died too often (KilledWorker), or the task could not run
-                entry = BatchEntry(str(inputs[i]), "failed", error=cli._error_line(error)[1], input_sha256=hashes[i])
-            entries[i] = entry
-            counts["done" if entry.status != "failed" else "failed"] += 1
-            counts["running"] = min(len(todo) - counts["done"] - counts["failed"], threads)
-            if progress is not None:
-                progress(entry, dict(counts))
+                line = cli._error_line(error)[1]
+                done = [BatchEntry(str(inputs[i]), "failed", error=line, input_sha256=hashes[i]) for i in part]
+            for i, entry in zip(part, done):
+                entries[i] = entry
+                counts["done" if entry.status != "failed" else "failed"] += 1
+                counts["running"] = min(len(todo) - counts["done"] - counts["failed"], threads)
+                if progress is not None:
+                    progress(entry, dict(counts))
             future.release()
     except BaseException:
         client.cancel(futures)

@@ -623,6 +623,7 @@ def _command_batch(args: argparse.Namespace) -> int:
             workers=args.workers,
             retries=args.retries,
             force=args.force,
+            chunk=args.chunk,
             progress=progress,
             **task.options_from_args(args),
         )
@@ -898,6 +899,12 @@ def _add_batch_parser(sub: argparse._SubParsersAction) -> None:
         help="Dask's retries of a task; on a local cluster also the reruns of a task whose worker died (default 2)",
     )
     p.add_argument("--force", action="store_true", help="recompute inputs whose output is already complete")
+    p.add_argument(
+        "--chunk",
+        type=int,
+        metavar="N",
+        help="files per Dask task (default: about 8 tasks per worker, 16 files at most)",
+    )
     p.add_argument("-q", "--quiet", action="store_true", help="no progress and no summary")
     _add_reading_options(p)
     add_task_options(p)
