@@ -409,3 +409,15 @@ def test_chunks_give_every_file_its_own_entry(cluster, library, tmp_path):
     assert len({e.output for e in report.entries[:-1]}) == len(GOOD)
     with pytest.raises(affmotion.InputError, match="chunk of at least 1"):
         batch.run(files, out_dir=tmp_path, chunk=0)
+
+
+def test_on_a_terminal_a_bar_then_the_failures(cluster, library, tmp_path, monkeypatch, capsys):
+    from affmotion import cli
+
+    monkeypatch.setattr(cli, "_on_terminal", lambda stream: True)
+    argv = [str(library / "fig3.json"), str(library / "corrupt.json"), "-o", str(tmp_path)]
+    assert main(["batch", *argv, "--scheduler", cluster.scheduler.address]) == 1
+    captured = capsys.readouterr()
+    assert "batch:" in captured.err and "file" in captured.err  # tqdm's bar
+    assert f"{library / 'corrupt.json'}: affmotion: error: " in captured.err
+    assert "[1/2]" not in captured.out and captured.out.startswith("2 inputs: 1 ok, 0 unconverged, 1 failed")

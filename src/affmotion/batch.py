@@ -731,6 +731,17 @@ def run(
         For an unknown task or option, a glob matching nothing, two inputs with one output.
     ImportError
         Without dask.distributed (only when there is work to do and no ``client``).
+
+    Examples
+    --------
+    An input that cannot be read fails alone, before any cluster starts:
+
+    >>> import tempfile
+    >>> report = run(["no-such-keys.json"], out_dir=tempfile.mkdtemp(), knots_per_interval=2)
+    >>> report.entries[0].status, report.exit_code, report.options["knots_per_interval"]
+    ('failed', 1, 2)
+    >>> print(report.entries[0].error)
+    affmotion: error: [Errno 2] No such file or directory: 'no-such-keys.json'
     """
     start, start_wall = time.perf_counter(), time.time()
     spec = _task(task)
