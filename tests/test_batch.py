@@ -421,3 +421,13 @@ def test_on_a_terminal_a_bar_then_the_failures(cluster, library, tmp_path, monke
     assert "batch:" in captured.err and "file" in captured.err  # tqdm's bar
     assert f"{library / 'corrupt.json'}: affmotion: error: " in captured.err
     assert "[1/2]" not in captured.out and captured.out.startswith("2 inputs: 1 ok, 0 unconverged, 1 failed")
+
+
+def test_outputs_inside_the_input_glob_are_not_taken_for_inputs(cluster, tmp_path):
+    lib = tmp_path / "lib"
+    lib.mkdir()
+    save_keyframes(Scene(examples.get("fig3").keyframes), lib / "fig3.json")
+    for _ in range(2):  # the second run's glob also matches lib/out/fig3.motion.json and the reports
+        report = batch.run([lib / "**" / "*"], out_dir=lib / "out", client=cluster)
+        assert [Path(e.input).name for e in report.entries] == ["fig3.json"] and report.exit_code == 0
+    assert report.entries[0].skipped

@@ -528,6 +528,14 @@ def expand_inputs(patterns: Iterable[str | os.PathLike]) -> list[Path]:
     return found
 
 
+def _made_by_batch(path: Path, out: Path) -> bool:
+    """Whether ``path`` is a batch's output or report in ``out`` (a glob over the inputs that spans ``out``)."""
+    names = (REPORT_JSON, REPORT_MARKDOWN)
+    if not (path.name in names or any(path.name.endswith(task.suffix) for task in TASKS.values())):
+        return False
+    return path.resolve().parent == out.resolve() or out.resolve() in path.resolve().parents
+
+
 def output_paths(inputs: Sequence[Path], out_dir: Path, task: Task) -> list[Path]:
     """Where each input's output goes: ``out_dir`` / (folders below the inputs' common folder) / stem + suffix.
 
@@ -749,8 +757,12 @@ def run(
         raise InputError(f"batch: expected a chunk of at least 1 file, got {chunk}")
     spec.check_available()
     opts = spec.options_from_kwargs(options)
-    inputs = expand_inputs(paths)
+    if workers is not None and workers < 1:
+        raise InputError(f"batch: expected at least 1 worker, got {workers}")
     out = Path(out_dir)
+    inputs = [p for p in expand_inputs(paths) if not _made_by_batch(p, out)]
+    if not inputs:
+        raise InputError(f"batch: every input is an output or report of a batch in {out}")
     out.mkdir(parents=True, exist_ok=True)
     outputs = output_paths(inputs, out, spec)
     entries: list[BatchEntry | None] = [None] * len(inputs)
