@@ -431,3 +431,23 @@ def test_outputs_inside_the_input_glob_are_not_taken_for_inputs(cluster, tmp_pat
         report = batch.run([lib / "**" / "*"], out_dir=lib / "out", client=cluster)
         assert [Path(e.input).name for e in report.entries] == ["fig3.json"] and report.exit_code == 0
     assert report.entries[0].skipped
+
+
+def test_local_cluster_pins_its_workers_and_leaves_this_process_environment_alone(monkeypatch):
+    monkeypatch.delenv("MALLOC_TRIM_THRESHOLD_", raising=False)
+    monkeypatch.setenv("OMP_NUM_THREADS", "7")
+    before = dict(os.environ)
+    with batch.local_client(1) as client:
+        (seen,) = client.run(lambda: {k: os.environ.get(k) for k in batch.WORKER_ENVIRONMENT}).values()
+        (threads,) = client.nthreads().values()
+        blas = client.submit(_blas_threads).result()
+    assert seen == batch.WORKER_ENVIRONMENT and threads == 1
+    assert blas and set(blas) == {1}  # every BLAS the worker loaded runs one thread
+    assert dict(os.environ) == before
+
+
+def _blas_threads():
+    import scipy.linalg  # noqa: F401 (loads SciPy's BLAS too)
+    from threadpoolctl import threadpool_info
+
+    return [pool["num_threads"] for pool in threadpool_info() if pool["user_api"] == "blas"]

@@ -648,22 +648,33 @@ def local_client(workers: int | None = None, *, retries: int = 2) -> Iterator[An
         "distributed.scheduler.worker-saturation": float("inf"),
         "distributed.nanny.pre-spawn-environ": environ,
     }
-    with dask.config.set(settings):
-        cluster = distributed.LocalCluster(
-            n_workers=n,
-            threads_per_worker=1,
-            processes=True,
-            dashboard_address=":0",  # a free port (no warning when 8787 is taken); no dashboard without bokeh
-            silence_logs=logging.ERROR,
-        )
-        try:
-            client = distributed.Client(cluster)
+    # Dask's nanny puts the workers' environment into this process's os.environ before it spawns one
+    # (at start and after a worker died); the caller gets its own back at the end.
+    saved = {name: os.environ.get(name) for name in environ}
+    try:
+        with dask.config.set(settings):
+            cluster = distributed.LocalCluster(
+                n_workers=n,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=":0",  # a free port (no warning when 8787 is taken); no dashboard without bokeh
+                silence_logs=logging.ERROR,
+                env=dict(WORKER_ENVIRONMENT),  # over the caller's own values too (pre-spawn-environ yields to them)
+            )
             try:
-                yield client
+                client = distributed.Client(cluster)
+                try:
+                    yield client
+                finally:
+                    client.close()
             finally:
-                client.close()
-        finally:
-            cluster.close()
+                cluster.close()
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
 
 
 def connect(address: str, timeout: float = 10.0) -> Any:
