@@ -648,9 +648,9 @@ def local_client(workers: int | None = None, *, retries: int = 2) -> Iterator[An
         "distributed.scheduler.worker-saturation": float("inf"),
         "distributed.nanny.pre-spawn-environ": environ,
     }
-    # Dask's nanny puts the workers' environment into this process's os.environ before it spawns one
-    # (at start and after a worker died); the caller gets its own back at the end.
-    saved = {name: os.environ.get(name) for name in environ}
+    # Dask's nanny puts the workers' environment (and PYTHONHASHSEED, its parent's pid) into this process's
+    # os.environ before it spawns one (at start and after a worker died); the caller gets its own back at the end.
+    saved = dict(os.environ)
     try:
         with dask.config.set(settings):
             cluster = distributed.LocalCluster(
@@ -670,11 +670,9 @@ def local_client(workers: int | None = None, *, retries: int = 2) -> Iterator[An
             finally:
                 cluster.close()
     finally:
-        for name, value in saved.items():
-            if value is None:
-                os.environ.pop(name, None)
-            else:
-                os.environ[name] = value
+        for name in set(os.environ) - set(saved):
+            del os.environ[name]
+        os.environ.update(saved)
 
 
 def connect(address: str, timeout: float = 10.0) -> Any:
