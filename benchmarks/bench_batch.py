@@ -201,6 +201,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     count, big_count, big_keys = (20, 4, 200) if args.quick else (200, 20, 2000)
     repeats = 1 if args.quick else REPEATS
+    load_before = os.getloadavg()[0]  # other jobs on the machine: 2 workers need 2 idle cores
     scratch = Path(tempfile.mkdtemp(prefix="affmotion-bench-batch-"))
     try:
         files = make_files(scratch / "paper", count, 6)
@@ -211,12 +212,18 @@ def main(argv: list[str] | None = None) -> int:
         print(table(f"2. Large: {big_count} files of {big_keys} keyframes", big), "\n", flush=True)
         goals = targets(rows, big, args.quick)
         print(table("Targets", goals))
+        print(f"\nload average (1 min) of the machine: {load_before:.2f} before, {os.getloadavg()[0]:.2f} after")
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
     results = {
         "date": date.today().isoformat(),
         "quick": args.quick,
-        "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform()},
+        "machine": {
+            "cpus": os.cpu_count(),
+            "python": platform.python_version(),
+            "platform": platform.platform(),
+            "load average (1 min) before, after": [load_before, os.getloadavg()[0]],
+        },
         "note": "the machine may be shared with other jobs: timings are noisy, the 2-worker speed-up above all",
         "throughput": rows,
         "large": big,

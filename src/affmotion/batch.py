@@ -33,6 +33,11 @@ cluster keeps its own setting), and an exception escaping a task (not one of
 the input's: those are caught and reported) is retried by Dask's own
 ``retries=`` of ``Client.submit``.
 
+Files go to Dask in chunks (:func:`chunk_size`: about 8 tasks per worker
+thread, at most 16 files each), so that Dask's cost of a task, a few
+milliseconds, is spread over files that take milliseconds themselves; a chunk
+rerun after its worker died redoes only the files it had not written.
+
 Tasks
 -----
 ``TASKS`` maps a name to a :class:`Task`. ``optimize`` takes exactly the
@@ -69,7 +74,21 @@ from .io import load_motion_with_info, load_scene, motion_to_json, write_atomic
 from .pipeline import minimize_distortion
 from .results import motion_info
 
-__all__ = ["TASKS", "BatchEntry", "BatchReport", "Task", "expand_inputs", "local_client", "run"]
+__all__ = [
+    "TASKS",
+    "BatchEntry",
+    "BatchReport",
+    "Progress",
+    "Task",
+    "chunk_size",
+    "connect",
+    "expand_inputs",
+    "file_sha256",
+    "local_client",
+    "process_files",
+    "process_one",
+    "run",
+]
 
 REPORT_FORMAT = "affmotion-batch-report"
 REPORT_VERSION = 1
