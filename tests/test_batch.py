@@ -451,3 +451,9 @@ def _blas_threads():
     from threadpoolctl import threadpool_info
 
     return [pool["num_threads"] for pool in threadpool_info() if pool["user_api"] == "blas"]
+
+
+def test_an_unreachable_scheduler_is_one_clear_error():
+    address = f"tcp://127.0.0.1:{_free_port()}"
+    with pytest.raises(OSError, match=rf"cannot reach the Dask scheduler at {address}"):
+        batch.connect(address, timeout=1)
