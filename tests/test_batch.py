@@ -457,3 +457,26 @@ def test_an_unreachable_scheduler_is_one_clear_error():
     address = f"tcp://127.0.0.1:{_free_port()}"
     with pytest.raises(OSError, match=rf"cannot reach the Dask scheduler at {address}"):
         batch.connect(address, timeout=1)
+
+
+def test_fit_task_adapts_fit_markers_where_it_exists(library, tmp_path, monkeypatch):
+    """The adapter only: a stand-in fit_markers (here the C2 interpolant of a keyframe file) is called and written."""
+    from types import SimpleNamespace
+
+    from affmotion import interpolate
+
+    calls = []
+
+    def fit_markers(path, **options):
+        calls.append((path, options))
+        keys = load_scene(path).keyframes.with_times("uniform")
+        return SimpleNamespace(motion=interpolate(keys), value=1.5, converged=True, times=keys.times, info={"x": 1})
+
+    monkeypatch.setattr(affmotion, "fit_markers", fit_markers, raising=False)
+    out = tmp_path / "fig3.fit.json"
+    entry = batch.process_one("fit", str(library / "fig3.json"), str(out), {})
+    assert entry["status"] == "ok" and entry["value"] == 1.5 and calls == [(str(library / "fig3.json"), {})]
+    motion, info = load_motion_with_info(out)
+    keys = load_scene(library / "fig3.json").keyframes
+    np.testing.assert_allclose(motion(np.arange(len(keys))), keys.matrices, atol=1e-12)
+    assert info["x"] == 1 and info["batch"]["task"] == "fit"
