@@ -6,8 +6,8 @@ runs to keep the script working). Prints the tables and writes them as JSON
 
 1. Throughput: 200 paper-size keyframe files (3D, 6 keyframes each, the
    ``smooth`` generator of bench.py with seeds 0..199), ``affmotion optimize``'s
-   default options. ``loop`` is a plain Python loop in this process over the
-   same files doing the same work per file (:func:`affmotion.batch.process_one`:
+   default options. ``loop`` is a plain Python loop over the same files in a
+   process of its own (a spawned child, as a worker is) doing the same work per file (:func:`affmotion.batch.process_one`:
    read, hash, optimise, write atomically); ``1 worker`` and ``2 workers`` are
    :func:`affmotion.batch.run` on a LocalCluster of that many worker processes
    (one thread each), report writing included, cluster start-up not (it is its
@@ -29,16 +29,16 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import multiprocessing
 import os
 import platform
 import shutil
 import sys
 import tempfile
 import time
+from concurrent.futures import ProcessPoolExecutor
 from datetime import date
 from pathlib import Path
-
-from threadpoolctl import threadpool_limits
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from affmotion import batch
@@ -57,10 +57,10 @@ def make_files(folder: Path, count: int, keyframes: int) -> list[Path]:
 
 
 def plain_loop(files: list[Path], out: Path, options: dict) -> float:
-    """The same work per file as a batch task, in a Python loop in this process."""
+    """The same work per file as a batch task, in a plain Python loop."""
     out.mkdir(parents=True)
     start = time.perf_counter()
-    for path in files:
+    for path in files:  # process_one holds BLAS to one thread, as on a worker
         entry = batch.process_one("optimize", str(path), str(out / f"{path.stem}.motion.json"), options)
         assert entry["status"] != "failed", entry["error"]
     return time.perf_counter() - start
@@ -75,7 +75,7 @@ def batch_run(files: list[Path], out: Path, client) -> tuple[float, batch.BatchR
 
 
 def warm(client, path: Path, scratch: Path, options: dict) -> None:
-    """Every worker runs one file first (imports, first calls), as this process has before the loop."""
+    """Every worker runs one file first (imports, first calls), as the loop's process does before its timing."""
 
     def one(input_path: str, folder: str) -> None:
         batch.process_one("optimize", input_path, os.path.join(folder, f"warm-{os.getpid()}.motion.json"), options)
@@ -93,16 +93,17 @@ def throughput(files: list[Path], scratch: Path, repeats: int) -> list[dict]:
             clients[workers] = stack.enter_context(batch.local_client(workers))
             startup[workers] = time.perf_counter() - start
             warm(clients[workers], files[0], scratch, options)
-        with threadpool_limits(limits=1):
-            plain_loop(files[:3], scratch / "warm-loop", options)
+        # The loop runs in a process of its own, as a worker does: in this one the clusters' schedulers
+        # (threads of this process) would take the GIL from it.
+        pool = stack.enter_context(ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")))
+        pool.submit(plain_loop, files[:3], scratch / "warm-loop", options).result()
         walls: dict[int, list[float]] = {0: [], 1: [], 2: []}
         for r in range(repeats):
-            with threadpool_limits(limits=1):
-                walls[0].append(plain_loop(files, scratch / f"loop{r}", options))
+            walls[0].append(pool.submit(plain_loop, files, scratch / f"loop{r}", options).result())
             for workers, client in clients.items():
                 walls[workers].append(batch_run(files, scratch / f"w{workers}-{r}", client)[0])
     records = []
-    for workers, name in ((0, "loop (this process)"), (1, "1 worker"), (2, "2 workers")):
+    for workers, name in ((0, "loop (own process)"), (1, "1 worker"), (2, "2 workers")):
         wall = min(walls[workers])
         records.append(
             {
