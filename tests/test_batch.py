@@ -480,3 +480,20 @@ def test_fit_task_adapts_fit_markers_where_it_exists(library, tmp_path, monkeypa
     keys = load_scene(library / "fig3.json").keyframes
     np.testing.assert_allclose(motion(np.arange(len(keys))), keys.matrices, atol=1e-12)
     assert info["x"] == 1 and info["batch"]["task"] == "fit"
+
+
+def test_rigid_mode_of_optimize_in_a_batch_is_optimize_rigid(cluster, tmp_path):
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(3)
+    rotvecs = np.cumsum(0.5 * rng.normal(size=(5, 3)), axis=0)
+    keys = Keyframes(linear=Rotation.from_rotvec(rotvecs).as_matrix(), translation=rng.normal(size=(5, 3)))
+    save_keyframes(keys, tmp_path / "rigid.json")
+    single = tmp_path / "single.json"
+    assert main(["optimize", str(tmp_path / "rigid.json"), "-o", str(single), "--rigid", "--quiet"]) == 0
+    address = ["--scheduler", cluster.scheduler.address]
+    assert main(["batch", str(tmp_path / "rigid.json"), "-o", str(tmp_path / "out"), "--rigid", "-q", *address]) == 0
+    motion, info = load_motion_with_info(tmp_path / "out" / "rigid.motion.json")
+    reference, reference_info = load_motion_with_info(single)
+    np.testing.assert_array_equal(motion.coefficients, reference.coefficients)  # the same code, bit for bit
+    assert info["rigid_motion"] == reference_info["rigid_motion"] and info["batch"]["options"]["rigid"] is True

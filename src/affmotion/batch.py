@@ -71,8 +71,6 @@ from . import cli
 from ._version import __version__
 from .errors import InputError
 from .io import load_motion_with_info, load_scene, motion_to_json, write_atomic
-from .pipeline import minimize_distortion
-from .results import motion_info
 
 __all__ = [
     "TASKS",
@@ -355,13 +353,17 @@ class Task:
 
 
 class _OptimizeTask(Task):
-    """``affmotion optimize`` on every file: the same options, the same motion files (``info`` plus ``batch``)."""
+    """``affmotion optimize`` on every file: the same options (``--rigid`` too), the same code, the same motion files.
+
+    The files' ``info`` has a ``batch`` record besides.
+    """
 
     name = "optimize"
     suffix = ".motion.json"
 
     def add_options(self, parser: argparse.ArgumentParser) -> None:
         cli._add_method_options(parser)
+        cli._add_rigid_option(parser)
         cli._add_reading_options(parser, default=False)
 
     def run_one(
@@ -369,10 +371,8 @@ class _OptimizeTask(Task):
     ) -> tuple[str, dict[str, Any], list[str]]:
         args = argparse.Namespace(**options)
         scene = load_scene(path, allow_unknown_fields=bool(options.get("allow_unknown_fields")))
-        method = cli._method_options(args, scene)
-        result = minimize_distortion(scene.keyframes, cli._objective(args, scene), **method)
-        recorded = {k: v for k, v in method.items() if k not in ("energy_points", "energy_masses")}
-        info = {**motion_info(result, recorded), "batch": record}
+        result, info = cli._optimize(args, scene, cli._method_options(args, scene))
+        info["batch"] = record
         text = motion_to_json(result.motion, info, keyframe_times=result.times)
         summary = {"value": result.value, "ratio": info["ratio"], "converged": result.converged}
         return text, summary, cli._convergence_warnings(result, args.max_iter)

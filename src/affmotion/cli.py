@@ -335,6 +335,27 @@ def _stage_count(keys, options: dict[str, Any]) -> int:
 # --- commands ---------------------------------------------------------------------------
 
 
+def _optimize(
+    args: argparse.Namespace, scene: Scene, options: dict[str, Any], on_iteration: Any = None
+) -> tuple[DistortionResult, dict[str, Any]]:
+    """The motion of one keyframe file as ``optimize`` makes it, and its file's ``info`` (``batch`` runs it too).
+
+    ``options`` are ``_method_options(args, scene)``; ``args`` carries the
+    method options and ``rigid``.
+    """
+    if args.rigid and args.rigidity != "rstar":
+        raise InputError("--rigid minimises R* with the smoothness; drop --rigidity")
+    objective = None if args.rigid else _objective(args, scene)
+    result = minimize_distortion(scene.keyframes, objective, on_iteration=on_iteration, rigid=args.rigid, **options)
+    recorded = {k: v for k, v in options.items() if k not in ("energy_points", "energy_masses")}
+    info = motion_info(result, {**recorded, "rigid": True} if args.rigid else recorded)
+    if args.rigid:
+        from .rigidmode import rigid_motion_info
+
+        info["rigid_motion"] = rigid_motion_info(result)
+    return result, info
+
+
 def _command_optimize(args: argparse.Namespace) -> int:
     if _is_stdio(args.output) and args.json:
         raise InputError("--json and -o - both write to standard output; give -o a file name")
@@ -344,18 +365,9 @@ def _command_optimize(args: argparse.Namespace) -> int:
         check_not_input(args.output, inputs)
     scene = _load_scene(args.keyframes, args)
     options = _method_options(args, scene)
-    if args.rigid and args.rigidity != "rstar":
-        raise InputError("--rigid minimises R* with the smoothness; drop --rigidity")
-    objective = None if args.rigid else _objective(args, scene)
     stages = 3 if args.rigid else _stage_count(scene.keyframes, options)
     with _progress(args, stages) as progress:
-        result = minimize_distortion(scene.keyframes, objective, on_iteration=progress, rigid=args.rigid, **options)
-    recorded = {k: v for k, v in options.items() if k not in ("energy_points", "energy_masses")}
-    info = motion_info(result, {**recorded, "rigid": True} if args.rigid else recorded)
-    if args.rigid:
-        from .rigidmode import rigid_motion_info
-
-        info["rigid_motion"] = rigid_motion_info(result)
+        result, info = _optimize(args, scene, options, on_iteration=progress)
     where = _write_text(args.output, motion_to_json(result.motion, info, keyframe_times=result.times), inputs)
     warnings = _convergence_warnings(result, args.max_iter)
     failed = args.strict and not result.converged
@@ -745,14 +757,19 @@ def _add_optimize_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--strict", action="store_true", help="exit with 1 when a Newton stage did not converge (the motion is written)"
     )
+    _add_rigid_option(p)
+    _add_reading_options(p)
+    p.set_defaults(run=_command_optimize)
+
+
+def _add_rigid_option(p: argparse.ArgumentParser) -> None:
+    """``--rigid`` of ``optimize`` (and of ``batch --task optimize``)."""
     p.add_argument(
         "--rigid",
         action="store_true",
         help="rigid keyframes: a smooth, nearly rigid quintic motion (R* + smoothness) whose rigid projection is "
         'the animation; the file\'s info["rigid_motion"] defines and measures it (affmotion.rigidmode)',
     )
-    _add_reading_options(p)
-    p.set_defaults(run=_command_optimize)
 
 
 def _add_compare_parser(sub: argparse._SubParsersAction) -> None:
