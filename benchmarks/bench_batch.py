@@ -13,7 +13,10 @@ runs to keep the script working). Prints the tables and writes them as JSON
    (one thread each), report writing included, cluster start-up not (it is its
    own column). Every worker has run one file before the timing (imports),
    as the loop's process has. Each time is the best of ``REPEATS`` runs into
-   fresh folders.
+   fresh folders, the three interleaved. ``task CPU ms`` is the CPU time of
+   the task's thread per file (``BatchEntry.cpu_seconds``, best run's mean):
+   what the work costs where it runs, which the load of other jobs on the
+   machine does not inflate as it does the wall times.
 2. Large: 20 files of 2 000 keyframes (``smooth``), 2 workers: wall time, the
    per-file times, and the peak resident memory of each worker process (its
    ``ru_maxrss`` read after each of its tasks; the largest).
@@ -56,22 +59,24 @@ def make_files(folder: Path, count: int, keyframes: int) -> list[Path]:
     return [save_keyframes(smooth_keyframes(keyframes, seed=i), folder / f"k{i:04d}.json") for i in range(count)]
 
 
-def plain_loop(files: list[Path], out: Path, options: dict) -> float:
-    """The same work per file as a batch task, in a plain Python loop."""
+def plain_loop(files: list[Path], out: Path, options: dict) -> tuple[float, float]:
+    """The same work per file as a batch task, in a plain Python loop: wall seconds, mean CPU seconds per file."""
     out.mkdir(parents=True)
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), []
     for path in files:  # process_one holds BLAS to one thread, as on a worker
         entry = batch.process_one("optimize", str(path), str(out / f"{path.stem}.motion.json"), options)
         assert entry["status"] != "failed", entry["error"]
-    return time.perf_counter() - start
+        cpu.append(entry["cpu_seconds"])
+    return time.perf_counter() - start, sum(cpu) / len(cpu)
 
 
-def batch_run(files: list[Path], out: Path, client) -> tuple[float, batch.BatchReport]:
+def batch_run(files: list[Path], out: Path, client) -> tuple[float, float, batch.BatchReport]:
+    """Wall seconds of a batch run, the mean CPU seconds of its tasks, the report."""
     start = time.perf_counter()
     report = batch.run(files, out_dir=out, client=client, force=True)
     seconds = time.perf_counter() - start
     assert all(e.status != "failed" for e in report.entries), [e.error for e in report.entries if e.error][:3]
-    return seconds, report
+    return seconds, sum(e.cpu_seconds for e in report.entries) / len(report.entries), report
 
 
 def warm(client, path: Path, scratch: Path, options: dict) -> None:
@@ -98,10 +103,15 @@ def throughput(files: list[Path], scratch: Path, repeats: int) -> list[dict]:
         pool = stack.enter_context(ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")))
         pool.submit(plain_loop, files[:3], scratch / "warm-loop", options).result()
         walls: dict[int, list[float]] = {0: [], 1: [], 2: []}
+        cpus: dict[int, list[float]] = {0: [], 1: [], 2: []}
         for r in range(repeats):
-            walls[0].append(pool.submit(plain_loop, files, scratch / f"loop{r}", options).result())
+            wall, cpu = pool.submit(plain_loop, files, scratch / f"loop{r}", options).result()
+            walls[0].append(wall)
+            cpus[0].append(cpu)
             for workers, client in clients.items():
-                walls[workers].append(batch_run(files, scratch / f"w{workers}-{r}", client)[0])
+                wall, cpu, _ = batch_run(files, scratch / f"w{workers}-{r}", client)
+                walls[workers].append(wall)
+                cpus[workers].append(cpu)
     records = []
     for workers, name in ((0, "loop (own process)"), (1, "1 worker"), (2, "2 workers")):
         wall = min(walls[workers])
@@ -115,6 +125,8 @@ def throughput(files: list[Path], scratch: Path, repeats: int) -> list[dict]:
                 "files / s": len(files) / wall,
                 "ms / file": 1e3 * wall / len(files),
                 "vs loop": wall / min(walls[0]),
+                "task CPU ms": 1e3 * min(cpus[workers]),
+                "task CPU vs loop": min(cpus[workers]) / min(cpus[0]),
                 "all runs s": walls[workers],
             }
         )
@@ -125,7 +137,7 @@ def large(files: list[Path], scratch: Path) -> list[dict]:
     start = time.perf_counter()
     with batch.local_client(2) as client:
         startup = time.perf_counter() - start
-        wall, report = batch_run(files, scratch / "large", client)
+        wall, _, report = batch_run(files, scratch / "large", client)
     peaks: dict[str, float] = {}
     for e in report.entries:
         peaks[e.worker] = max(peaks.get(e.worker, 0.0), e.peak_mib)

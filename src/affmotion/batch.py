@@ -130,6 +130,9 @@ class BatchEntry:
         and affmotion version, from the earlier ``batch-report.json``.
     seconds : float or None
         Wall time of the task on its worker.
+    cpu_seconds : float or None
+        CPU time of the task's thread: below ``seconds`` when the worker had
+        to wait for a core (a loaded machine) or for the disk.
     value, ratio : float or None
         The final objective value and value / lower bound (None for a zero bound).
     converged : bool or None
@@ -150,6 +153,7 @@ class BatchEntry:
     output: str | None = None
     skipped: bool = False
     seconds: float | None = None
+    cpu_seconds: float | None = None
     value: float | None = None
     ratio: float | None = None
     converged: bool | None = None
@@ -483,7 +487,7 @@ def process_one(task: str, path: str, output: str, options: dict[str, Any]) -> d
     """
     from threadpoolctl import threadpool_limits
 
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.thread_time()
     entry: dict[str, Any] = {"output": None, "error": None, "worker": f"{socket.gethostname()}:{os.getpid()}"}
     try:
         spec = _task(task)
@@ -498,6 +502,7 @@ def process_one(task: str, path: str, output: str, options: dict[str, Any]) -> d
     except Exception as error:  # the input's failure, never the batch's
         entry.update(status="failed", error=cli._error_line(error)[1])
     entry["seconds"] = time.perf_counter() - start
+    entry["cpu_seconds"] = time.thread_time() - cpu
     entry["peak_mib"] = _peak_mib()
     return entry
 
