@@ -23,7 +23,9 @@ runs to keep the script working). Prints the tables and writes them as JSON
 
 Targets (issue #15): throughput with 2 workers >= 1.7 x that of 1 worker;
 per-task overhead of 1 worker against the loop <= 15 %; the large batch
-completes (every output written). The machine may be shared with other jobs:
+completes (every output written). Their status is from the best times; beside
+each, the median over the repeats of the ratio within a repeat ("paired
+median"), which one lucky run of a loaded machine moves less. The machine may be shared with other jobs:
 expect noise, the 2-worker speed-up above all (2 workers need 2 idle cores).
 """
 
@@ -36,6 +38,7 @@ import multiprocessing
 import os
 import platform
 import shutil
+import statistics
 import sys
 import tempfile
 import time
@@ -178,6 +181,9 @@ def targets(throughput_records: list[dict], large_records: list[dict], quick: bo
     loop, one, two = (next(r for r in throughput_records if r["workers"] == w) for w in (0, 1, 2))
     speedup = one["wall s"] / two["wall s"]
     overhead = one["wall s"] / loop["wall s"] - 1
+    # The runs were interleaved: the median of the ratios within a repeat is less at the mercy of one lucky run.
+    paired_speedup = statistics.median(a / b for a, b in zip(one["all runs s"], two["all runs s"]))
+    paired_overhead = statistics.median(a / b for a, b in zip(one["all runs s"], loop["all runs s"])) - 1
     big = large_records[0]
     complete = big["outputs written"] == big["files"]
 
@@ -187,13 +193,13 @@ def targets(throughput_records: list[dict], large_records: list[dict], quick: bo
     return [
         {
             "target": f"throughput 2 workers / 1 worker ({one['files']} paper-size files)",
-            "measured": round(speedup, 3),
+            "measured": f"{speedup:.2f} (paired median {paired_speedup:.2f})",
             "goal": f">= {SPEEDUP_GOAL}",
             "status": status(speedup >= SPEEDUP_GOAL),
         },
         {
             "target": "per-task overhead, 1 worker vs plain loop",
-            "measured": f"{100 * overhead:.1f} %",
+            "measured": f"{100 * overhead:.1f} % (paired median {100 * paired_overhead:.1f} %)",
             "goal": f"<= {100 * OVERHEAD_GOAL:.0f} %",
             "status": status(overhead <= OVERHEAD_GOAL),
         },
