@@ -177,7 +177,7 @@ def test_changed_input_or_options_are_recomputed(cluster, tmp_path):
     batch.run([lib / "*.json"], out_dir=out, client=cluster)
     save_keyframes(Scene(examples.get("fig5").keyframes), lib / "fig4.json")  # new content, same name
     report = batch.run([lib / "*.json"], out_dir=out, client=cluster)
-    assert [e.skipped for e in report.entries] == [False, True][::-1]  # fig3 kept, fig4 redone
+    assert [e.skipped for e in report.entries] == [True, False]  # fig3 kept, fig4 redone
     assert load_motion_with_info(out / "fig4.motion.json")[1]["batch"]["input_sha256"] == batch.file_sha256(
         lib / "fig4.json"
     )
@@ -295,9 +295,8 @@ def test_local_cluster_of_the_command_line_and_line_progress(library, tmp_path, 
     code = main(["batch", str(library / "fig3.json"), str(library / "corrupt.json"), "-o", str(out), "-j", "1"])
     assert code == 1
     printed = capsys.readouterr().out.splitlines()
-    assert sorted(line.split()[0:2] for line in printed[:2]) == [["[1/2]", "failed"], ["[2/2]", "ok"]] or sorted(
-        line.split()[0:2] for line in printed[:2]
-    ) == [["[1/2]", "ok"], ["[2/2]", "failed"]]
+    assert sorted(line.split()[0] for line in printed[:2]) == ["[1/2]", "[2/2]"]  # one line per finished input
+    assert sorted(line.split()[1] for line in printed[:2]) == ["failed", "ok"]
     assert printed[-1].startswith("2 inputs: 1 ok, 0 unconverged, 1 failed (0 kept from an earlier run)")
     assert (out / "fig3.motion.json").is_file()
 
