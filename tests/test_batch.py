@@ -322,7 +322,7 @@ def test_bar_progress_on_a_terminal_shows_done_failed_running():
     [
         (["nothing-here-*.json"], "no file matches"),
         (["LIB", "-o", "-"], "give -o a folder name"),
-        (["LIB", "--task", "fit"], "the fit task needs motion fitting (affmotion.fit_markers"),
+        (["LIB", "--task", "fit", "--smoothing", "lots"], "--smoothing 'lots'"),
         (["LIB", "--retries", "-1"], "--retries"),
         (["LIBDIR"], "is a folder"),
     ],
@@ -458,27 +458,45 @@ def test_an_unreachable_scheduler_is_one_clear_error():
         batch.connect(address, timeout=1)
 
 
-def test_fit_task_adapts_fit_markers_where_it_exists(library, tmp_path, monkeypatch):
-    """The adapter only: a stand-in fit_markers (here the C2 interpolant of a keyframe file) is called and written."""
-    from types import SimpleNamespace
+def _marker_csv(path, seed, frames=150):
+    """A 4-marker rigid cluster turning and moving at 100 Hz, 1 mm noise, a gap in one marker: marker CSV."""
+    from scipy.spatial.transform import Rotation
 
-    from affmotion import interpolate
+    rng = np.random.default_rng(seed)
+    t = np.arange(frames) / 100.0
+    body = np.array([[0.1, 0, 0], [-0.1, 0, 0], [0, 0.08, 0], [0, -0.05, 0.06]])
+    turn = Rotation.from_rotvec(np.outer(np.sin(2 * t) + t, [0.2, 0.5, 1.0]))
+    markers = np.einsum("tij,kj->tki", turn.as_matrix(), body)
+    markers = markers + np.outer(t, [0.5, 0.1, 0.0])[:, None, :] + rng.normal(scale=1e-3, size=markers.shape)
+    markers[40:60, 2] = np.nan
+    labels = ("A", "B", "C", "D")
+    lines = ["time," + ",".join(f"{label}_{axis}" for label in labels for axis in "xyz")]
+    for i in range(frames):
+        cells = ["" if np.isnan(x) else repr(float(x)) for x in markers[i].ravel()]
+        lines.append(",".join([repr(float(t[i]))] + cells))
+    Path(path).write_text("\n".join(lines) + "\n")
 
-    calls = []
 
-    def fit_markers(path, **options):
-        calls.append((path, options))
-        keys = load_scene(path).keyframes.with_times("uniform")
-        return SimpleNamespace(motion=interpolate(keys), value=1.5, converged=True, times=keys.times, info={"x": 1})
-
-    monkeypatch.setattr(affmotion, "fit_markers", fit_markers, raising=False)
-    out = tmp_path / "fig3.fit.json"
-    entry = batch.process_one("fit", str(library / "fig3.json"), str(out), {})
-    assert entry["status"] == "ok" and entry["value"] == 1.5 and calls == [(str(library / "fig3.json"), {})]
-    motion, info = load_motion_with_info(out)
-    keys = load_scene(library / "fig3.json").keyframes
-    np.testing.assert_allclose(motion(np.arange(len(keys))), keys.matrices, atol=1e-12)
-    assert info["x"] == 1 and info["batch"]["task"] == "fit"
+def test_fit_task_is_the_fit_command_on_every_file(cluster, tmp_path, capsys):
+    """batch --task fit writes what affmotion fit writes (bit for bit, but the batch record); a bad file fails alone."""
+    lib = tmp_path / "trials"
+    lib.mkdir()
+    _marker_csv(lib / "a.csv", 1)
+    _marker_csv(lib / "b.csv", 2)
+    (lib / "broken.csv").write_text("time,A_x,A_y\n0,1,2\n")
+    out = tmp_path / "out"
+    argv = ["batch", str(lib / "*.csv"), "-o", str(out), "--task", "fit", "--knots", "6", "--smoothing", "1e-3"]
+    assert main([*argv, "--scheduler", cluster.scheduler.address, "-q"]) == 1
+    report = _by_name(json.loads((out / "batch-report.json").read_text()))
+    assert report["a.csv"]["status"] == report["b.csv"]["status"] == "ok"
+    assert report["broken.csv"]["status"] == "failed" and report["broken.csv"]["error"]
+    single = tmp_path / "a.json"
+    assert main(["fit", str(lib / "a.csv"), "-o", str(single), "--knots", "6", "--smoothing", "1e-3", "-q"]) == 0
+    ours, info = load_motion_with_info(out / "a.fit.json")
+    theirs, their_info = load_motion_with_info(single)
+    assert np.array_equal(ours.coefficients, theirs.coefficients) and np.array_equal(ours.knots, theirs.knots)
+    assert info["batch"]["task"] == "fit" and info["fit"]["labels"] == their_info["fit"]["labels"]
+    assert report["a.csv"]["value"] == pytest.approx(their_info["fit"]["value"], rel=1e-12)
 
 
 def test_rigid_mode_of_optimize_in_a_batch_is_optimize_rigid(cluster, tmp_path):

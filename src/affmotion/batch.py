@@ -42,9 +42,9 @@ Tasks
 -----
 ``TASKS`` maps a name to a :class:`Task`. ``optimize`` takes exactly the
 method options of ``affmotion optimize`` (parsed by the same code,
-:func:`affmotion.cli._add_method_options`); ``fit`` adapts motion fitting
-(``affmotion.fit_markers``) where this installation has it, and otherwise
-refuses with a message saying so.
+:func:`affmotion.cli._add_method_options`); ``fit`` takes those of ``affmotion
+fit`` (:func:`affmotion.cli._add_fit_options`) and runs the same code
+(:func:`affmotion.cli._fit`) on marker (.c3d, .csv) and BVH files.
 """
 
 from __future__ import annotations
@@ -383,45 +383,34 @@ class _OptimizeTask(Task):
 
 
 class _FitTask(Task):
-    """Motion fitting (issue #13) on every file, through ``affmotion.fit_markers`` where it exists.
+    """``affmotion fit`` on every file (markers in .c3d or .csv, poses in .bvh): the same options, the same code.
 
-    An adapter only: the options are those the fit command defines
-    (``affmotion.cli._add_fit_options``, if present); the work is
-    ``affmotion.fit_markers(path, **options)``, whose result is expected to
-    carry ``motion``, ``value``, ``converged`` and optionally ``ratio``,
-    ``times`` and ``info``.
+    The files' ``info`` has a ``batch`` record besides.
     """
 
     name = "fit"
     suffix = ".fit.json"
 
-    def check_available(self) -> None:
-        import affmotion
-
-        if not hasattr(affmotion, "fit_markers"):
-            raise InputError(
-                "the fit task needs motion fitting (affmotion.fit_markers, the `affmotion fit` command), "
-                f"which affmotion {__version__} does not have; use --task optimize"
-            )
-
     def add_options(self, parser: argparse.ArgumentParser) -> None:
-        hook = getattr(cli, "_add_fit_options", None)
-        if hook is not None:
-            hook(parser)
+        cli._add_fit_options(parser)
+
+    def options_from_args(self, args: argparse.Namespace) -> dict[str, Any]:
+        options = super().options_from_args(args)
+        # Checked here, before any work, so that a bad value is a usage error and not a failure of every file.
+        cli._fit_smoothing(options["smoothing"])
+        if options["knots"] != "auto":
+            cli._fit_knots(options["knots"])
+        return options
 
     def run_one(
         self, path: str, options: dict[str, Any], record: dict[str, Any]
     ) -> tuple[str, dict[str, Any], list[str]]:
-        import affmotion
-
-        self.check_available()
-        result = affmotion.fit_markers(path, **options)
-        info = {**(getattr(result, "info", None) or {}), "batch": record}
-        converged = bool(getattr(result, "converged", True))
-        text = motion_to_json(result.motion, info, keyframe_times=getattr(result, "times", None))
-        summary = {"value": getattr(result, "value", None), "ratio": getattr(result, "ratio", None)}
-        summary["converged"] = converged
-        return text, summary, [] if converged else ["the fit did not converge"]
+        result, motion, info, _ = cli._fit(argparse.Namespace(**options), path)
+        info["batch"] = record
+        text = motion_to_json(motion, info)
+        ratio = result.value / result.lower_bound if result.lower_bound > 0 else None
+        summary = {"value": result.value, "ratio": ratio, "converged": result.converged}
+        return text, summary, [] if result.converged else [f"the fit did not converge: {result.message}"]
 
 
 TASKS: dict[str, Task] = {task.name: task for task in (_OptimizeTask(), _FitTask())}

@@ -712,28 +712,28 @@ def _command_edit(args: argparse.Namespace) -> int:
     return 0
 
 
-def _command_fit(args: argparse.Namespace) -> int:
+def _fit(args: argparse.Namespace, data_path: str) -> tuple[Any, Any, dict[str, Any], list[str]]:
+    """The fit of one data file as ``fit`` makes it: (result, motion to write, its file's ``info``, labels).
+
+    ``batch --task fit`` runs it too.
+    """
     from .fitting import fit, fit_markers, rigid_spline
     from .mocap import load_markers, read_bvh
 
-    _check_suffix(args.output, (".json",), "a motion")
-    inputs = _files(args.data)
-    if not _is_stdio(args.output):
-        check_not_input(args.output, inputs)
     smoothing = _fit_smoothing(args.smoothing)
     knots: Any = "auto" if args.knots == "auto" else _fit_knots(args.knots)
     options = {"smoothing": smoothing, "knots": knots, "degree": args.degree}
-    if Path(args.data).suffix.lower() == ".bvh":
+    if Path(data_path).suffix.lower() == ".bvh":
         if args.joint is None:
-            raise InputError(f"{args.data}: a BVH file holds joints; say which with --joint NAME")
+            raise InputError(f"{data_path}: a BVH file holds joints; say which with --joint NAME")
         if args.markers:
             raise InputError("--markers picks markers of a .c3d or .csv file; for a BVH file give --joint")
-        result = fit(read_bvh(args.data, args.joint), **options)
+        result = fit(read_bvh(data_path, args.joint), **options)
         labels = [f"test point {k}" for k in range(result.body.shape[0])]
     else:
         if args.joint is not None:
-            raise InputError(f"--joint is for BVH files; {args.data} holds markers (pick them with --markers)")
-        data = load_markers(args.data, args.markers)
+            raise InputError(f"--joint is for BVH files; {data_path} holds markers (pick them with --markers)")
+        data = load_markers(data_path, args.markers)
         result = fit_markers(data.markers, data.times, **options)
         labels = list(data.labels)
     motion = rigid_spline(result) if args.rigid else result.motion
@@ -741,7 +741,7 @@ def _command_fit(args: argparse.Namespace) -> int:
     info = {
         "fit": {
             **result.to_dict(),
-            "source": str(args.data),
+            "source": str(data_path),
             "labels": labels,
             "options": {"smoothing": args.smoothing, "knots": args.knots, "degree": args.degree, "rigid": args.rigid},
             "times": result.times.tolist(),
@@ -749,6 +749,15 @@ def _command_fit(args: argparse.Namespace) -> int:
         },
         "converged": result.converged,
     }
+    return result, motion, info, labels
+
+
+def _command_fit(args: argparse.Namespace) -> int:
+    _check_suffix(args.output, (".json",), "a motion")
+    inputs = _files(args.data)
+    if not _is_stdio(args.output):
+        check_not_input(args.output, inputs)
+    result, motion, info, labels = _fit(args, args.data)
     where = _write_text(args.output, motion_to_json(motion, info), inputs)
     failed = args.strict and not result.converged
     if not result.converged:
@@ -1106,6 +1115,15 @@ def _add_fit_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("data", metavar="DATA", help="markers (.c3d, .csv) or a BVH file (.bvh, with --joint)")
     p.add_argument("-o", "--output", required=True, help="motion file (.json), or - for standard output")
+    _add_fit_options(p)
+    p.add_argument("--strict", action="store_true", help="exit 1 when the Newton iteration did not converge")
+    p.add_argument("-q", "--quiet", action="store_true", help="no messages")
+    _add_reading_options(p)
+    p.set_defaults(run=_command_fit)
+
+
+def _add_fit_options(p: argparse.ArgumentParser) -> None:
+    """The options of ``fit`` that say how to fit (``batch --task fit`` takes them too)."""
     p.add_argument("--markers", nargs="+", metavar="LABEL", help="the markers of the body (default all in the file)")
     p.add_argument("--joint", metavar="NAME", help="BVH: the joint whose global poses to fit")
     p.add_argument(
@@ -1117,10 +1135,6 @@ def _add_fit_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--knots", default="auto", metavar="auto|N", help="uniform knot spans: chosen (default) or N")
     p.add_argument("--degree", type=int, default=3, help="spline degree (default 3)")
     p.add_argument("--rigid", action="store_true", help="write the rigidified fit (its nearest spline)")
-    p.add_argument("--strict", action="store_true", help="exit 1 when the Newton iteration did not converge")
-    p.add_argument("-q", "--quiet", action="store_true", help="no messages")
-    _add_reading_options(p)
-    p.set_defaults(run=_command_fit)
 
 
 def _add_examples_parser(sub: argparse._SubParsersAction) -> None:
