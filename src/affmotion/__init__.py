@@ -6,13 +6,12 @@ motion, refine it by knot insertion and degree elevation, and minimise
 rigidity and energy objectives while every keyframe stays interpolated.
 """
 
-from . import baselines, batch, measures
+import importlib
+from typing import Any
+
 from ._version import __version__
-from .comparison import Comparison, compare
-from .editing import EditSession
 from .energy import Energy
 from .errors import AffmotionError, ComputationError, FileFormatError, InputError
-from .fitting import FitResult, fit, fit_markers, markers_body
 from .interpolation import interpolate
 from .keyframes import Keyframes
 from .motion import AffineSplineMotion, Motion
@@ -66,3 +65,32 @@ __all__ = [
     "rigidify",
     "rigidity_lower_bound",
 ]
+
+# Loaded on first use: these pull in scipy.interpolate, Dask or the command line, which
+# `affmotion --help` and a plain optimisation do not need (half a second of a cold start).
+_LAZY = {
+    "baselines": (".baselines", None),
+    "batch": (".batch", None),
+    "measures": (".measures", None),
+    "Comparison": (".comparison", "Comparison"),
+    "compare": (".comparison", "compare"),
+    "EditSession": (".editing", "EditSession"),
+    "FitResult": (".fitting", "FitResult"),
+    "fit": (".fitting", "fit"),
+    "fit_markers": (".fitting", "fit_markers"),
+    "markers_body": (".fitting", "markers_body"),
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _LAZY:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    module_name, attribute = _LAZY[name]
+    module = importlib.import_module(module_name, __name__)
+    value = module if attribute is None else getattr(module, attribute)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))
