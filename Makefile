@@ -1,7 +1,8 @@
 # Two commands on a fresh machine with Python 3.11 and pip:
 #   make demo   - run the main job on a built-in example
 #   make test   - lint (ruff) and run the whole test suite
-#   make bench  - the benchmark tables (minutes; not part of the tests)
+#   make bench  - every benchmark table (minutes; not part of the tests): the optimiser, fitting,
+#                 editing, rigid mode and batch runs; each writes its benchmarks/results*.json
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
@@ -30,8 +31,10 @@ test: $(TSTAMP)
 	$(BIN)/ruff format --check src tests benchmarks scripts
 	MPLBACKEND=Agg $(BIN)/python -m pytest
 
+BENCHES := bench bench_fit bench_edit bench_rigid bench_batch
+
 bench: $(TSTAMP)
-	$(BIN)/python benchmarks/bench.py
+	set -e; for b in $(BENCHES); do $(BIN)/python benchmarks/$$b.py; done
 
 clean:
 	rm -rf $(VENV) build src/*.egg-info
