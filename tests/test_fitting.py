@@ -353,3 +353,61 @@ def test_rigid_spline_is_near_rigid_and_near_the_fit():
     assert np.sqrt(np.mean(np.sum((rigid.apply(result.body, t) - fitted) ** 2, axis=2))) < sigma
     error = np.linalg.norm(rigid.apply(result.body, t) - true, axis=2)
     assert np.sqrt(np.mean(error[~gap] ** 2)) < sigma
+
+
+def twisting_motion(T=301, rate=100.0):
+    """A rigid motion R(t) = Rot(z, 0.8 t) Rot(x, φ(t)), φ a cubic, about the line through markers 0 and 1 (x axis).
+
+    The least rotation taking the line's direction u(t₀) to u(t) is Rot(z, 0.8 (t − t₀)), so the twist of
+    :func:`fitting.twist_bridge` is φ(t) − φ(t₀): a cubic, which its C2 cubic interpolation reproduces.
+    """
+    t = np.arange(T) / rate
+    phi = 0.6 * t - 0.8 * t**2 + 0.5 * t**3
+    rotations = (
+        Rotation.from_rotvec(np.outer(0.8 * t, [0.0, 0.0, 1.0])) * Rotation.from_rotvec(np.outer(phi, [1.0, 0.0, 0.0]))
+    ).as_matrix()
+    body = np.array([[0.12, 0.0, 0.0], [-0.12, 0.0, 0.0], [0.03, 0.1, 0.01], [-0.03, -0.1, 0.02]])
+    v = np.stack([1.2 * t, 0.1 * np.sin(3 * t), np.full_like(t, 0.9)], 1)
+    return t, rotations, v, body
+
+
+def test_twist_bridge_restores_a_cubic_twist_about_the_seen_pair_and_keeps_the_seen_markers():
+    t, rotations, v, body = twisting_motion()
+    poses = np.concatenate([rotations, v[..., None]], axis=2)
+    seen = np.ones((t.size, 4), bool)
+    seen[130:170, 2:] = False
+    wrong = poses.copy()
+    # Inside the run: turned about the line through markers 0 and 1 (what two markers cannot see), by 0.3 rad.
+    u = np.einsum("trc,c->tr", rotations[130:170], [1.0, 0.0, 0.0])
+    turn = Rotation.from_rotvec(0.3 * u).as_matrix()
+    pivot = np.einsum("trc,c->tr", poses[130:170], np.r_[body[0], 1.0])
+    wrong[130:170, :, :3] = turn @ rotations[130:170]
+    wrong[130:170, :, 3] = pivot - np.einsum("trc,c->tr", wrong[130:170, :, :3], body[0])
+    homog = np.c_[body, np.ones(4)]
+    assert np.allclose(np.einsum("trc,kc->tkr", wrong, homog)[:, :2], np.einsum("trc,kc->tkr", poses, homog)[:, :2])
+    bridged = fitting.twist_bridge(wrong, seen.sum(1) >= 3, seen, body, t)
+    assert np.abs(bridged - poses).max() < 1e-10
+    # A run touching the end has no frames after it: left as it is.
+    seen[280:, 2:] = False
+    wrong[280:] = poses[280:] * 0.5
+    assert np.array_equal(fitting.twist_bridge(wrong, seen.sum(1) >= 3, seen, body, t)[280:], wrong[280:])
+
+
+def test_a_gap_leaving_two_markers_is_filled_from_the_twist_around_it(monkeypatch):
+    # Noise-free: the markers outside the gap fit to ~1e-8 m, and the bridge is exact for this cubic twist, so
+    # the hidden markers follow to the spline's approximation error of the rotation over the gap: bounded by
+    # 1e-4 of the cluster's size (0.24 m). Without the bridge (the twist following the near-rigid start, bridged
+    # in affine space) the error is ~100 times as large.
+    t, rotations, v, body = twisting_motion()
+    true = np.einsum("trc,kc->tkr", rotations, body) + v[:, None]
+    markers = true.copy()
+    markers[130:170, 2:] = np.nan
+    size = np.ptp(body, axis=0).max()
+    result = fit_markers(markers, t)
+    error = np.linalg.norm(result.motion.apply(result.body, t) - true, axis=2)
+    assert error[130:170, 2:].max() < 1e-4 * size
+    assert np.sqrt(np.mean(error[:120] ** 2)) < 1e-7
+    monkeypatch.setattr(fitting, "twist_bridge", lambda poses, *args, **kwargs: poses)
+    unbridged = fit_markers(markers, t)
+    before = np.linalg.norm(unbridged.motion.apply(unbridged.body, t) - true, axis=2)
+    assert before[130:170, 2:].max() > 10 * error[130:170, 2:].max()

@@ -89,7 +89,9 @@ from typing import Any
 import numpy as np
 import scipy.linalg as la
 from numpy.typing import ArrayLike
+from scipy.interpolate import make_interp_spline
 from scipy.optimize import brentq
+from scipy.spatial.transform import Rotation
 from threadpoolctl import threadpool_limits
 
 from . import _bspline
@@ -106,7 +108,7 @@ from .objectives import Objective
 from .optimization import _line_search
 from .rigidity import Rigidity
 
-__all__ = ["FitResult", "fit", "fit_markers", "frame_rigid_fits", "markers_body", "rigid_spline"]
+__all__ = ["FitResult", "fit", "fit_markers", "frame_rigid_fits", "markers_body", "rigid_spline", "twist_bridge"]
 
 
 @dataclass(frozen=True)
@@ -1018,11 +1020,17 @@ def _polish(data, penalty, energy_term, solution, body, max_iter) -> _Choice:
     the body's axes at 10⁻¹ of a marker's weight (instead of 10⁻⁴): the fit is
     pulled towards the best rigid motion the data show rather than towards the
     per-frame fits of the noisy markers, and its distortion across the body,
-    which the markers barely see, towards none. Newton from the solution, at
-    the same λ; tr S and the GCV score are those of this final problem.
+    which the markers barely see, towards none. Where only two markers are
+    seen (3D), the rotation about the line through them, which they do not
+    show, is bridged across by :func:`twist_bridge` from the frames around.
+    Newton from the solution, at the same λ; tr S and the GCV score are those
+    of this final problem.
     """
     fitted = np.swapaxes(np.matmul(data.evaluate(solution.coefficients), data.homog.T), 1, 2)  # the fit's markers
     poses, _ = frame_rigid_fits(fitted, np.where(data.weights > 0, 1.0, _PRIOR), body)
+    if data.d == 3:
+        _, valid = frame_rigid_fits(fitted, data.weights, body)
+        poses = twist_bridge(poses, valid, data.weights > 0, body, data.times)
     homog = np.concatenate([body, np.ones((body.shape[0], 1))], axis=1)
     targets = np.einsum("trc,kc->tkr", poses, homog)
     guide = _DataTerm(data.knots, data.degree, data.times, targets, np.ones_like(data.weights), data.body)
@@ -1031,6 +1039,108 @@ def _polish(data, penalty, energy_term, solution, body, max_iter) -> _Choice:
     final = _newton(prior, penalty, solution.coefficients, max_iter)
     dof = _influence(prior, penalty, final)
     return _Choice(0.0, final, dof, _gcv_score(data.count, final.data, dof), (prior, penalty))
+
+
+# Frames with a rigid fit on each side of a two-marker stretch that the twist is interpolated from.
+_BRIDGE = 10
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """The maximal runs [a, b) of True in a boolean vector."""
+    edges = np.flatnonzero(np.diff(np.r_[0, mask.astype(np.int8), 0]))
+    return list(zip(edges[::2].tolist(), edges[1::2].tolist()))
+
+
+def _least_rotations(u0: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """The rotations (n, 3, 3) taking the unit vector u0 to each unit vector u (n, 3) by the least angle (Rodrigues)."""
+    k = np.cross(u0, u)
+    c = u @ u0
+    kx = np.zeros((u.shape[0], 3, 3))
+    kx[:, 0, 1], kx[:, 0, 2], kx[:, 1, 2] = -k[:, 2], k[:, 1], -k[:, 0]
+    kx = kx - np.swapaxes(kx, 1, 2)
+    return np.eye(3) + kx + kx @ kx / (1.0 + c)[:, None, None]
+
+
+def twist_bridge(
+    poses: np.ndarray, valid: np.ndarray, seen: np.ndarray, body: np.ndarray, times: np.ndarray, margin: int = _BRIDGE
+) -> np.ndarray:
+    """Rigid poses whose unobserved twist, where only two markers are seen, is interpolated across (3D).
+
+    Two markers p, q fix a rigid pose but for the rotation φ about the line
+    through them. Over a run of frames seeing just that pair (between frames
+    with a rigid fit, ``valid``), the pose U(t) is written as
+    U(t) = Rot(u(t), φ(t)) S(t) U(t₀), with u(t) = U(t)(x_q − x_p)/|x_q − x_p|
+    the line's direction, S(t) the least rotation taking u(t₀) to u(t) and t₀
+    the first frame of the window: φ is then a smooth scalar. It is taken
+    from the ``margin`` valid frames on each side, interpolated across the
+    run by a C2 cubic spline (``scipy.interpolate.make_interp_spline``, knots
+    at those frames, none inside the run), and the pose inside is turned
+    about the line, through marker p, to that φ: the seen markers stay where
+    they were. Runs without two valid frames on each side (at the ends of the
+    recording) are left as they are. Linear in the frames (a loop over runs).
+
+    Parameters
+    ----------
+    poses : ndarray, shape (T, 3, 4)
+        Rigid poses ``[U | v]`` (e.g. :func:`frame_rigid_fits` of fitted markers).
+    valid : ndarray of bool, shape (T,)
+        Frames whose pose the markers determine.
+    seen : ndarray of bool, shape (T, K)
+    body : ndarray, shape (K, 3)
+    times : ndarray, shape (T,)
+    margin : int, default 10
+
+    Returns
+    -------
+    ndarray, shape (T, 3, 4)
+
+    Examples
+    --------
+    A constant twist rate ω about the line through markers 0 and 1 (the x
+    axis), with the poses inside a run of two markers seen made wrong, is
+    restored (a cubic reproduces φ = ω t):
+
+    >>> import numpy as np
+    >>> from scipy.spatial.transform import Rotation
+    >>> t = np.linspace(0.0, 1.0, 101)
+    >>> body = np.array([[0.1, 0.0, 0.0], [-0.1, 0.0, 0.0], [0.0, 0.1, 0.0], [0.0, -0.05, 0.05]])
+    >>> poses = np.zeros((101, 3, 4)); poses[:, :, :3] = Rotation.from_rotvec(np.outer(2.0 * t, [1, 0, 0])).as_matrix()
+    >>> seen = np.ones((101, 4), bool); seen[40:60, 2:] = False
+    >>> wrong = poses.copy(); wrong[40:60, :, :3] = np.eye(3)
+    >>> bridged = twist_bridge(wrong, seen.sum(1) >= 3, seen, body, t)
+    >>> bool(np.abs(bridged - poses).max() < 1e-12)
+    True
+    """
+    out = np.array(poses, dtype=float)
+    two = (seen.sum(axis=1) == 2) & ~valid
+    pair = np.where(two[:, None], seen, False)
+    start = np.r_[True, np.any(pair[1:] != pair[:-1], axis=1)]  # runs of one pair
+    homog_p = np.ones(4)
+    for a0, b0 in _runs(two):
+        cuts = [a0, *(a0 + 1 + np.flatnonzero(start[a0 + 1 : b0])).tolist(), b0]
+        for a, b in zip(cuts[:-1], cuts[1:]):
+            before = np.flatnonzero(valid[max(0, a - margin) : a]) + max(0, a - margin)
+            after = np.flatnonzero(valid[b : b + margin]) + b
+            if before.size < 2 or after.size < 2:
+                continue
+            p, q = np.flatnonzero(pair[a])
+            window = np.arange(before[0], after[-1] + 1)
+            rotation = out[window, :, :3]
+            axis = (body[q] - body[p]) / np.linalg.norm(body[q] - body[p])
+            u = rotation @ axis  # the line's direction, (n, 3)
+            if np.min(u @ u[0]) <= -0.5:  # the line turns by more than 120°: no smooth twist to bridge
+                continue
+            twist = rotation @ rotation[0].T @ np.swapaxes(_least_rotations(u[0], u), 1, 2)  # Rot(u, φ)
+            phi = np.unwrap(np.einsum("tr,tr->t", Rotation.from_matrix(twist).as_rotvec(), u))
+            known = np.r_[before, after] - window[0]
+            inside = slice(a - window[0], b - window[0])
+            bridged = make_interp_spline(times[window][known], phi[known], k=3)(times[a:b])
+            turn = Rotation.from_rotvec((bridged - phi[inside])[:, None] * u[inside]).as_matrix()
+            homog_p[:3] = body[p]
+            pivot = out[a:b] @ homog_p  # marker p's position, kept
+            out[a:b, :, :3] = turn @ rotation[inside]
+            out[a:b, :, 3] = pivot - out[a:b, :, :3] @ body[p]
+    return out
 
 
 def _check_smoothing(smoothing) -> tuple[str, float]:
