@@ -32,7 +32,9 @@ units of σ), outside the gaps and inside them (split by whether at least
 three markers are seen there); angular-velocity RMS error
 (rad/s; ours from the rigid projection's exact derivative, (a) and (b) from
 central differences of their rotations); max |AᵀA − I| over the frames
-(ours); seconds.
+(ours); seconds. Oracles for the gaps with fewer than three markers seen
+(:func:`oracles`): C2 cubic interpolation of the true motion across them,
+of the whole pose or of the twist about the two seen markers' line only.
 
 Targets (the issue's): ours below the better of (a) and (b) on every case and
 at most σ/2 outside gaps; inside gaps at most 3σ; 10⁵ frames of 4 markers in
@@ -53,13 +55,13 @@ from pathlib import Path
 import numpy as np
 from scipy.interpolate import make_interp_spline, make_smoothing_spline
 from scipy.signal import butter, filtfilt
-from scipy.spatial.transform import Rotation
+from scipy.spatial.transform import Rotation, RotationSpline
 from threadpoolctl import threadpool_limits
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
 from affmotion import fit_markers, markers_body, rigidify
-from affmotion.fitting import frame_rigid_fits, rigid_spline
+from affmotion.fitting import frame_rigid_fits, rigid_spline, twist_bridge
 
 RATE = 100.0
 PELVIS = np.array([[0.12, 0.06, 0.00], [-0.12, 0.06, 0.00], [0.045, -0.11, 0.025], [-0.045, -0.11, 0.025]])
@@ -222,6 +224,47 @@ def run_case(name: str, body: np.ndarray, sigma: float, frames: int, seed: int) 
     return rows
 
 
+def oracles(name: str, body: np.ndarray, sigma: float, frames: int, seed: int) -> dict:
+    """What C2 cubic interpolation of the TRUE motion achieves where fewer than three markers are seen.
+
+    "pose": the whole rigid pose interpolated across (``RotationSpline`` of the rotations and
+    ``make_interp_spline`` of the translations through every frame with three markers or more);
+    "twist": only what the seen markers do not show, the rotation about the line through two seen
+    markers, interpolated (``twist_bridge`` on the true poses, from the 10 frames on each side), the
+    rest of the pose exact; frames with one seen take the rotation of "pose" (that marker exact), with
+    none seen the whole "pose". No noise:
+    the error is the interpolation's alone, a floor for a method bridging the twist from the frames around.
+    """
+    t, _m, true, gap, _, rotations = make_case(body, sigma, frames, seed)
+    _, _, v = truth(frames, seed)
+    seen = ~gap
+    few = seen.sum(axis=1) < 3
+    row = {"case": name, "sigma mm": 1e3 * sigma, "frames with < 3 seen": int(few.sum())}
+    if not few.any():
+        return row | {"pose / sigma": None, "twist / sigma": None}
+    valid = ~few
+    inside = few & (t > t[valid][0]) & (t < t[valid][-1])
+    poses = np.concatenate([rotations, v[..., None]], axis=2)
+    interpolated = poses.copy()
+    interpolated[inside, :, :3] = RotationSpline(t[valid], Rotation.from_matrix(rotations[valid]))(
+        t[inside]
+    ).as_matrix()
+    interpolated[inside, :, 3] = make_interp_spline(t[valid], v[valid], k=3)(t[inside])
+    twisted = twist_bridge(poses, valid, seen, body, t)
+    one = seen.sum(axis=1) == 1  # the seen marker exact, the rotation interpolated
+    twisted[one] = interpolated[one]
+    k = np.argmax(seen[one], axis=1)
+    twisted[one, :, 3] = true[one, k] - np.einsum("trc,tc->tr", interpolated[one, :, :3], body[k])
+    none = seen.sum(axis=1) == 0
+    twisted[none] = interpolated[none]
+    homog = np.concatenate([body, np.ones((body.shape[0], 1))], axis=1)
+    where = gap & inside[:, None]
+    for key, p in (("pose / sigma", interpolated), ("twist / sigma", twisted)):
+        error = np.linalg.norm(np.einsum("trc,kc->tkr", p, homog) - true, axis=2)
+        row[key] = rms(error[where]) / sigma
+    return row
+
+
 def scaling(frames: int, seed: int = 99) -> dict:
     t, m, _, _, _, _ = make_case(PELVIS, 0.001, frames, seed)
     start = time.perf_counter()
@@ -321,7 +364,7 @@ def main(argv=None) -> int:
         "quick": quick,
     }
     frames = 400 if quick else 1000
-    cases = []
+    cases, bounds = [], []
     grid = (
         [("pelvis4", PELVIS, 1.0)]
         if quick
@@ -330,8 +373,9 @@ def main(argv=None) -> int:
     with threadpool_limits(limits=1, user_api="blas"):
         for i, (name, body, s) in enumerate(grid):
             cases += run_case(f"{name} σ={s:g}mm", body, 1e-3 * s, frames, seed=i)
+            bounds.append(oracles(f"{name} σ={s:g}mm", body, 1e-3 * s, frames, seed=i))
         scale = [scaling(n) for n in ((1_500, 12_000) if quick else (10_000, 100_000))]
-    results["cases"], results["scaling"] = cases, scale
+    results["cases"], results["scaling"], results["oracles"] = cases, scale, bounds
     results["targets"] = targets(cases, scale, quick)
     print("1. Accuracy against the truth (synthetic clusters, 100 Hz)")
     print(
@@ -350,6 +394,8 @@ def main(argv=None) -> int:
             ],
         )
     )
+    print("\n1b. Oracles inside gaps with < 3 markers seen: C2 cubic interpolation of the true motion (no noise)")
+    print(table(bounds, ["case", "frames with < 3 seen", "pose / sigma", "twist / sigma"]))
     print("\n2. Scaling (4 markers, σ = 1 mm, gaps)")
     print(table(scale, ["frames", "markers", "s", "control points", "newton steps", "converged"]))
     print("\nTargets")

@@ -35,7 +35,11 @@ The prior counts in neither the residuals nor the GCV. (4) *Final solve*, at
 the chosen λ: the prior is taken instead from the rigid motion nearest the
 fit of (3) (per-frame rigid fits of its markers, the seen ones carrying the
 pose), with the body's axes held to it at 10⁻¹ of a marker's weight, so that
-the distortion the markers barely see is pulled towards none.
+the distortion the markers barely see is pulled towards none. Where only two
+markers are seen (3D), those rigid fits would leave the rotation about the
+line through them (the *twist*) to the fill-in of (3); instead it is
+interpolated across by a C2 cubic from the rigid fits of the frames around
+(:func:`twist_bridge`), the seen markers keeping the rest of the pose.
 
 **The weights μ and λ.** ``"gcv"`` minimises generalised cross-validation,
 V = N · RSS / (N − tr S)², N the number of observed coordinates, over log of
