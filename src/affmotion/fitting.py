@@ -1130,7 +1130,10 @@ def twist_bridge(
             p, q = np.flatnonzero(pair[a])
             window = np.arange(before[0], after[-1] + 1)
             rotation = out[window, :, :3]
-            axis = (body[q] - body[p]) / np.linalg.norm(body[q] - body[p])
+            length = np.linalg.norm(body[q] - body[p])
+            if length <= 1e-12 * np.abs(body).max():  # coincident markers: no line to twist about
+                continue
+            axis = (body[q] - body[p]) / length
             u = rotation @ axis  # the line's direction, (n, 3)
             if np.min(u @ u[0]) <= -0.5:  # the line turns by more than 120°: no smooth twist to bridge
                 continue
