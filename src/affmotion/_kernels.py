@@ -242,9 +242,11 @@ def reduce_to_banded(blocks: np.ndarray, straight, flipped, band: int, n_free: i
     Returns
     -------
     ndarray, shape (band · E, n_free · E)
+        Fortran-ordered (the kernel fills its transpose row by row, contiguously), which is also
+        the order LAPACK factors in place.
     """
     n, width, E, _ = blocks.shape
-    out = np.zeros((band * E, n_free * E))
+    out = np.zeros((n_free * E, band * E))
     _compiled().reduce_to_banded(
         np.ascontiguousarray(blocks).reshape(n * width, E, E),
         straight.indptr.astype(np.int64),
@@ -256,4 +258,4 @@ def reduce_to_banded(blocks: np.ndarray, straight, flipped, band: int, n_free: i
         band,
         out,
     )
-    return out
+    return out.T

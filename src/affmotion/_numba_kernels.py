@@ -302,18 +302,21 @@ def _add_reduced(blocks, indptr, indices, data, r_out, f, delta, transpose, out)
         v = data[p]
         for e1 in range(E):
             row = f * E + e1
+            # Row ``row`` of ``out`` (the transpose of the banded storage) is contiguous over col − row.
+            target = out[row]
             for e2 in range(E):
                 col = (f + delta) * E + e2
                 if col >= row:  # lower storage: H[col, row] = H[row, col]
                     h = blocks[c, e2, e1] if transpose else blocks[c, e1, e2]
-                    out[col - row, row] += v * h
+                    target[col - row] += v * h
 
 
 @jit
 def reduce_to_banded(
     blocks, straight_indptr, straight_indices, straight_data, flipped_indptr, flipped_indices, flipped_data, band, out
 ):
-    """out += Zᵀ H Z in lower banded storage; see :func:`affmotion._kernels.reduce_to_banded`."""
+    """out += (Zᵀ H Z) in the transpose of lower banded storage, out[j, i − j] = H[i, j]; see
+    :func:`affmotion._kernels.reduce_to_banded`."""
     for r_out in range(straight_indptr.size - 1):
         f = r_out // band
         delta = r_out - f * band
