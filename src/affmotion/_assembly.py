@@ -21,7 +21,7 @@ from . import _bspline
 from ._validation import check_in_domain
 from .motion import AffineSplineMotion
 
-__all__ = ["Assembly", "SpanData", "blocks_to_sparse", "chunks", "point_basis", "span_data"]
+__all__ = ["Assembly", "SpanData", "blocks_to_sparse", "chunks", "point_basis", "quadrature", "span_data"]
 
 CHUNK_NODES = 4096
 
@@ -156,6 +156,13 @@ def span_data(motion: AffineSplineMotion, nodes_per_span: int, order: int, step:
     for s, nodes, weights, basis in _quadrature_basis(motion.knots.tobytes(), p, nodes_per_span, order):
         index = s[:, None] - p + np.arange(p + 1)
         yield SpanData(s, nodes, weights, basis, coefficients[index], None if step is None else step[index])
+
+
+def quadrature(motion: AffineSplineMotion, nodes_per_span: int, order: int) -> Iterator[tuple]:
+    """Chunks of (spans (S,), weights (S, q), basis (S, q, order+1, p+1)): :func:`span_data` without
+    gathering the local coefficients, for kernels that read them from the motion in place."""
+    for s, _nodes, weights, basis in _quadrature_basis(motion.knots.tobytes(), motion.degree, nodes_per_span, order):
+        yield s, weights, basis
 
 
 @functools.lru_cache(maxsize=16)

@@ -101,8 +101,9 @@ def rigidity_assemble(acc, chunks, q: np.ndarray, w: np.ndarray, order: int, sca
     Parameters
     ----------
     acc : Assembly
-    chunks : iterable of SpanData
-        basis (S, m, ≥order+1, p+1), weights (S, m), local (S, p+1, d, d+1).
+    chunks : iterable of (spans, weights, basis)
+        Spans (S,), weights (S, m), basis (S, m, order+1, p+1), as :func:`affmotion._assembly.quadrature`
+        gives them; the kernel reads each span's control matrices from ``acc.motion`` in place.
     q : ndarray, shape (T, d)
     w : ndarray, shape (T, T)
     order : {1, 2}
@@ -124,12 +125,13 @@ def rigidity_assemble(acc, chunks, q: np.ndarray, w: np.ndarray, order: int, sca
     gradient = acc.gradient if acc.gradient is not None else np.zeros((1, d, cols))
     blocks = acc.blocks if acc.blocks is not None else np.zeros((1, 1, 1, 1))
     q, w, binomials = np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(w, dtype=float), _binomials(order)
-    for data in chunks:
+    coefficients = np.ascontiguousarray(acc.motion.coefficients, dtype=float)
+    for spans, weights, basis in chunks:
         acc.value += assemble(
-            data.spans.astype(np.int64),
-            np.ascontiguousarray(data.basis[:, :, : order + 1]),
-            np.ascontiguousarray(data.weights) * scale,
-            np.ascontiguousarray(data.local[..., :d]),
+            np.asarray(spans, dtype=np.int64),
+            np.ascontiguousarray(basis[:, :, : order + 1]),
+            np.ascontiguousarray(weights) * scale,
+            coefficients,
             q,
             w,
             binomials,
@@ -192,13 +194,17 @@ def _hessian_terms(q: np.ndarray, w: np.ndarray):
     return terms.astype(np.int64), term_pairs, term_coefficients
 
 
-def rigidity_step_polynomial(chunks, q: np.ndarray, w: np.ndarray, order: int) -> np.ndarray:
+def rigidity_step_polynomial(motion, step: np.ndarray, chunks, q: np.ndarray, w: np.ndarray, order: int) -> np.ndarray:
     """Per span, the coefficients of α, α², α³, α⁴ in R(C + α δ) − R(C).
 
     Parameters
     ----------
-    chunks : iterable of SpanData
-        With ``step``, the step's local coefficients (S, p+1, d, d+1).
+    motion : AffineSplineMotion
+        C: its coefficients, read in place span by span.
+    step : ndarray, shape (n, d, d+1)
+        δ.
+    chunks : iterable of (spans, weights, basis)
+        As :func:`affmotion._assembly.quadrature` gives them.
     q : ndarray, shape (T, d)
     w : ndarray, shape (T, T)
     order : {1, 2}
@@ -209,19 +215,22 @@ def rigidity_step_polynomial(chunks, q: np.ndarray, w: np.ndarray, order: int) -
         Over the spans of all chunks, in order.
     """
     step_polynomial = _compiled().step_polynomial
-    d = q.shape[1]
     q, w, binomials = np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(w, dtype=float), _binomials(order)
+    coefficients = np.ascontiguousarray(motion.coefficients, dtype=float)
+    step = np.ascontiguousarray(step, dtype=float)
     parts = [
         step_polynomial(
-            np.ascontiguousarray(data.basis[:, :, : order + 1]),
-            np.ascontiguousarray(data.weights),
-            np.ascontiguousarray(data.local[..., :d]),
-            np.ascontiguousarray(data.step[..., :d]),
+            np.asarray(spans, dtype=np.int64),
+            motion.degree,
+            np.ascontiguousarray(basis[:, :, : order + 1]),
+            np.ascontiguousarray(weights),
+            coefficients,
+            step,
             q,
             w,
             binomials,
         )
-        for data in chunks
+        for spans, weights, basis in chunks
     ]
     return np.concatenate(parts) if parts else np.zeros((0, 4))
 

@@ -85,7 +85,7 @@ def assemble(
     spans,
     basis,
     weights,
-    local,
+    coefficients,
     q,
     w,
     binomials,
@@ -124,7 +124,8 @@ def assemble(
     dst, src = _hessian_plan(P, d, W, E, target)
     value = 0.0
     for s in range(S):
-        _local_images(local[s], q, aq)
+        first = spans[s] - p
+        _local_images(coefficients[first : first + P], q, aq)  # the span's control matrices, read in place
         z[:, :] = 0.0
         if want_hessian:
             K[:, :] = 0.0
@@ -203,7 +204,6 @@ def assemble(
                             row = second[a * P + b]
                             for k in range(d * d):
                                 row[k] += coefficient * psi[k]
-        first = spans[s] - p
         if want_gradient:
             for a in range(P):
                 for r in range(d):
@@ -244,7 +244,7 @@ def assemble(
 
 
 @jit
-def step_polynomial(basis, weights, local, step, q, w, binomials):
+def step_polynomial(spans, p, basis, weights, coefficients, step, q, w, binomials):
     S, m, O, P = basis.shape
     T, d = q.shape
     order = O - 1
@@ -254,8 +254,9 @@ def step_polynomial(basis, weights, local, step, q, w, binomials):
     y = np.empty((O, T * d))
     dy = np.empty((O, T * d))
     for s in range(S):
-        _local_images(local[s], q, aq)
-        _local_images(step[s], q, dq)
+        first = spans[s] - p
+        _local_images(coefficients[first : first + P], q, aq)
+        _local_images(step[first : first + P], q, dq)
         c1 = 0.0
         c2 = 0.0
         c3 = 0.0

@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import _kernels
-from ._assembly import Assembly, SpanData, point_basis, span_data
+from ._assembly import Assembly, SpanData, point_basis, quadrature, span_data
 from ._validation import check_array
 from .certificate import gram_lower_bound
 from .errors import InputError
@@ -166,11 +166,11 @@ class Rigidity(Objective):
 
     def step_polynomial(self, motion: AffineSplineMotion, step: np.ndarray) -> np.ndarray:
         q, w = self.resolved(motion.dim)
-        chunks = span_data(motion, self.nodes_per_span(motion.degree), self.order, step)
         if _kernels.available(motion):
-            return _kernels.rigidity_step_polynomial(chunks, q, w, self.order)
+            quadrature_chunks = quadrature(motion, self.nodes_per_span(motion.degree), self.order)
+            return _kernels.rigidity_step_polynomial(motion, step, quadrature_chunks, q, w, self.order)
         parts = []
-        for data in chunks:
+        for data in span_data(motion, self.nodes_per_span(motion.degree), self.order, step):
             y, partner = self._images(data, q)
             dy, dpartner = self._images(data, q, data.step)
             g = self._gram_derivative(y, partner)
@@ -186,11 +186,12 @@ class Rigidity(Objective):
         motion = acc.motion
         d, p = motion.dim, motion.degree
         q, w = self.resolved(d)
-        chunks = span_data(motion, self.nodes_per_span(p), self.order)
         if _kernels.available(motion):
-            _kernels.rigidity_assemble(acc, chunks, q, w, self.order, scale)
+            _kernels.rigidity_assemble(
+                acc, quadrature(motion, self.nodes_per_span(p), self.order), q, w, self.order, scale
+            )
             return
-        for data in chunks:
+        for data in span_data(motion, self.nodes_per_span(p), self.order):
             y, partner = self._images(data, q)
             g = self._gram_derivative(y, partner)  # (S, m, T, T)
             omega = scale * data.weights  # (S, m)
