@@ -116,6 +116,7 @@ def assemble(
     psi = np.empty(d * d)
     qphi = np.empty((T, d))
     K = np.empty((T * T, L * L))  # K_kl, flat
+    K3 = K.reshape(T * T, L, L)  # the same memory, K3[k·T + l, row, col]
     second = np.empty((P * P, d * d))  # second[a, b, c, e]
     M = np.empty((d * d, L * L))  # M_ce = Σ_kl C[c, e, k, l] K_kl + δ_rr' second[a, b, c, e]
     flat_blocks = blocks.reshape(-1)
@@ -173,11 +174,15 @@ def assemble(
                 # K_kl = Σ_nodes 2ω X_k X_lᵀ over the (a, r) index
                 for k in range(T):
                     for l in range(k, T):  # K_lk = K_klᵀ
-                        pair = K[k * T + l]
+                        pair = K3[k * T + l]
+                        xl = x[l]
                         for row in range(L):
                             xa = 2.0 * omega * x[k, row]
+                            # 1-D views indexed by the loop variable alone: no negative-index
+                            # wraparound check, so LLVM vectorises the loop
+                            out = pair[row]
                             for col in range(L):
-                                pair[row * L + col] += xa * x[l, col]
+                                out[col] += xa * xl[col]
                 if not gauss_newton:
                     # second[a, b, c, e] += Σ_α B[α, a] binom(order, α) B[order − α, b] · Σ_ij q_ic Φ̄_ij q_je
                     for i in range(T):
