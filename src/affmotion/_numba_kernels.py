@@ -85,7 +85,7 @@ def assemble(
     spans,
     basis,
     weights,
-    local,
+    coefficients,
     q,
     w,
     binomials,
@@ -116,6 +116,7 @@ def assemble(
     psi = np.empty(d * d)
     qphi = np.empty((T, d))
     K = np.empty((T * T, L * L))  # K_kl, flat
+    K3 = K.reshape(T * T, L, L)  # the same memory, K3[k·T + l, row, col]
     second = np.empty((P * P, d * d))  # second[a, b, c, e]
     M = np.empty((d * d, L * L))  # M_ce = Σ_kl C[c, e, k, l] K_kl + δ_rr' second[a, b, c, e]
     flat_blocks = blocks.reshape(-1)
@@ -124,7 +125,8 @@ def assemble(
     dst, src = _hessian_plan(P, d, W, E, target)
     value = 0.0
     for s in range(S):
-        _local_images(local[s], q, aq)
+        first = spans[s] - p
+        _local_images(coefficients[first : first + P], q, aq)  # the span's control matrices, read in place
         z[:, :] = 0.0
         if want_hessian:
             K[:, :] = 0.0
@@ -172,11 +174,15 @@ def assemble(
                 # K_kl = Σ_nodes 2ω X_k X_lᵀ over the (a, r) index
                 for k in range(T):
                     for l in range(k, T):  # K_lk = K_klᵀ
-                        pair = K[k * T + l]
+                        pair = K3[k * T + l]
+                        xl = x[l]
                         for row in range(L):
                             xa = 2.0 * omega * x[k, row]
+                            # 1-D views indexed by the loop variable alone: no negative-index
+                            # wraparound check, so LLVM vectorises the loop
+                            out = pair[row]
                             for col in range(L):
-                                pair[row * L + col] += xa * x[l, col]
+                                out[col] += xa * xl[col]
                 if not gauss_newton:
                     # second[a, b, c, e] += Σ_α B[α, a] binom(order, α) B[order − α, b] · Σ_ij q_ic Φ̄_ij q_je
                     for i in range(T):
@@ -203,7 +209,6 @@ def assemble(
                             row = second[a * P + b]
                             for k in range(d * d):
                                 row[k] += coefficient * psi[k]
-        first = spans[s] - p
         if want_gradient:
             for a in range(P):
                 for r in range(d):
@@ -244,7 +249,7 @@ def assemble(
 
 
 @jit
-def step_polynomial(basis, weights, local, step, q, w, binomials):
+def step_polynomial(spans, p, basis, weights, coefficients, step, q, w, binomials):
     S, m, O, P = basis.shape
     T, d = q.shape
     order = O - 1
@@ -254,8 +259,9 @@ def step_polynomial(basis, weights, local, step, q, w, binomials):
     y = np.empty((O, T * d))
     dy = np.empty((O, T * d))
     for s in range(S):
-        _local_images(local[s], q, aq)
-        _local_images(step[s], q, dq)
+        first = spans[s] - p
+        _local_images(coefficients[first : first + P], q, aq)
+        _local_images(step[first : first + P], q, dq)
         c1 = 0.0
         c2 = 0.0
         c3 = 0.0
@@ -302,18 +308,21 @@ def _add_reduced(blocks, indptr, indices, data, r_out, f, delta, transpose, out)
         v = data[p]
         for e1 in range(E):
             row = f * E + e1
+            # Row ``row`` of ``out`` (the transpose of the banded storage) is contiguous over col − row.
+            target = out[row]
             for e2 in range(E):
                 col = (f + delta) * E + e2
                 if col >= row:  # lower storage: H[col, row] = H[row, col]
                     h = blocks[c, e2, e1] if transpose else blocks[c, e1, e2]
-                    out[col - row, row] += v * h
+                    target[col - row] += v * h
 
 
 @jit
 def reduce_to_banded(
     blocks, straight_indptr, straight_indices, straight_data, flipped_indptr, flipped_indices, flipped_data, band, out
 ):
-    """out += Zᵀ H Z in lower banded storage; see :func:`affmotion._kernels.reduce_to_banded`."""
+    """out += (Zᵀ H Z) in the transpose of lower banded storage, out[j, i − j] = H[i, j]; see
+    :func:`affmotion._kernels.reduce_to_banded`."""
     for r_out in range(straight_indptr.size - 1):
         f = r_out // band
         delta = r_out - f * band
