@@ -1,12 +1,6 @@
 """The rigid-mode benchmark script keeps working (its --quick mode; no timings are asserted)."""
 
-import json
 import math
-import subprocess
-import sys
-from pathlib import Path
-
-SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_rigid.py"
 
 KEYS = {
     "sets": {"M", "step", "spacing", "ours", "RotationSpline", "ratio", "deviation", "ms", "check"},
@@ -15,20 +9,10 @@ KEYS = {
 }
 
 
-def test_quick_rigid_benchmark_runs_and_writes_its_tables(tmp_path):
-    out = tmp_path / "results_rigid.json"
-    done = subprocess.run(
-        [sys.executable, str(SCRIPT), "--quick", "--json", str(out)],
-        capture_output=True,
-        text=True,
-        timeout=600,
-        check=False,
-    )
-    assert done.returncode == 0, done.stderr
+def test_quick_rigid_benchmark_runs_and_writes_its_tables(quick_benchmark):
+    stdout, results = quick_benchmark("bench_rigid.py")
     for title in ("1. Every set", "2. Distribution", "Targets"):
-        assert title in done.stdout
-    results = json.loads(out.read_text())
-    assert results["quick"] is True
+        assert title in stdout
     for section, keys in KEYS.items():
         assert results[section], section
         for record in results[section]:

@@ -1,13 +1,5 @@
 """The benchmark script keeps working (its --quick mode; no timings are asserted)."""
 
-import json
-import math
-import subprocess
-import sys
-from pathlib import Path
-
-SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "bench.py"
-
 TITLES = ("1. Paper-size cases", "2. Scaling", "3. Peers", "4. Floor", "5. Evaluation", "6. Cold start", "Targets")
 KEYS = {
     "paper": {"example", "M", "total ms", "slowest Newton solve ms", "Newton its"},
@@ -41,30 +33,10 @@ KEYS = {
 PEERS = {"L-BFGS-B", "trust-krylov", "Newton-CG", "trust-constr"}
 
 
-def finite_numbers(value):
-    """Every number in a JSON value is finite (the file is strict JSON: no NaN or Infinity)."""
-    if isinstance(value, dict):
-        return all(finite_numbers(v) for v in value.values())
-    if isinstance(value, list):
-        return all(finite_numbers(v) for v in value)
-    return not isinstance(value, float) or math.isfinite(value)
-
-
-def test_quick_benchmark_runs_and_writes_its_tables(tmp_path):
-    out = tmp_path / "results.json"
-    done = subprocess.run(
-        [sys.executable, str(SCRIPT), "--quick", "--json", str(out)],
-        capture_output=True,
-        text=True,
-        timeout=600,
-        check=False,
-    )
-    assert done.returncode == 0, done.stderr
+def test_quick_benchmark_runs_and_writes_its_tables(quick_benchmark):
+    stdout, results = quick_benchmark("bench.py")
     for title in TITLES:
-        assert title in done.stdout
-    results = json.loads(out.read_text())
-    assert results["quick"] is True
-    assert finite_numbers(results)
+        assert title in stdout
     for section, keys in KEYS.items():
         assert results[section], section
         for record in results[section]:
