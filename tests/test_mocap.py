@@ -131,6 +131,9 @@ def test_marker_csv_round_trip_and_errors(tmp_path):
 
 
 def test_fit_command_writes_a_motion_the_other_commands_read(tmp_path, capsys):
+    import matplotlib.pyplot as plt
+
+    figures_before = set(plt.get_fignums())
     t, m, true = cluster()
     write_c3d(tmp_path / "trial.c3d", m)
     out = tmp_path / "pelvis.json"
@@ -151,9 +154,7 @@ def test_fit_command_writes_a_motion_the_other_commands_read(tmp_path, capsys):
     assert main(["snapshot", str(out), "-o", str(tmp_path / "snapshot.png")]) == 0
     assert main(["export", str(out), "-o", str(tmp_path / "sweep.obj")]) == 0
     assert (tmp_path / "snapshot.png").stat().st_size > 0 and (tmp_path / "sweep.obj").stat().st_size > 0
-    import matplotlib.pyplot as plt
-
-    plt.close("all")  # the plot and snapshot commands leave their pyplot figures open
+    assert set(plt.get_fignums()) <= figures_before  # plot and snapshot close their figures
 
 
 def test_fit_command_rigid_and_bad_input(tmp_path, capsys):

@@ -543,10 +543,15 @@ def _command_plot(args: argparse.Namespace) -> int:
 
 
 def _save_picture(figure: Any, args: argparse.Namespace) -> None:
-    """Save a figure as --dpi says; with --size, uncropped, so that the file has exactly that size."""
+    """Save a figure as --dpi says (with --size, uncropped, so that the file has exactly that size), then close it."""
+    import matplotlib.pyplot as plt
+
     from .plotting import save_figure
 
-    save_figure(figure, args.output, dpi=args.dpi, crop=args.size is None)
+    try:
+        save_figure(figure, args.output, dpi=args.dpi, crop=args.size is None)
+    finally:
+        plt.close(figure)  # pyplot keeps its figures alive: a process that calls main() again would pile them up
 
 
 def _command_snapshot(args: argparse.Namespace) -> int:
