@@ -228,7 +228,8 @@ def test_3d_gizmo_drag_moves_the_keyframe(editor_page):
     page.wait_for_timeout(300)
     start = page.evaluate("window.__editor.gizmoPosition()")
     drag(page, start, (60, -30), steps=20)
-    frame_report(page, "fig4 gizmo drag (software WebGL)")
+    median = frame_report(page, "fig4 gizmo drag (software WebGL)")
+    assert median <= 34.0, f"the page drew at {1000 / median:.0f} fps while dragging"  # >= 30 fps even in software
     times, matrices = fetch_keyframes(base)
     assert not np.allclose(matrices[1][:3, 3], keys.translation[1])
     np.testing.assert_allclose(matrices[1][:3, :3], keys.linear[1], atol=1e-9)

@@ -330,11 +330,25 @@ function setUp2d() {
 
 // --- 3D: three.js with a transform gizmo ---------------------------------------------------
 
+function softwareWebGL() {
+  // Asked of a throw-away context: the canvas's own must be made by three.js with its options.
+  const gl = document.createElement("canvas").getContext("webgl2") || document.createElement("canvas").getContext("webgl");
+  if (!gl) return false;
+  const info = gl.getExtension("WEBGL_debug_renderer_info");
+  const name = String(gl.getParameter(info ? info.UNMASKED_RENDERER_WEBGL : gl.RENDERER));
+  gl.getExtension("WEBGL_lose_context")?.loseContext();
+  return /swiftshader|llvmpipe|software/i.test(name);
+}
+
 async function setUp3d() {
   const THREE = await import("three");
   const { OrbitControls } = await import("./vendor/three/OrbitControls.js");
   const { TransformControls } = await import("./vendor/three/TransformControls.js");
-  const renderer = new THREE.WebGLRenderer({ canvas, antialias: true });
+  // A software rasteriser (SwiftShader, llvmpipe: no GPU) cannot keep 60 fps with multisampling at full
+  // resolution; there the view drops antialiasing and draws at one device pixel per CSS pixel.
+  const software = softwareWebGL();
+  const renderer = new THREE.WebGLRenderer({ canvas, antialias: !software });
+  app.pixelRatio = software ? 1 : devicePixelRatio;
   renderer.setClearColor(0xffffff);
   const scene = new THREE.Scene();
   const camera = new THREE.PerspectiveCamera(45, 1, 0.01, 1000);
@@ -391,7 +405,9 @@ async function setUp3d() {
   }
   const groups = { keys: new THREE.Group(), ghosts: new THREE.Group(), paths: new THREE.Group() };
   Object.values(groups).forEach((g) => scene.add(g));
-  app.three = { THREE, renderer, scene, camera, orbit, gizmo, handle, geometry, groups, placeHandle, framed: false, built: -1 };
+  // Lambert shading (per vertex) costs a software rasteriser far less than the physically based one.
+  const Shaded = software ? THREE.MeshLambertMaterial : THREE.MeshStandardMaterial;
+  app.three = { THREE, Shaded, renderer, scene, camera, orbit, gizmo, handle, geometry, groups, placeHandle, framed: false, built: -1 };
   app.gizmoPosition = () => {  // the gizmo's centre in client coordinates (for tests)
     const p = handle.position.clone().project(camera);
     const rect = canvas.getBoundingClientRect();
@@ -432,12 +448,12 @@ function syncThree() {
       for (const child of [...g.children]) { g.remove(child); if (child.geometry !== t.geometry) child.geometry.dispose(); child.material.dispose(); }
     }
     s.keyframes.forEach((_, i) => {
-      const mesh = new THREE.Mesh(t.geometry, new THREE.MeshStandardMaterial({ color: COLOURS[i % COLOURS.length], side: THREE.DoubleSide }));
+      const mesh = new THREE.Mesh(t.geometry, new t.Shaded({ color: COLOURS[i % COLOURS.length], side: THREE.DoubleSide }));
       mesh.matrixAutoUpdate = false;
       mesh.userData.index = i;
       t.groups.keys.add(mesh);
     });
-    const ghost = new THREE.MeshStandardMaterial({ color: 0x888888, transparent: true, opacity: 0.25, depthWrite: false });
+    const ghost = new t.Shaded({ color: 0x888888, transparent: true, opacity: 0.25, depthWrite: false });
     for (const _ of s.ghosts) {
       const mesh = new THREE.Mesh(t.geometry, ghost);
       mesh.matrixAutoUpdate = false;
@@ -483,7 +499,7 @@ function draw3d() {
   if (!t || !app.server) return;
   const w = canvas.clientWidth, h = canvas.clientHeight;
   const size = t.renderer.getSize(new t.THREE.Vector2());
-  if (size.x !== w || size.y !== h) { app.dirty = true; t.renderer.setPixelRatio(devicePixelRatio); t.renderer.setSize(w, h, false); t.camera.aspect = w / h; t.camera.updateProjectionMatrix(); }
+  if (size.x !== w || size.y !== h) { app.dirty = true; t.renderer.setPixelRatio(app.pixelRatio); t.renderer.setSize(w, h, false); t.camera.aspect = w / h; t.camera.updateProjectionMatrix(); }
   for (const mesh of t.groups.keys.children) mesh.matrix.copy(matrix4(t.THREE, keyMatrix(mesh.userData.index)));
   t.renderer.render(t.scene, t.camera);
 }
