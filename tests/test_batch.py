@@ -514,3 +514,19 @@ def test_rigid_mode_of_optimize_in_a_batch_is_optimize_rigid(cluster, tmp_path):
     reference, reference_info = load_motion_with_info(single)
     np.testing.assert_array_equal(motion.coefficients, reference.coefficients)  # the same code, bit for bit
     assert info["rigid_motion"] == reference_info["rigid_motion"] and info["batch"]["options"]["rigid"] is True
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_getaffinity") or len(os.sched_getaffinity(0)) < 2, reason="needs 2 cores")
+def test_local_workers_run_on_a_core_each(cluster):
+    cores = sorted(os.sched_getaffinity(0))
+    placed = cluster.run(lambda: sorted(os.sched_getaffinity(0)))
+    assert sorted(placed.values()) == [[cores[0]], [cores[1]]]
+
+
+def test_pinning_is_off_when_asked_or_when_workers_outnumber_the_cores(monkeypatch):
+    if not hasattr(os, "sched_getaffinity"):
+        assert not batch._pin_workers(1)
+        return
+    assert batch._pin_workers(1) and not batch._pin_workers(len(os.sched_getaffinity(0)) + 1)
+    monkeypatch.setenv("AFFMOTION_BATCH_PIN", "0")
+    assert not batch._pin_workers(1)

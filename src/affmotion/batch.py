@@ -642,7 +642,13 @@ def local_client(workers: int | None = None, *, retries: int = 2) -> Iterator[An
     ``distributed.scheduler.allowed-failures``). Every task goes to a worker's
     queue at once (``worker-saturation: inf``: no round trip to the scheduler
     between short tasks; idle workers steal queued ones). The dashboard, if
-    bokeh is installed, is on a free port.
+    bokeh is installed, is on a free port. On Linux, with at least as many
+    cores as workers, worker k runs on the k-th core this process may use
+    (``os.sched_setaffinity``): the same file then costs a worker about the
+    CPU time it costs a plain loop (1.03–1.06 of it, against 1.10–1.21
+    unpinned, benchmarks/bench_batch.py). ``AFFMOTION_BATCH_PIN=0`` turns that
+    off (for two batches at once on one machine, whose workers would share
+    the first cores).
 
     Raises
     ------
@@ -677,6 +683,8 @@ def local_client(workers: int | None = None, *, retries: int = 2) -> Iterator[An
             try:
                 client = distributed.Client(cluster)
                 try:
+                    if _pin_workers(n):
+                        client.register_plugin(_pin_to_core_plugin(distributed), name="affmotion-pin-to-core")
                     yield client
                 finally:
                     client.close()
@@ -686,6 +694,25 @@ def local_client(workers: int | None = None, *, retries: int = 2) -> Iterator[An
         for name in set(os.environ) - set(saved):
             del os.environ[name]
         os.environ.update(saved)
+
+
+def _pin_workers(workers: int) -> bool:
+    """Whether local workers get a core each: Linux, enough cores, and not ``AFFMOTION_BATCH_PIN=0``."""
+    if os.environ.get("AFFMOTION_BATCH_PIN", "1") == "0" or not hasattr(os, "sched_setaffinity"):
+        return False
+    return workers <= len(os.sched_getaffinity(0))
+
+
+def _pin_to_core_plugin(distributed: Any) -> Any:
+    """A worker plugin: local worker ``name`` k runs on the k-th core this process may use (one core each)."""
+
+    class PinToCore(distributed.WorkerPlugin):
+        def setup(self, worker: Any) -> None:
+            cores = sorted(os.sched_getaffinity(0))
+            if isinstance(worker.name, int):
+                os.sched_setaffinity(0, {cores[worker.name % len(cores)]})
+
+    return PinToCore()
 
 
 def connect(address: str, timeout: float = 10.0) -> Any:
