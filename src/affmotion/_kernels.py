@@ -124,7 +124,7 @@ def rigidity_assemble(acc, chunks, q: np.ndarray, w: np.ndarray, order: int, sca
     terms, term_pairs, term_coefficients = _cached_hessian_terms(q.tobytes(), w.tobytes(), q.shape, w.shape)
     gradient = acc.gradient if acc.gradient is not None else np.zeros((1, d, cols))
     blocks = acc.blocks if acc.blocks is not None else np.zeros((1, 1, 1, 1))
-    q, w, binomials = np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(w, dtype=float), _binomials(order)
+    binomials = _binomials(order)
     coefficients = np.ascontiguousarray(acc.motion.coefficients, dtype=float)
     for spans, weights, basis in chunks:
         acc.value += assemble(

@@ -15,6 +15,7 @@ References
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import numpy as np
@@ -108,19 +109,24 @@ class ReducedProblem:
                 "close to the lower bound as refinement gets); insert knots instead."
             )
         _check_continuity(motion, objective)
-        n, d, cols = motion.coefficients.shape
+        d, cols = motion.coefficients.shape[1:]
         D = d * cols
         active = np.tile(objective.active_columns(d), d)  # entries (r, c) of [A | v] in C order
         targets = keyframes.coefficients.reshape(len(keyframes), D)
         constraints = InterpolationConstraints(
             motion.knots, motion.degree, _keyframe_times(keyframes, motion), targets, active
         )
-        self._motion = motion
         self._objective = objective
-        self._constraints = constraints
-        self._base = constraints.project(motion.coefficients.reshape(n, D))
         self._entries = np.flatnonzero(active)
         self._shape = (constraints.n_free, int(active.sum()))
+        self._start(motion, constraints)
+
+    def _start(self, motion: AffineSplineMotion, constraints: InterpolationConstraints) -> None:
+        """What depends on the start and the keyframe values: the start's unknowns, no cached evaluation."""
+        n, d, cols = motion.coefficients.shape
+        self._motion = motion
+        self._constraints = constraints
+        self._base = constraints.project(motion.coefficients.reshape(n, d * cols))
         self._x0 = constraints.free_values(self._base).ravel()
         self._x0.setflags(write=False)
         self._cache: tuple[bytes, tuple[bool, bool], Assembly] | None = None
@@ -137,20 +143,8 @@ class ReducedProblem:
         times, and ``motion`` (default this problem's start) its knots and degree.
         """
         motion = self._motion if motion is None else motion
-        n, d, cols = motion.coefficients.shape
-        other = object.__new__(ReducedProblem)
-        constraints = self._constraints.with_targets(keyframes.coefficients.reshape(len(keyframes), d * cols))
-        other._motion = motion
-        other._objective = self._objective
-        other._constraints = constraints
-        other._base = constraints.project(motion.coefficients.reshape(n, d * cols))
-        other._entries = self._entries
-        other._shape = self._shape
-        other._x0 = constraints.free_values(other._base).ravel()
-        other._x0.setflags(write=False)
-        other._cache = None
-        other._banded = None
-        other._wants_hessian = False
+        other = copy.copy(self)
+        other._start(motion, self._constraints.with_targets(keyframes.coefficients.reshape(len(keyframes), -1)))
         return other
 
     # --- what the problem is ---------------------------------------------------------
