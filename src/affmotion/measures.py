@@ -26,6 +26,7 @@ References
 from __future__ import annotations
 
 import warnings
+from collections.abc import Callable
 from math import comb
 
 import numpy as np
@@ -523,20 +524,20 @@ def point_energy(
         return float(energy.value(motion))
     homogeneous = np.hstack([energy.points, np.ones((energy.points.shape[0], 1))])
 
-    def integrand(x: np.ndarray) -> np.ndarray:
-        rows = np.concatenate([motion.linear(x, 2), motion.translation(x, 2)[..., None]], axis=-1)
-        accel = np.einsum("nrc,pc->npr", rows, homogeneous)
-        return np.einsum("p,npr->n", energy.masses, accel**2)
+    def squared(nu: int) -> Callable[[np.ndarray], np.ndarray]:
+        """x ↦ Σ_i m_i |x_i^(nu)(x)|²."""
 
-    def speed(x: np.ndarray) -> np.ndarray:
-        rows = np.concatenate([motion.linear(x, 1), motion.translation(x, 1)[..., None]], axis=-1)
-        return np.einsum("p,npr->n", energy.masses, np.einsum("nrc,pc->npr", rows, homogeneous) ** 2)
+        def of(x: np.ndarray) -> np.ndarray:
+            rows = np.concatenate([motion.linear(x, nu), motion.translation(x, nu)[..., None]], axis=-1)
+            return np.einsum("p,npr->n", energy.masses, np.einsum("nrc,pc->npr", rows, homogeneous) ** 2)
+
+        return of
 
     breaks = _breakpoints(motion)
     h = (breaks[-1] - breaks[0]) / (breaks.size - 1)
     # The floor: 1e-14 of the natural scale ∫ Σ m |x'|² / h² (rounding noise of motions without acceleration).
-    epsabs = max(1e-14 * abs(_fixed_kronrod(speed, breaks)) / h**2, np.finfo(float).tiny)
-    value, _ = integrate(integrand, breaks, epsrel=epsrel, epsabs=epsabs)
+    epsabs = max(1e-14 * abs(_fixed_kronrod(squared(1), breaks)) / h**2, np.finfo(float).tiny)
+    value, _ = integrate(squared(2), breaks, epsrel=epsrel, epsabs=epsabs)
     return float(value)
 
 
