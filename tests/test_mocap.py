@@ -122,6 +122,9 @@ def test_marker_csv_round_trip_and_errors(tmp_path):
     (tmp_path / "bad2.csv").write_text("time,A_x,A_y,A_z\n0,1,2,oops\n")
     with pytest.raises(FileFormatError, match="line 2, column 'A_z': 'oops' is not a number"):
         read_markers_csv(tmp_path / "bad2.csv")
+    (tmp_path / "inf.csv").write_text("time,A_x,A_y,A_z\n0,1,2,3\n0.01,1e400,2,3\n")
+    with pytest.raises(FileFormatError, match="line 3, column 'A_x': '1e400' is not a number"):
+        read_markers_csv(tmp_path / "inf.csv")  # beyond a float: refused as the keyframe reader does
     (tmp_path / "bad3.csv").write_text("frame,A_x,A_y,A_z\n0,1,2,3\n")
     with pytest.raises(FileFormatError, match="no `time`"):
         read_markers_csv(tmp_path / "bad3.csv")

@@ -20,6 +20,7 @@ from __future__ import annotations
 import csv
 import difflib
 import io
+import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import FileFormatError, InputError
+from .io import _CSV_NUMBER
 from .keyframes import Keyframes
 
 __all__ = ["MarkerData", "load_markers", "read_bvh", "read_c3d", "read_markers_csv"]
@@ -207,12 +209,11 @@ def read_markers_csv(source: str | os.PathLike, labels: list[str] | None = None)
     for (i, j), cell in np.ndenumerate(cells):
         cell = cell.strip()
         if cell and cell.lower() != "nan":
-            try:
-                values[i, j] = float(cell)
-            except ValueError:
-                raise FileFormatError(
-                    f"{where}: line {i + 2}, column {header[j]!r}: {cell!r} is not a number"
-                ) from None
+            # A number as the keyframe CSV reader takes it: finite, no inf, no digits beyond a float.
+            value = float(cell) if _CSV_NUMBER.fullmatch(cell) else math.inf
+            if not math.isfinite(value):
+                raise FileFormatError(f"{where}: line {i + 2}, column {header[j]!r}: {cell!r} is not a number")
+            values[i, j] = value
     times = values[:, time_column]
     if np.any(~np.isfinite(times)):
         i = int(np.argmax(~np.isfinite(times)))
