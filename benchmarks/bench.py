@@ -423,7 +423,7 @@ def floor(sizes: list[int], repeats: int):
 
 
 def evaluation(samples: int, repeats: int):
-    from affmotion import baselines
+    from affmotion.analysis import baselines
 
     keys = smooth_keyframes(50, seed=3)
     motions = {"optimised spline": minimize_distortion(keys).motion}

@@ -15,7 +15,7 @@ For every set: ``minimize_distortion(keys, rigid=True)`` (our polynomial
 motion and its rigid projection) and ``baselines.rotation_spline(keys)``
 (SciPy's RotationSpline, cubic translation). The angular-acceleration energy
 ∫ |ω̇|² dt of both rigid motions is measured the same way, independently of
-the objective we optimise: :func:`affmotion.measures.angular_acceleration_energy`
+the objective we optimise: :func:`affmotion.analysis.measures.angular_acceleration_energy`
 (adaptive Gauss–Kronrod to 1e-10 of ω̇ from the rigid motion's analytic first
 and second derivatives; for RotationSpline those are SciPy's angular rate and
 acceleration). As a cross-check, ``check`` recomputes both by a fixed
@@ -46,8 +46,8 @@ from threadpoolctl import threadpool_limits
 
 import affmotion
 from affmotion import Keyframes, minimize_distortion, rigidify
-from affmotion.baselines import rotation_spline
-from affmotion.measures import angular_acceleration_energy
+from affmotion.analysis.baselines import rotation_spline
+from affmotion.analysis.measures import angular_acceleration_energy
 
 COUNTS = (6, 10, 14, 20)
 STEPS = (0.35, 0.7, 1.05)

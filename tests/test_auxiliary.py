@@ -1,4 +1,4 @@
-"""Tests for affmotion.auxiliary.insert_keyframes (paper Section 4.1).
+"""Tests for affmotion.model.auxiliary.insert_keyframes (paper Section 4.1).
 
 Oracle: numpy.polyfit per matrix entry through the (up to) four neighbouring
 keyframes, and scipy.linalg.polar for the rigid case.
@@ -13,7 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from affmotion import Keyframes
-from affmotion.auxiliary import insert_keyframes
+from affmotion.model.auxiliary import insert_keyframes
 
 
 def random_keys(rng, count, dim, rigid=False, times=True):
@@ -185,7 +185,7 @@ def test_bad_counts_raise(counts):
 
 
 def test_counts_of_the_wrong_length_are_named():
-    from affmotion.auxiliary import insert_keyframes
+    from affmotion.model.auxiliary import insert_keyframes
 
     keys = Keyframes(linear=[np.eye(2)] * 4)
     with pytest.raises(ValueError, match=r"`counts` to be one integer or one per interval \(3\), got shape \(2,\)"):

@@ -1,4 +1,4 @@
-"""Tests for the segmented, locally shifted banded Cholesky factorisation (affmotion._banded)."""
+"""Tests for the segmented, locally shifted banded Cholesky factorisation (affmotion._kernel.banded)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import scipy.linalg as la
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from affmotion._banded import shifted_cholesky
+from affmotion._kernel.banded import shifted_cholesky
 
 
 def _banded_matrix(rng, size, u, indefinite=()):
@@ -65,7 +65,7 @@ def test_indefinite_regions_are_shifted_locally(segment):
 
 def test_restarts_cost_a_segment_not_the_whole_matrix(monkeypatch):
     # indefinite all along: restarting from column 0 made this quadratic in the size
-    import affmotion._banded as module
+    import affmotion._kernel.banded as module
 
     rng = np.random.default_rng(5)
     size, u, segment = 20_000, 8, 256
@@ -88,7 +88,7 @@ def test_restarts_cost_a_segment_not_the_whole_matrix(monkeypatch):
 
 
 def test_positive_definite_matrix_takes_one_lapack_call(monkeypatch):
-    import affmotion._banded as module
+    import affmotion._kernel.banded as module
 
     banded = _banded_matrix(np.random.default_rng(8), 3000, 6)
     calls = []

@@ -1,4 +1,4 @@
-"""Tests of affmotion.baselines: componentwise, polar (Shoemake–Duff), matrix_log (Alexa)."""
+"""Tests of affmotion.analysis.baselines: componentwise, polar (Shoemake–Duff), matrix_log (Alexa)."""
 
 import numpy as np
 import pytest
@@ -6,7 +6,7 @@ import scipy.linalg
 from scipy.spatial.transform import Rotation, Slerp
 
 from affmotion import AffineSplineMotion, Keyframes, examples, interpolate
-from affmotion.baselines import MatrixLogMotion, PolarMotion, componentwise, expm, matrix_log, polar
+from affmotion.analysis.baselines import MatrixLogMotion, PolarMotion, componentwise, expm, matrix_log, polar
 
 BUILDERS = {"componentwise": componentwise, "polar": polar, "matrix_log": matrix_log}
 
@@ -59,7 +59,7 @@ def test_every_keyframe_is_met(name, d, times):
     if times is None:
         t = keys.times
     elif times == "chord":
-        from affmotion.parameterization import parameterize
+        from affmotion.model.keyframes import parameterize
 
         t = parameterize(keys, "chord")
     else:

@@ -1,4 +1,4 @@
-"""Tests of affmotion.comparison: compare() and the Comparison table."""
+"""Tests of affmotion.analysis.comparison: compare() and the Comparison table."""
 
 import json
 
@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from affmotion import Keyframes, Rigidity, examples
-from affmotion.baselines import polar
-from affmotion.comparison import COLUMNS, METHODS, Comparison, ComparisonRow, compare
-from affmotion.measures import REPORT_KEYS, report, rigidity
+from affmotion.analysis.baselines import polar
+from affmotion.analysis.comparison import COLUMNS, METHODS, Comparison, ComparisonRow, compare
+from affmotion.analysis.measures import REPORT_KEYS, report, rigidity
 from test_baselines import random_keyframes, rot2
 
 BASELINES = ("componentwise", "polar", "matrix_log")
@@ -143,7 +143,7 @@ def test_only_times_and_bc_reach_the_baselines():
     )
     assert table.methods == ("polar", "optimized")
     assert [stage.action for stage in table["optimized"].result.stages].count("insert 4 knots") == 2
-    from affmotion.parameterization import parameterize
+    from affmotion.model.keyframes import parameterize
 
     assert np.allclose(table.times, parameterize(keys, "centripetal"))
     expected = polar(keys, times="centripetal", bc="clamped")

@@ -1,4 +1,4 @@
-"""Tests for affmotion.constraints.InterpolationConstraints.
+"""Tests for affmotion.solve.constraints.InterpolationConstraints.
 
 The oracle is dense linear algebra on SciPy's collocation matrix
 (``BSpline.design_matrix``): given the pivot control points, the interpolating
@@ -16,18 +16,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.interpolate import BSpline
 
-from affmotion import (
-    AffineSplineMotion,
-    ComputationError,
-    Energy,
-    InputError,
-    Keyframes,
-    Rigidity,
-    _kernels,
-    interpolate,
-)
-from affmotion._assembly import Assembly
-from affmotion.constraints import InterpolationConstraints
+from affmotion import AffineSplineMotion, ComputationError, Energy, InputError, Keyframes, Rigidity, interpolate
+from affmotion._kernel import compiled as _kernels
+from affmotion.objectives.assembly import Assembly
+from affmotion.solve.constraints import InterpolationConstraints
 
 
 def amax(x):

@@ -8,10 +8,11 @@ import matplotlib
 import numpy as np
 import pytest
 
-from affmotion import AffineSplineMotion, InputError, Keyframes, baselines
+from affmotion import AffineSplineMotion, InputError, Keyframes
+from affmotion.analysis import baselines
 from affmotion.demo import export_bundle, run
 from affmotion.export import rigidifiable
-from affmotion.shapes import Shape
+from affmotion.model.shapes import Shape
 
 matplotlib.use("Agg")
 

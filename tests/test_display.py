@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from affmotion import Shape, examples, interpolate
-from affmotion.display import _outline, motion_html
+from affmotion.plotting.display import _outline, motion_html
 
 SVG = "{http://www.w3.org/2000/svg}"
 

@@ -13,13 +13,13 @@ from affmotion import (
     Keyframes,
     ReducedProblem,
     Rigidity,
-    _kernels,
     examples,
     interpolate,
     minimize_distortion,
     optimize,
 )
-from affmotion.editing import _predictor
+from affmotion._kernel import compiled as _kernels
+from affmotion.solve.edit_session import _predictor
 
 
 def rot2(a):

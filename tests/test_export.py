@@ -12,14 +12,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from affmotion import (
-    AffineSplineMotion,
-    InputError,
-    __version__,
-    examples,
-    minimize_distortion,
-    rigidify,
-)
+from affmotion import AffineSplineMotion, InputError, __version__, examples, minimize_distortion, rigidify
 from affmotion.demo import export_bundle
 from affmotion.export import (
     EXPORT_SUFFIXES,
@@ -38,8 +31,8 @@ from affmotion.export import (
     svd_factors,
     trajectory_curves,
 )
-from affmotion.shapes import Shape
-from affmotion.sweep import NurbsCurve, sweep
+from affmotion.model.shapes import Shape
+from affmotion.model.sweep import NurbsCurve, sweep
 
 INFO = {
     "objective": "Rigidity(order=2)",
@@ -632,7 +625,7 @@ def test_gltf_errors(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
 
 
 def test_deprecated_shape_adapters() -> None:
-    # Moved to affmotion.shapes.Shape.mesh and .profile (tests in test_shapes.py).
+    # Moved to affmotion.model.shapes.Shape.mesh and .profile (tests in test_shapes.py).
     k = Shape.primitive("letter_k")
     with pytest.warns(DeprecationWarning, match=r"shape\.mesh\(width\)"):
         vertices, triangles = shape_mesh(k)
@@ -738,7 +731,7 @@ def test_export_file_knows_every_writer_suffix(tmp_path: Path) -> None:
     assert set(export.__all__) >= {"export_file", "export_mesh", "export_3dm", "export_usd", "export_gltf"}
     ex = examples.get("fig1")
     motion = minimize_distortion(ex.keyframes, ex.objective, **ex.options).motion
-    with pytest.raises(ValueError, match="`shape` to be an affmotion.shapes.Shape"):
+    with pytest.raises(ValueError, match="`shape` to be an affmotion.model.shapes.Shape"):
         export_file(motion, "letter_k", tmp_path / "x.obj")
     with pytest.raises(ValueError, match="Cannot export to a file without suffix"):
         export_file(motion, ex.shape, tmp_path / "x")

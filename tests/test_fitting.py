@@ -15,8 +15,8 @@ from affmotion import (
     fitting,
     markers_body,
 )
-from affmotion import _fit_kernels as kernels
-from affmotion._assembly import blocks_to_sparse
+from affmotion._kernel import influence as kernels
+from affmotion.objectives.assembly import blocks_to_sparse
 
 BODY = np.array([[0.10, 0.00, 0.02], [-0.05, 0.08, 0.00], [-0.04, -0.07, 0.03], [0.01, 0.01, -0.09]])
 

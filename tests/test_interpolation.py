@@ -1,4 +1,4 @@
-"""Tests for affmotion.interpolation against per-entry SciPy interpolation."""
+"""Tests for affmotion.solve.interpolation against per-entry SciPy interpolation."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Tests for the compiled rigidity kernels (affmotion._kernels, numba).
+"""Tests for the compiled rigidity kernels (affmotion._kernel.compiled, numba).
 
 The NumPy formulation of :class:`~affmotion.Rigidity` is one reference; the
 from-scratch integrand and finite differences of ``test_objectives`` are the
@@ -15,8 +15,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from affmotion import Keyframes, Rigidity, _kernels, interpolate, optimize
-from affmotion._assembly import Assembly
+from affmotion import Keyframes, Rigidity, interpolate, optimize
+from affmotion._kernel import compiled as _kernels
+from affmotion.objectives.assembly import Assembly
 from test_objectives import fd_gradient, random_motion, reference_value, rigidity_integrand
 
 pytest.importorskip("numba")

@@ -1,4 +1,4 @@
-"""Tests for affmotion.keyframes: construction, properties, immutability, validation."""
+"""Tests for affmotion.model.keyframes: construction, properties, immutability, validation."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from affmotion import Keyframes
-from affmotion.keyframes import homogeneous
+from affmotion.model.keyframes import homogeneous
 
 
 def _random_parts(rng, M, d):
@@ -362,7 +362,7 @@ def test_scipy_rotations_as_linear_parts():
 
 
 def test_the_pipeline_resolves_times_once(monkeypatch):
-    import affmotion.keyframes as module
+    import affmotion.model.keyframes as module
     from affmotion import examples, minimize_distortion
 
     calls = []

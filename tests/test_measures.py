@@ -1,4 +1,4 @@
-"""Tests of affmotion.measures: gram, rigidity (exact and by quadrature), report, integrate."""
+"""Tests of affmotion.analysis.measures: gram, rigidity (exact and by quadrature), report, integrate."""
 
 import warnings
 
@@ -8,9 +8,9 @@ from numpy.polynomial import Chebyshev
 from scipy.integrate import IntegrationWarning, quad
 
 from affmotion import AffineSplineMotion, Keyframes, Rigidity, examples, interpolate, minimize_distortion
-from affmotion.baselines import componentwise, matrix_log, polar
-from affmotion.measures import REPORT_KEYS, gram, integrate, report, rigidity
-from affmotion.rigid import rigidify
+from affmotion.analysis.baselines import componentwise, matrix_log, polar
+from affmotion.analysis.measures import REPORT_KEYS, gram, integrate, report, rigidity
+from affmotion.model.rigid_projection import rigidify
 from test_baselines import derivative, random_keyframes, relative_error
 
 
@@ -310,7 +310,7 @@ def test_report_validation():
 @pytest.mark.parametrize("name", ["fig6", "fig7"])
 def test_centripetal_parameters_avoid_the_overshoot_of_uniform_ones(name):
     # The paper's FIG. 6-7 claim, measured on the path of the shape's centre.
-    from affmotion.measures import path_report
+    from affmotion.analysis.measures import path_report
 
     ex = examples.get(name)
     centre = ex.shape.points().mean(axis=0)
@@ -324,7 +324,7 @@ def test_centripetal_parameters_avoid_the_overshoot_of_uniform_ones(name):
 
 
 def test_path_report_of_a_straight_path_and_a_detour():
-    from affmotion.measures import path_report
+    from affmotion.analysis.measures import path_report
 
     keys = Keyframes(linear=[np.eye(2)] * 2, translation=[[0, 0], [2, 0]], times=[0, 1])
     straight = AffineSplineMotion.bezier(keys.coefficients)

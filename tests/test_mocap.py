@@ -1,4 +1,4 @@
-"""Motion-capture readers (affmotion.mocap) and the fit command line, on files the libraries wrote themselves."""
+"""Motion-capture readers (affmotion.io.mocap) and the fit command line, on files the libraries wrote themselves."""
 
 import json
 
@@ -9,7 +9,7 @@ from scipy.spatial.transform import Rotation
 from affmotion import FileFormatError, InputError, rigidify
 from affmotion.cli import main
 from affmotion.io import load_motion
-from affmotion.mocap import load_markers, read_bvh, read_c3d, read_markers_csv
+from affmotion.io.mocap import load_markers, read_bvh, read_c3d, read_markers_csv
 
 ezc3d = pytest.importorskip("ezc3d")
 bvhio = pytest.importorskip("bvhio")

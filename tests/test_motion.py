@@ -1,4 +1,4 @@
-"""Tests for affmotion.motion and the B-spline kernel affmotion._bspline.
+"""Tests for affmotion.model.motion and the B-spline kernel affmotion._kernel.bspline.
 
 The oracles are SciPy's BSpline (evaluation, derivatives, Boehm knot insertion,
 design matrices), the Bernstein form written out with binomial coefficients,
@@ -17,7 +17,8 @@ from hypothesis import strategies as st
 from scipy.interpolate import BSpline
 from scipy.special import comb
 
-from affmotion import AffineSplineMotion, _bspline
+from affmotion import AffineSplineMotion
+from affmotion._kernel import bspline as _bspline
 
 GRID = 1000  # interior knots sit at lo + length * k / GRID, k = 1 .. GRID-1
 SETTINGS = settings(max_examples=30, deadline=None)
@@ -700,7 +701,8 @@ def test_derivatives_at_full_multiplicity(p):
 
 
 def test_every_motion_has_the_protocol_and_is_immutable():
-    from affmotion import Keyframes, Motion, baselines, interpolate, rigidify
+    from affmotion import Keyframes, Motion, interpolate, rigidify
+    from affmotion.analysis import baselines
 
     rng = np.random.default_rng(4)
     keys = Keyframes(linear=np.eye(3) + 0.2 * rng.normal(size=(4, 3, 3)), translation=rng.normal(size=(4, 3)))

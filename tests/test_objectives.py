@@ -20,9 +20,9 @@ from scipy import integrate
 from scipy.interpolate import CubicSpline
 
 from affmotion import AffineSplineMotion, Energy, Keyframes, Objective, Rigidity, interpolate, minimize_distortion
-from affmotion.certificate import holladay_bound
-from affmotion.constraints import InterpolationConstraints
-from affmotion.objectives import LinearCombination
+from affmotion.objectives.base import LinearCombination
+from affmotion.objectives.certificate import holladay_bound
+from affmotion.solve.constraints import InterpolationConstraints
 
 SETTINGS = settings(max_examples=12, deadline=None)
 

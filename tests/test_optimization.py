@@ -1,4 +1,4 @@
-"""Tests for affmotion.optimization.optimize and affmotion.pipeline.minimize_distortion.
+"""Tests for affmotion.solve.optimization.optimize and affmotion.solve.pipeline.minimize_distortion.
 
 Oracles: dense null-space algebra on SciPy's collocation matrix for the reduced
 gradient, scipy.optimize.minimize (BFGS) for local optimality, the Holladay
@@ -14,7 +14,7 @@ from scipy import integrate
 from scipy.interpolate import BSpline
 from scipy.spatial.transform import Rotation
 
-import affmotion.pipeline as refinement
+import affmotion.solve.pipeline as refinement
 from affmotion import (
     DistortionResult,
     Energy,
@@ -25,8 +25,8 @@ from affmotion import (
     minimize_distortion,
     optimize,
 )
-from affmotion.constraints import InterpolationConstraints
-from affmotion.objectives import LinearCombination
+from affmotion.objectives.base import LinearCombination
+from affmotion.solve.constraints import InterpolationConstraints
 
 
 def rot2(a):

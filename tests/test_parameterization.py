@@ -1,4 +1,4 @@
-"""Tests for affmotion.parameterization against explicit hand computations."""
+"""Tests for affmotion.model.keyframes against explicit hand computations."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from affmotion import Keyframes, parameterize
-from affmotion.parameterization import frame_distances
+from affmotion.model.keyframes import frame_distances
 
 
 def _cube_corners(d):

@@ -23,8 +23,8 @@ from matplotlib.figure import Figure  # noqa: E402
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
 
 from affmotion import Keyframes, interpolate  # noqa: E402
+from affmotion.model.shapes import Shape  # noqa: E402
 from affmotion.plotting import animate, inner_products_figure, save_figure, snapshot_figure  # noqa: E402
-from affmotion.shapes import Shape  # noqa: E402
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -375,7 +375,7 @@ def test_snapshot_validation(motion2, motion3, keys3):
         snapshot_figure(np.eye(3), square)
     with pytest.raises(ValueError, match=r"Expected `shape` of dimension 3 like the motion, got dim=2"):
         snapshot_figure(motion3, square)
-    with pytest.raises(ValueError, match=r"Expected `shape` to be an affmotion.shapes.Shape, got list"):
+    with pytest.raises(ValueError, match=r"Expected `shape` to be an affmotion.model.shapes.Shape, got list"):
         snapshot_figure(motion2, [[0, 0], [1, 1]])
     with pytest.raises(ValueError, match=r"Expected `keyframes` of dimension 2 like the motion, got dim=3"):
         snapshot_figure(motion2, square, keyframes=keys3)
@@ -783,6 +783,6 @@ def test_missing_matplotlib(monkeypatch, tmp_path, motion2):
 
 
 def test_import_is_lazy():
-    code = "import sys, affmotion.plotting, affmotion.shapes; print('matplotlib' in sys.modules)"
+    code = "import sys, affmotion.plotting, affmotion.model.shapes; print('matplotlib' in sys.modules)"
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert result.stdout.strip() == "False"

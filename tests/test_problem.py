@@ -6,16 +6,7 @@ import numpy as np
 import pytest
 import scipy.optimize as so
 
-from affmotion import (
-    Energy,
-    InputError,
-    Keyframes,
-    ReducedProblem,
-    Rigidity,
-    examples,
-    interpolate,
-    optimize,
-)
+from affmotion import Energy, InputError, Keyframes, ReducedProblem, Rigidity, examples, interpolate, optimize
 
 
 def _problem(objective=None, seed=0, count=5):

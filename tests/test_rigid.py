@@ -1,4 +1,4 @@
-"""Tests of affmotion.rigid: the rigid projection x ↦ v(t) + U(t) x."""
+"""Tests of affmotion.model.rigid_projection: the rigid projection x ↦ v(t) + U(t) x."""
 
 import numpy as np
 import pytest
@@ -6,9 +6,9 @@ import scipy.linalg
 from scipy.spatial.transform import Rotation
 
 from affmotion import AffineSplineMotion, Keyframes, examples, interpolate, minimize_distortion
-from affmotion.baselines import componentwise, matrix_log, polar
-from affmotion.measures import report, rigidity
-from affmotion.rigid import RigidMotion, rigidify
+from affmotion.analysis.baselines import componentwise, matrix_log, polar
+from affmotion.analysis.measures import report, rigidity
+from affmotion.model.rigid_projection import RigidMotion, rigidify
 from test_baselines import derivative, random_keyframes, relative_error
 
 

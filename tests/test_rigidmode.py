@@ -1,4 +1,4 @@
-"""Tests of the rigid mode (affmotion.rigidmode), the rotation_spline baseline, the angular measures and the CLI."""
+"""Tests of the rigid mode (affmotion.solve.rigid_mode), the rotation_spline baseline, the angular measures and the CLI."""
 
 from __future__ import annotations
 
@@ -12,11 +12,16 @@ from scipy.interpolate import CubicSpline
 from scipy.spatial.transform import Rotation, RotationSpline
 
 from affmotion import InputError, Keyframes, compare, minimize_distortion, rigidify
-from affmotion.baselines import polar, rotation_spline
+from affmotion.analysis.baselines import polar, rotation_spline
+from affmotion.analysis.measures import (
+    angular_acceleration,
+    angular_acceleration_energy,
+    angular_velocity,
+    point_energy,
+)
 from affmotion.cli import main
 from affmotion.io import load_motion, load_motion_info
-from affmotion.measures import angular_acceleration, angular_acceleration_energy, angular_velocity, point_energy
-from affmotion.rigidmode import RIGID_TOLERANCE, check_rigid_keyframes, deviation_from_rigid
+from affmotion.solve.rigid_mode import RIGID_TOLERANCE, check_rigid_keyframes, deviation_from_rigid
 
 
 def random_rigid(seed, count=6, step=0.7, uniform=True):

@@ -15,16 +15,7 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from affmotion import (
-    Energy,
-    InputError,
-    Keyframes,
-    Rigidity,
-    examples,
-    interpolate,
-    minimize_distortion,
-    optimize,
-)
+from affmotion import Energy, InputError, Keyframes, Rigidity, examples, interpolate, minimize_distortion, optimize
 
 FIG3 = examples.get("fig3")
 BASE = minimize_distortion(FIG3.keyframes, FIG3.objective, **FIG3.options)

@@ -1,4 +1,4 @@
-"""Tests for affmotion.shapes: primitives, JSON round trips, validation, mesh orientation.
+"""Tests for affmotion.model.shapes: primitives, JSON round trips, validation, mesh orientation.
 
 Oracles: analytic areas and volumes, the shoelace and divergence-theorem formulas
 written out independently, and edge bookkeeping for closed, consistently oriented meshes.
@@ -14,7 +14,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from affmotion.shapes import Shape
+from affmotion.model.shapes import Shape
 
 PLANAR = Shape.names(2)
 SPATIAL = Shape.names(3)

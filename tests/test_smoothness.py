@@ -1,4 +1,4 @@
-"""Tests of affmotion.smoothness: S = ∫ Σ_{i<j} skew(AᵀA'')_ij² dt + w_v ∫ |v''|² dt.
+"""Tests of affmotion.objectives.smoothness: S = ∫ Σ_{i<j} skew(AᵀA'')_ij² dt + w_v ∫ |v''|² dt.
 
 Oracles written here: A, A'' from SciPy's BSpline evaluation of the coefficient
 spline, the integrand spelled out with NumPy and integrated span by span by
@@ -27,7 +27,7 @@ from affmotion import (
     minimize_distortion,
     optimize,
 )
-from affmotion.measures import angular_acceleration_energy
+from affmotion.analysis.measures import angular_acceleration_energy
 
 SETTINGS = settings(max_examples=10, deadline=None)
 
@@ -118,7 +118,7 @@ def test_gradient_and_hessian_against_central_differences(weight):
 
 
 def test_gauss_newton_hessian_is_positive_semidefinite_and_part_of_the_exact_one():
-    from affmotion._assembly import Assembly, blocks_to_sparse
+    from affmotion.objectives.assembly import Assembly, blocks_to_sparse
 
     rng = np.random.default_rng(4)
     motion = random_motion(rng, 3, 3)

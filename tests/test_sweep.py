@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 from scipy.interpolate import BSpline
 
 from affmotion import AffineSplineMotion
-from affmotion.sweep import NurbsCurve, SweepSurface, as_profile, sweep
+from affmotion.model.sweep import NurbsCurve, SweepSurface, as_profile, sweep
 
 # --- helpers: random data and independent references ---------------------------------------
 

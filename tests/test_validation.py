@@ -293,7 +293,8 @@ def test_orders_domains_motions():
 
 
 def test_the_modules_share_the_strict_checks():
-    from affmotion import baselines, measures, rigid
+    from affmotion.analysis import baselines, measures
+    from affmotion.model import rigid_projection as rigid
 
     keys = Keyframes(linear=[np.eye(2), 2 * np.eye(2), np.eye(2)], translation=[[0, 0], [1, 0], [2, 1]])
     motion = baselines.polar(keys)

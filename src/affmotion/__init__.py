@@ -9,22 +9,22 @@ rigidity and energy objectives while every keyframe stays interpolated.
 import importlib
 from typing import Any
 
+from . import _compat
 from ._version import __version__
-from .energy import Energy
 from .errors import AffmotionError, ComputationError, FileFormatError, InputError
-from .interpolation import interpolate
-from .keyframes import Keyframes
-from .motion import AffineSplineMotion, Motion
-from .objectives import Objective
-from .optimization import Iteration, OptimizationResult, optimize
-from .parameterization import parameterize
-from .pipeline import DistortionResult, NewtonProgress, Stage, minimize_distortion
-from .problem import ReducedProblem
-from .rigid import rigidify
-from .rigidity import Rigidity, rigidity_lower_bound
-from .shapes import Shape
-from .smoothness import Smoothness
-from .sweep import NurbsCurve, SweepSurface
+from .model.keyframes import Keyframes, parameterize
+from .model.motion import AffineSplineMotion, Motion
+from .model.rigid_projection import rigidify
+from .model.shapes import Shape
+from .model.sweep import NurbsCurve, SweepSurface
+from .objectives.base import Objective
+from .objectives.energy import Energy
+from .objectives.rigidity import Rigidity, rigidity_lower_bound
+from .objectives.smoothness import Smoothness
+from .solve.interpolation import interpolate
+from .solve.optimization import Iteration, OptimizationResult, optimize
+from .solve.pipeline import DistortionResult, NewtonProgress, Stage, minimize_distortion
+from .solve.problem import ReducedProblem
 
 __all__ = [
     "AffineSplineMotion",
@@ -69,17 +69,21 @@ __all__ = [
 # Loaded on first use: these pull in scipy.interpolate, Dask or the command line, which
 # `affmotion --help` and a plain optimisation do not need (half a second of a cold start).
 _LAZY = {
-    "baselines": (".baselines", None),
+    "baselines": (".analysis.baselines", None),
     "batch": (".batch", None),
-    "measures": (".measures", None),
-    "Comparison": (".comparison", "Comparison"),
-    "compare": (".comparison", "compare"),
-    "EditSession": (".editing", "EditSession"),
+    "measures": (".analysis.measures", None),
+    "mocap": (".io.mocap", None),
+    "Comparison": (".analysis.comparison", "Comparison"),
+    "compare": (".analysis.comparison", "compare"),
+    "EditSession": (".solve.edit_session", "EditSession"),
     "FitResult": (".fitting", "FitResult"),
     "fit": (".fitting", "fit"),
     "fit_markers": (".fitting", "fit_markers"),
     "markers_body": (".fitting", "markers_body"),
 }
+
+# The 0.1 module paths (affmotion.pipeline, affmotion.rigidity, …) import the modules that moved.
+_compat.install()
 
 
 def __getattr__(name: str) -> Any:

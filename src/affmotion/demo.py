@@ -30,15 +30,16 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from . import baselines, examples
+from . import examples
+from .analysis import baselines
+from .analysis.reports import keyframe_error, motion_info, ratio_text, stage_table
 from .errors import InputError
 from .export import export_file
 from .io import Scene, save_keyframes, save_motion, write_atomic
-from .keyframes import Keyframes
-from .motion import AffineSplineMotion
-from .pipeline import DistortionResult, minimize_distortion
-from .results import keyframe_error, motion_info, ratio_text, stage_table
-from .shapes import Shape
+from .model.keyframes import Keyframes
+from .model.motion import AffineSplineMotion
+from .model.shapes import Shape
+from .solve.pipeline import DistortionResult, minimize_distortion
 
 __all__ = ["MANIFEST", "export_bundle", "run"]
 
@@ -238,7 +239,7 @@ def _figures(ex: examples.Example, result: DistortionResult, keys: Keyframes, ou
 
 def _parameterization_report(ex: examples.Example) -> str:
     """The path of the shape's centre under uniform and under centripetal parameters."""
-    from .measures import path_report
+    from .analysis.measures import path_report
 
     centre = ex.shape.points().mean(axis=0)
     parts = []
@@ -309,7 +310,7 @@ def export_bundle(
     Parameters
     ----------
     motion : AffineSplineMotion
-    shape : affmotion.shapes.Shape
+    shape : affmotion.model.shapes.Shape
     folder : path-like
         An existing folder.
     name : str

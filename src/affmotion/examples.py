@@ -18,10 +18,10 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from .errors import InputError
-from .keyframes import Keyframes
-from .objectives import Objective
-from .rigidity import Rigidity
-from .shapes import Shape
+from .model.keyframes import Keyframes
+from .model.shapes import Shape
+from .objectives.base import Objective
+from .objectives.rigidity import Rigidity
 
 __all__ = ["Example", "get", "names"]
 

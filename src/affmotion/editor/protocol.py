@@ -33,13 +33,13 @@ from typing import Any
 import numpy as np
 
 from .._validation import check_array, check_choice, check_number, check_positive_int
-from ..editing import EditSession
-from ..energy import Energy, unit_cube_corners
 from ..errors import AffmotionError, InputError
 from ..io import Scene, check_not_input, keyframes_to_json, motion_to_json, write_atomic
-from ..objectives import Objective
-from ..rigidity import Rigidity
-from ..shapes import Shape
+from ..model.shapes import Shape
+from ..objectives.base import Objective
+from ..objectives.energy import Energy, unit_cube_corners
+from ..objectives.rigidity import Rigidity
+from ..solve.edit_session import EditSession
 
 __all__ = ["MAX_KNOTS_PER_INTERVAL", "SAMPLES", "Editor"]
 

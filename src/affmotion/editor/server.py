@@ -35,7 +35,7 @@ MAX_MESSAGE_BYTES = 256 * 1024  # a websocket message or request body at most
 _STATIC_TYPES = {".html": "text/html", ".js": "text/javascript", ".css": "text/css", ".txt": "text/plain"}
 
 
-def _aiohttp():
+def aiohttp_modules():
     try:
         from aiohttp import WSMsgType, web
     except ImportError as error:  # pragma: no cover - depends on the installation
@@ -54,7 +54,7 @@ def _static_file(name: str) -> bytes | None:
 
 def make_app(editor: Editor, token: str):
     """The aiohttp application serving ``editor`` under ``/<token>/``."""
-    web, WSMsgType = _aiohttp()
+    web, WSMsgType = aiohttp_modules()
     lock = asyncio.Lock()
 
     @web.middleware
@@ -124,7 +124,7 @@ def make_app(editor: Editor, token: str):
 
 
 async def _serve(editor: Editor, host: str, port: int, open_browser: bool, token: str) -> None:
-    web, _ = _aiohttp()
+    web, _ = aiohttp_modules()
     runner = web.AppRunner(make_app(editor, token), access_log=None)
     await runner.setup()
     site = web.TCPSite(runner, host, port)

@@ -51,7 +51,7 @@ Conventions
   (USD: the matrix; glTF: a chain of nodes from ``A = U Σ Vᵀ``,
   :func:`svd_factors`); ``mode="rigid"`` the rigidified one.
 - **Sweeps.** A sweep sweeps every curve of the object (:meth:`Shape.curves
-  <affmotion.shapes.Shape.curves>`: each polyline, one surface each) or the
+  <affmotion.model.shapes.Shape.curves>`: each polyline, one surface each) or the
   ``profile`` given; a 3D shape is a mesh with no curves, so its files hold
   the moving mesh (the object at instants) unless a profile is given.
 - Every file says what made it: the affmotion version and the ``info`` given
@@ -82,9 +82,9 @@ from scipy.interpolate import BSpline
 from .._validation import check_array, check_choice
 from ..errors import InputError
 from ..io import frame_times
-from ..motion import AffineSplineMotion
-from ..shapes import Shape
-from ..sweep import NurbsCurve, SweepSurface, as_profile, sweep
+from ..model.motion import AffineSplineMotion
+from ..model.shapes import Shape
+from ..model.sweep import NurbsCurve, SweepSurface, as_profile, sweep
 from ._common import (
     UNITS,
     Info,
@@ -264,7 +264,7 @@ def export_file(
     """Write a motion moving a shape to one file, its kind chosen by the suffix (``affmotion export``).
 
     The curves swept are ``profile`` when given, else every curve of the
-    shape (:meth:`Shape.curves <affmotion.shapes.Shape.curves>`: each
+    shape (:meth:`Shape.curves <affmotion.model.shapes.Shape.curves>`: each
     polyline; none for a 3D mesh), one sweep surface each.
 
     - ``.3dm``: the sweep surfaces as exact NURBS surfaces — or, for a 3D
@@ -282,8 +282,8 @@ def export_file(
     Parameters
     ----------
     motion : AffineSplineMotion
-    shape : affmotion.shapes.Shape
-        The moving object (:meth:`~affmotion.shapes.Shape.mesh` makes its mesh).
+    shape : affmotion.model.shapes.Shape
+        The moving object (:meth:`~affmotion.model.shapes.Shape.mesh` makes its mesh).
     path : path-like
     content : {"sweep", "frames"}, optional
         What a mesh file holds.
@@ -342,7 +342,7 @@ def export_file(
 
 
 def _profiles(profile: Any) -> tuple[NurbsCurve, ...]:
-    """One profile or several, each as :func:`affmotion.sweep.as_profile` takes it."""
+    """One profile or several, each as :func:`affmotion.model.sweep.as_profile` takes it."""
     if isinstance(profile, (NurbsCurve, BSpline)) or (
         isinstance(profile, tuple) and len(profile) == 4 and isinstance(profile[3], (int, np.integer))
     ):
@@ -360,7 +360,7 @@ def load_profiles(path: str | os.PathLike) -> tuple[NurbsCurve, ...]:
     […], "degree": p, "weights": […] (optional)}``, a list of such curves,
     ``{"curves": [...]}``, or polylines ``{"polylines": [[[x, y], …], …]}``
     (each a degree-1 curve, as :meth:`Shape.curves
-    <affmotion.shapes.Shape.curves>` makes them).
+    <affmotion.model.shapes.Shape.curves>` makes them).
 
     Parameters
     ----------
@@ -400,24 +400,15 @@ def load_profiles(path: str | os.PathLike) -> tuple[NurbsCurve, ...]:
 
 
 def shape_mesh(shape: Any, width: float | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Deprecated: use :meth:`affmotion.shapes.Shape.mesh`."""
-    _deprecated("shape_mesh(shape, width)", "shape.mesh(width) (affmotion.shapes.Shape)")
+    """Deprecated: use :meth:`affmotion.model.shapes.Shape.mesh`."""
+    _deprecated("shape_mesh(shape, width)", "shape.mesh(width) (affmotion.model.shapes.Shape)")
     return _check_shape(shape).mesh(width)
 
 
 def shape_profile(shape: Any) -> NurbsCurve:
-    """Deprecated: use :meth:`affmotion.shapes.Shape.profile`."""
-    _deprecated("shape_profile(shape)", "shape.profile() (affmotion.shapes.Shape)")
+    """Deprecated: use :meth:`affmotion.model.shapes.Shape.profile`."""
+    _deprecated("shape_profile(shape)", "shape.profile() (affmotion.model.shapes.Shape)")
     return _check_shape(shape).profile()
-
-
-def __getattr__(name: str) -> Any:
-    if name == "export_bundle":  # moved to the demo, imported on first use (the demo imports this package)
-        _deprecated("export_bundle", "affmotion.demo.export_bundle")
-        from ..demo import export_bundle
-
-        return export_bundle
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def _deprecated(old: str, new: str, stacklevel: int = 3) -> None:
@@ -430,5 +421,5 @@ def _deprecated(old: str, new: str, stacklevel: int = 3) -> None:
 
 def _check_shape(shape: Any) -> Shape:
     if not isinstance(shape, Shape):
-        raise InputError(f"Expected `shape` to be an affmotion.shapes.Shape, got {type(shape).__name__}.")
+        raise InputError(f"Expected `shape` to be an affmotion.model.shapes.Shape, got {type(shape).__name__}.")
     return shape

@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.spatial.transform import Rotation
 
-from .._affine import apply_rows
+from .._kernel.affine import apply_rows
 from .._validation import check_array, check_motion, check_number
 from .._version import __version__
 from ..errors import InputError
@@ -250,7 +250,7 @@ def move(motion: object, vertices: np.ndarray, times: np.ndarray) -> np.ndarray:
 
 def rigid_matrices(motion: object, times: np.ndarray) -> np.ndarray:
     """The rigidified motion's homogeneous matrices (m, 4, 4); InputError where det A(t) <= 0."""
-    from ..rigid import rigidify
+    from ..model.rigid_projection import rigidify
 
     return lift_matrices(np.asarray(rigidify(motion)(times), dtype=float))
 

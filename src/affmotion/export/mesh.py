@@ -18,7 +18,7 @@ from numpy.typing import ArrayLike
 from .._validation import check_array, check_motion, check_positive_int
 from ..errors import InputError
 from ..io import write_atomic
-from ..sweep import SweepSurface
+from ..model.sweep import SweepSurface
 from ._common import Info, check_mesh, check_suffix, comment_lines, move
 
 __all__ = ["MESH_SUFFIXES", "export_frames_mesh", "export_mesh", "export_sweep_mesh"]

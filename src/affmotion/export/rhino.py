@@ -24,8 +24,8 @@ from scipy.interpolate import BSpline
 from .._validation import check_array
 from ..errors import InputError
 from ..io import write_atomic_with
-from ..motion import AffineSplineMotion
-from ..sweep import NurbsCurve, SweepSurface, as_profile
+from ..model.motion import AffineSplineMotion
+from ..model.sweep import NurbsCurve, SweepSurface, as_profile
 from ._common import (
     Info,
     change_of_basis,

@@ -25,7 +25,7 @@ from .._validation import check_motion
 from .._version import __version__
 from ..errors import InputError
 from ..io import write_atomic_with
-from ..sweep import NurbsCurve, SweepSurface, as_profile
+from ..model.sweep import NurbsCurve, SweepSurface, as_profile
 from ._common import (
     UNITS,
     Info,

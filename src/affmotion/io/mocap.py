@@ -1,0 +1,284 @@
+"""Reading motion-capture data: marker trajectories (C3D, CSV) and joint poses (BVH), for :func:`~affmotion.fit_markers`.
+
+One reader per format, each on a well-kept library: C3D through ``ezc3d``,
+BVH through ``bvhio`` (both in the extra ``affmotion[mocap]``); CSV needs
+nothing. Gaps are NaN. Marker coordinates come in metres (C3D's ``POINT:UNITS``
+converted; a file that gives none is taken to be in millimetres, the C3D
+default); BVH poses keep the file's units.
+
+**Marker CSV**: a header row, a ``time`` (or ``t``) column in seconds, then
+three columns per marker named ``LABEL_x, LABEL_y, LABEL_z`` (also ``.x`` or
+``:x``, any case), in metres; an empty cell or ``nan`` is a gap::
+
+    time,RASI_x,RASI_y,RASI_z,LASI_x,LASI_y,LASI_z
+    0.00,0.12,0.95,1.01,-0.11,0.94,1.02
+    0.01,0.12,0.95,1.01,,,
+"""
+
+from __future__ import annotations
+
+import csv
+import difflib
+import io
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import FileFormatError, InputError
+from ..model.keyframes import Keyframes
+from . import _CSV_NUMBER
+
+__all__ = ["MarkerData", "load_markers", "read_bvh", "read_c3d", "read_markers_csv"]
+
+_UNITS = {"m": 1.0, "mm": 1e-3, "cm": 1e-2, "dm": 0.1, "in": 0.0254, "ft": 0.3048}
+
+
+@dataclass(frozen=True)
+class MarkerData:
+    """Marker trajectories as read from a file.
+
+    Attributes
+    ----------
+    markers : ndarray, shape (T, K, 3)
+        Positions in metres, NaN in gaps.
+    times : ndarray, shape (T,)
+        Seconds.
+    labels : tuple of str
+        The K marker names, in the order of ``markers``.
+    """
+
+    markers: np.ndarray
+    times: np.ndarray
+    labels: tuple[str, ...]
+
+    def select(self, labels: list[str] | tuple[str, ...] | None) -> MarkerData:
+        """The markers with these labels, in this order (all when None).
+
+        Raises
+        ------
+        InputError
+            Naming a label the data does not have, with the closest ones it has.
+        """
+        if labels is None:
+            return self
+        index = []
+        for label in labels:
+            if label not in self.labels:
+                close = difflib.get_close_matches(label, self.labels, n=3)
+                hint = f" (did you mean {', '.join(close)}?)" if close else ""
+                raise InputError(
+                    f"No marker labelled {label!r}{hint}; the file has {len(self.labels)}: {', '.join(self.labels)}."
+                )
+            index.append(self.labels.index(label))
+        return MarkerData(self.markers[:, index], self.times, tuple(labels))
+
+
+def _missing(module: str) -> ImportError:
+    return ImportError(f"reading this format needs {module}: pip install 'affmotion[mocap]'")
+
+
+def read_c3d(path: str | os.PathLike, labels: list[str] | None = None) -> MarkerData:
+    """Marker trajectories from a C3D file (through ``ezc3d``).
+
+    Parameters
+    ----------
+    path : path-like
+    labels : list of str, optional
+        The markers to keep, in this order; default all.
+
+    Returns
+    -------
+    MarkerData
+        In metres (``POINT:UNITS`` converted, millimetres when the file names no unit);
+        points that the file marks invalid (NaN or a negative residual) are NaN;
+        times are (first frame + i) / rate.
+
+    Raises
+    ------
+    FileFormatError
+        For a file ezc3d cannot read, or an unknown unit.
+    InputError
+        For a label the file does not have.
+    """
+    try:
+        import ezc3d
+    except ImportError as error:  # pragma: no cover - the extra is installed in the tests
+        raise _missing("ezc3d") from error
+    source = Path(path)
+    if not source.is_file():
+        raise FileFormatError(f"{source}: no such file")
+    try:
+        c3d = ezc3d.c3d(str(source))
+    except Exception as error:  # ezc3d raises plain RuntimeErrors or ValueErrors
+        raise FileFormatError(f"{source}: not a C3D file ezc3d can read ({error})") from error
+    point = c3d["parameters"]["POINT"]
+    names = tuple(str(x).strip() for x in point["LABELS"]["value"])
+    units = [str(u).strip().lower() for u in point.get("UNITS", {}).get("value", [])]
+    unit = units[0] if units and units[0] else "mm"
+    if unit not in _UNITS:
+        raise FileFormatError(
+            f"{source}: POINT:UNITS {unit!r} is not a length unit affmotion knows ({', '.join(_UNITS)})"
+        )
+    points = np.asarray(c3d["data"]["points"], dtype=float)  # (4, K, T)
+    markers = np.transpose(points[:3], (2, 1, 0)) * _UNITS[unit]
+    residuals = c3d["data"].get("meta_points", {}).get("residuals")
+    if residuals is not None and residuals.size:
+        markers[np.transpose(residuals[0]) < 0] = np.nan
+    rate = float(c3d["header"]["points"]["frame_rate"])
+    if not rate > 0:
+        raise FileFormatError(f"{source}: the point rate is {rate!r}, not a positive number of frames per second")
+    first = int(c3d["header"]["points"]["first_frame"])
+    times = (first + np.arange(markers.shape[0])) / rate
+    return MarkerData(markers, times, names[: markers.shape[1]]).select(labels)
+
+
+def _split_label(name: str) -> tuple[str, int] | None:
+    lowered = name.strip()
+    for sep in ("_", ".", ":"):
+        if len(lowered) > 2 and lowered[-2] == sep and lowered[-1].lower() in "xyz":
+            return lowered[:-2], "xyz".index(lowered[-1].lower())
+    return None
+
+
+def read_markers_csv(source: str | os.PathLike, labels: list[str] | None = None) -> MarkerData:
+    """Marker trajectories from CSV (the format in the module docstring).
+
+    Parameters
+    ----------
+    source : path-like
+    labels : list of str, optional
+        The markers to keep, in this order; default all.
+
+    Returns
+    -------
+    MarkerData
+
+    Raises
+    ------
+    FileFormatError
+        For a missing time column, a marker without all three coordinates, or a
+        cell that is not a number, naming the line and column.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> folder = pathlib.Path(tempfile.mkdtemp())
+    >>> _ = (folder / "m.csv").write_text("time,A_x,A_y,A_z\\n0,1,2,3\\n0.01,,,\\n")
+    >>> data = read_markers_csv(folder / "m.csv")
+    >>> data.labels, data.markers[:, 0].tolist()
+    (('A',), [[1.0, 2.0, 3.0], [nan, nan, nan]])
+    """
+    where = Path(source)
+    try:
+        text = where.read_text(encoding="utf-8-sig")
+    except (OSError, UnicodeDecodeError) as error:
+        raise FileFormatError(f"{where}: cannot read it as a text file ({error})") from error
+    rows = list(csv.reader(io.StringIO(text)))
+    rows = [r for r in rows if any(cell.strip() for cell in r)]
+    if not rows:
+        raise FileFormatError(f"{where}: empty; expected a header row and one row per frame")
+    header = [h.strip() for h in rows[0]]
+    lowered = [h.lower() for h in header]
+    time_column = next((lowered.index(n) for n in ("time", "t") if n in lowered), None)
+    if time_column is None:
+        raise FileFormatError(f"{where}: no `time` (or `t`) column in the header {header}")
+    columns: dict[str, list[int | None]] = {}
+    for j, name in enumerate(header):
+        if j == time_column:
+            continue
+        split = _split_label(name)
+        if split is None:
+            raise FileFormatError(f"{where}: column {name!r} is neither the time nor LABEL_x, LABEL_y or LABEL_z")
+        columns.setdefault(split[0], [None, None, None])[split[1]] = j
+    for label, axes in columns.items():
+        if None in axes:
+            lost = "xyz"[axes.index(None)]
+            raise FileFormatError(f"{where}: marker {label!r} has no {lost} column")
+    if not columns:
+        raise FileFormatError(f"{where}: no marker columns (LABEL_x, LABEL_y, LABEL_z) in the header")
+    body = rows[1:]
+    width = len(header)
+    for i, row in enumerate(body):
+        if len(row) != width:
+            raise FileFormatError(f"{where}: line {i + 2} has {len(row)} cells, the header {width}")
+    cells = np.array(body, dtype=object).reshape(len(body), width) if body else np.zeros((0, width), dtype=object)
+    values = np.full(cells.shape, np.nan)
+    for (i, j), cell in np.ndenumerate(cells):
+        cell = cell.strip()
+        if cell and cell.lower() != "nan":
+            # A number as the keyframe CSV reader takes it: finite, no inf, no digits beyond a float.
+            value = float(cell) if _CSV_NUMBER.fullmatch(cell) else math.inf
+            if not math.isfinite(value):
+                raise FileFormatError(f"{where}: line {i + 2}, column {header[j]!r}: {cell!r} is not a number")
+            values[i, j] = value
+    times = values[:, time_column]
+    if np.any(~np.isfinite(times)):
+        i = int(np.argmax(~np.isfinite(times)))
+        raise FileFormatError(f"{where}: line {i + 2} has no time")
+    names = tuple(columns)
+    markers = np.stack([values[:, columns[name]] for name in names], axis=1)
+    return MarkerData(markers, times, names).select(labels)
+
+
+def load_markers(path: str | os.PathLike, labels: list[str] | None = None) -> MarkerData:
+    """Marker trajectories from a ``.c3d`` or ``.csv`` file (by its suffix)."""
+    suffix = Path(path).suffix.lower()
+    if suffix == ".c3d":
+        return read_c3d(path, labels)
+    if suffix == ".csv":
+        return read_markers_csv(path, labels)
+    raise InputError(f"{path}: cannot read markers from {suffix or 'a file without suffix'}: use .c3d or .csv")
+
+
+def read_bvh(path: str | os.PathLike, joint: str) -> Keyframes:
+    """A joint's global transforms, frame by frame, from a BVH file (through ``bvhio``).
+
+    Parameters
+    ----------
+    path : path-like
+    joint : str
+        The joint's name.
+
+    Returns
+    -------
+    Keyframes
+        Rigid poses (rotation and position in the file's units), at times i · frame time.
+
+    Raises
+    ------
+    FileFormatError
+        For a file bvhio cannot read.
+    InputError
+        For a joint the file does not have (naming the ones it has).
+    """
+    try:
+        import bvhio
+    except ImportError as error:  # pragma: no cover - the extra is installed in the tests
+        raise _missing("bvhio") from error
+    source = Path(path)
+    if not source.is_file():
+        raise FileFormatError(f"{source}: no such file")
+    try:
+        container = bvhio.readAsBvh(str(source))
+        root = bvhio.readAsHierarchy(str(source))
+    except Exception as error:  # bvhio raises whatever its parser meets
+        raise FileFormatError(f"{source}: not a BVH file bvhio can read ({error})") from error
+    names = [j.Name for j, _, _ in root.layout()]
+    if joint not in names:
+        close = difflib.get_close_matches(joint, names, n=3)
+        hint = f" (did you mean {', '.join(close)}?)" if close else ""
+        raise InputError(f"No joint named {joint!r}{hint} in {source}; it has {', '.join(names)}.")
+    target = root.filter(joint)[0]
+    count = int(container.FrameCount)
+    if count < 2:
+        raise FileFormatError(f"{source}: {count} frame(s); a motion needs at least 2")
+    frame_time = float(container.FrameTime)
+    matrices = np.empty((count, 4, 4))
+    for f in range(count):  # the library poses one frame at a time
+        root.loadPose(f)
+        matrices[f] = np.array(target.SpaceWorld.to_list()).T  # glm is column-major
+    matrices[:, 3] = [0.0, 0.0, 0.0, 1.0]
+    return Keyframes(matrices=matrices, times=np.arange(count) * frame_time)
