@@ -16,6 +16,10 @@ from affmotion import (
     markers_body,
 )
 from affmotion._kernel import influence as kernels
+from affmotion.fitting.body import _normalised_body
+from affmotion.fitting.data_term import _DataTerm, _Quadratic
+from affmotion.fitting.rigid_start import _rigidity_stage
+from affmotion.fitting.solver import _assemble, _factor
 from affmotion.objectives.assembly import blocks_to_sparse
 
 BODY = np.array([[0.10, 0.00, 0.02], [-0.05, 0.08, 0.00], [-0.04, -0.07, 0.03], [0.01, 0.01, -0.09]])
@@ -87,7 +91,7 @@ def small_problem(seed=3, gaps=True):
     if gaps:
         w[10:20, 1] = 0.0
         m[10:20, 1] = 0.0
-    data = fitting._DataTerm(truth.knots, truth.degree, t, m, w, BODY)
+    data = _DataTerm(truth.knots, truth.degree, t, m, w, BODY)
     return truth, data, rng
 
 
@@ -140,7 +144,7 @@ def test_the_line_polynomial_is_the_exact_change_along_a_step():
 def test_the_fixed_quadratic_energy_equals_the_energy():
     truth, _data, rng = small_problem()
     energy = Energy(BODY)
-    quadratic = fitting._Quadratic.of(energy, truth.knots, truth.degree, truth.coefficients.shape)
+    quadratic = _Quadratic.of(energy, truth.knots, truth.degree, truth.coefficients.shape)
     assert quadratic(truth) == pytest.approx(energy(truth), rel=1e-12)
     assert np.allclose(quadratic.gradient(truth), energy.gradient(truth), rtol=1e-11, atol=1e-11)
     step = rng.normal(size=truth.coefficients.shape)
@@ -153,13 +157,13 @@ def test_the_fixed_quadratic_energy_equals_the_energy():
 def dense_system(seed=4):
     truth, data, _rng = small_problem(seed)
     penalty = 1e-3 * Rigidity() + 1e-4 * Energy(BODY)
-    *_, blocks = fitting._assemble(data, penalty, truth.coefficients, True, True)
+    *_, blocks = _assemble(data, penalty, truth.coefficients, True, True)
     return data, blocks
 
 
 def test_takahashi_sweep_gives_the_trace_of_the_dense_inverse():
     data, blocks = dense_system()
-    factor, _ = fitting._factor(blocks)
+    factor, _ = _factor(blocks)
     h = blocks_to_sparse(blocks).toarray()
     hf = blocks_to_sparse(data.blocks).toarray()
     dense = float(np.trace(np.linalg.solve(h, hf)))
@@ -171,7 +175,7 @@ def test_takahashi_sweep_gives_the_trace_of_the_dense_inverse():
 
 def test_factor_blocks_rebuild_the_cholesky_factor():
     data, blocks = dense_system()
-    factor, _banded = fitting._factor(blocks)
+    factor, _banded = _factor(blocks)
     lb = kernels.factor_blocks(factor, data.n, 12, data.degree)
     n, D, p = data.n, 12, data.degree
     dense = np.zeros((n * D, n * D))
@@ -190,15 +194,15 @@ def test_the_fit_reports_the_gcv_score_of_its_dense_influence_matrix():
     m = np.einsum("trc,kc->tkr", rotation, BODY) + v[:, None] + 0.002 * rng.normal(size=(121, 4, 3))
     result = fit_markers(m, t, body=BODY, knots=8, smoothing=1e-5, energy=1e-6)
     # the same problem through the internal stages, in the normalised body coordinates the fit uses
-    normalised, frame = fitting._normalised_body(BODY)
+    normalised, frame = _normalised_body(BODY)
     knots = result.motion.knots
-    data = fitting._DataTerm(knots, 3, t, m, np.ones((121, 4)), normalised)
-    quadratic = fitting._Quadratic.of(Energy(normalised), knots, 3, result.motion.coefficients.shape)
-    _, choice = fitting._rigidity_stage(data, Rigidity(), quadratic, 1e-6, None, "value", 1e-5, 50, BODY)
+    data = _DataTerm(knots, 3, t, m, np.ones((121, 4)), normalised)
+    quadratic = _Quadratic.of(Energy(normalised), knots, 3, result.motion.coefficients.shape)
+    _, choice = _rigidity_stage(data, Rigidity(), quadratic, 1e-6, None, "value", 1e-5, 50, BODY)
     assert np.abs(choice.solution.coefficients @ frame - result.motion.coefficients).max() < 1e-12
     final, penalty = choice.problem  # the data with the rigid prior's pseudo-observations, and μ E + λ R*
     coefficients = choice.solution.coefficients
-    *_, gradient, blocks = fitting._assemble(final, penalty, coefficients, True, False)
+    *_, gradient, blocks = _assemble(final, penalty, coefficients, True, False)
     start = np.abs(data.value_gradient(np.zeros_like(coefficients))[1]).max()
     assert np.abs(gradient).max() < 1e-9 * start  # a stationary point
     # tr S = tr(H⁻¹ H_F) with H Φ's exact Hessian and H_F that of the markers alone (not the prior), densely
@@ -267,9 +271,10 @@ def test_markers_body_is_the_shape_in_its_principal_frame():
     spread = body.T @ body
     assert np.abs(spread - np.diag(np.diag(spread))).max() < 1e-12  # principal axes
     assert np.all(np.diff(np.diag(spread)) <= 0)
-    # congruent to BODY: a rotation maps one onto the other
-    _, rmsd = Rotation.align_vectors(body, BODY - BODY.mean(axis=0))
-    assert rmsd < 1e-12
+    # congruent to BODY: a rotation maps one onto the other (measured on the points: SciPy >= 1.17's own rmsd
+    # is the square root of a difference of sums, 4e-9 for points that agree to 1e-16)
+    rotation, _ = Rotation.align_vectors(body, BODY - BODY.mean(axis=0))
+    assert np.abs(rotation.apply(BODY - BODY.mean(axis=0)) - body).max() < 1e-12
 
 
 def test_frame_rigid_fits_agree_with_scipy_align_vectors():
@@ -331,7 +336,7 @@ def test_bad_input_is_named():
 def test_long_recordings_choose_their_weights_on_a_central_window(monkeypatch):
     sigma = 0.001
     t, m, true, gap = noisy_cluster(sigma, seed=12, frames=700)
-    monkeypatch.setattr(fitting, "_WINDOW", 300)
+    monkeypatch.setattr(fitting.markers, "_WINDOW", 300)
     result = fit_markers(m, t)
     window = fit_markers(m[200:500], t[200:500], body=result.body)
     assert result.smoothing == window.smoothing and result.energy == window.energy
@@ -407,7 +412,7 @@ def test_a_gap_leaving_two_markers_is_filled_from_the_twist_around_it(monkeypatc
     error = np.linalg.norm(result.motion.apply(result.body, t) - true, axis=2)
     assert error[130:170, 2:].max() < 1e-4 * size
     assert np.sqrt(np.mean(error[:120] ** 2)) < 1e-7
-    monkeypatch.setattr(fitting, "twist_bridge", lambda poses, *args, **kwargs: poses)
+    monkeypatch.setattr(fitting.rigid_start, "twist_bridge", lambda poses, *args, **kwargs: poses)
     unbridged = fit_markers(markers, t)
     before = np.linalg.norm(unbridged.motion.apply(unbridged.body, t) - true, axis=2)
     assert before[130:170, 2:].max() > 10 * error[130:170, 2:].max()

@@ -14,7 +14,7 @@ from scipy import integrate
 from scipy.interpolate import BSpline
 from scipy.spatial.transform import Rotation
 
-import affmotion.solve.pipeline as refinement
+import affmotion.solve.stages as refinement
 from affmotion import (
     DistortionResult,
     Energy,

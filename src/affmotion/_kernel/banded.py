@@ -20,7 +20,7 @@ import numpy as np
 import scipy.linalg as la
 from scipy.linalg import lapack
 
-__all__ = ["shifted_cholesky"]
+__all__ = ["shifted_cholesky", "upper_blocks_to_lower_banded"]
 
 
 def shifted_cholesky(
@@ -147,3 +147,37 @@ def _coupling(banded: np.ndarray, lower: np.ndarray, stop: int, u: int, factor: 
     l21 = la.solve_triangular(l11, h21.T, lower=True, check_finite=False).T
     factor[offset[keep], stop - cols + j[keep]] = l21[keep]
     return l21 @ l21.T
+
+
+def upper_blocks_to_lower_banded(reduced: np.ndarray) -> tuple[np.ndarray, int]:
+    """Block-banded upper storage (N, band, Da, Da) → LAPACK lower banded (u+1, N·Da)."""
+    nb, band, Da, _ = reduced.shape
+    u = band * Da - 1
+    ab = np.zeros((u + 1, nb * Da))
+    source, target = _banded_layout(nb, band, Da)
+    ab.ravel()[target] = reduced.ravel()[source]
+    return ab, u
+
+
+
+@functools.lru_cache(maxsize=8)
+def _banded_layout(nb: int, band: int, Da: int) -> tuple[np.ndarray, np.ndarray]:
+    """Where each entry of the block storage goes in the flat lower banded array (it depends on shapes only).
+
+    Every Newton step of a problem reduces a Hessian of the same shape: working
+    the indices out once saves most of the reduction's time.
+    """
+    f = np.arange(nb)[:, None, None, None]
+    delta = np.arange(band)[None, :, None, None]
+    e = np.arange(Da)[None, None, :, None]
+    e2 = np.arange(Da)[None, None, None, :]
+    row = f * Da + e  # block (f, f+δ), entry (e, e2): H[row, col]
+    col = (f + delta) * Da + e2
+    # Lower storage wants i >= j: the transpose entry H[col, row] = H[row, col].
+    i, j = np.broadcast_arrays(col, row)
+    keep = (i >= j) & (np.broadcast_to(f + delta, i.shape) < nb)
+    source = np.flatnonzero(keep.ravel())
+    target = ((i - j) * (nb * Da) + j)[keep]
+    source.setflags(write=False)
+    target.setflags(write=False)
+    return source, target

@@ -26,7 +26,6 @@ References
 from __future__ import annotations
 
 import copy
-import functools
 
 import numpy as np
 import scipy.linalg as la
@@ -34,6 +33,7 @@ import scipy.sparse as sp
 from scipy.interpolate import BSpline
 
 from .._kernel import compiled as _kernels
+from .._kernel.banded import upper_blocks_to_lower_banded
 from ..errors import ComputationError, InputError
 
 __all__ = ["InterpolationConstraints"]
@@ -259,40 +259,7 @@ class InterpolationConstraints:
         sub = blocks.reshape(n * width, E * E)
         transposed = blocks.transpose(0, 1, 3, 2).reshape(n * width, E * E)
         reduced = (straight @ sub + flipped @ transposed).reshape(self.n_free, band, E, E)
-        return _upper_blocks_to_lower_banded(reduced)
-
-
-def _upper_blocks_to_lower_banded(reduced: np.ndarray) -> tuple[np.ndarray, int]:
-    """Block-banded upper storage (N, band, Da, Da) → LAPACK lower banded (u+1, N·Da)."""
-    nb, band, Da, _ = reduced.shape
-    u = band * Da - 1
-    ab = np.zeros((u + 1, nb * Da))
-    source, target = _banded_layout(nb, band, Da)
-    ab.ravel()[target] = reduced.ravel()[source]
-    return ab, u
-
-
-@functools.lru_cache(maxsize=8)
-def _banded_layout(nb: int, band: int, Da: int) -> tuple[np.ndarray, np.ndarray]:
-    """Where each entry of the block storage goes in the flat lower banded array (it depends on shapes only).
-
-    Every Newton step of a problem reduces a Hessian of the same shape: working
-    the indices out once saves most of the reduction's time.
-    """
-    f = np.arange(nb)[:, None, None, None]
-    delta = np.arange(band)[None, :, None, None]
-    e = np.arange(Da)[None, None, :, None]
-    e2 = np.arange(Da)[None, None, None, :]
-    row = f * Da + e  # block (f, f+δ), entry (e, e2): H[row, col]
-    col = (f + delta) * Da + e2
-    # Lower storage wants i >= j: the transpose entry H[col, row] = H[row, col].
-    i, j = np.broadcast_arrays(col, row)
-    keep = (i >= j) & (np.broadcast_to(f + delta, i.shape) < nb)
-    source = np.flatnonzero(keep.ravel())
-    target = ((i - j) * (nb * Da) + j)[keep]
-    source.setflags(write=False)
-    target.setflags(write=False)
-    return source, target
+        return upper_blocks_to_lower_banded(reduced)
 
 
 def _own_control_points(coo: sp.coo_array, M: int, n: int) -> np.ndarray:

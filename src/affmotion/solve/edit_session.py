@@ -46,7 +46,7 @@ from ..model.keyframes import Keyframes
 from ..model.motion import AffineSplineMotion
 from ..objectives.base import Objective
 from ..objectives.rigidity import Rigidity
-from .optimization import OptimizationResult, _newton
+from .optimization import OptimizationResult, run_newton
 from .pipeline import minimize_distortion
 from .problem import ReducedProblem
 
@@ -425,7 +425,7 @@ class EditSession:
     def _optimize(self, problem: ReducedProblem) -> OptimizationResult:
         """Newton from the problem's start (one Gauss–Newton step), compiled kernels, one BLAS thread."""
         with _threadpools().limit(limits=1, user_api="blas"), _kernels.forced():
-            return _newton(problem, self._max_iter, self._tol, 1.0, None, gauss_newton_steps=_GAUSS_NEWTON_STEPS)
+            return run_newton(problem, self._max_iter, self._tol, 1.0, None, gauss_newton_steps=_GAUSS_NEWTON_STEPS)
 
     def _push(self, state: _State, record: bool = True) -> None:
         if record:

@@ -39,13 +39,26 @@ from numpy.typing import ArrayLike
 from threadpoolctl import threadpool_limits
 
 from .._kernel import bspline as _bspline
-from .._kernel.banded import shifted_cholesky
 from .._validation import check_positive_int
 from ..errors import InputError
 from ..model.keyframes import Keyframes
 from ..model.motion import AffineSplineMotion
 from ..objectives.base import Objective
-from .problem import ReducedProblem
+from .newton import (
+    CURVATURE_LIMIT,
+    DECREMENT,
+    EPS,
+    GAUSS_NEWTON_STEPS,
+    OPTIMIZE_STALL,
+    RETRIES,
+    Damping,
+    Step,
+    Stop,
+    line_search,
+    newton,
+    polyval,
+)
+from .problem import Evaluation, ReducedProblem
 
 __all__ = ["Iteration", "OptimizationResult", "optimize"]
 
@@ -186,46 +199,7 @@ def optimize(
         raise InputError(f"Expected `keyframes` to be Keyframes, got {type(keyframes).__name__}.")
     problem = ReducedProblem(motion, keyframes.resolved(times), objective)
     with threadpool_limits(limits=1, user_api="blas"):
-        return _newton(problem, max_iter, tol, damping, callback)
-
-
-def _polyval(c: np.ndarray, alpha):
-    """c1 α + c2 α² + c3 α³ + c4 α⁴."""
-    return alpha * (c[0] + alpha * (c[1] + alpha * (c[2] + alpha * c[3])))
-
-
-# How far past the damped Newton step the exact line search may go: a shifted
-# (conservative) model in a region of negative curvature asks for too short a step.
-_EXTRAPOLATION = 16.0
-
-
-def _line_search(line: np.ndarray, slope: float, damping: float, extrapolate: bool):
-    """Step length along the Newton direction from the exact change polynomial.
-
-    The change f(C + αδ) − f(C) is a known quartic in α, so the search is
-    exact: among the damped step, its halvings and the quartic's stationary
-    points below it — or, when the Hessian had to be shifted
-    (``extrapolate``), below 16 times it, since the shifted model then asks
-    for too short a step — the one with the largest Armijo decrease, except
-    that the damped step is kept when it gives 90 % of that. Near the optimum
-    that is the plain Newton step.
-
-    Returns the step factor and the change, or (None, None) when no step
-    length gives an Armijo decrease.
-    """
-    roots = np.roots([4 * line[3], 3 * line[2], 2 * line[1], line[0]]) if np.any(line[1:]) else np.array([])
-    real = roots[np.isreal(roots)].real if roots.size else roots
-    reach = _EXTRAPOLATION * damping if extrapolate else damping
-    stationary = real[(real > 0) & (real <= reach)]
-    candidates = np.concatenate([[damping], stationary, damping * 0.5 ** np.arange(1, 60)])
-    values = _polyval(line, candidates)
-    ok = values <= 1e-4 * candidates * slope
-    if not np.any(ok):
-        return None, None
-    best = int(np.argmin(np.where(ok, values, np.inf)))
-    if ok[0] and values[0] <= 0.9 * values[best]:
-        best = 0  # the damped step gives 90 % of the best decrease: keep Newton's step
-    return candidates[best], values[best]
+        return run_newton(problem, max_iter, tol, damping, callback)
 
 
 def _regional_step(problem, current, spans_poly, direction, gradient, damping):
@@ -260,68 +234,7 @@ def _regional_step(problem, current, spans_poly, direction, gradient, damping):
     return None
 
 
-class _Damping:
-    """Levenberg–Marquardt damping μ per control point, kept from one Newton iteration to the next.
-
-    The Hessian gets ``μ · |H_ii|`` on its diagonal, control point by control
-    point. Where the factorisation meets a pivot that is not positive, the
-    shift there grows (×4, from 1e-5) until it is; after each step, a region
-    whose quadratic model predicted its actual change well (the quartic's
-    c1 + c2 against c1 + … + c4, span by span) has μ divided by 10, and μ
-    below 1e-6 becomes 0 — the exact Newton step, and quadratic convergence,
-    come back there — while a region whose model was poor gets max(4 μ, 1e-5).
-    A few hard regions thus never slow down the others.
-    """
-
-    # OFF: below 1e-4 the damping came off too early at M = 10 000 (three knots per interval: 37 steps
-    # in the last stage, 28 with 1e-6), where hard regions fell back to indefinite and were damped again.
-    FLOOR, GROW, SHRINK, OFF, RETRY = 1e-5, 4.0, 0.1, 1e-6, 16.0
-
-    def __init__(self, problem: ReducedProblem) -> None:
-        self.owner = problem.control_points()  # control point of each unknown
-        self.mu = np.zeros(problem.constraints.n)
-        self.shifted = np.zeros(self.owner.size, dtype=bool)  # the unknowns it shifted
-
-    def factor(self, banded: np.ndarray) -> tuple[np.ndarray, bool]:
-        """Cholesky factor of the damped Hessian, and whether it was damped at all."""
-        diag = np.abs(banded[0])
-        scale = np.maximum(diag, 1e-12 * float(diag.max(initial=0.0)) + np.finfo(float).tiny)
-        factor, tau, _ = shifted_cholesky(banded, self.mu[self.owner] * scale, self.FLOOR * scale)
-        # What the factorisation had to add stays until the model says it is not needed.
-        np.maximum.at(self.mu, self.owner, tau / scale)
-        self.shifted = tau > 0
-        return factor, bool(np.any(tau))
-
-    @staticmethod
-    def poor_spans(spans_poly: np.ndarray) -> np.ndarray:
-        """Spans whose quadratic model (c1 + c2) missed their actual change by more than a quarter."""
-        model = spans_poly[:, 0] + spans_poly[:, 1]
-        error = np.abs(spans_poly[:, 2] + spans_poly[:, 3])
-        # A span whose change is a negligible part of the whole cannot hold the step back.
-        return (error > 0.25 * np.abs(model)) & (error > 1e-6 * float(np.abs(model).sum()))
-
-    def _control_points(self, current: AffineSplineMotion, spans: np.ndarray) -> np.ndarray:
-        p = current.degree
-        marked = np.zeros(self.mu.size, dtype=bool)
-        for a in range(p + 1):
-            marked[spans - p + a] = True
-        return marked
-
-    def tighten(self, current: AffineSplineMotion, poor: np.ndarray) -> None:
-        """Raise μ where the model was poor, for another try at this iteration's step."""
-        spans = _bspline.nonempty_spans(current.knots, current.degree)[poor]
-        bad = self._control_points(current, spans)
-        self.mu[bad] = np.maximum(self.RETRY * self.mu[bad], self.FLOOR * self.RETRY)
-
-    def update(self, current: AffineSplineMotion, poor: np.ndarray) -> None:
-        """After a step: μ shrinks where the model was good and grows where it was poor."""
-        spans = _bspline.nonempty_spans(current.knots, current.degree)[poor]
-        bad = self._control_points(current, spans)
-        self.mu = np.where(bad, np.maximum(self.GROW * self.mu, self.FLOOR), self.SHRINK * self.mu)
-        self.mu[self.mu < self.OFF] = 0.0
-
-
-def _newton(
+def run_newton(
     problem: ReducedProblem,
     max_iter: int,
     tol: float,
@@ -331,86 +244,81 @@ def _newton(
 ) -> OptimizationResult:
     """The iteration of :func:`optimize` on a problem; fewer ``gauss_newton_steps`` (default 3) suit a
     start known to be near the optimum (:class:`~affmotion.EditSession`), where the exact Hessian converges faster."""
-    gauss_newton_steps = _GAUSS_NEWTON if gauss_newton_steps is None else gauss_newton_steps
-    x = problem.x0.copy()
-    evaluation = problem.evaluate(x, gauss_newton=gauss_newton_steps > 0)
-    history = [evaluation.value]
-    grad_history: list[float] = []
-    message, converged, iterations = "reached max_iter", False, 0
-    regions = _Damping(problem)
-    while True:
-        gradient = evaluation.gradient
-        grad_history.append(float(np.linalg.norm(gradient)))
-        if callback is not None:
-            callback(Iteration(iterations, max_iter, history[-1], grad_history[-1]))
-        gauss_newton = iterations < gauss_newton_steps
-        stop = _stopping_rule(problem, x, gradient, grad_history, history, tol, gauss_newton)
-        if stop is not None:
-            converged, message = stop.converged, stop.message
-            break
-        if iterations >= max_iter:
-            break
-        found = _newton_step(problem, x, evaluation, damping, regions, gauss_newton, tol)
-        if isinstance(found, _Stop):
-            # At the rounding floor of the line search, call it converged if the gradient fell far enough.
-            converged, message = found.converged or grad_history[-1] <= 1e-6 * grad_history[0], found.message
-            break
-        step, decrease = found
-        x = x + step
-        iterations += 1
-        evaluation = problem.evaluate(x, gauss_newton=iterations < gauss_newton_steps)
-        # The accumulated changes are more accurate than a fresh evaluation near the optimum.
-        history.append(float(history[-1] + decrease))
+    method = _ReducedNewton(problem, max_iter, tol, damping, callback, gauss_newton_steps)
+    run = newton(method, problem.x0.copy(), max_iter)
+    grad_history, history = method.grad_history, run.history
     return OptimizationResult(
-        motion=evaluation.motion,
+        motion=run.point.motion,
         value=history[-1],
         initial_value=history[0],
-        iterations=iterations,
+        iterations=run.iterations,
         gradient_norm=grad_history[-1],
         initial_gradient_norm=grad_history[0],
-        converged=converged,
-        message=message,
+        converged=run.stop.converged,
+        message=run.stop.message,
         history=tuple(history),
         gradient_history=tuple(grad_history),
     )
 
 
-class _Stop(NamedTuple):
-    message: str
-    converged: bool
+class _ReducedNewton:
+    """The distortion minimisation as a :class:`~affmotion.solve.newton.Method`: Gauss–Newton's Hessian for the
+    first steps, then the exact one with regional damping; convergence by the gradient, its rounding level or
+    the Newton decrement."""
+
+    stall = OPTIMIZE_STALL
+
+    def __init__(self, problem, max_iter, tol, damping, callback, gauss_newton_steps) -> None:
+        self.problem, self.max_iter, self.tol, self.damping, self.callback = problem, max_iter, tol, damping, callback
+        self.gauss_newton_steps = GAUSS_NEWTON_STEPS if gauss_newton_steps is None else gauss_newton_steps
+        self.regions = Damping(problem.control_points(), problem.constraints.n)
+        self.grad_history: list[float] = []
+        self.x = problem.x0
+
+    def evaluate(self, x: np.ndarray, iterations: int) -> Evaluation:
+        self.x = x
+        return self.problem.evaluate(x, gauss_newton=iterations < self.gauss_newton_steps)
+
+    def value(self, point: Evaluation) -> float:
+        return point.value
+
+    def next_value(self, previous: float, decrease: float, point: Evaluation) -> float:
+        # The accumulated changes are more accurate than a fresh evaluation near the optimum.
+        return float(previous + decrease)
+
+    def check(self, point: Evaluation, history: list[float], iterations: int) -> Stop | None:
+        self.grad_history.append(float(np.linalg.norm(point.gradient)))
+        if self.callback is not None:
+            self.callback(Iteration(iterations, self.max_iter, history[-1], self.grad_history[-1]))
+        gauss_newton = iterations < self.gauss_newton_steps
+        return _stopping_rule(self.problem, self.x, point.gradient, self.grad_history, self.tol, gauss_newton)
+
+    def step(self, point: Evaluation, iterations: int) -> Step | Stop:
+        gauss_newton = iterations < self.gauss_newton_steps
+        found = _newton_step(self.problem, self.x, point, self.damping, self.regions, gauss_newton, self.tol)
+        if isinstance(found, Stop):
+            # At the rounding floor of the line search, call it converged if the gradient fell far enough.
+            return Stop(found.message, found.converged or self.grad_history[-1] <= 1e-6 * self.grad_history[0])
+        return Step(*found)
 
 
-def _stopping_rule(problem, x, gradient, grad_history, history, tol, gauss_newton) -> _Stop | None:
-    """Why to stop before the next step, or None to go on."""
+def _stopping_rule(problem, x, gradient, grad_history, tol, gauss_newton) -> Stop | None:
+    """Why to stop before the next step (the value's stall aside: :data:`~affmotion.solve.newton.OPTIMIZE_STALL`),
+    or None to go on."""
     gnorm = grad_history[-1]
     if gradient.size == 0 or gnorm <= tol * grad_history[0] or gnorm == 0.0:
-        return _Stop("reduced gradient below tolerance", True)
+        return Stop("reduced gradient below tolerance", True)
     # What rounding alone leaves in a gradient of this size of problem:
     # the Hessian's scale times the unknowns' scale times a few eps.
     banded = problem.banded_hessian(x, gauss_newton)
-    noise = 100 * _EPS * float(np.max(np.abs(banded[0]))) * max(1.0, float(np.max(np.abs(x))))
+    noise = 100 * EPS * float(np.max(np.abs(banded[0]))) * max(1.0, float(np.max(np.abs(x))))
     if gnorm <= noise:
-        return _Stop("reduced gradient at rounding level", True)
-    # Steps that change only the 10th digit of the value are not worth taking: at a degenerate minimum
-    # (a bound that is attained, a flat valley) Newton converges only linearly, and the value is
-    # what the user asked for.
-    if len(history) > _STALL and history[-1 - _STALL] - history[-1] <= _STALL_DIGITS * abs(history[-1]):
-        return _Stop(f"value converged to 9 digits ({_STALL} steps changed it less)", True)
+        return Stop("reduced gradient at rounding level", True)
     return None
 
 
-_EPS = np.finfo(float).eps
-_STALL, _STALL_DIGITS = 5, 5e-9
-# Steps with the Gauss–Newton Hessian (positive semidefinite: no shift needed) before the exact one.
-_GAUSS_NEWTON = 3
-# Stop when the Newton decrement says less than this times tol of the value is left.
-_DECREMENT = 0.1
-# Solves again with more damping where the model was poor, per Newton step.
-_RETRIES = 3
-
-
-def _newton_step(problem, x, evaluation, damping, regions: _Damping, gauss_newton: bool, tol: float = 0.0):
-    """(step, decrease) of one damped Newton step, or a _Stop saying why there is none.
+def _newton_step(problem, x, evaluation, damping, regions: Damping, gauss_newton: bool, tol: float = 0.0):
+    """(step, decrease) of one damped Newton step, or a Stop saying why there is none.
 
     Where the quartic along the step says that a region's quadratic model was
     poor, that region's damping is raised and the step solved again (a
@@ -421,31 +329,31 @@ def _newton_step(problem, x, evaluation, damping, regions: _Damping, gauss_newto
     banded = problem.banded_hessian(x, gauss_newton)
     gradient = evaluation.gradient
     current = evaluation.motion
-    for attempt in range(_RETRIES + 1):
+    for attempt in range(RETRIES + 1):
         try:
             factor, shifted = regions.factor(banded)
         except la.LinAlgError:
-            return _Stop("the Hessian could not be made positive definite", False)
+            return Stop("the Hessian could not be made positive definite", False)
         direction = -la.cho_solve_banded((factor, True), gradient, check_finite=False)
         slope = float(gradient @ direction)
-        if -slope <= _EPS * abs(evaluation.value):
+        if -slope <= EPS * abs(evaluation.value):
             # The decrease still to be had is below the rounding of the value itself; with a damped
             # Hessian that says less about the undamped one, so only then is it convergence.
-            return _Stop("Newton decrement at rounding level", not (shifted or gauss_newton))
+            return Stop("Newton decrement at rounding level", not (shifted or gauss_newton))
         spans_poly = problem.objective.step_polynomial(current, problem.full_step(direction))
         poor = regions.poor_spans(spans_poly)
-        alpha, decrease = _line_search(spans_poly.sum(axis=0), slope, damping, extrapolate=shifted)
+        alpha, decrease = line_search(spans_poly.sum(axis=0), slope, damping, extrapolate=shifted)
         if (
             attempt == 0
             and not (shifted or gauss_newton or poor.any())
             and alpha == damping
-            and -0.5 * slope <= _DECREMENT * tol * abs(evaluation.value)
+            and -0.5 * slope <= DECREMENT * tol * abs(evaluation.value)
         ):
             # An undamped exact Newton step that the quartic confirms span by span: the model is
             # quadratic here, and half the Newton decrement, -slope / 2, is the decrease still to
             # be had. Once that is far below the value's tolerance, the step is not worth taking.
-            return _Stop("Newton decrement below tolerance (the value is converged)", True)
-        if (alpha is not None and alpha >= 0.5 * damping) or not poor.any() or attempt == _RETRIES:
+            return Stop("Newton decrement below tolerance (the value is converged)", True)
+        if (alpha is not None and alpha >= 0.5 * damping) or not poor.any() or attempt == RETRIES:
             break
         regions.tighten(current, poor)
     regions.update(current, poor)
@@ -457,15 +365,11 @@ def _newton_step(problem, x, evaluation, damping, regions: _Damping, gauss_newto
         if regional is not None and (decrease is None or regional[1] < decrease):
             step, decrease = regional
     if step is None:
-        return _Stop("line search found no decrease (rounding floor)", False)
+        return Stop("line search found no decrease (rounding floor)", False)
     if regions.shifted.any() and not gauss_newton and (alpha is None or alpha < damping):
         # Only where the shift held the step back: near the optimum Newton's own step is the one to take.
         step, decrease = _negative_curvature(problem, x, step, decrease, banded, regions.shifted, gradient)
     return step, decrease
-
-
-# Shifted regions larger than this many unknowns are left out of the dense eigenproblems.
-_CURVATURE_LIMIT = 600
 
 
 def _negative_curvature(problem, x, step, decrease, banded, shifted, gradient):
@@ -483,7 +387,7 @@ def _negative_curvature(problem, x, step, decrease, banded, shifted, gradient):
     unknowns = np.flatnonzero(shifted)
     direction = np.zeros_like(x)
     for region in np.split(unknowns, np.flatnonzero(np.diff(unknowns) > u) + 1):
-        if 0 < region.size <= _CURVATURE_LIMIT:
+        if 0 < region.size <= CURVATURE_LIMIT:
             direction[region] = _downhill_curvature(banded, region, gradient[region])
     if not np.any(direction):
         return step, decrease
@@ -494,7 +398,7 @@ def _negative_curvature(problem, x, step, decrease, banded, shifted, gradient):
     roots = roots[np.isreal(roots)].real
     if roots.size == 0:
         return step, decrease
-    changes = _polyval(line, roots)
+    changes = polyval(line, roots)
     best = int(np.argmin(changes))
     if changes[best] < 0:
         return step + roots[best] * direction, decrease + float(changes[best])

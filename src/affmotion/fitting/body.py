@@ -1,0 +1,120 @@
+"""Body coordinates of a marker cluster: the Procrustes mean (:func:`markers_body`) and its normalised form.
+
+See :mod:`affmotion.fitting` ("The body coordinates").
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ..errors import InputError
+
+
+def markers_body(markers: ArrayLike, rounds: int = 3) -> np.ndarray:
+    """The markers' body coordinates by the convention of :func:`fit_markers`.
+
+    The Procrustes mean of the frames that show every marker (each rotated
+    onto the first such frame by its least-squares rotation, averaged, and
+    again ``rounds`` times), centred at the centroid and turned into its
+    principal axes (decreasing spread, right-handed).
+
+    Parameters
+    ----------
+    markers : array-like, shape (T, K, d)
+        NaN for gaps.
+    rounds : int, default 3
+
+    Returns
+    -------
+    body : ndarray, shape (K, d)
+
+    Raises
+    ------
+    InputError
+        When no frame shows every marker, or the markers are fewer than 3 or
+        collinear in 3D (coincident in 2D): the motion is not determined.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> square = np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]]) * [2.0, 1.0]
+    >>> markers_body(square[None] + [5.0, 3.0]).round(12)   # centred, long axis first
+    array([[ 2.,  1.],
+           [-2.,  1.],
+           [-2., -1.],
+           [ 2., -1.]])
+    """
+    m = np.asarray(markers, dtype=float)
+    d = m.shape[2]
+    complete = np.flatnonzero(np.all(np.isfinite(m), axis=(1, 2)))
+    if complete.size == 0:
+        raise InputError("No frame of `markers` shows every marker: give the body coordinates as `body`.")
+    frames = m[complete]
+    frames = frames - frames.mean(axis=1, keepdims=True)
+    _check_spread(frames[0], "the markers")
+    reference = frames[0]
+    for _ in range(rounds):
+        reference = _rotate_onto(frames, reference).mean(axis=0)
+    reference = reference - reference.mean(axis=0)
+    _, _, vt = np.linalg.svd(reference, full_matrices=False)
+    # Each axis points to the side of the first marker that is off it; the last one makes the frame right-handed.
+    coordinates = reference @ vt.T
+    tol = 1e-12 * float(np.abs(coordinates).max())
+    for axis in range(d):
+        off = np.flatnonzero(np.abs(coordinates[:, axis]) > tol)
+        if off.size and coordinates[off[0], axis] < 0:
+            vt[axis] *= -1.0
+    if np.linalg.det(vt) < 0:
+        vt[-1] *= -1.0
+    return reference @ vt.T
+
+
+def _rotate_onto(frames: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """Each centred frame (F, K, d) turned by its least-squares rotation onto the centred reference (K, d)."""
+    h = np.einsum("fki,kj->fij", frames, reference)
+    u, _, vt = np.linalg.svd(h)
+    sign = np.sign(np.linalg.det(u @ vt))
+    u[:, :, -1] *= sign[:, None]
+    rotation = u @ vt  # frames @ rotation ≈ reference
+    return frames @ rotation
+
+
+# Principal extents of the body below this fraction of the largest are raised to it when normalising.
+_THIN = 0.1
+
+
+def _normalised_body(body: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Body coordinates y with equal spread along the principal axes, and M with [A_x | v_x] = [A_y | v_y] M.
+
+    x = c + B y with B = V diag(ẽ) / ē: c the centroid, V the principal axes, ẽ the
+    principal extents (raised to a tenth of the largest at least), ē their root
+    mean square (the overall size is kept). See :func:`fit_markers`.
+    """
+    _K, d = body.shape
+    centre = body.mean(axis=0)
+    _, singular, vt = np.linalg.svd(body - centre, full_matrices=True)
+    extents = np.zeros(d)
+    extents[: singular.size] = singular
+    extents = np.maximum(extents, _THIN * extents.max())
+    extents = extents / np.sqrt(np.mean(extents**2))
+    b = vt.T * extents  # V diag(ẽ/ē)
+    normalised = (body - centre) @ np.linalg.inv(b).T
+    frame = np.eye(d + 1)
+    frame[:d, :d] = np.linalg.inv(b)
+    frame[:d, d] = -np.linalg.inv(b) @ centre
+    return normalised, frame
+
+
+def _check_spread(points: np.ndarray, name: str) -> None:
+    """Raise unless the (centred) points span at least a line in 2D, a plane in 3D."""
+    K, d = points.shape
+    singular = np.linalg.svd(points - points.mean(axis=0), compute_uv=False)
+    scale = max(float(singular[0]) if singular.size else 0.0, np.finfo(float).tiny)
+    rank = int(np.sum(singular > 1e-9 * scale)) if singular[0] > 0 else 0
+    if rank < d - 1:
+        need = "3 non-collinear markers" if d == 3 else "2 distinct markers"
+        raise InputError(
+            f"Expected at least {need} for a motion in {d}D, got {K} marker(s) spanning "
+            f"{['a point', 'a line', 'a plane'][rank]} ({name})."
+        )

@@ -1,0 +1,297 @@
+"""The one Newton iteration: the loop and its stopping order, the exact quartic line search, damping, constants.
+
+Both minimisations of the package are Newton's method on a block-banded
+Hessian, and along a step both objectives are known quartics, so the line
+search is exact:
+
+- the distortion minimisation (:mod:`.optimization`): an objective over the
+  motions through the keyframes (:class:`~affmotion.ReducedProblem`), with a
+  Levenberg–Marquardt damping per control point (:class:`Damping`) where the
+  exact Hessian is indefinite;
+- motion fitting (:mod:`affmotion.fitting`): F + μE + λΩ over all
+  coefficients, with the exact Hessian where it is positive definite, else
+  Gauss–Newton's (:func:`shifted_factor` when even that is singular).
+
+They share :func:`newton` — evaluate, test for convergence (the method's own
+test, then :class:`Stall`), stop at ``max_iter``, step — :func:`line_search`,
+the damping and the constants below. A :class:`Method` supplies what differs:
+how a point is evaluated, what convergence means there, how a step is found.
+
+The two methods stall at different relative changes of the value
+(:data:`OPTIMIZE_STALL` 5e-9, :data:`FIT_STALL` 1e-12): a distortion
+minimisation at a degenerate minimum (an attained bound, a flat valley)
+converges only linearly, and 9 digits of the value are what its user asked
+for; a fit's weights are chosen by GCV scores that compare solutions to
+many more digits.
+"""
+
+from __future__ import annotations
+
+from typing import Generic, NamedTuple, Protocol, TypeVar
+
+import numpy as np
+
+from .._kernel import bspline as _bspline
+from .._kernel.banded import shifted_cholesky
+from ..model.motion import AffineSplineMotion
+
+__all__ = [
+    "CURVATURE_LIMIT",
+    "DECREMENT",
+    "EXTRAPOLATION",
+    "FIT_STALL",
+    "GAUSS_NEWTON_STEPS",
+    "OPTIMIZE_STALL",
+    "RETRIES",
+    "Damping",
+    "Method",
+    "NewtonRun",
+    "Stall",
+    "Step",
+    "Stop",
+    "line_search",
+    "newton",
+    "pivot_scale",
+    "polyval",
+    "shifted_factor",
+]
+
+EPS = np.finfo(float).eps
+
+EXTRAPOLATION = 16.0
+"""How far past the damped Newton step the exact line search may go where the Hessian was shifted: a shifted
+(conservative) model in a region of negative curvature asks for too short a step."""
+
+GAUSS_NEWTON_STEPS = 3
+"""Steps of the distortion minimisation with the Gauss–Newton Hessian (positive semidefinite: no shift needed)
+before the exact one."""
+
+DECREMENT = 0.1
+"""The distortion minimisation stops when the Newton decrement says less than this times ``tol`` of the value
+is left."""
+
+RETRIES = 3
+"""Solves again with more damping where the model was poor, per Newton step."""
+
+CURVATURE_LIMIT = 600
+"""Shifted regions larger than this many unknowns are left out of the dense eigenproblems."""
+
+
+class Stop(NamedTuple):
+    """Why an iteration ends, and whether that is convergence."""
+
+    message: str
+    converged: bool
+
+
+class Step(NamedTuple):
+    """A step to take: the change of the unknowns, the objective's change along it and, for a step that ends
+    the iteration once taken (one full Newton step solves a quadratic), why."""
+
+    step: np.ndarray
+    decrease: float
+    final: Stop | None = None
+
+
+class Stall(NamedTuple):
+    """Stop when ``steps`` steps in a row changed the value by less than ``digits`` relative."""
+
+    steps: int
+    digits: float
+    message: str
+
+    def __call__(self, history: list[float]) -> Stop | None:
+        if len(history) > self.steps and history[-1 - self.steps] - history[-1] <= self.digits * abs(history[-1]):
+            return Stop(self.message, True)
+        return None
+
+
+OPTIMIZE_STALL = Stall(5, 5e-9, "value converged to 9 digits (5 steps changed it less)")
+FIT_STALL = Stall(5, 1e-12, "value converged (5 steps changed it less than 1e-12)")
+
+P = TypeVar("P")
+
+
+class Method(Protocol[P]):
+    """What a Newton iteration on one kind of problem supplies to :func:`newton` (P: its evaluated point)."""
+
+    stall: Stall
+
+    def evaluate(self, x: np.ndarray, iterations: int) -> P:
+        """The point at ``x`` after ``iterations`` steps."""
+
+    def value(self, point: P) -> float:
+        """The objective at a point."""
+
+    def check(self, point: P, history: list[float], iterations: int) -> Stop | None:
+        """Convergence (or failure) at a point before a step is tried; None to go on."""
+
+    def step(self, point: P, iterations: int) -> Step | Stop:
+        """The next step from a point, or why there is none."""
+
+    def next_value(self, previous: float, decrease: float, point: P) -> float:
+        """The value recorded after a step: the accumulated changes, or the new point's own value."""
+
+
+class NewtonRun(NamedTuple, Generic[P]):
+    """The end of :func:`newton`: the last unknowns, the last evaluated point, the values, the steps, why."""
+
+    x: np.ndarray
+    point: P
+    history: list[float]
+    iterations: int
+    stop: Stop
+
+
+def newton(method: Method[P], x: np.ndarray, max_iter: int) -> NewtonRun[P]:
+    """Newton's method: evaluate, test for convergence, stall, ``max_iter``, step; again.
+
+    The order of the tests is part of the result (each names why it stopped):
+    the method's own convergence test first, then the stall of the value, then
+    the budget of steps.
+    """
+    point = method.evaluate(x, 0)
+    history = [method.value(point)]
+    iterations = 0
+    while True:
+        stop = method.check(point, history, iterations) or method.stall(history)
+        if stop is None and iterations >= max_iter:
+            stop = Stop("reached max_iter", False)
+        if stop is not None:
+            break
+        found = method.step(point, iterations)
+        if isinstance(found, Stop):
+            stop = found
+            break
+        x = x + found.step
+        iterations += 1
+        if found.final is not None:
+            # The step solved the problem; its value is known without evaluating there.
+            history.append(float(history[-1] + found.decrease))
+            stop = found.final
+            break
+        point = method.evaluate(x, iterations)
+        history.append(method.next_value(history[-1], found.decrease, point))
+    return NewtonRun(x, point, history, iterations, stop)
+
+
+def polyval(c: np.ndarray, alpha):
+    """c1 α + c2 α² + c3 α³ + c4 α⁴."""
+    return alpha * (c[0] + alpha * (c[1] + alpha * (c[2] + alpha * c[3])))
+
+
+def line_search(line: np.ndarray, slope: float, damping: float, extrapolate: bool):
+    """Step length along the Newton direction from the exact change polynomial.
+
+    The change f(C + αδ) − f(C) is a known quartic in α, so the search is
+    exact: among the damped step, its halvings and the quartic's stationary
+    points below it — or, when the Hessian had to be shifted
+    (``extrapolate``), below :data:`EXTRAPOLATION` times it, since the shifted
+    model then asks for too short a step — the one with the largest Armijo
+    decrease, except that the damped step is kept when it gives 90 % of that.
+    Near the optimum that is the plain Newton step.
+
+    Returns the step factor and the change, or (None, None) when no step
+    length gives an Armijo decrease.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> # f(α) − f(0) = −2α + α²: the Newton step α = 1 is the minimum, a decrease of 1
+    >>> line_search(np.array([-2.0, 1.0, 0.0, 0.0]), slope=-2.0, damping=1.0, extrapolate=False)
+    (np.float64(1.0), np.float64(-1.0))
+    """
+    roots = np.roots([4 * line[3], 3 * line[2], 2 * line[1], line[0]]) if np.any(line[1:]) else np.array([])
+    real = roots[np.isreal(roots)].real if roots.size else roots
+    reach = EXTRAPOLATION * damping if extrapolate else damping
+    stationary = real[(real > 0) & (real <= reach)]
+    candidates = np.concatenate([[damping], stationary, damping * 0.5 ** np.arange(1, 60)])
+    values = polyval(line, candidates)
+    ok = values <= 1e-4 * candidates * slope
+    if not np.any(ok):
+        return None, None
+    best = int(np.argmin(np.where(ok, values, np.inf)))
+    if ok[0] and values[0] <= 0.9 * values[best]:
+        best = 0  # the damped step gives 90 % of the best decrease: keep Newton's step
+    return candidates[best], values[best]
+
+
+def pivot_scale(banded: np.ndarray) -> np.ndarray:
+    """The scale of each pivot of a lower banded matrix for its shifts: |H_ii|, at least 1e-12 of the largest."""
+    diag = np.abs(banded[0])
+    return np.maximum(diag, 1e-12 * float(diag.max(initial=0.0)) + np.finfo(float).tiny)
+
+
+def shifted_factor(banded: np.ndarray) -> np.ndarray:
+    """The Cholesky factor of the banded matrix with its diagonal raised (from 1e-10 of the pivot's scale) where
+    a pivot is not positive."""
+    scale = pivot_scale(banded)
+    factor, _, _ = shifted_cholesky(banded, np.zeros_like(scale), 1e-10 * scale)
+    return factor
+
+
+class Damping:
+    """Levenberg–Marquardt damping μ per control point, kept from one Newton iteration to the next.
+
+    The Hessian gets ``μ · |H_ii|`` on its diagonal, control point by control
+    point. Where the factorisation meets a pivot that is not positive, the
+    shift there grows (×4, from 1e-5) until it is; after each step, a region
+    whose quadratic model predicted its actual change well (the quartic's
+    c1 + c2 against c1 + … + c4, span by span) has μ divided by 10, and μ
+    below 1e-6 becomes 0 — the exact Newton step, and quadratic convergence,
+    come back there — while a region whose model was poor gets max(4 μ, 1e-5).
+    A few hard regions thus never slow down the others.
+
+    Parameters
+    ----------
+    owner : ndarray of int, shape (N,)
+        The control point of each unknown.
+    count : int
+        The number of control points.
+    """
+
+    # OFF: below 1e-4 the damping came off too early at M = 10 000 (three knots per interval: 37 steps
+    # in the last stage, 28 with 1e-6), where hard regions fell back to indefinite and were damped again.
+    FLOOR, GROW, SHRINK, OFF, RETRY = 1e-5, 4.0, 0.1, 1e-6, 16.0
+
+    def __init__(self, owner: np.ndarray, count: int) -> None:
+        self.owner = owner
+        self.mu = np.zeros(count)
+        self.shifted = np.zeros(self.owner.size, dtype=bool)  # the unknowns it shifted
+
+    def factor(self, banded: np.ndarray) -> tuple[np.ndarray, bool]:
+        """Cholesky factor of the damped Hessian, and whether it was damped at all."""
+        scale = pivot_scale(banded)
+        factor, tau, _ = shifted_cholesky(banded, self.mu[self.owner] * scale, self.FLOOR * scale)
+        # What the factorisation had to add stays until the model says it is not needed.
+        np.maximum.at(self.mu, self.owner, tau / scale)
+        self.shifted = tau > 0
+        return factor, bool(np.any(tau))
+
+    @staticmethod
+    def poor_spans(spans_poly: np.ndarray) -> np.ndarray:
+        """Spans whose quadratic model (c1 + c2) missed their actual change by more than a quarter."""
+        model = spans_poly[:, 0] + spans_poly[:, 1]
+        error = np.abs(spans_poly[:, 2] + spans_poly[:, 3])
+        # A span whose change is a negligible part of the whole cannot hold the step back.
+        return (error > 0.25 * np.abs(model)) & (error > 1e-6 * float(np.abs(model).sum()))
+
+    def _control_points(self, current: AffineSplineMotion, spans: np.ndarray) -> np.ndarray:
+        p = current.degree
+        marked = np.zeros(self.mu.size, dtype=bool)
+        for a in range(p + 1):
+            marked[spans - p + a] = True
+        return marked
+
+    def tighten(self, current: AffineSplineMotion, poor: np.ndarray) -> None:
+        """Raise μ where the model was poor, for another try at this iteration's step."""
+        spans = _bspline.nonempty_spans(current.knots, current.degree)[poor]
+        bad = self._control_points(current, spans)
+        self.mu[bad] = np.maximum(self.RETRY * self.mu[bad], self.FLOOR * self.RETRY)
+
+    def update(self, current: AffineSplineMotion, poor: np.ndarray) -> None:
+        """After a step: μ shrinks where the model was good and grows where it was poor."""
+        spans = _bspline.nonempty_spans(current.knots, current.degree)[poor]
+        bad = self._control_points(current, spans)
+        self.mu = np.where(bad, np.maximum(self.GROW * self.mu, self.FLOOR), self.SHRINK * self.mu)
+        self.mu[self.mu < self.OFF] = 0.0
