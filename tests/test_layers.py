@@ -164,3 +164,59 @@ def test_the_library_never_imports_the_command_line():
 def test_the_layer_test_sees_lazy_imports():
     # motion's notebook hook is a function-level import: the test must see it (else EXCEPTIONS is dead).
     assert "affmotion.plotting.display" in {target for target, _ in IMPORTS["affmotion.model.motion"]}
+
+
+def _body_lines(node: ast.FunctionDef | ast.AsyncFunctionDef) -> int:
+    body = node.body
+    first = body[0]
+    if isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant) and isinstance(first.value.value, str):
+        if len(body) == 1:
+            return 0
+        first = body[1]
+    return body[-1].end_lineno - first.lineno + 1
+
+
+def test_no_function_body_over_60_lines():
+    long = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef) and _body_lines(node) > 60:
+                long.append(f"{path.relative_to(PACKAGE)}:{node.lineno} {node.name} ({_body_lines(node)} lines)")
+    assert long == []
+
+
+def test_the_0_1_module_paths_import_the_moved_modules():
+    import importlib
+    import sys
+    import warnings
+
+    from affmotion import _compat
+
+    for old, new in _compat.MOVED.items():
+        sys.modules.pop(f"affmotion.{old}", None)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            module = importlib.import_module(f"affmotion.{old}")
+        assert module is importlib.import_module(f"affmotion.{new}")
+        assert module.__spec__.name == f"affmotion.{new}"  # the alias leaves the module's own spec alone
+        deprecations = [w for w in caught if issubclass(w.category, DeprecationWarning)]
+        if old in _compat.STABLE:
+            assert deprecations == [], old
+        else:
+            assert len(deprecations) == 1 and f"affmotion.{new}" in str(deprecations[0].message), old
+            assert _compat.REMOVAL in str(deprecations[0].message)
+
+
+def test_every_moved_path_is_in_the_alias_table():
+    # The 0.1 layout: every module that sat in the top folder and no longer does has an alias.
+    old_top = {
+        "_affine", "_assembly", "_banded", "_bspline", "_fit_kernels", "_fit_numba", "_kernels", "_numba_kernels",
+        "auxiliary", "baselines", "certificate", "comparison", "constraints", "display", "editing", "energy",
+        "fit_plotting", "interpolation", "keyframes", "measures", "mocap", "motion", "normalization", "optimization",
+        "parameterization", "pipeline", "problem", "results", "rigid", "rigidity", "rigidmode", "shapes",
+        "smoothness", "sweep",
+    }  # fmt: skip
+    from affmotion import _compat
+
+    assert set(_compat.MOVED) == old_top
+    assert _compat.STABLE <= old_top

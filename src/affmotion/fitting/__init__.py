@@ -16,7 +16,7 @@ points; the d rows of C decouple in F). A gap (NaN) gets weight w_ik = 0, so
 the motion fills it. There are no interpolation constraints: Φ is minimised
 over all coefficients by Newton's method on the banded Hessian (the exact
 one where it is positive definite, else Gauss–Newton's) with the exact
-quartic line search of :mod:`affmotion.solve.optimization`.
+quartic line search of the one Newton, :mod:`affmotion.solve.newton`.
 
 **Stages.** (1) *Energy*: the convex quadratic F + μ E, μ by GCV (each μ one
 banded solve). (2) *A near-rigid start*: per-frame least-squares rotations
