@@ -253,7 +253,7 @@ def test_check_instance_and_dimension():
     keys = Keyframes(linear=[np.eye(2)] * 2)
     assert check_instance(keys, "keyframes", Keyframes, dim=2) is keys
     with pytest.raises(
-        InputError, match=r"^Expected `keyframes` to be an affmotion\.keyframes\.Keyframes, got list\.$"
+        InputError, match=r"^Expected `keyframes` to be an affmotion\.model\.keyframes\.Keyframes, got list\.$"
     ):
         check_instance([], "keyframes", Keyframes)
     with pytest.raises(InputError, match=r"^Expected `keyframes` to be Keyframes, got list\.$"):

@@ -10,7 +10,10 @@ import hook installed by ``affmotion/__init__``, the way SciPy kept
 
 Paths the README documents (:data:`STABLE`) are permanent aliases; the others
 warn with a :class:`DeprecationWarning` naming the new path and go in
-:data:`REMOVAL`.
+:data:`REMOVAL`. Names that left a module that still exists
+(:data:`MOVED_NAMES`, e.g. ``affmotion.export.export_bundle``, now the demo's)
+are served by that module's ``__getattr__`` through :func:`moved_attribute`,
+so that the module need not import the floor above it.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ import importlib.machinery
 import sys
 import warnings
 from types import ModuleType
+from typing import Any
 
 REMOVAL = "0.3.0"
 """The release that drops the deprecated (undocumented) old module paths."""
@@ -62,6 +66,9 @@ MOVED: dict[str, str] = {
     "display": "plotting.display",
 }
 """Old module (under ``affmotion.``) → its module now."""
+
+MOVED_NAMES: dict[str, dict[str, str]] = {"affmotion.export": {"export_bundle": "affmotion.demo"}}
+"""Names that moved out of a module that still exists: module → {name: the module that has it now} (deprecated)."""
 
 STABLE = frozenset(
     {"baselines", "measures", "mocap", "comparison", "certificate", "sweep", "smoothness", "rigidmode", "display"}
@@ -106,6 +113,20 @@ class _AliasFinder(importlib.abc.MetaPathFinder):
                 stacklevel=_importer_level(),
             )
         return importlib.machinery.ModuleSpec(fullname, _AliasLoader(fullname, new))
+
+
+def moved_attribute(module: str, name: str) -> Any:
+    """The module ``__getattr__`` of a module some of whose names moved (:data:`MOVED_NAMES`): the name from
+    its new home, with a DeprecationWarning; AttributeError for any other name."""
+    target = MOVED_NAMES.get(module, {}).get(name)
+    if target is None:
+        raise AttributeError(f"module {module!r} has no attribute {name!r}")
+    warnings.warn(
+        f"{module}.{name} is deprecated and will be removed in the next release; use {target}.{name}.",
+        DeprecationWarning,
+        stacklevel=3,
+    )
+    return getattr(importlib.import_module(target), name)
 
 
 def install() -> None:

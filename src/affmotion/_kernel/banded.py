@@ -159,7 +159,6 @@ def upper_blocks_to_lower_banded(reduced: np.ndarray) -> tuple[np.ndarray, int]:
     return ab, u
 
 
-
 @functools.lru_cache(maxsize=8)
 def _banded_layout(nb: int, band: int, Da: int) -> tuple[np.ndarray, np.ndarray]:
     """Where each entry of the block storage goes in the flat lower banded array (it depends on shapes only).

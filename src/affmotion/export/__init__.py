@@ -79,6 +79,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.interpolate import BSpline
 
+from .._compat import moved_attribute
 from .._validation import check_array, check_choice
 from ..errors import InputError
 from ..io import frame_times
@@ -409,6 +410,10 @@ def shape_profile(shape: Any) -> NurbsCurve:
     """Deprecated: use :meth:`affmotion.model.shapes.Shape.profile`."""
     _deprecated("shape_profile(shape)", "shape.profile() (affmotion.model.shapes.Shape)")
     return _check_shape(shape).profile()
+
+
+def __getattr__(name: str) -> Any:
+    return moved_attribute(__name__, name)  # export_bundle moved to the demo, which imports this package
 
 
 def _deprecated(old: str, new: str, stacklevel: int = 3) -> None:
