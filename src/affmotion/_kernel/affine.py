@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["apply_rows", "homogeneous", "homogeneous_rows", "rows_of"]
+__all__ = ["apply_rows", "gram", "homogeneous", "homogeneous_rows", "inner_products", "rows_of"]
 
 
 def homogeneous_rows(rows: np.ndarray, derivative: bool = False) -> np.ndarray:
@@ -69,3 +69,35 @@ def apply_rows(rows: np.ndarray, points: np.ndarray) -> np.ndarray:
     images : ndarray, shape (..., N, d)
     """
     return np.einsum("...rc,nc->...nr", rows[..., :-1], points) + rows[..., None, :, -1]
+
+
+def gram(a: np.ndarray) -> np.ndarray:
+    """``AᵀA`` of stacked matrices, by ``swapaxes(a, -1, -2) @ a``.
+
+    Parameters
+    ----------
+    a : ndarray, shape (..., r, c)
+
+    Returns
+    -------
+    ndarray, shape (..., c, c)
+    """
+    return np.swapaxes(a, -1, -2) @ a
+
+
+def inner_products(linear: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """The Gram matrices ``g[n, i, j] = (A_n q_i)ᵀ (A_n q_j)`` of test vectors under stacked linear maps.
+
+    From the images A_n q_i by two einsums; not ``q gram(A) qᵀ``, which rounds differently.
+
+    Parameters
+    ----------
+    linear : ndarray, shape (n, d, d)
+    q : ndarray, shape (T, d)
+
+    Returns
+    -------
+    ndarray, shape (n, T, T)
+    """
+    images = np.einsum("nrc,ic->nri", linear, q)
+    return np.einsum("nri,nrj->nij", images, images)

@@ -31,8 +31,12 @@ import contextvars
 import functools
 import os
 from collections.abc import Iterator
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:  # the model floor is above this one: for the annotations only
+    from ..model.motion import AffineSplineMotion
 
 __all__ = [
     "MIN_SPANS",
@@ -79,7 +83,7 @@ def forced() -> Iterator[bool]:
         _FORCED.reset(token)
 
 
-def available(motion) -> bool:
+def available(motion: AffineSplineMotion) -> bool:
     """Whether the compiled kernels will be used for this motion (enough spans, and numba there)."""
     if _FORCED.get():
         return _compiled() is not None
@@ -194,7 +198,9 @@ def _hessian_terms(q: np.ndarray, w: np.ndarray):
     return terms.astype(np.int64), term_pairs, term_coefficients
 
 
-def rigidity_step_polynomial(motion, step: np.ndarray, chunks, q: np.ndarray, w: np.ndarray, order: int) -> np.ndarray:
+def rigidity_step_polynomial(
+    motion: AffineSplineMotion, step: np.ndarray, chunks, q: np.ndarray, w: np.ndarray, order: int
+) -> np.ndarray:
     """Per span, the coefficients of α, α², α³, α⁴ in R(C + α δ) − R(C).
 
     Parameters

@@ -18,6 +18,8 @@ import numba
 import numpy as np
 
 jit = numba.njit(cache=True, nogil=True)
+# The steps of :func:`assemble`, compiled into it (Numba IR inlining): no call per node.
+inline = numba.njit(cache=True, nogil=True, inline="always")
 
 
 @jit
@@ -80,6 +82,184 @@ def _hessian_plan(P, d, W, E, target):
     return dst[:n], src[:n]
 
 
+@inline
+def _partners(y, binomials, partner):
+    """partner[α, k] = binom(order, α) y[order − α, k]: P_α = binom(order, α) Y_(order−α), flat."""
+    O = y.shape[0]
+    order = O - 1
+    for alpha in range(O):
+        c_alpha = binomials[alpha]
+        for k in range(y.shape[1]):
+            partner[alpha, k] = c_alpha * y[order - alpha, k]
+
+
+@inline
+def _gram(y, partner, g):
+    """g[i, j] = G_ij = Σ_α Σ_r Y_α[r, i] P_α[r, j]."""
+    T = g.shape[0]
+    O = y.shape[0]
+    d = y.shape[1] // T
+    for i in range(T):
+        for j in range(T):
+            acc = 0.0
+            for alpha in range(O):
+                for r in range(d):
+                    acc += y[alpha, i * d + r] * partner[alpha, j * d + r]
+            g[i, j] = acc
+
+
+@inline
+def _add_value(value, omega, w, g):
+    """value + Σ_ij ω w_ij G_ij², each term added onto the running sum ``value`` in turn, as one loop would."""
+    T = g.shape[0]
+    for i in range(T):
+        for j in range(T):
+            value += omega * w[i, j] * g[i, j] * g[i, j]
+    return value
+
+
+@inline
+def _weights_of_gram(omega, w, g, phi):
+    """phi[i, j] = Φ̄_ij = 2ω (w_ij G_ij + w_ji G_ji), the integrand's derivative in G_ij and G_ji."""
+    T = g.shape[0]
+    for i in range(T):
+        for j in range(T):
+            phi[i, j] = 2.0 * omega * (w[i, j] * g[i, j] + w[j, i] * g[j, i])
+
+
+@inline
+def _local_gradients(basis_node, partner, x):
+    """x[j, a·d + r] = X_j[a, r] = Σ_α B[α, a] P_α[r, j]."""
+    O, P = basis_node.shape
+    T = x.shape[0]
+    d = x.shape[1] // P
+    x[:, :] = 0.0
+    for j in range(T):
+        for alpha in range(O):
+            for a in range(P):
+                coefficient = basis_node[alpha, a]
+                for r in range(d):
+                    x[j, a * d + r] += coefficient * partner[alpha, j * d + r]
+
+
+@inline
+def _add_weighted_gradients(phi, x, z):
+    """z[i] += Σ_j Φ̄_ij X_j: the gradient is Σ_i q_ic Σ_j Φ̄_ij X_j[a, r]; q_ic is applied once per span."""
+    T, L = x.shape
+    for i in range(T):
+        for j in range(T):
+            coefficient = phi[i, j]
+            for k in range(L):
+                z[i, k] += coefficient * x[j, k]
+
+
+@inline
+def _add_products(omega, x, K3):
+    """K_kl += 2ω X_k X_lᵀ over the (a, r) index, for l ≥ k (K_lk = K_klᵀ is filled in per span)."""
+    T, L = x.shape
+    for k in range(T):
+        for l in range(k, T):  # K_lk = K_klᵀ
+            pair = K3[k * T + l]
+            xl = x[l]
+            for row in range(L):
+                xa = 2.0 * omega * x[k, row]
+                # 1-D views indexed by the loop variable alone: no negative-index
+                # wraparound check, so LLVM vectorises the loop
+                out = pair[row]
+                for col in range(L):
+                    out[col] += xa * xl[col]
+
+
+@inline
+def _add_second(basis_node, binomials, phi, q, qphi, psi, bb, second):
+    """second[a, b, c, e] += Σ_α B[α, a] binom(order, α) B[order − α, b] · Σ_ij q_ic Φ̄_ij q_je (b ≥ a).
+
+    The Hessian's term of G's own second derivative, left out by Gauss–Newton.
+    """
+    O, P = basis_node.shape
+    order = O - 1
+    T, d = q.shape
+    for i in range(T):
+        for e in range(d):
+            acc = 0.0
+            for j in range(T):
+                acc += phi[i, j] * q[j, e]
+            qphi[i, e] = acc
+    for c in range(d):
+        for e in range(d):
+            acc = 0.0
+            for i in range(T):
+                acc += q[i, c] * qphi[i, e]
+            psi[c * d + e] = acc
+    for a in range(P):
+        for b in range(a, P):
+            acc = 0.0
+            for alpha in range(O):
+                acc += basis_node[alpha, a] * binomials[alpha] * basis_node[order - alpha, b]
+            bb[a, b] = acc
+    for a in range(P):
+        for b in range(a, P):
+            coefficient = bb[a, b]
+            row = second[a * P + b]
+            for k in range(d * d):
+                row[k] += coefficient * psi[k]
+
+
+@inline
+def _add_gradient(q, z, first, gradient):
+    """gradient[first + a, r, c] += Σ_i q_ic z[i, a·d + r]: the span's gradient, added in place."""
+    T, d = q.shape
+    P = z.shape[1] // d
+    for a in range(P):
+        for r in range(d):
+            for c in range(d):
+                acc = 0.0
+                for i in range(T):
+                    acc += q[i, c] * z[i, a * d + r]
+                gradient[first + a, r, c] += acc
+
+
+@inline
+def _symmetrize(K, T, L):
+    """K_kl = K_lkᵀ for l < k, from the products :func:`_add_products` made."""
+    for k in range(T):
+        for l in range(k):  # K_kl = K_lkᵀ
+            for row in range(L):
+                for col in range(L):
+                    K[k * T + l, row * L + col] = K[l * T + k, col * L + row]
+
+
+@inline
+def _combine(K, second, terms, term_pairs, term_coefficients, gauss_newton, T, P, d, M):
+    """M_ce = Σ_kl C[c, e, k, l] K_kl + δ_rr' second[a, b, c, e] (the latter without Gauss–Newton).
+
+    Combined here with unit stride, the few terms of each block (c, e) leave a single gather per stored entry.
+    """
+    L = P * d
+    M[:, :] = 0.0
+    for c in range(d):
+        for e in range(d):
+            block = M[c * d + e]
+            for t in range(terms[c, e]):
+                coefficient = term_coefficients[c, e, t]
+                pair = K[term_pairs[c, e, t, 0] * T + term_pairs[c, e, t, 1]]
+                for k in range(L * L):
+                    block[k] += coefficient * pair[k]
+            if not gauss_newton:
+                for a in range(P):
+                    for b in range(a, P):
+                        extra = second[a * P + b, c * d + e]
+                        for r in range(d):
+                            block[(a * d + r) * L + b * d + r] += extra
+
+
+@inline
+def _gather(flat_blocks, base, dst, src, flat_M):
+    """flat_blocks[base + dst[t]] += flat_M[src[t]]: the span's Hessian into ``blocks`` by the plan."""
+    for t in range(dst.size):
+        flat_blocks[np.uint64(base) + dst[t]] += flat_M[src[t]]
+
+
 @jit
 def assemble(
     spans,
@@ -100,9 +280,14 @@ def assemble(
     want_hessian,
     gauss_newton,
 ):
+    """The rigidity of the spans ``spans``, returned, with its gradient and Hessian added in place.
+
+    Span by span: the images Y_α at each node, G, the value; then the local gradients X_j, which give
+    the gradient (through z) and the Hessian (through the products K_kl and, without Gauss–Newton, the
+    term ``second``), combined per span into M and gathered into ``blocks``.
+    """
     S, m, O, P = basis.shape
     T, d = q.shape
-    order = O - 1
     L = P * d
     W, E = blocks.shape[1], blocks.shape[2]
     aq = np.empty((P, T * d))
@@ -119,6 +304,7 @@ def assemble(
     K3 = K.reshape(T * T, L, L)  # the same memory, K3[k·T + l, row, col]
     second = np.empty((P * P, d * d))  # second[a, b, c, e]
     M = np.empty((d * d, L * L))  # M_ce = Σ_kl C[c, e, k, l] K_kl + δ_rr' second[a, b, c, e]
+    flat_M = M.reshape(-1)
     flat_blocks = blocks.reshape(-1)
     span_size = W * E * E
     # (empty without the Hessian: no entry is kept then)
@@ -135,116 +321,26 @@ def assemble(
             omega = weights[s, node]
             basis_node = basis[s, node]
             _images(basis_node, aq, y)
-            for alpha in range(O):
-                c_alpha = binomials[alpha]
-                for k in range(T * d):
-                    partner[alpha, k] = c_alpha * y[order - alpha, k]
-            # G_ij = Σ_α Σ_r Y_α[r, i] P_α[r, j]
-            for i in range(T):
-                for j in range(T):
-                    acc = 0.0
-                    for alpha in range(O):
-                        for r in range(d):
-                            acc += y[alpha, i * d + r] * partner[alpha, j * d + r]
-                    g[i, j] = acc
-            for i in range(T):
-                for j in range(T):
-                    value += omega * w[i, j] * g[i, j] * g[i, j]
+            _partners(y, binomials, partner)
+            _gram(y, partner, g)
+            value = _add_value(value, omega, w, g)
             if not (want_gradient or want_hessian):
                 continue
-            for i in range(T):
-                for j in range(T):
-                    phi[i, j] = 2.0 * omega * (w[i, j] * g[i, j] + w[j, i] * g[j, i])
-            # X_j[a, r] = Σ_α B[α, a] P_α[r, j]
-            x[:, :] = 0.0
-            for j in range(T):
-                for alpha in range(O):
-                    for a in range(P):
-                        coefficient = basis_node[alpha, a]
-                        for r in range(d):
-                            x[j, a * d + r] += coefficient * partner[alpha, j * d + r]
+            _weights_of_gram(omega, w, g, phi)
+            _local_gradients(basis_node, partner, x)
             if want_gradient:
-                # the gradient is Σ_i q_ic Σ_j Φ̄_ij X_j[a, r]; q_ic is applied once per span
-                for i in range(T):
-                    for j in range(T):
-                        coefficient = phi[i, j]
-                        for k in range(L):
-                            z[i, k] += coefficient * x[j, k]
+                _add_weighted_gradients(phi, x, z)
             if want_hessian:
-                # K_kl = Σ_nodes 2ω X_k X_lᵀ over the (a, r) index
-                for k in range(T):
-                    for l in range(k, T):  # K_lk = K_klᵀ
-                        pair = K3[k * T + l]
-                        xl = x[l]
-                        for row in range(L):
-                            xa = 2.0 * omega * x[k, row]
-                            # 1-D views indexed by the loop variable alone: no negative-index
-                            # wraparound check, so LLVM vectorises the loop
-                            out = pair[row]
-                            for col in range(L):
-                                out[col] += xa * xl[col]
+                _add_products(omega, x, K3)
                 if not gauss_newton:
-                    # second[a, b, c, e] += Σ_α B[α, a] binom(order, α) B[order − α, b] · Σ_ij q_ic Φ̄_ij q_je
-                    for i in range(T):
-                        for e in range(d):
-                            acc = 0.0
-                            for j in range(T):
-                                acc += phi[i, j] * q[j, e]
-                            qphi[i, e] = acc
-                    for c in range(d):
-                        for e in range(d):
-                            acc = 0.0
-                            for i in range(T):
-                                acc += q[i, c] * qphi[i, e]
-                            psi[c * d + e] = acc
-                    for a in range(P):
-                        for b in range(a, P):
-                            acc = 0.0
-                            for alpha in range(O):
-                                acc += basis_node[alpha, a] * binomials[alpha] * basis_node[order - alpha, b]
-                            bb[a, b] = acc
-                    for a in range(P):
-                        for b in range(a, P):
-                            coefficient = bb[a, b]
-                            row = second[a * P + b]
-                            for k in range(d * d):
-                                row[k] += coefficient * psi[k]
+                    _add_second(basis_node, binomials, phi, q, qphi, psi, bb, second)
         if want_gradient:
-            for a in range(P):
-                for r in range(d):
-                    for c in range(d):
-                        acc = 0.0
-                        for i in range(T):
-                            acc += q[i, c] * z[i, a * d + r]
-                        gradient[first + a, r, c] += acc
+            _add_gradient(q, z, first, gradient)
         if not want_hessian:
             continue
-        base = first * span_size
-        for k in range(T):
-            for l in range(k):  # K_kl = K_lkᵀ
-                for row in range(L):
-                    for col in range(L):
-                        K[k * T + l, row * L + col] = K[l * T + k, col * L + row]
-        # Combined here with unit stride, the few terms of each block (c, e)
-        # leave a single gather per stored entry.
-        M[:, :] = 0.0
-        for c in range(d):
-            for e in range(d):
-                block = M[c * d + e]
-                for t in range(terms[c, e]):
-                    coefficient = term_coefficients[c, e, t]
-                    pair = K[term_pairs[c, e, t, 0] * T + term_pairs[c, e, t, 1]]
-                    for k in range(L * L):
-                        block[k] += coefficient * pair[k]
-                if not gauss_newton:
-                    for a in range(P):
-                        for b in range(a, P):
-                            extra = second[a * P + b, c * d + e]
-                            for r in range(d):
-                                block[(a * d + r) * L + b * d + r] += extra
-        flat_M = M.reshape(-1)
-        for t in range(dst.size):
-            flat_blocks[np.uint64(base) + dst[t]] += flat_M[src[t]]
+        _symmetrize(K, T, L)
+        _combine(K, second, terms, term_pairs, term_coefficients, gauss_newton, T, P, d, M)
+        _gather(flat_blocks, first * span_size, dst, src, flat_M)
     return value
 
 

@@ -21,9 +21,10 @@ Three interpolants of affine keyframes, all C2 and all meeting every keyframe:
     principal logarithms ``logm(A_i)``.
 
 Each returns an immutable object with the motion protocol shared by the whole
-package: ``motion(t, nu)`` of shape (..., d+1, d+1), ``linear(t, nu)``,
-``translation(t, nu)``, ``rows(t, nu)``, ``domain`` and ``dim``, with exact
-derivatives of orders ``nu`` = 0, 1, 2 (what the rigidity measures need).
+package (:class:`~affmotion.Motion`): evaluation by calling, ``motion(t, nu)``,
+of shape (..., d+1, d+1), ``linear(t, nu)``, ``translation(t, nu)``,
+``rows(t, nu)``, ``domain`` and ``dim``, with exact derivatives of orders
+``nu`` = 0, 1, 2 (what the rigidity measures need).
 
 Derivatives
 -----------

@@ -30,6 +30,7 @@ import numpy as np
 from .._validation import check_positive_int
 from ..errors import AffmotionError, InputError
 from ..model.keyframes import Keyframes
+from ..model.motion import Motion
 from ..objectives.base import Objective
 from ..objectives.rigidity import Rigidity
 from ..solve.pipeline import DistortionResult, minimize_distortion
@@ -106,7 +107,7 @@ class ComparisonRow:
     """
 
     method: str
-    motion: object | None = field(default=None, repr=False)
+    motion: Motion | None = field(default=None, repr=False)
     report: Mapping[str, float | None] | None = None
     us_per_frame: float | None = None
     build_seconds: float | None = None
@@ -323,7 +324,7 @@ def _relative(ratio: float | None) -> str:
     return f"×{ratio:.3g}"
 
 
-def _speed(motion: object, domain: tuple[float, float], count: int) -> float:
+def _speed(motion: Motion, domain: tuple[float, float], count: int) -> float:
     """Microseconds per frame of motion(t) over `count` parameters (best of three)."""
     t = np.linspace(domain[0], domain[1], count)
     motion(t[:2])  # warm up caches
@@ -335,7 +336,7 @@ def _speed(motion: object, domain: tuple[float, float], count: int) -> float:
     return 1e6 * best / count
 
 
-def _rigid_measures(motion: object, points: Any) -> dict[str, float | None]:
+def _rigid_measures(motion: Motion, points: Any) -> dict[str, float | None]:
     """∫ |ω̇|² of the rigid projection (None where it has none) and the test points' ∫ |a|²."""
     try:
         omega = measures.angular_acceleration_energy(motion) if motion.dim in (2, 3) else None

@@ -1,8 +1,9 @@
 """How much a motion distorts the moving object (``docs/math.md`` §4, §9).
 
-Every function here takes any object with the package's motion protocol:
-``linear(t, nu)`` of shape (..., d, d), ``translation(t, nu)``, ``motion(t, nu)``,
-``domain`` and ``dim`` — :class:`~affmotion.AffineSplineMotion`, the
+Every function here takes any object with the package's motion protocol
+(:class:`~affmotion.Motion`): ``linear(t, nu)`` of shape (..., d, d),
+``translation(t, nu)``, ``domain``, ``dim`` and evaluation by calling,
+``motion(t, nu)`` — :class:`~affmotion.AffineSplineMotion`, the
 :mod:`~affmotion.analysis.baselines`, :func:`~affmotion.rigidify`'s rigid motions, or
 a user's own.
 
@@ -33,10 +34,11 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.integrate import IntegrationWarning
 
+from .._kernel.affine import inner_products
 from .._validation import check_array, check_choice, check_instance, check_motion, check_positive_int
 from ..errors import InputError
-from ..model.keyframes import Keyframes
-from ..model.motion import AffineSplineMotion
+from ..model.keyframes import Keyframes, interpolation_error
+from ..model.motion import AffineSplineMotion, Motion
 from ..model.rigid_projection import rigidify
 from ..objectives.energy import Energy, unit_cube_corners
 from ..objectives.rigidity import Rigidity
@@ -77,7 +79,7 @@ def _test_vectors(test_vectors: ArrayLike | None, dim: int) -> np.ndarray:
     return q
 
 
-def _breakpoints(motion: object) -> np.ndarray:
+def _breakpoints(motion: Motion) -> np.ndarray:
     """The domain split where the motion may be less smooth (its knots or keyframe parameters)."""
     lo, hi = (float(x) for x in motion.domain)
     points = getattr(motion, "breakpoints", None)
@@ -86,7 +88,7 @@ def _breakpoints(motion: object) -> np.ndarray:
     return np.unique(np.concatenate([[lo, hi], inner]))
 
 
-def gram(motion: object, t: ArrayLike, test_vectors: ArrayLike | None = None, *, nu: int = 0) -> np.ndarray:
+def gram(motion: Motion, t: ArrayLike, test_vectors: ArrayLike | None = None, *, nu: int = 0) -> np.ndarray:
     """Inner products of the moved test vectors, ``g_ij(t) = (A(t) q_i) · (A(t) q_j)``.
 
     With unit test vectors these are what the paper plots (FIG. 1(d)–4):
@@ -133,7 +135,7 @@ def gram(motion: object, t: ArrayLike, test_vectors: ArrayLike | None = None, *,
     return _gram(motion, x, q, nu)
 
 
-def _gram(motion: object, x: np.ndarray, q: np.ndarray, nu: int) -> np.ndarray:
+def _gram(motion: Motion, x: np.ndarray, q: np.ndarray, nu: int) -> np.ndarray:
     images = [np.einsum("...rc,ic->...ri", motion.linear(x, k), q) for k in range(nu + 1)]
     g = sum(comb(nu, a) * np.einsum("...ri,...rj->...ij", images[a], images[nu - a]) for a in range(nu + 1))
     return np.asarray(g)
@@ -248,7 +250,7 @@ def integrate(
 
 
 def rigidity(
-    motion: object,
+    motion: Motion,
     order: int = 2,
     test_vectors: ArrayLike | None = None,
     weights: ArrayLike | None = None,
@@ -326,7 +328,7 @@ def rigidity(
     return _rigidity_quadrature(motion, order, q, w, epsrel)
 
 
-def _rigidity_quadrature(motion: object, order: int, q: np.ndarray, w: np.ndarray, epsrel: float) -> float:
+def _rigidity_quadrature(motion: Motion, order: int, q: np.ndarray, w: np.ndarray, epsrel: float) -> float:
     breaks = _breakpoints(motion)
 
     def integrand(x: np.ndarray) -> np.ndarray:
@@ -353,7 +355,7 @@ def _fixed_kronrod(f, breaks: np.ndarray) -> float:
 # --- angular velocity and acceleration ----------------------------------------------------
 
 
-def _angular(motion: object, t: ArrayLike, nu: int, frame: str) -> np.ndarray:
+def _angular(motion: Motion, t: ArrayLike, nu: int, frame: str) -> np.ndarray:
     """ω (nu = 1) or ω̇ (nu = 2) of the motion's rigid projection, in the space or body frame."""
     check_motion(motion)
     check_choice(frame, "frame", ("space", "body"))
@@ -377,7 +379,7 @@ def _angular(motion: object, t: ArrayLike, nu: int, frame: str) -> np.ndarray:
     return vector.reshape(x.shape + (3,))
 
 
-def angular_velocity(motion: object, t: ArrayLike, *, frame: str = "space") -> np.ndarray:
+def angular_velocity(motion: Motion, t: ArrayLike, *, frame: str = "space") -> np.ndarray:
     """The angular velocity ω(t) of a motion's rigid projection x ↦ v(t) + U(t) x.
 
     U(t) is the polar factor of A(t) (:func:`~affmotion.rigidify`; U = A for a
@@ -416,7 +418,7 @@ def angular_velocity(motion: object, t: ArrayLike, *, frame: str = "space") -> n
     return _angular(motion, t, 1, frame)
 
 
-def angular_acceleration(motion: object, t: ArrayLike, *, frame: str = "space") -> np.ndarray:
+def angular_acceleration(motion: Motion, t: ArrayLike, *, frame: str = "space") -> np.ndarray:
     """The angular acceleration ω̇(t) of a motion's rigid projection (see :func:`angular_velocity`).
 
     In the body frame ``[ω̇]× = Ω̇ = Uᵀ U'' − Ω²`` with ``Ω = Uᵀ U'``; in the
@@ -445,7 +447,7 @@ def angular_acceleration(motion: object, t: ArrayLike, *, frame: str = "space") 
     return _angular(motion, t, 2, frame)
 
 
-def angular_acceleration_energy(motion: object, *, epsrel: float = 1e-10) -> float:
+def angular_acceleration_energy(motion: Motion, *, epsrel: float = 1e-10) -> float:
     """∫ |ω̇(t)|² dt over the domain, ω̇ the angular acceleration of the rigid projection.
 
     By adaptive Gauss–Kronrod quadrature (:func:`integrate`) piece by piece
@@ -488,7 +490,7 @@ def angular_acceleration_energy(motion: object, *, epsrel: float = 1e-10) -> flo
 
 
 def point_energy(
-    motion: object, points: ArrayLike | None = None, masses: ArrayLike | None = None, *, epsrel: float = 1e-10
+    motion: Motion, points: ArrayLike | None = None, masses: ArrayLike | None = None, *, epsrel: float = 1e-10
 ) -> float:
     """Σ_i m_i ∫ |x_i''(t)|² dt of test points x_i(t) = v(t) + A(t) p_i, for any motion.
 
@@ -545,7 +547,7 @@ def point_energy(
 
 
 def report(
-    motion: object,
+    motion: Motion,
     keyframes: Keyframes | None = None,
     *,
     samples: int = 2001,
@@ -640,8 +642,7 @@ def report(
     x = np.linspace(lo, hi, samples)
     a = np.asarray(motion.linear(x))
     unit = q / np.linalg.norm(q, axis=1, keepdims=True)
-    images = np.einsum("nrc,ic->nri", a, unit)
-    g = np.einsum("nri,nrj->nij", images, images) - unit @ unit.T
+    g = inner_products(a, unit) - unit @ unit.T
     off = ~np.eye(q.shape[0], dtype=bool)
     out["orthogonality_error"] = float(np.max(np.abs(g[:, off]))) if off.any() else 0.0
     sigma = np.linalg.svd(a, compute_uv=False)  # (n, d), decreasing
@@ -663,12 +664,12 @@ def report(
                 f"The keyframe parameters [{t[0]:g}, {t[-1]:g}] leave the motion's domain [{lo:g}, {hi:g}]; "
                 "give the `times` the motion was made with."
             )
-        out["keyframe_error"] = float(np.max(np.abs(np.asarray(motion(np.clip(t, lo, hi))) - keyframes.matrices)))
+        out["keyframe_error"] = interpolation_error(motion, keyframes, np.clip(t, lo, hi))
     return out
 
 
 def path_report(
-    motion: object,
+    motion: Motion,
     keyframes: Keyframes,
     point: ArrayLike | None = None,
     *,

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError
-from ..model.keyframes import Keyframes
+from ..model.keyframes import Keyframes, interpolation_error
 from ..model.rigid_projection import deviation_from_rigid
 from ..solve.pipeline import DistortionResult, Stage
 from .measures import angular_acceleration_energy
@@ -81,7 +81,7 @@ def keyframe_error(result: DistortionResult, keyframes: Keyframes) -> float:
     -------
     float
     """
-    return float(np.max(np.abs(result.motion(result.times) - keyframes.matrices)))
+    return interpolation_error(result.motion, keyframes, result.times)
 
 
 def motion_info(result: DistortionResult, options: dict[str, Any]) -> dict[str, Any]:
@@ -172,5 +172,5 @@ def rigid_motion_info(result: DistortionResult) -> dict[str, float | str]:
         "definition": RIGID_MOTION_DEFINITION,
         "deviation_from_rigid": deviation_from_rigid(result.motion),
         "angular_acceleration_energy": angular_acceleration_energy(rigid),
-        "keyframe_error": float(np.max(np.abs(rigid(result.times) - result.keyframes.matrices))),
+        "keyframe_error": interpolation_error(rigid, result.keyframes, result.times),
     }

@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from .._kernel.affine import inner_products
 from .._validation import check_array, check_choice, check_number, check_positive_int
 from ..errors import AffmotionError, InputError
 from ..io import Scene, check_not_input, keyframes_to_json, motion_to_json, write_atomic
@@ -311,10 +312,8 @@ class Editor:
         frames = motion(t)
         q, _ = _test_vectors(session.objective, keys.dim)
         linear = frames[:, : keys.dim, : keys.dim]
-        images = np.einsum("src,ic->sri", linear, q)
-        gram = np.einsum("sri,srj->sij", images, images)
-        key_images = np.einsum("mrc,ic->mri", keys.linear, q)
-        key_gram = np.einsum("mri,mrj->mij", key_images, key_images)
+        gram = inner_products(linear, q)
+        key_gram = inner_products(keys.linear, q)
         upper_i, upper_j = np.triu_indices(q.shape[0])
         ghosts = np.linspace(lo, hi, GHOSTS)
         return {

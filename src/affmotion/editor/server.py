@@ -52,10 +52,8 @@ def _static_file(name: str) -> bytes | None:
     return node.read_bytes() if node.is_file() else None
 
 
-def make_app(editor: Editor, token: str):
-    """The aiohttp application serving ``editor`` under ``/<token>/``."""
-    web, WSMsgType = aiohttp_modules()
-    lock = asyncio.Lock()
+def _guard(web, token: str):
+    """The middleware that answers 403 to any path not starting with ``/<token>/``."""
 
     @web.middleware
     async def guard(request, handler):
@@ -64,6 +62,12 @@ def make_app(editor: Editor, token: str):
         if not hmac.compare_digest(given.encode(), token.encode()):
             return web.Response(status=403, text="affmotion edit: this address needs the token printed at start\n")
         return await handler(request)
+
+    return guard
+
+
+def _page_handlers(web):
+    """The handlers of the page (``/``) and of its static files (``/static/{name}``)."""
 
     async def page(request):
         return web.Response(body=_static_file("index.html"), content_type="text/html")
@@ -75,6 +79,12 @@ def make_app(editor: Editor, token: str):
             raise web.HTTPNotFound()
         suffix = "." + name.rsplit(".", 1)[-1] if "." in name else ""
         return web.Response(body=body, content_type=_STATIC_TYPES.get(suffix, "application/octet-stream"))
+
+    return page, static
+
+
+def _api_handler(web, editor: Editor):
+    """The handler of the read-only JSON views ``/api/state``, ``/api/motion`` and ``/api/keyframes``."""
 
     def as_json(data: Any, text: str | None = None):
         return web.Response(text=text if text is not None else json.dumps(data), content_type="application/json")
@@ -89,6 +99,12 @@ def make_app(editor: Editor, token: str):
             keys = editor.session.keyframes
             return as_json({"times": keys.times.tolist(), "matrices": keys.matrices.tolist()})
         raise web.HTTPNotFound()
+
+    return api
+
+
+def _socket_handler(web, WSMsgType, editor: Editor, lock: asyncio.Lock):
+    """The handler of the websocket ``/ws``: the setup and state first, then a reply to each message."""
 
     async def socket(request):
         origin = request.headers.get("Origin")
@@ -114,11 +130,19 @@ def make_app(editor: Editor, token: str):
                 break
         return ws
 
-    app = web.Application(middlewares=[guard], client_max_size=MAX_MESSAGE_BYTES)
+    return socket
+
+
+def make_app(editor: Editor, token: str):
+    """The aiohttp application serving ``editor`` under ``/<token>/``."""
+    web, WSMsgType = aiohttp_modules()
+    lock = asyncio.Lock()
+    page, static = _page_handlers(web)
+    app = web.Application(middlewares=[_guard(web, token)], client_max_size=MAX_MESSAGE_BYTES)
     prefix = f"/{token}"
     app.router.add_get(prefix + "/", page)
-    app.router.add_get(prefix + "/ws", socket)
-    app.router.add_get(prefix + "/api/{what}", api)
+    app.router.add_get(prefix + "/ws", _socket_handler(web, WSMsgType, editor, lock))
+    app.router.add_get(prefix + "/api/{what}", _api_handler(web, editor))
     app.router.add_get(prefix + "/static/{name:.+}", static)
     return app
 

@@ -23,6 +23,7 @@ from .._validation import check_array, check_motion, check_number
 from .._version import __version__
 from ..errors import InputError
 from ..io import frame_times
+from ..model.motion import Motion
 
 __all__ = [
     "UNITS",
@@ -234,21 +235,21 @@ def lift_matrices(matrices: np.ndarray) -> np.ndarray:
 
 
 def sample(
-    motion: object, fps: float, time_scale: float = 1.0, keyframe_times: ArrayLike | None = None
+    motion: Motion, fps: float, time_scale: float = 1.0, keyframe_times: ArrayLike | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """The sample times (F,) of :func:`animation_times` and the motion's matrices (F, 4, 4) there."""
     times = animation_times(motion.domain, fps, time_scale, keyframe_times)
     return times, lift_matrices(np.asarray(motion(times), dtype=float).reshape(len(times), *(motion.dim + 1,) * 2))
 
 
-def move(motion: object, vertices: np.ndarray, times: np.ndarray) -> np.ndarray:
+def move(motion: Motion, vertices: np.ndarray, times: np.ndarray) -> np.ndarray:
     """Positions ``v(t) + A(t) x`` (m, V, 3) of vertices (V, 3); a planar motion keeps z."""
     d = motion.dim
     matrices = lift_matrices(np.asarray(motion(times), dtype=float).reshape(-1, d + 1, d + 1))
     return apply_rows(matrices[:, :3, :], vertices)
 
 
-def rigid_matrices(motion: object, times: np.ndarray) -> np.ndarray:
+def rigid_matrices(motion: Motion, times: np.ndarray) -> np.ndarray:
     """The rigidified motion's homogeneous matrices (m, 4, 4); InputError where det A(t) <= 0."""
     from ..model.rigid_projection import rigidify
 
@@ -264,7 +265,7 @@ def quaternions(rotations: np.ndarray) -> np.ndarray:
     return q
 
 
-def rigidifiable(motion: object, fps: float = 24.0) -> bool:
+def rigidifiable(motion: Motion, fps: float = 24.0) -> bool:
     """Whether the rigidified motion exists at every animation sample (det A(t) > 0 there).
 
     :func:`affmotion.rigidify` needs det A(t) > 0; the rigid USD and glTF

@@ -27,6 +27,7 @@ from numpy.typing import ArrayLike
 from .._validation import check_choice, check_motion
 from ..errors import InputError
 from ..io import write_atomic
+from ..model.motion import Motion
 from ._common import (
     UNITS,
     Info,
@@ -142,7 +143,7 @@ def svd_factors(linear: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def export_gltf(
-    motion: object,
+    motion: Motion,
     vertices: ArrayLike,
     triangles: ArrayLike,
     path: str | os.PathLike,

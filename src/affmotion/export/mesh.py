@@ -18,6 +18,7 @@ from numpy.typing import ArrayLike
 from .._validation import check_array, check_motion, check_positive_int
 from ..errors import InputError
 from ..io import write_atomic
+from ..model.motion import Motion
 from ..model.sweep import SweepSurface
 from ._common import Info, check_mesh, check_suffix, comment_lines, move
 
@@ -179,7 +180,7 @@ def export_sweep_mesh(
 
 
 def export_frames_mesh(
-    motion: object,
+    motion: Motion,
     vertices: ArrayLike,
     triangles: ArrayLike,
     path: str | os.PathLike,

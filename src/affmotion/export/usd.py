@@ -25,6 +25,7 @@ from .._validation import check_motion
 from .._version import __version__
 from ..errors import InputError
 from ..io import write_atomic_with
+from ..model.motion import Motion
 from ..model.sweep import NurbsCurve, SweepSurface, as_profile
 from ._common import (
     UNITS,
@@ -49,7 +50,7 @@ USD_SUFFIXES = (".usda", ".usdc", ".usd")
 
 
 def export_usd(
-    motion: object,
+    motion: Motion,
     vertices: ArrayLike,
     triangles: ArrayLike,
     path: str | os.PathLike,

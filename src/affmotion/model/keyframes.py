@@ -27,6 +27,7 @@ References
 from __future__ import annotations
 
 from collections.abc import Iterator
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -36,7 +37,10 @@ from .._kernel.affine import homogeneous
 from .._validation import check_array, check_choice, check_increasing
 from ..errors import InputError
 
-__all__ = ["METHODS", "Keyframes", "frame_distances", "parameterize"]
+if TYPE_CHECKING:
+    from .motion import Motion
+
+__all__ = ["METHODS", "Keyframes", "frame_distances", "interpolation_error", "parameterize"]
 
 
 class Keyframes:
@@ -323,6 +327,35 @@ def frame_distances(keyframes: Keyframes, points: ArrayLike | None = None) -> np
     steps = np.diff(keyframes.coefficients, axis=0)  # (M-1, d, d+1)
     squared = np.einsum("mrc,ce,mre->m", steps, moments, steps)
     return np.sqrt(np.maximum(squared, 0.0))
+
+
+def interpolation_error(motion: Motion, keyframes: Keyframes, times: ArrayLike) -> float:
+    """The largest entry of ``|M(t_i) − K_i|`` over the keyframes: how closely ``motion`` interpolates them.
+
+    Parameters
+    ----------
+    motion : Motion
+        Evaluated (called) at ``times``; the caller keeps them inside its domain.
+    keyframes : Keyframes
+        The M keyframes it should meet; their matrices are (M, d+1, d+1).
+    times : array-like, shape (M,)
+        The parameters t_i at which it should meet them.
+
+    Returns
+    -------
+    float
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from affmotion import AffineSplineMotion, Keyframes
+    >>> from affmotion.model.keyframes import interpolation_error
+    >>> keys = Keyframes(linear=[np.eye(2), np.diag([2.0, 1.0])])
+    >>> motion = AffineSplineMotion.bezier(keys.matrices)
+    >>> interpolation_error(motion, keys, [0.0, 1.0]), interpolation_error(motion, keys, [0.0, 0.5])
+    (0.0, 0.5)
+    """
+    return float(np.max(np.abs(np.asarray(motion(times)) - keyframes.matrices)))
 
 
 def parameterize(keyframes: Keyframes, method: str = "uniform", *, points: ArrayLike | None = None) -> np.ndarray:

@@ -29,10 +29,11 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.spatial.transform import Rotation
 
+from .._kernel.affine import gram
 from .._validation import check_array, check_choice, check_motion
 from ..errors import InputError
 from .keyframes import Keyframes
-from .motion import AffineSplineMotion, MotionBase
+from .motion import AffineSplineMotion, Motion, MotionBase
 
 __all__ = ["KEYFRAME_TOLERANCE", "RigidMotion", "check_rigid_keyframes", "deviation_from_rigid", "rigidify"]
 
@@ -59,7 +60,7 @@ class RigidMotion(MotionBase):
 
     __slots__ = ("_base",)
 
-    def __init__(self, base: object) -> None:
+    def __init__(self, base: Motion) -> None:
         self._set(_base=check_motion(base, "base"))
 
     @property
@@ -176,7 +177,7 @@ class RigidMotion(MotionBase):
         return f"<RigidMotion (dim={self.dim}, domain=[{lo:g}, {hi:g}]) of {type(self._base).__name__}>"
 
 
-def rigidify(motion: object) -> RigidMotion:
+def rigidify(motion: Motion) -> RigidMotion:
     """The rigid projection ``x ↦ v(t) + U(t) x`` of an affine motion.
 
     U(t) is the orthogonal polar factor of A(t) (``A = U P``, P symmetric
@@ -258,7 +259,7 @@ def check_rigid_keyframes(keyframes: Keyframes, what: str = "The rigid mode") ->
     """
     a = keyframes.linear
     d = keyframes.dim
-    deviation = np.abs(np.swapaxes(a, 1, 2) @ a - np.eye(d)).max(axis=(1, 2))
+    deviation = np.abs(gram(a) - np.eye(d)).max(axis=(1, 2))
     det = np.linalg.det(a)
     bad = np.flatnonzero(~(deviation <= KEYFRAME_TOLERANCE) | ~(det > 0))
     if bad.size:
@@ -287,4 +288,4 @@ def deviation_from_rigid(motion: AffineSplineMotion, samples_per_span: int = _SA
     t = (breaks[:-1, None] + np.diff(breaks)[:, None] * u).ravel()
     a = motion.linear(t)
     # ‖AᵀA − I‖₂ = max |λ(AᵀA) − 1|: the eigenvalues of a symmetric matrix, cheaper than an SVD
-    return float(np.max(np.abs(np.linalg.eigvalsh(np.swapaxes(a, -1, -2) @ a) - 1.0)))
+    return float(np.max(np.abs(np.linalg.eigvalsh(gram(a)) - 1.0)))

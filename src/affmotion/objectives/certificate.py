@@ -23,6 +23,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.interpolate import CubicSpline
 
+from .._kernel.affine import inner_products
 from ..model.keyframes import Keyframes
 
 __all__ = ["energy_lower_bound", "gram_lower_bound", "holladay_bound"]
@@ -85,8 +86,7 @@ def gram_lower_bound(
     float, or ndarray of shape (M-1,)
     """
     keys = keyframes.resolved()
-    images = np.einsum("mrc,ic->mri", keys.linear, test_vectors)
-    gram = np.einsum("mri,mrj->mij", images, images).reshape(len(keys), -1)
+    gram = inner_products(keys.linear, test_vectors).reshape(len(keys), -1)
     parts = holladay_bound(keys.times, gram, order, per_interval=True) @ weights.ravel()
     return parts if per_interval else float(parts.sum())
 

@@ -12,6 +12,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .._kernel import compiled as _kernels
+from .._kernel.affine import gram
 from .._validation import check_array
 from ..errors import InputError
 from ..model.keyframes import Keyframes
@@ -266,7 +267,7 @@ class Rigidity(Objective):
         pair_weight = np.where(upper_i == upper_j, 1.0, 2.0) * 0.5 * (w + w.T)[upper_i, upper_j]
         jac *= np.sqrt(2.0 * omega[:, :, None] * pair_weight)[..., None, None, None]
         jac = jac.reshape(S, -1, n_local * d * d)
-        return np.matmul(np.swapaxes(jac, 1, 2), jac).reshape(S, n_local, d, d, n_local, d, d)
+        return gram(jac).reshape(S, n_local, d, d, n_local, d, d)
 
     def __repr__(self) -> str:
         extra = "" if self.test_vectors is None else f", T={self.test_vectors.shape[0]}"

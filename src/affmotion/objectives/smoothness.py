@@ -65,6 +65,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .._kernel.affine import gram
 from .._validation import check_number
 from ..model.keyframes import Keyframes
 from ..model.motion import AffineSplineMotion
@@ -213,7 +214,7 @@ class Smoothness(Objective):
             # block (c, c') = δ_cc' Σ_j K_jj − K_c'c with K_jk[(a, r), (b, r')] = Σ_m 2ω X_j[a, r] X_k[b, r'].
             L = n_local * d
             flat = x.reshape(S, -1, d * L) * np.sqrt(2.0 * np.maximum(omega, 0.0))[:, :, None]
-            k = np.matmul(np.swapaxes(flat, 1, 2), flat).reshape(S, d, n_local, d, d, n_local, d)
+            k = gram(flat).reshape(S, d, n_local, d, d, n_local, d)
             hessian = np.empty((S, n_local, d, d, n_local, d, d))
             np.negative(k.transpose(0, 2, 3, 4, 5, 6, 1), out=hessian)  # (s, a, r, c, b, r', c') = −K_c'c
             diagonal = np.einsum("sjarjbt->sarbt", k)
