@@ -38,6 +38,7 @@ from ..model.motion import AffineSplineMotion
 __all__ = [
     "CURVATURE_LIMIT",
     "DECREMENT",
+    "EPS",
     "EXTRAPOLATION",
     "FIT_STALL",
     "GAUSS_NEWTON_STEPS",

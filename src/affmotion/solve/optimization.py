@@ -19,7 +19,9 @@ value never increases; the iteration stops at the rounding level of the
 gradient or the Newton decrement, when an undamped exact Newton step that the
 quartic confirms span by span has a decrement (the decrease still to be had)
 below ``tol / 10`` of the value, or when five steps change the value by less
-than 5e-9 relative.
+than 5e-9 relative. The loop, the line search, the damping and these
+constants are the one Newton's (:mod:`affmotion.solve.newton`), which motion
+fitting shares; this module supplies the reduced problem's method.
 
 References
 ----------
