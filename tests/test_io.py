@@ -210,7 +210,7 @@ def test_atomic_write_never_replaces_an_input(tmp_path):
 def test_atomic_write_leaves_old_file_on_failure(tmp_path, monkeypatch):
     target = tmp_path / "out.json"
     target.write_text("old")
-    import affmotion.io as io_module
+    import affmotion.io.atomic as io_module
 
     def broken(*args, **kwargs):
         raise OSError("disk full")
@@ -620,7 +620,7 @@ def test_temporaries_carry_the_pid_and_stale_ones_of_dead_processes_go(tmp_path)
 
 
 def test_a_failed_write_or_rename_leaves_no_temporary(tmp_path, monkeypatch):
-    import affmotion.io as io_module
+    import affmotion.io.atomic as io_module
 
     def interrupted(temporary):
         with open(temporary, "w") as stream:

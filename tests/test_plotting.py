@@ -436,7 +436,7 @@ def test_snapshot_of_many_keyframes_draws_a_few_3d(many3):
 
 
 def test_animation_of_many_keyframes_draws_a_few_ghosts(tmp_path, many2, monkeypatch):
-    from affmotion import plotting
+    from affmotion.plotting import animation as plotting
 
     drawn = []
     original = plotting._draw_key_poses_2d

@@ -29,7 +29,7 @@ import numpy as np
 
 from ..errors import FileFormatError, InputError
 from ..model.keyframes import Keyframes
-from . import _CSV_NUMBER
+from .formats import _CSV_NUMBER
 
 __all__ = ["MarkerData", "load_markers", "read_bvh", "read_c3d", "read_markers_csv"]
 

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError
-from . import _check_dpi, _check_size, _matplotlib
+from .base import _check_dpi, _check_size, _matplotlib
 
 __all__ = ["residuals_figure"]
 
