@@ -19,6 +19,7 @@ from .._validation import check_instance, check_motion_domain, check_number, che
 from ..errors import InputError
 from ..io import write_atomic_with
 from ..model.keyframes import Keyframes
+from ..model.motion import Motion
 from ..model.shapes import Shape
 from .base import _TRAJECTORY_COLOUR, _check_dpi, _check_size, _extent, _matplotlib, _set_box, _shaded
 from .scene import (
@@ -47,7 +48,7 @@ _GIF_FPS = 50  # GIF delays are whole hundredths of a second, and viewers stretc
 
 
 def animate(
-    motion: Any,
+    motion: Motion,
     shape: Shape,
     path: str | os.PathLike[str],
     *,

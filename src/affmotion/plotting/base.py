@@ -20,6 +20,7 @@ from numpy.typing import ArrayLike
 from .._validation import check_array, check_number
 from ..errors import InputError
 from ..io import write_atomic_with
+from ..model.motion import Motion
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.axes import Axes
@@ -77,7 +78,7 @@ def _check_dpi(dpi: float | None) -> float | None:
     return None if dpi is None else check_number(dpi, "dpi", sign="positive")
 
 
-def _default_samples(motion: Any, keyframes: int) -> int:
+def _default_samples(motion: Motion, keyframes: int) -> int:
     """Enough samples to resolve every one of the keyframe intervals and spline pieces (16 each), 400 … 100 000."""
     pieces = keyframes - 1
     breakpoints = getattr(motion, "breakpoints", None)  # not part of the motion protocol: baselines may lack it

@@ -10,6 +10,7 @@ from numpy.typing import ArrayLike
 
 from .._validation import check_array, check_motion_domain, check_positive_int
 from ..errors import InputError
+from ..model.motion import Motion
 from .base import (
     _KEY_COLOURS,
     _PNG_DPI,
@@ -36,7 +37,7 @@ _SUBSCRIPTS = str.maketrans("0123456789", "₀₁₂₃₄₅₆₇₈₉")
 
 
 def inner_products_figure(
-    motions: Any,
+    motions: Motion | Mapping[str, Motion],
     *,
     times: ArrayLike | None = None,
     test_vectors: ArrayLike | None = None,
@@ -169,7 +170,9 @@ def inner_products_figure(
     return fig
 
 
-def _named_motions(motions: Any) -> tuple[dict[str, Any], dict[str, tuple[float, float]], int]:
+def _named_motions(
+    motions: Motion | Mapping[str, Motion],
+) -> tuple[dict[str, Motion], dict[str, tuple[float, float]], int]:
     """The motions by label (one motion: label ""), their domains, and their one dimension d."""
     if isinstance(motions, Mapping):
         if not motions:
@@ -230,7 +233,7 @@ def _rigid_deviation(g: np.ndarray, q: np.ndarray) -> np.ndarray:
     return np.abs(g - q @ q.T).max(axis=(1, 2))
 
 
-def _inner_products(motion: Any, t: np.ndarray, q: np.ndarray) -> np.ndarray:
+def _inner_products(motion: Motion, t: np.ndarray, q: np.ndarray) -> np.ndarray:
     """The Gram matrices ``g[m, i, j] = q_iᵀ A(t_m)ᵀ A(t_m) q_j`` of test vectors q (K, d): shape (m, K, K)."""
     aq = np.einsum("mij,kj->mki", np.asarray(motion.linear(t), float), q)
     return np.einsum("mki,mli->mkl", aq, aq)

@@ -16,6 +16,7 @@ from .._kernel.affine import apply_rows, rows_of
 from .._validation import check_array, check_instance
 from ..errors import InputError
 from ..model.keyframes import Keyframes
+from ..model.motion import Motion
 from ..model.shapes import Shape
 from .base import _KEY_COLOURS, _TRAJECTORY_COLOUR, _shaded, _thin
 
@@ -46,7 +47,7 @@ class _KeyPoses(NamedTuple):
     total: int
 
 
-def _key_poses(motion: Any, keyframes: Any, times: ArrayLike | None, dim: int, most: int) -> _KeyPoses | None:
+def _key_poses(motion: Motion, keyframes: Any, times: ArrayLike | None, dim: int, most: int) -> _KeyPoses | None:
     """The poses to highlight, at most ``most`` of them, evenly spread over the keyframes (first and last kept).
 
     Without keyframes but with times, the motion's own poses at those times.
@@ -82,7 +83,7 @@ def _key_poses(motion: Any, keyframes: Any, times: ArrayLike | None, dim: int, m
     )
 
 
-def _positions(motion: Any, points: np.ndarray, t: np.ndarray) -> np.ndarray:
+def _positions(motion: Motion, points: np.ndarray, t: np.ndarray) -> np.ndarray:
     """Positions ``v(t) + A(t) x`` of points (N, d) at parameters (m,): shape (m, N, d).
 
     Built from ``linear`` and ``translation`` rather than ``motion.apply``:
@@ -165,7 +166,7 @@ class _Scene:
 
 
 def _scene(
-    motion: Any,
+    motion: Motion,
     shape: Shape,
     keys: _KeyPoses | None,
     instants: np.ndarray,

@@ -10,6 +10,7 @@ from numpy.typing import ArrayLike
 from .._validation import check_instance, check_motion_domain, check_positive_int
 from ..errors import InputError
 from ..model.keyframes import Keyframes
+from ..model.motion import Motion
 from ..model.shapes import Shape
 from .base import (
     _KEY_COLOURS,
@@ -45,7 +46,7 @@ _INSTANTS_3D = "viridis"  # hue, not lightness, tells the 3D instants apart: the
 
 
 def snapshot_figure(
-    motion: Any,
+    motion: Motion,
     shape: Shape,
     *,
     keyframes: Keyframes | ArrayLike | None = None,
