@@ -7,7 +7,7 @@ What ``affmotion optimize`` prints and records, and what the demo
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from typing import Any
 
 import numpy as np
@@ -18,7 +18,15 @@ from ..model.rigid_projection import deviation_from_rigid
 from ..solve.pipeline import DistortionResult, Stage
 from .measures import angular_acceleration_energy
 
-__all__ = ["RIGID_MOTION_DEFINITION", "keyframe_error", "motion_info", "ratio_text", "rigid_motion_info", "stage_table"]
+__all__ = [
+    "RIGID_MOTION_DEFINITION",
+    "keyframe_error",
+    "markdown_table",
+    "motion_info",
+    "ratio_text",
+    "rigid_motion_info",
+    "stage_table",
+]
 
 
 def ratio_text(value: float, bound: float) -> str:
@@ -174,3 +182,42 @@ def rigid_motion_info(result: DistortionResult) -> dict[str, float | str]:
         "angular_acceleration_energy": angular_acceleration_energy(rigid),
         "keyframe_error": float(np.max(np.abs(rigid(result.times) - result.keyframes.matrices))),
     }
+
+
+_MARKDOWN_ALIGNMENT = {None: "---", "left": ":---", "right": "---:"}
+
+
+def markdown_table(
+    header: Sequence[str], rows: Iterable[Sequence[str]], align: Sequence[str | None] | None = None
+) -> str:
+    """A GitHub Markdown table: one line per row, cells escaped so that no ``|`` or line break splits one.
+
+    Parameters
+    ----------
+    header : sequence of str
+        The column names.
+    rows : iterable of sequences of str
+        The cells of each row, already formatted, as many as ``header``.
+    align : sequence of {None, "left", "right"}, optional
+        Per column: ``---`` (None: the renderer's default), ``:---`` or ``---:``. Default: None for every column.
+
+    Returns
+    -------
+    str
+        The header, the alignment line and the rows, without a final newline.
+
+    Examples
+    --------
+    >>> from affmotion.analysis.reports import markdown_table
+    >>> print(markdown_table(["input", "error"], [["a.json", "x | y"], ["b.json", ""]], align=["left", None]))
+    | input | error |
+    |:---|---|
+    | a.json | x \\| y |
+    | b.json |  |
+    """
+
+    def line(cells: Sequence[str]) -> str:
+        return "| " + " | ".join(cell.replace("|", "\\|").replace("\n", " ") for cell in cells) + " |"
+
+    marks = [_MARKDOWN_ALIGNMENT[a] for a in (align if align is not None else [None] * len(header))]
+    return "\n".join([line(header), "|" + "|".join(marks) + "|"] + [line(cells) for cells in rows])
