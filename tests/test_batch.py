@@ -411,9 +411,9 @@ def test_chunks_give_every_file_its_own_entry(cluster, library, tmp_path):
 
 
 def test_on_a_terminal_a_bar_then_the_failures(cluster, library, tmp_path, monkeypatch, capsys):
-    from affmotion import cli
+    from affmotion.cli import progress
 
-    monkeypatch.setattr(cli, "_on_terminal", lambda stream: True)
+    monkeypatch.setattr(progress, "_on_terminal", lambda stream: True)
     argv = [str(library / "fig3.json"), str(library / "corrupt.json"), "-o", str(tmp_path)]
     assert main(["batch", *argv, "--scheduler", cluster.scheduler.address]) == 1
     captured = capsys.readouterr()
@@ -525,8 +525,8 @@ def test_local_workers_run_on_a_core_each(cluster):
 
 def test_pinning_is_off_when_asked_or_when_workers_outnumber_the_cores(monkeypatch):
     if not hasattr(os, "sched_getaffinity"):
-        assert not batch._pin_workers(1)
+        assert not batch.cluster._pin_workers(1)
         return
-    assert batch._pin_workers(1) and not batch._pin_workers(len(os.sched_getaffinity(0)) + 1)
+    assert batch.cluster._pin_workers(1) and not batch.cluster._pin_workers(len(os.sched_getaffinity(0)) + 1)
     monkeypatch.setenv("AFFMOTION_BATCH_PIN", "0")
-    assert not batch._pin_workers(1)
+    assert not batch.cluster._pin_workers(1)

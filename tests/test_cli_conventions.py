@@ -19,6 +19,7 @@ import pytest
 import affmotion
 from affmotion import Keyframes, cli
 from affmotion.cli import main
+from affmotion.cli import progress as cli_progress
 from affmotion.io import load_motion, load_scene, save_keyframes
 
 matplotlib.use("Agg")
@@ -95,17 +96,21 @@ def test_progress_shows_stage_newton_step_value_gradient_and_time_left(tmp_path,
     keys = _many_keyframes(tmp_path / "many.json", 600, noise=0.05)
     terminal = _Terminal()
     monkeypatch.setattr(sys, "stderr", terminal)
-    monkeypatch.setattr(cli, "_PROGRESS_DELAY", 0.0)
-    monkeypatch.setattr(cli, "_PROGRESS_INTERVAL", 0.0)  # draw every step: the stage may take a tenth of a second
+    monkeypatch.setattr(cli_progress, "_PROGRESS_DELAY", 0.0)
+    monkeypatch.setattr(
+        cli_progress, "_PROGRESS_INTERVAL", 0.0
+    )  # draw every step: the stage may take a tenth of a second
     assert main(["optimize", str(keys), "-o", str(tmp_path / "m.json")]) == 0
     shown = terminal.getvalue()
     assert "stage 2/2: insert 599 knots | Newton " in shown and "/50" in shown
     assert ", value " in shown and "|gradient| " in shown and "up to " in shown and "s/step" in shown
     assert "insert 599 knots" in capsys.readouterr().out  # the table still goes to stdout
-    assert cli._progress_wanted(cli.build_parser().parse_args(["optimize", "k", "-o", "m"]), terminal)
+    assert cli_progress._progress_wanted(cli.build_parser().parse_args(["optimize", "k", "-o", "m"]), terminal)
     for flag in ("--quiet", "--json"):
-        assert not cli._progress_wanted(cli.build_parser().parse_args(["optimize", "k", "-o", "m", flag]), terminal)
-    assert not cli._progress_wanted(cli.build_parser().parse_args(["optimize", "k", "-o", "m"]), io.StringIO())
+        assert not cli_progress._progress_wanted(
+            cli.build_parser().parse_args(["optimize", "k", "-o", "m", flag]), terminal
+        )
+    assert not cli_progress._progress_wanted(cli.build_parser().parse_args(["optimize", "k", "-o", "m"]), io.StringIO())
 
 
 def test_progress_on_a_pseudo_terminal_and_not_in_the_pipe(tmp_path):
@@ -116,8 +121,8 @@ def test_progress_on_a_pseudo_terminal_and_not_in_the_pipe(tmp_path):
     # The display waits half a second and redraws at most every tenth: here at once and every step,
     # however fast this machine runs the stage.
     eager = (
-        "import sys, affmotion.cli as cli; cli._PROGRESS_DELAY = cli._PROGRESS_INTERVAL = 0.0; "
-        "sys.exit(cli.main(sys.argv[1:]))"
+        "import sys, affmotion.cli as cli, affmotion.cli.progress as progress; "
+        "progress._PROGRESS_DELAY = progress._PROGRESS_INTERVAL = 0.0; sys.exit(cli.main(sys.argv[1:]))"
     )
     command = [sys.executable, "-c", eager, "optimize", str(keys), "-o", str(tmp_path / "m.json")]
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=slave, env=_env())

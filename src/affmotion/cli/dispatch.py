@@ -1,0 +1,66 @@
+"""Running the command: parse, check what no subcommand can do, run it, turn an error into one line and a code."""
+
+from __future__ import annotations
+
+import os
+import sys
+import traceback
+
+from .. import examples
+from ..errors import InputError
+from ..tasks import error_line
+from .parser import build_parser
+from .stdio import is_stdio
+
+# Subcommands whose output format comes from the file name: no `-o -` for them.
+_NAMED_OUTPUT_ONLY = ("plot", "snapshot", "animate", "export", "demo")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the command line; returns the exit code.
+
+    0 ok, 1 failed computation (or unconverged with ``--strict``), 2 bad usage
+    or input, 130 interrupted (Ctrl-C), 141 standard output closed by its reader.
+    """
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:  # before the arguments were parsed, or while the traceback of --debug printed
+        print("affmotion: interrupted", file=sys.stderr)
+        return 130
+
+
+def _main(argv: list[str] | None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exit_:
+        return int(exit_.code or 0)
+    try:
+        for name in (getattr(args, "examples", None) or []) + (getattr(args, "animate", None) or []):
+            if name not in examples.names():
+                raise InputError(f"unknown example {name!r}; the built-in ones are {', '.join(examples.names())}")
+        if args.command in _NAMED_OUTPUT_ONLY and is_stdio(getattr(args, "output", None)):
+            raise InputError(
+                f"affmotion {args.command} cannot write to standard output (-o -): "
+                "the file name says what to write; give one"
+            )
+        return args.run(args)
+    except KeyboardInterrupt:
+        # Ctrl-C: the shell's code for death by SIGINT (128 + 2) and one line; a file being written
+        # was removed on the way out (affmotion.io.write_atomic_with).
+        if args.debug:
+            traceback.print_exc()
+        print("affmotion: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        # The reader of standard output left (`affmotion sample m.json -o - | head`): stop quietly, as
+        # a Unix tool killed by SIGPIPE would (128 + 13), and keep Python from complaining at exit.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 141
+    except Exception as error:  # one line (a failure nobody foresaw too), the exit code by the error's type
+        if args.debug:
+            raise
+        code, line = error_line(error)
+        print(line, file=sys.stderr)
+        return code

@@ -1,0 +1,181 @@
+"""``affmotion export`` (files for other tools), ``sample`` (per-frame matrices) and ``convert`` (keyframe files)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from ..errors import InputError
+from ..io import check_not_input, frame_times, load_motion_with_info, samples_to_text, save_keyframes
+from .drawing import keyframes_for, shape_for
+from .options import KEYS_HELP, add_figure_options, add_reading_options
+from .stdio import (
+    check_suffix,
+    file_paths,
+    is_stdio,
+    load_motion_or_stdin,
+    load_scene_or_stdin,
+    messages_stream,
+    write_text,
+)
+
+_EXPORT_DESCRIPTION = (
+    "Write the motion moving its object to a file other tools open, the kind chosen by the suffix: "
+    ".3dm: the sweep of every curve of the object (or of --profile) as exact NURBS surfaces, a 3D object's "
+    "mesh at --count instants, and exact point trajectories (needs affmotion[rhino]); .obj/.ply/.stl: the "
+    "sweep or the object at sampled instants as a mesh; .usda/.usdc/.usd: the object under a time-sampled "
+    "affine transform, the exact sweeps (NurbsPatch) and trajectories (NurbsCurves) (needs affmotion[usd]); "
+    ".glb/.gltf: a node animation of the affine motion (needs affmotion[gltf]). Conventions: the motion's "
+    "parameter t is time (USD time code = t; glTF seconds = --time-scale * t), every keyframe time is a "
+    "sample; the input is --up z (default) or y and in --units (default m); glTF is converted to Y-up metres, "
+    ".3dm to Z-up, USD keeps the input's axes and says so."
+)
+
+
+def add_parsers(sub: argparse._SubParsersAction) -> None:
+    """The ``export``, ``sample`` and ``convert`` subcommands."""
+    _add_export_parser(sub)
+    _add_sample_parser(sub)
+    _add_convert_parser(sub)
+
+
+def _add_export_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "export",
+        help="export for other tools: .3dm (exact NURBS), .obj/.ply/.stl, .usda/.usdc/.usd, .glb/.gltf",
+        description=_EXPORT_DESCRIPTION,
+    )
+    add_figure_options(p, "motion file")
+    p.add_argument(
+        "--content",
+        choices=("sweep", "frames"),
+        default=None,
+        help="for meshes: the swept surfaces or the object at --count instants "
+        "(default: the sweep when the object has curves or --profile is given, else the frames)",
+    )
+    p.add_argument("--profile", metavar="FILE", help="JSON curves to sweep instead of the object's own curves")
+    p.add_argument("--count", type=int, default=9, help="instants for the moving mesh (default 9)")
+    p.add_argument("--fps", type=float, default=24.0, help="samples per second for USD and glTF (default 24)")
+    p.add_argument(
+        "--time-scale",
+        type=float,
+        default=1.0,
+        metavar="SECONDS",
+        help="seconds per unit of the motion's parameter (default 1)",
+    )
+    p.add_argument("--up", choices=("z", "y"), default="z", help="the axis pointing up in the input (default z)")
+    p.add_argument(
+        "--units", choices=("m", "cm", "mm", "km", "in", "ft"), default="m", help="the input's length unit (default m)"
+    )
+    p.add_argument(
+        "--mode",
+        choices=("affine", "rigid"),
+        default="affine",
+        help="USD and glTF: the affine motion itself (default) or the rigidified motion",
+    )
+    p.add_argument("--rigid", action="store_true", help="the same as --mode rigid (kept for old scripts)")
+    p.set_defaults(run=_command_export)
+
+
+def _add_sample_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("sample", help="write per-frame homogeneous matrices as CSV or JSON")
+    p.add_argument("motion", help="motion file (- reads standard input)")
+    p.add_argument("-o", "--output", required=True, help="file to write: .csv or .json (- for standard output)")
+    p.add_argument("--format", choices=("csv", "json"), help="for -o -: what to write (default csv)")
+    how = p.add_mutually_exclusive_group()
+    how.add_argument("--fps", type=float, help="frames per unit of the parameter, from the start (default 30)")
+    how.add_argument("--count", type=int, help="this many frames, evenly spaced, ends included")
+    p.add_argument(
+        "--rigid", action="store_true", help="sample the motion's rigid projection (the polar factor; optimize --rigid)"
+    )
+    add_reading_options(p)
+    p.set_defaults(run=_command_sample)
+
+
+def _add_convert_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "convert",
+        help="convert a keyframe file (.json, .npy, .npz, .csv or stdin) to .json, .npy or .npz",
+        description="Read keyframes in any format affmotion reads and write them as a keyframe file. NumPy files "
+        "cannot hold test vectors, weights, test points, masses or a shape (.npy no times either): writing one "
+        "that would drop them is refused without --force.",
+    )
+    p.add_argument("keyframes", metavar="KEYS", help=KEYS_HELP)
+    p.add_argument("-o", "--output", required=True, help="file to write: .json, .npy or .npz (- for JSON on stdout)")
+    p.add_argument("--force", action="store_true", help="write a NumPy file even where it drops what it cannot hold")
+    add_reading_options(p)
+    p.set_defaults(run=_command_convert)
+
+
+def _command_export(args: argparse.Namespace) -> int:
+    from ..export import export_file, load_profiles
+
+    inputs = [args.motion] + ([args.keyframes] if args.keyframes else []) + ([args.profile] if args.profile else [])
+    check_not_input(args.output, inputs)
+    motion, info = load_motion_with_info(args.motion, allow_unknown_fields=args.allow_unknown_fields)
+    scene, _, times = keyframes_for(args, info)
+    mode = "rigid" if args.rigid else args.mode
+    path = export_file(
+        motion,
+        shape_for(args, scene, motion.dim),
+        args.output,
+        content=args.content,
+        profile=load_profiles(args.profile) if args.profile else None,
+        fps=args.fps,
+        mode=mode,
+        time_scale=args.time_scale,
+        keyframe_times=times,
+        up=args.up,
+        units=args.units,
+        count=args.count,
+        info=info,
+        inputs=inputs,
+    )
+    print(f"exported to {path}")
+    return 0
+
+
+def _command_sample(args: argparse.Namespace) -> int:
+    if is_stdio(args.output):
+        suffix = f".{args.format or 'csv'}"
+    else:
+        suffix = Path(args.output).suffix.lower()
+        if suffix not in (".csv", ".json"):
+            raise InputError(f"cannot write samples as {suffix or 'a file without suffix'}: use .csv or .json")
+        if args.format is not None and suffix != f".{args.format}":
+            raise InputError(f"--format {args.format} but the output {args.output} is {suffix}")
+        check_not_input(args.output, file_paths(args.motion))
+    motion, _ = load_motion_or_stdin(args.motion, args)
+    fps = 30.0 if args.fps is None and args.count is None else args.fps
+    _, times = frame_times(motion.domain, fps, count=args.count)
+    if args.rigid:
+        from ..model.rigid_projection import rigidify
+
+        motion = rigidify(motion)
+    where = write_text(args.output, samples_to_text(times, motion(times), suffix), file_paths(args.motion))
+    print(f"{times.size} frames written to {where}", file=messages_stream(args))
+    return 0
+
+
+def _command_convert(args: argparse.Namespace) -> int:
+    inputs = file_paths(args.keyframes)
+    if is_stdio(args.output):
+        from ..io import keyframes_to_json
+
+        scene = load_scene_or_stdin(args.keyframes, args)
+        write_text(args.output, keyframes_to_json(scene), inputs)
+        return 0
+    check_suffix(args.output, (".json", ".npy", ".npz"), "keyframes")
+    check_not_input(args.output, inputs)
+    scene = load_scene_or_stdin(args.keyframes, args)
+    from ..io import dropped_by
+
+    lost = dropped_by(scene, Path(args.output).suffix)
+    path = save_keyframes(scene, args.output, inputs=inputs, force=args.force)
+    if lost:
+        print(
+            f"affmotion: warning: {args.output} does not hold the {', '.join(lost)} (dropped, --force)", file=sys.stderr
+        )
+    print(f"{len(scene.keyframes)} keyframes written to {path}")
+    return 0
