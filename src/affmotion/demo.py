@@ -32,7 +32,7 @@ from typing import Any
 
 from . import examples
 from .analysis import baselines
-from .analysis.reports import keyframe_error, motion_info, ratio_text, stage_table
+from .analysis.reports import keyframe_error, markdown_table, motion_info, ratio_text, stage_table
 from .errors import InputError
 from .export import export_file
 from .io import Scene, save_keyframes, save_motion, write_atomic
@@ -48,9 +48,8 @@ MANIFEST = ".affmotion-demo.json"
 _MANIFEST_FORMAT = "affmotion-demo-manifest"
 
 _SUMMARY_HEADER = (
-    "| example | keyframes | dim | initial | optimised | lower bound | ratio | keyframe error | time (ms) |",
-    "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
-)
+    "example", "keyframes", "dim", "initial", "optimised", "lower bound", "ratio", "keyframe error", "time (ms)",
+)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -254,15 +253,21 @@ def _parameterization_report(ex: examples.Example) -> str:
 
 def _summary(rows: Sequence[_Row]) -> str:
     """The Markdown table of ``summary.md``: one row per example."""
-    lines = list(_SUMMARY_HEADER)
+    cells = []
     for row in rows:
         ex, result = row.example, row.result
-        lines.append(
-            f"| {ex.name} | {len(ex.keyframes)} | {ex.keyframes.dim} | {result.initial_value:.6g} | {result.value:.6g} "
-            f"| {result.lower_bound:.6g} | {ratio_text(result.value, result.lower_bound)} | {row.error:.1e} "
-            f"| {row.seconds * 1e3:.0f} |"
+        cells.append(
+            [
+                ex.name,
+                f"{len(ex.keyframes)}",
+                f"{ex.keyframes.dim}",
+                f"{result.initial_value:.6g}",
+                f"{result.value:.6g}",
+            ]
+            + [f"{result.lower_bound:.6g}", ratio_text(result.value, result.lower_bound), f"{row.error:.1e}"]
+            + [f"{row.seconds * 1e3:.0f}"]
         )
-    return "\n".join(lines) + "\n"
+    return markdown_table(_SUMMARY_HEADER, cells, align=[None] + ["right"] * 8) + "\n"
 
 
 def _bundle_jobs(name: str, sweep: bool) -> dict[str, tuple[str, dict[str, Any]]]:

@@ -35,6 +35,7 @@ from ..objectives.base import Objective
 from ..objectives.rigidity import Rigidity
 from ..solve.pipeline import DistortionResult, minimize_distortion
 from . import baselines, measures
+from .reports import markdown_table
 
 __all__ = ["ALL_METHODS", "METHODS", "RIGID_METHODS", "Comparison", "ComparisonRow", "compare"]
 
@@ -277,12 +278,8 @@ class Comparison:
     def to_markdown(self) -> str:
         """The table in GitHub Markdown, with the notes below it."""
         header, body = self._table()
-        escape = lambda text: text.replace("|", "\\|")  # noqa: E731
-        lines = ["| " + " | ".join(escape(h) for h in header) + " |"]
-        align = [":---"] + ["---:"] * (len(COLUMNS)) + ([":---"] if header[-1] == "note" else [])
-        lines.append("|" + "|".join(align) + "|")
-        lines += ["| " + " | ".join(escape(c) for c in cells) + " |" for cells in body]
-        return "\n".join(lines + [""] + self._footer())
+        align = ["left"] + ["right"] * len(COLUMNS) + (["left"] if header[-1] == "note" else [])
+        return "\n".join([markdown_table(header, body, align), ""] + self._footer())
 
     def __repr__(self) -> str:
         return f"<Comparison ({', '.join(self.methods)}; {len(self.keyframes)} keyframes in R^{self.keyframes.dim})>"
