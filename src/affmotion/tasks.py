@@ -575,12 +575,20 @@ class FitOutcome:
         times and residuals) and ``converged``.
     labels : tuple of str
         The markers' labels (``test point k`` for a BVH joint).
+    residual_rms : ndarray, shape (K,)
+        Each marker's RMS distance to ``motion`` where it is seen: the fit's
+        own, or with ``rigid`` the rigidified spline's (what the file holds).
+    length_unit : str or None
+        ``"m"`` for markers (C3D and CSV are read in metres), None for a BVH
+        joint (its file's unit).
     """
 
     result: FitResult
     motion: AffineSplineMotion
     info: dict[str, Any]
     labels: tuple[str, ...]
+    residual_rms: np.ndarray
+    length_unit: str | None
 
     @property
     def converged(self) -> bool:
@@ -642,21 +650,64 @@ def run_fit(path: str | os.PathLike, options: FitOptions) -> FitOutcome:
             raise InputError(f"{path}: a BVH file holds joints; say which with --joint NAME")
         if options.markers:
             raise InputError("--markers picks markers of a .c3d or .csv file; for a BVH file give --joint")
-        result = fit(read_bvh(path, options.joint), **keywords)
+        poses = read_bvh(path, options.joint)
+        result = fit(poses, **keywords)
         labels = [f"test point {k}" for k in range(result.body.shape[0])]
+        markers, unit = _test_point_positions(poses.matrices, result.body), None
     else:
         if options.joint is not None:
             raise InputError(f"--joint is for BVH files; {path} holds markers (pick them with --markers)")
         data = load_markers(path, list(options.markers) if options.markers else None)
         result = fit_markers(data.markers, data.times, **keywords)
         labels = list(data.labels)
-    motion = rigid_spline(result) if options.rigid else result.motion
-    return FitOutcome(result, motion, _fit_info(result, path, labels, options), tuple(labels))
+        markers, unit = data.markers, "m"
+    motion, residuals = result.motion, result.residuals
+    if options.rigid:
+        motion = rigid_spline(result)
+        residuals = _residuals(motion, result.body, result.times, markers)
+    info = _fit_info(result, residuals, path, labels, options, unit)
+    rms = _rms(residuals) if options.rigid else result.residual_rms
+    return FitOutcome(result, motion, info, tuple(labels), rms, unit)
 
 
-def _fit_info(result: FitResult, path: str | os.PathLike, labels: list[str], options: FitOptions) -> dict[str, Any]:
-    """The ``info`` of a fit's motion file (JSON: a residual of an unseen marker is null)."""
-    residuals = [[None if not np.isfinite(x) else float(x) for x in row] for row in result.residuals]
+def _test_point_positions(matrices: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """The test points carried by each pose, (T, K, d): the markers :func:`affmotion.fit` fits a BVH joint by."""
+    d = points.shape[1]
+    return np.einsum("trc,kc->tkr", matrices[:, :d, :d], points) + matrices[:, None, :d, d]
+
+
+def _residuals(motion: AffineSplineMotion, body: np.ndarray, times: np.ndarray, markers: np.ndarray) -> np.ndarray:
+    """Each marker's distance to where the motion carries it, (T, K); NaN where it is not seen."""
+    return np.linalg.norm(motion.apply(body, times) - markers, axis=2)  # NaN in a gap stays NaN
+
+
+def _rms(residuals: np.ndarray) -> np.ndarray:
+    """The RMS over the frames where each marker is seen (NaN for none)."""
+    seen = np.isfinite(residuals)
+    squares = np.where(seen, residuals, 0.0) ** 2
+    with np.errstate(invalid="ignore"):
+        return np.sqrt(squares.sum(axis=0) / seen.sum(axis=0))
+
+
+def _fit_info(
+    result: FitResult,
+    residuals: np.ndarray,
+    path: str | os.PathLike,
+    labels: list[str],
+    options: FitOptions,
+    unit: str | None,
+) -> dict[str, Any]:
+    """The ``info`` of a fit's motion file (JSON: a residual of an unseen marker is null).
+
+    ``residuals`` and ``residual_rms`` are those of the motion the file holds
+    (with ``rigid`` the rigidified spline's; the fit's own are then kept as
+    ``fit_residual_rms``); ``length_unit`` says their unit (None: the file's).
+    """
+    own = result.to_dict()
+    if options.rigid:
+        own["fit_residual_rms"] = own["residual_rms"]
+        own["residual_rms"] = [None if not np.isfinite(x) else float(x) for x in _rms(residuals)]
+    rows = [[None if not np.isfinite(x) else float(x) for x in row] for row in residuals]
     recorded = {
         "smoothing": options.smoothing,
         "knots": options.knots,
@@ -665,12 +716,13 @@ def _fit_info(result: FitResult, path: str | os.PathLike, labels: list[str], opt
     }
     return {
         "fit": {
-            **result.to_dict(),
+            **own,
             "source": str(path),
             "labels": labels,
+            "length_unit": unit,
             "options": recorded,
             "times": result.times.tolist(),
-            "residuals": residuals,
+            "residuals": rows,
         },
         "converged": result.converged,
     }

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import argparse
 import sys
+from typing import IO
 
-from ..tasks import FitOptions, run_fit
+from ..tasks import FitOptions, FitOutcome, run_fit
 from .options import add_fit_options, add_reading_options
 from .stdio import check_output, check_suffix, file_paths, messages_stream, write_text
 
@@ -42,14 +43,26 @@ def _command_fit(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     if not args.quiet:
-        out = messages_stream(args)
-        print(
-            f"fitted {len(outcome.labels)} markers over {result.times.size} frames: λ = {result.smoothing:.3g}, "
-            f"μ = {result.energy:.3g}, {result.dof:.1f} effective degrees of freedom, "
-            f"noise ≈ {result.noise:.3g} per coordinate",
-            file=out,
-        )
-        for label, rms in zip(outcome.labels, result.residual_rms):
-            print(f"  {label:>16}  residual RMS {rms:.3g}", file=out)
-        print(f"motion written to {where}" + (" (rigidified)" if args.rigid else ""), file=out)
+        _report(outcome, where, args.rigid, messages_stream(args))
     return 1 if failed else 0
+
+
+def _length(value: float, unit: str | None) -> str:
+    """A length as the fit's messages give it: millimetres for markers (read in metres), else the file's unit."""
+    return f"{1e3 * value:.3g} mm" if unit == "m" else f"{value:.3g} (the file's length unit)"
+
+
+def _report(outcome: FitOutcome, where: str, rigid: bool, out: IO[str]) -> None:
+    """The fit's summary: its weights, its noise level and each marker's residual, in units."""
+    result, unit = outcome.result, outcome.length_unit
+    print(
+        f"fitted {len(outcome.labels)} markers over {result.times.size} frames: λ = {result.smoothing:.3g}, "
+        f"μ = {result.energy:.3g}, {result.dof:.1f} effective degrees of freedom, "
+        f"noise ≈ {_length(result.noise, unit)} per coordinate",
+        file=out,
+    )
+    if rigid:
+        print("residuals of the rigidified motion written:", file=out)
+    for label, rms in zip(outcome.labels, outcome.residual_rms):
+        print(f"  {label:>16}  residual RMS {_length(rms, unit)}", file=out)
+    print(f"motion written to {where}" + (" (rigidified)" if rigid else ""), file=out)
