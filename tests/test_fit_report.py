@@ -74,3 +74,75 @@ def test_long_labels_keep_the_residual_panel_wide():
     assert ax.get_ylabel() == "residual (mm)"
     legend = ax.get_legend().get_window_extent()
     assert legend.width <= ax.get_window_extent().width
+
+
+def test_segments_and_a_filled_c3d(tmp_path, capsys):
+    import ezc3d
+
+    t, m, true = cluster(200)
+    other = m[:, :2] + np.array([0.0, 0.5, 0.0])  # two more markers of another body, for "untouched"
+    labels = (*LABELS, "X1", "X2")
+    write_c3d(tmp_path / "trial.c3d", np.concatenate([m, other], axis=1), labels=labels)
+    folder, filled = tmp_path / "fits", tmp_path / "filled.c3d"
+    args = ["fit", str(tmp_path / "trial.c3d"), "--segment", "pelvis=RASI,LASI,RPSI,LPSI", "-o", str(folder)]
+    assert main([*args, "--filled", str(filled)]) == 0
+    printed = capsys.readouterr().out
+    assert printed.startswith("pelvis: fitted 4 markers") and f"filled recording written to {filled}" in printed
+    motion = load_motion(folder / "pelvis.json")
+    body = np.array(json.loads((folder / "pelvis.json").read_text())["info"]["fit"]["body"])
+    original, written = ezc3d.c3d(str(tmp_path / "trial.c3d")), ezc3d.c3d(str(filled))
+    before, after = original["data"]["points"], written["data"]["points"]
+    gaps = np.isnan(before[0, :4])
+    assert gaps.any() and not np.isnan(after[0, :4]).any()  # every gap of the segment filled
+    fitted = 1e3 * np.transpose(motion.apply(body, t), (2, 1, 0))  # millimetres, (3, K, T) like the file
+    np.testing.assert_allclose(after[:3, :4][:, gaps], fitted[:, gaps], atol=1e-3)  # float32 in the file
+    assert np.array_equal(after[:3, :4][:, ~gaps], before[:3, :4][:, ~gaps])  # seen samples kept
+    assert np.array_equal(after[:, 4:], before[:, 4:], equal_nan=True)  # the other body untouched
+    assert np.all(written["data"]["meta_points"]["residuals"][0, :4][gaps] == 0)  # filled samples are valid
+    # the filled samples are near the truth: the fit bridges the gaps
+    error = np.linalg.norm(after[:3, :4][:, gaps] / 1e3 - np.transpose(true, (2, 1, 0))[:, gaps], axis=0)
+    assert error.max() < 0.01
+    smooth = tmp_path / "smooth.c3d"
+    assert main([*args, "--filled", str(smooth), "--smooth-markers", "-q"]) == 0
+    np.testing.assert_allclose(ezc3d.c3d(str(smooth))["data"]["points"][:3, :4], fitted, atol=1e-3)
+
+
+def test_segment_and_filled_usage_errors(tmp_path, capsys):
+    _t, m, _ = cluster(60)
+    write_c3d(tmp_path / "trial.c3d", m)
+    data = str(tmp_path / "trial.c3d")
+    bad = [
+        (["--segment", "pelvis"], "expected NAME=LABEL"),
+        (["--segment", "a=RASI,LASI,RPSI", "--segment", "a=LPSI,RASI,LASI"], "given twice"),
+        (["--segment", "../up=RASI,LASI,RPSI"], "becomes a file name"),
+        (["--segment", "a=RASI,LASI,RPSI", "--markers", "RASI"], "drop --markers"),
+        (["--smooth-markers"], "give --filled"),
+        (["--filled", data], "it is an input file"),
+    ]
+    for extra, message in bad:
+        output = str(tmp_path / ("out.json" if "--segment" not in extra else "fits"))
+        assert main(["fit", data, "-o", output, *extra]) == 2, extra
+        assert message in capsys.readouterr().err, extra
+    assert main(["fit", data, "--segment", "a=RASI,LASI,RPSI", "-o", str(tmp_path / "one.json")]) == 2
+    assert "-o is a folder" in capsys.readouterr().err
+
+
+def test_a_filled_csv_changes_only_the_filled_cells(tmp_path):
+    from affmotion.io.filled import write_filled
+
+    source = tmp_path / "m.csv"
+    source.write_text("time,A_x,A_y,A_z,B_x,B_y,B_z\n0.0,1,2,3,4,5,6\n0.1,,,,4.5,5,6\n0.2,nan,2,3,4,5,6.25\n")
+    fill = np.array([[9.0, 9.0, 9.0], [7.0, 8.0, 9.0], [1.5, 2.5, 3.5]])
+    write_filled(source, tmp_path / "f.csv", {"A": fill})
+    assert (tmp_path / "f.csv").read_text().splitlines() == [
+        "time,A_x,A_y,A_z,B_x,B_y,B_z",
+        "0.0,1,2,3,4,5,6",
+        "0.1,7.0,8.0,9.0,4.5,5,6",
+        "0.2,1.5,2.5,3.5,4,5,6.25",
+    ]
+    write_filled(source, tmp_path / "s.csv", {"A": fill}, replace_seen=True)
+    assert (tmp_path / "s.csv").read_text().splitlines()[1] == "0.0,9.0,9.0,9.0,4,5,6"
+    with pytest.raises(Exception, match="no marker labelled 'C'"):
+        write_filled(source, tmp_path / "g.csv", {"C": fill})
+    with pytest.raises(Exception, match="is a .csv file too"):
+        write_filled(source, tmp_path / "g.c3d", {"A": fill})

@@ -1,0 +1,139 @@
+"""A recording written back with its gaps filled: marker samples from fitted motions, everything else untouched.
+
+``affmotion fit trial.c3d --segment pelvis=… --filled filled.c3d`` fits each
+segment and writes the recording again with the samples its markers miss
+taken from the segment's fit: the marker's body coordinates carried by the
+fitted motion. With ``replace_seen`` the seen samples are replaced too (the
+fit as a smoother). C3D goes through ``ezc3d`` (the same library that read
+it), so every other point, analog channel and parameter is what ezc3d read;
+a filled sample gets residual 0 (valid), in the file's own ``POINT:UNITS``.
+Marker CSV is rewritten cell by cell: only the cells of filled samples
+change, the other cells keep their text.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import os
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import FileFormatError, InputError
+from .atomic import write_atomic, write_atomic_with
+from .mocap import _UNITS, _split_label
+
+__all__ = ["write_filled"]
+
+
+def write_filled(
+    source: str | os.PathLike,
+    target: str | os.PathLike,
+    fills: Mapping[str, np.ndarray],
+    *,
+    replace_seen: bool = False,
+) -> Path:
+    """Write the recording ``source`` to ``target`` with the markers' missing samples filled.
+
+    Parameters
+    ----------
+    source : path-like
+        The recording the fits were made from (``.c3d`` or marker ``.csv``).
+    target : path-like
+        The file to write, of the same kind; never ``source`` itself. Written atomically.
+    fills : mapping of str to ndarray, shape (T, 3)
+        Per marker label, its position in metres at every frame of the recording (NaN: nothing to fill).
+    replace_seen : bool, default False
+        Replace the samples the recording has too, not only the missing ones.
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    InputError
+        For a target of another kind than the source, a label the recording lacks, or fills of the wrong length.
+    """
+    source, target = Path(source), Path(target)
+    kind = source.suffix.lower()
+    if kind not in (".c3d", ".csv"):
+        raise InputError(f"{source}: only a .c3d or marker .csv recording can be written back filled")
+    if target.suffix.lower() != kind:
+        raise InputError(f"{target}: a filled copy of {source.name} is a {kind} file too")
+    if kind == ".c3d":
+        return _write_c3d(source, target, fills, replace_seen)
+    return _write_csv(source, target, fills, replace_seen)
+
+
+def _write_c3d(source: Path, target: Path, fills: Mapping[str, np.ndarray], replace_seen: bool) -> Path:
+    try:
+        import ezc3d
+    except ImportError as error:  # pragma: no cover - depends on the installation
+        raise ImportError("writing a filled C3D needs ezc3d: pip install 'affmotion[mocap]'") from error
+    c3d = ezc3d.c3d(str(source))
+    point = c3d["parameters"]["POINT"]
+    names = [str(label).strip() for label in point["LABELS"]["value"]]
+    units = [str(u).strip().lower() for u in point.get("UNITS", {}).get("value", [])]
+    scale = 1.0 / _UNITS[units[0] if units else "mm"]  # metres → the file's unit
+    points = np.array(c3d["data"]["points"], dtype=float)  # (4, N, T)
+    residuals = c3d["data"].get("meta_points", {}).get("residuals")
+    frames = points.shape[2]
+    for label, positions in fills.items():
+        k = _index(names, label, source)
+        positions = _checked_fill(positions, frames, label, source)
+        missing = ~np.all(np.isfinite(points[:3, k, :]), axis=0)
+        if residuals is not None and residuals.size:
+            missing |= residuals[0, k, :] < 0
+        take = (np.ones(frames, dtype=bool) if replace_seen else missing) & np.all(np.isfinite(positions), axis=1)
+        points[:3, k, take] = positions[take].T * scale
+        points[3, k, take] = 1.0
+        if residuals is not None and residuals.size:
+            residuals[0, k, take] = 0.0
+    c3d["data"]["points"] = points
+    if residuals is not None and residuals.size:
+        c3d["data"]["meta_points"]["residuals"] = residuals
+    return write_atomic_with(target, lambda name: c3d.write(name), inputs=[source])
+
+
+def _write_csv(source: Path, target: Path, fills: Mapping[str, np.ndarray], replace_seen: bool) -> Path:
+    text = source.read_text(encoding="utf-8-sig")
+    newline = "\r\n" if "\r\n" in text else "\n"
+    rows = list(csv.reader(io.StringIO(text)))
+    if not rows:
+        raise FileFormatError(f"{source}: empty")
+    header, body = rows[0], rows[1:]
+    columns: dict[str, list[int]] = {}
+    for j, name in enumerate(header):
+        split = _split_label(name)
+        if split is not None:
+            columns.setdefault(split[0], [0, 0, 0])[split[1]] = j
+    for label, positions in fills.items():
+        if label not in columns:
+            raise InputError(f"{source}: no marker labelled {label!r} to fill")
+        positions = _checked_fill(positions, len(body), label, source)
+        for i, row in enumerate(body):
+            cells = [row[j] if j < len(row) else "" for j in columns[label]]
+            missing = any(c.strip() == "" or c.strip().lower() == "nan" for c in cells)
+            if (replace_seen or missing) and np.all(np.isfinite(positions[i])):
+                row.extend([""] * (max(columns[label]) + 1 - len(row)))
+                for axis, j in enumerate(columns[label]):
+                    row[j] = repr(float(positions[i, axis]))
+    out = io.StringIO()
+    csv.writer(out, lineterminator=newline).writerows(rows)
+    return write_atomic(target, out.getvalue(), inputs=[source])
+
+
+def _index(names: list[str], label: str, source: Path) -> int:
+    if label not in names:
+        raise InputError(f"{source}: no marker labelled {label!r} to fill")
+    return names.index(label)
+
+
+def _checked_fill(positions: np.ndarray, frames: int, label: str, source: Path) -> np.ndarray:
+    positions = np.asarray(positions, dtype=float)
+    if positions.shape != (frames, 3):
+        raise InputError(f"{source}: the fill of {label!r} has shape {positions.shape}, the recording ({frames}, 3)")
+    return positions
