@@ -1,10 +1,12 @@
 """What `affmotion fit` reports: the residuals of the motion it writes, in units, and a residual plot that keeps its axes."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from affmotion import InputError
 from affmotion.cli import main
 from affmotion.io import load_motion
 
@@ -146,3 +148,31 @@ def test_a_filled_csv_changes_only_the_filled_cells(tmp_path):
         write_filled(source, tmp_path / "g.csv", {"C": fill})
     with pytest.raises(Exception, match="is a .csv file too"):
         write_filled(source, tmp_path / "g.c3d", {"A": fill})
+
+
+REALDATA = Path(__file__).resolve().parents[1].parent / "shared" / "realdata"
+
+
+def test_markers_of_several_bodies_are_not_fitted_as_one(tmp_path, capsys):
+    t, m, _ = cluster(200)
+    swinging = m[:, :3] + np.stack([0.3 * np.sin(4 * t), 0 * t, 0 * t], axis=1)[:, None]  # another body, moving
+    write_c3d(tmp_path / "two.c3d", np.concatenate([m, swinging], axis=1), labels=(*LABELS, "F1", "F2", "F3"))
+    assert main(["fit", str(tmp_path / "two.c3d"), "-o", str(tmp_path / "x.json")]) == 2
+    err = capsys.readouterr().err
+    assert "do not move as one body" in err and "RASI, LASI, RPSI, LPSI, F1, F2, F3" in err
+    assert not (tmp_path / "x.json").exists()
+    # naming one body's markers fits it
+    assert main(["fit", str(tmp_path / "two.c3d"), "--markers", *LABELS, "-o", str(tmp_path / "x.json"), "-q"]) == 0
+
+
+@pytest.mark.skipif(not (REALDATA / "Vicon.c3d").exists(), reason="needs ../shared/realdata")
+def test_a_whole_real_recording_is_refused_and_its_clusters_pass_the_check():
+    from affmotion.io.mocap import read_c3d
+    from affmotion.tasks import _check_one_body
+
+    trial = read_c3d(REALDATA / "Vicon.c3d")
+    with pytest.raises(InputError, match=r"its 51 markers do not move as one body"):
+        _check_one_body(trial.markers, trial.labels, "Vicon.c3d")
+    for cluster_labels in (["ASISr", "ASISl", "PSISr", "PSISl"], ["LARMm", "LARMl", "LARM_elb", "LARM_ant"]):
+        part = read_c3d(REALDATA / "Vicon.c3d", [f"Daphnee:{label}" for label in cluster_labels])
+        _check_one_body(part.markers, part.labels, "Vicon.c3d")  # skin markers of one segment: one body

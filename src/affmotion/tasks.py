@@ -658,6 +658,8 @@ def run_fit(path: str | os.PathLike, options: FitOptions) -> FitOutcome:
         if options.joint is not None:
             raise InputError(f"--joint is for BVH files; {path} holds markers (pick them with --markers)")
         data = load_markers(path, list(options.markers) if options.markers else None)
+        if not options.markers:
+            _check_one_body(data.markers, data.labels, path)
         result = fit_markers(data.markers, data.times, **keywords)
         labels = list(data.labels)
         markers, unit = data.markers, "m"
@@ -668,6 +670,29 @@ def run_fit(path: str | os.PathLike, options: FitOptions) -> FitOutcome:
     info = _fit_info(result, residuals, path, labels, options, unit)
     rms = _rms(residuals) if options.rigid else result.residual_rms
     return FitOutcome(result, motion, info, tuple(labels), rms, unit)
+
+
+# Markers whose distance changes by more than this (std / mean over the frames) are not on one body. Measured on the
+# real recordings: clusters of one segment 0.2-6 % (skin markers included), whole recordings 46-89 %.
+_ONE_BODY = 0.2
+
+
+def _check_one_body(markers: np.ndarray, labels: tuple[str, ...], path: str | os.PathLike) -> None:
+    """Refuse all the markers of a file as one body when they plainly are not (no ``--markers`` given)."""
+    frames = markers[np.linspace(0, markers.shape[0] - 1, min(markers.shape[0], 500)).astype(int)]
+    distance = np.linalg.norm(frames[:, :, None] - frames[:, None], axis=3)  # (F, K, K), NaN where unseen
+    seen = np.isfinite(distance)
+    count = np.maximum(seen.sum(axis=0), 1)
+    mean = np.where(seen, distance, 0.0).sum(axis=0) / count
+    deviation = np.sqrt(np.where(seen, (distance - mean) ** 2, 0.0).sum(axis=0) / count)
+    spread = np.where((mean > 0) & (seen.sum(axis=0) > 1), deviation / np.where(mean > 0, mean, 1.0), 0.0)
+    i, j = np.unravel_index(int(np.argmax(spread)), spread.shape)
+    if spread[i, j] > _ONE_BODY:
+        raise InputError(
+            f"{path}: its {len(labels)} markers do not move as one body ({labels[i]!r} and {labels[j]!r} change "
+            f"their distance by {100 * spread[i, j]:.0f} %); pick one body's markers with --markers, or fit each "
+            f"with --segment NAME=LABEL,…. Its markers: {', '.join(labels)}"
+        )
 
 
 def _test_point_positions(matrices: np.ndarray, points: np.ndarray) -> np.ndarray:
