@@ -1,7 +1,7 @@
 """Reading motion-capture data: marker trajectories (C3D, CSV) and joint poses (BVH), for :func:`~affmotion.fit_markers`.
 
-One reader per format, each on a well-kept library: C3D through ``ezc3d``,
-BVH through ``bvhio`` (both in the extra ``affmotion[mocap]``); CSV needs
+One reader per format: C3D through ``ezc3d`` (in the extra ``affmotion[mocap]``),
+BVH by :mod:`affmotion.io.bvh` (re-exported here as :func:`read_bvh`); CSV needs
 nothing. Gaps are NaN. Marker coordinates come in metres (C3D's ``POINT:UNITS``
 converted; a file that gives none is taken to be in millimetres, the C3D
 default); BVH poses keep the file's units.
@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import FileFormatError, InputError
-from ..model.keyframes import Keyframes
+from .bvh import read_bvh
 from .formats import _CSV_NUMBER
 
 __all__ = ["MarkerData", "load_markers", "read_bvh", "read_c3d", "read_markers_csv"]
@@ -231,54 +231,3 @@ def load_markers(path: str | os.PathLike, labels: list[str] | None = None) -> Ma
     if suffix == ".csv":
         return read_markers_csv(path, labels)
     raise InputError(f"{path}: cannot read markers from {suffix or 'a file without suffix'}: use .c3d or .csv")
-
-
-def read_bvh(path: str | os.PathLike, joint: str) -> Keyframes:
-    """A joint's global transforms, frame by frame, from a BVH file (through ``bvhio``).
-
-    Parameters
-    ----------
-    path : path-like
-    joint : str
-        The joint's name.
-
-    Returns
-    -------
-    Keyframes
-        Rigid poses (rotation and position in the file's units), at times i · frame time.
-
-    Raises
-    ------
-    FileFormatError
-        For a file bvhio cannot read.
-    InputError
-        For a joint the file does not have (naming the ones it has).
-    """
-    try:
-        import bvhio
-    except ImportError as error:  # pragma: no cover - the extra is installed in the tests
-        raise _missing("bvhio") from error
-    source = Path(path)
-    if not source.is_file():
-        raise FileFormatError(f"{source}: no such file")
-    try:
-        container = bvhio.readAsBvh(str(source))
-        root = bvhio.readAsHierarchy(str(source))
-    except Exception as error:  # bvhio raises whatever its parser meets
-        raise FileFormatError(f"{source}: not a BVH file bvhio can read ({error})") from error
-    names = [j.Name for j, _, _ in root.layout()]
-    if joint not in names:
-        close = difflib.get_close_matches(joint, names, n=3)
-        hint = f" (did you mean {', '.join(close)}?)" if close else ""
-        raise InputError(f"No joint named {joint!r}{hint} in {source}; it has {', '.join(names)}.")
-    target = root.filter(joint)[0]
-    count = int(container.FrameCount)
-    if count < 2:
-        raise FileFormatError(f"{source}: {count} frame(s); a motion needs at least 2")
-    frame_time = float(container.FrameTime)
-    matrices = np.empty((count, 4, 4))
-    for f in range(count):  # the library poses one frame at a time
-        root.loadPose(f)
-        matrices[f] = np.array(target.SpaceWorld.to_list()).T  # glm is column-major
-    matrices[:, 3] = [0.0, 0.0, 0.0, 1.0]
-    return Keyframes(matrices=matrices, times=np.arange(count) * frame_time)
