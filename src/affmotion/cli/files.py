@@ -6,8 +6,11 @@ import argparse
 import sys
 from pathlib import Path
 
+from .._validation import check_positive_int
 from ..errors import InputError
-from ..io import check_not_input, frame_times, load_motion_with_info, samples_to_text, save_keyframes
+from ..io import Scene, check_not_input, frame_times, load_motion_with_info, samples_to_text, save_keyframes
+from ..io.bvh import load_bvh, read_bvh
+from ..model.keyframes import Keyframes
 from .drawing import keyframes_for, shape_for
 from .options import KEYS_HELP, add_figure_options, add_reading_options
 from .stdio import (
@@ -96,14 +99,20 @@ def _add_sample_parser(sub: argparse._SubParsersAction) -> None:
 def _add_convert_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "convert",
-        help="convert a keyframe file (.json, .npy, .npz, .csv or stdin) to .json, .npy or .npz",
+        help="convert a keyframe file (.json, .npy, .npz, .csv or stdin), or a BVH joint's poses, to .json, .npy or .npz",
         description="Read keyframes in any format affmotion reads and write them as a keyframe file. NumPy files "
         "cannot hold test vectors, weights, test points, masses or a shape (.npy no times either): writing one "
-        "that would drop them is refused without --force.",
+        "that would drop them is refused without --force. A BVH file (.bvh) gives the world transforms of the "
+        "joint --joint at its frames, t = frame index * Frame Time, every --every-th frame: the file's own joint "
+        "frames (OFFSET, then the rotations in the CHANNELS order, degrees, intrinsic), exactly rigid, lengths "
+        "in the file's units.",
     )
-    p.add_argument("keyframes", metavar="KEYS", help=KEYS_HELP)
+    p.add_argument("keyframes", metavar="KEYS", help=KEYS_HELP + "; or a .bvh file with --joint")
     p.add_argument("-o", "--output", required=True, help="file to write: .json, .npy or .npz (- for JSON on stdout)")
     p.add_argument("--force", action="store_true", help="write a NumPy file even where it drops what it cannot hold")
+    p.add_argument("--joint", metavar="NAME", help="BVH: the joint whose world transforms become the keyframes")
+    p.add_argument("--every", type=int, metavar="N", help="BVH: keep every N-th frame, from the first (default 1)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no messages")
     add_reading_options(p)
     p.set_defaults(run=_command_convert)
 
@@ -158,17 +167,32 @@ def _command_sample(args: argparse.Namespace) -> int:
     return 0
 
 
+def _convert_input(args: argparse.Namespace) -> Scene | Keyframes:
+    """The keyframes to write: a keyframe file's (or standard input's), or a BVH joint's world transforms."""
+    if is_stdio(args.keyframes) or Path(args.keyframes).suffix.lower() != ".bvh":
+        if args.joint is not None or args.every is not None:
+            raise InputError(f"--joint and --every are for a BVH input (.bvh); {args.keyframes} holds keyframes")
+        return load_scene_or_stdin(args.keyframes, args)
+    every = 1 if args.every is None else check_positive_int(args.every, "--every", minimum=1)
+    if args.joint is None:
+        data = load_bvh(args.keyframes)
+        raise InputError(
+            f"{args.keyframes}: a BVH file holds joints; say which with --joint NAME "
+            f"(it has {len(data.joints)}: {', '.join(data.joints)})"
+        )
+    return read_bvh(args.keyframes, args.joint, every=every)
+
+
 def _command_convert(args: argparse.Namespace) -> int:
     inputs = file_paths(args.keyframes)
     if is_stdio(args.output):
         from ..io import keyframes_to_json
 
-        scene = load_scene_or_stdin(args.keyframes, args)
-        write_text(args.output, keyframes_to_json(scene), inputs)
+        write_text(args.output, keyframes_to_json(_convert_input(args)), inputs)
         return 0
     check_suffix(args.output, (".json", ".npy", ".npz"), "keyframes")
     check_not_input(args.output, inputs)
-    scene = load_scene_or_stdin(args.keyframes, args)
+    scene = _convert_input(args)
     from ..io import dropped_by
 
     lost = dropped_by(scene, Path(args.output).suffix)
@@ -177,5 +201,7 @@ def _command_convert(args: argparse.Namespace) -> int:
         print(
             f"affmotion: warning: {args.output} does not hold the {', '.join(lost)} (dropped, --force)", file=sys.stderr
         )
-    print(f"{len(scene.keyframes)} keyframes written to {path}")
+    if not args.quiet:
+        count = len(scene) if isinstance(scene, Keyframes) else len(scene.keyframes)
+        print(f"{count} keyframes written to {path}")
     return 0
