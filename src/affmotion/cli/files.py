@@ -104,8 +104,8 @@ def _add_convert_parser(sub: argparse._SubParsersAction) -> None:
         "cannot hold test vectors, weights, test points, masses or a shape (.npy no times either): writing one "
         "that would drop them is refused without --force. A BVH file (.bvh) gives the world transforms of the "
         "joint --joint at its frames, t = frame index * Frame Time, every --every-th frame: the file's own joint "
-        "frames (OFFSET, then the rotations in the CHANNELS order, degrees, intrinsic), exactly rigid, lengths "
-        "in the file's units.",
+        "frames (OFFSET, then the rotations in the CHANNELS order, degrees, intrinsic), rigid to rounding "
+        "(optimize --rigid takes them), lengths in the file's units.",
     )
     p.add_argument("keyframes", metavar="KEYS", help=KEYS_HELP + "; or a .bvh file with --joint")
     p.add_argument("-o", "--output", required=True, help="file to write: .json, .npy or .npz (- for JSON on stdout)")
