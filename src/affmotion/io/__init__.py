@@ -64,7 +64,8 @@ Modules
 - :mod:`~affmotion.io.keyframe_files` — :class:`Scene`, keyframe files in JSON, NPY/NPZ and CSV;
 - :mod:`~affmotion.io.motion_files` — motion files;
 - :mod:`~affmotion.io.frames` — :func:`frame_times` and the text of sampled frames;
-- :mod:`~affmotion.io.mocap` — motion-capture markers (C3D, CSV) and joint poses (BVH).
+- :mod:`~affmotion.io.mocap` — motion-capture markers (C3D, CSV); :mod:`~affmotion.io.bvh` — joint poses (BVH).
+- :mod:`~affmotion.io.filled` — a marker recording written back with its gaps filled from fits.
 """
 
 from __future__ import annotations
