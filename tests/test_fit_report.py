@@ -176,3 +176,13 @@ def test_a_whole_real_recording_is_refused_and_its_clusters_pass_the_check():
     for cluster_labels in (["ASISr", "ASISl", "PSISr", "PSISl"], ["LARMm", "LARMl", "LARM_elb", "LARM_ant"]):
         part = read_c3d(REALDATA / "Vicon.c3d", [f"Daphnee:{label}" for label in cluster_labels])
         _check_one_body(part.markers, part.labels, "Vicon.c3d")  # skin markers of one segment: one body
+
+
+def test_a_noise_level_in_millimetres_is_questioned(tmp_path, capsys):
+    _t, m, _ = cluster(120)
+    write_c3d(tmp_path / "trial.c3d", m)
+    args = ["fit", str(tmp_path / "trial.c3d"), "-o", str(tmp_path / "x.json"), "--smoothing"]
+    assert main([*args, "noise=1"]) == 0  # a warning, not a refusal: the fit is still made
+    assert "noise=1 is 1 m per coordinate" in capsys.readouterr().err
+    assert main([*args, "noise=0.001"]) == 0
+    assert "warning" not in capsys.readouterr().err

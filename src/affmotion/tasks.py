@@ -581,6 +581,8 @@ class FitOutcome:
     length_unit : str or None
         ``"m"`` for markers (C3D and CSV are read in metres), None for a BVH
         joint (its file's unit).
+    cautions : tuple of str
+        Doubts about the options for these data (a noise level no marker system has, in metres).
     """
 
     result: FitResult
@@ -589,6 +591,7 @@ class FitOutcome:
     labels: tuple[str, ...]
     residual_rms: np.ndarray
     length_unit: str | None
+    cautions: tuple[str, ...] = ()
 
     @property
     def converged(self) -> bool:
@@ -607,8 +610,9 @@ class FitOutcome:
 
     @property
     def warnings(self) -> tuple[str, ...]:
-        """The sentence of a fit that did not converge (none when it did)."""
-        return () if self.result.converged else (f"the fit did not converge: {self.result.message}",)
+        """The cautions about the options, and the sentence of a fit that did not converge (none when it did)."""
+        unconverged = () if self.result.converged else (f"the fit did not converge: {self.result.message}",)
+        return self.cautions + unconverged
 
     def motion_json(self, **more_info: Any) -> str:
         """The motion file's text: the motion and its ``info`` (with ``more_info`` after it)."""
@@ -669,7 +673,23 @@ def run_fit(path: str | os.PathLike, options: FitOptions) -> FitOutcome:
         residuals = _residuals(motion, result.body, result.times, markers)
     info = _fit_info(result, residuals, path, labels, options, unit)
     rms = _rms(residuals) if options.rigid else result.residual_rms
-    return FitOutcome(result, motion, info, tuple(labels), rms, unit)
+    return FitOutcome(result, motion, info, tuple(labels), rms, unit, _cautions(options, unit))
+
+
+# Marker systems measure to about a millimetre; a noise level above this many metres is a unit slip.
+_NOISE_PLAUSIBLE = 0.05
+
+
+def _cautions(options: FitOptions, unit: str | None) -> tuple[str, ...]:
+    """A noise level given for markers that no marker system has (they are read in metres): likely millimetres."""
+    value = options.smoothing_value
+    if unit == "m" and isinstance(value, dict) and value["noise"] > _NOISE_PLAUSIBLE:
+        sigma = value["noise"]
+        return (
+            f"--smoothing noise={sigma:g} is {sigma:g} m per coordinate, but markers are read in metres: "
+            f"for {sigma:g} mm say noise={sigma / 1000:g}",
+        )
+    return ()
 
 
 # Markers whose distance changes by more than this (std / mean over the frames) are not on one body. Measured on the

@@ -111,7 +111,9 @@ def _segments(args: argparse.Namespace, inputs: list[str]) -> dict[str | None, t
 def _warned(outcome: FitOutcome, strict: bool) -> bool:
     """Print the fit's warnings (errors with --strict); whether the command fails for them."""
     failed = strict and not outcome.result.converged
-    for line in outcome.warnings:  # the batch's warning, with the steps it took
+    for line in outcome.cautions:
+        print(f"affmotion: warning: {line}", file=sys.stderr)
+    for line in outcome.warnings[len(outcome.cautions) :]:  # the batch's warning, with the steps it took
         print(
             f"affmotion: {'error' if failed else 'warning'}: {line} after {outcome.result.iterations} Newton steps",
             file=sys.stderr,
