@@ -186,3 +186,10 @@ def test_a_noise_level_in_millimetres_is_questioned(tmp_path, capsys):
     assert "noise=1 is 1 m per coordinate" in capsys.readouterr().err
     assert main([*args, "noise=0.001"]) == 0
     assert "warning" not in capsys.readouterr().err
+
+
+def test_errors_about_the_data_name_the_file(tmp_path, capsys):
+    _t, m, _ = cluster(60)
+    write_c3d(tmp_path / "trial.c3d", m)
+    assert main(["fit", str(tmp_path / "trial.c3d"), "--markers", "RASI", "LASI", "-o", str(tmp_path / "x.json")]) == 2
+    assert capsys.readouterr().err.startswith(f"affmotion: error: {tmp_path / 'trial.c3d'}: Expected at least 3")

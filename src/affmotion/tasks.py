@@ -655,7 +655,7 @@ def run_fit(path: str | os.PathLike, options: FitOptions) -> FitOutcome:
         if options.markers:
             raise InputError("--markers picks markers of a .c3d or .csv file; for a BVH file give --joint")
         poses = read_bvh(path, options.joint)
-        result = fit(poses, **keywords)
+        result = _naming(path, fit, poses, **keywords)
         labels = [f"test point {k}" for k in range(result.body.shape[0])]
         markers, unit = _test_point_positions(poses.matrices, result.body), None
     else:
@@ -664,7 +664,7 @@ def run_fit(path: str | os.PathLike, options: FitOptions) -> FitOutcome:
         data = load_markers(path, list(options.markers) if options.markers else None)
         if not options.markers:
             _check_one_body(data.markers, data.labels, path)
-        result = fit_markers(data.markers, data.times, **keywords)
+        result = _naming(path, fit_markers, data.markers, data.times, **keywords)
         labels = list(data.labels)
         markers, unit = data.markers, "m"
     motion, residuals = result.motion, result.residuals
@@ -713,6 +713,16 @@ def _check_one_body(markers: np.ndarray, labels: tuple[str, ...], path: str | os
             f"their distance by {100 * spread[i, j]:.0f} %); pick one body's markers with --markers, or fit each "
             f"with --segment NAME=LABEL,…. Its markers: {', '.join(labels)}"
         )
+
+
+def _naming(path: str | os.PathLike, function: Callable[..., FitResult], *args: Any, **keywords: Any) -> FitResult:
+    """``function(*args, **keywords)``, its errors about the data naming the file they came from."""
+    try:
+        return function(*args, **keywords)
+    except InputError as error:
+        if str(error).startswith(str(path)):
+            raise
+        raise InputError(f"{path}: {error}") from error
 
 
 def _test_point_positions(matrices: np.ndarray, points: np.ndarray) -> np.ndarray:
