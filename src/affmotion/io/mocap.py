@@ -22,14 +22,17 @@ import difflib
 import io
 import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from .._validation import Where
 from ..errors import FileFormatError, InputError
 from ..model.keyframes import Keyframes
+from .c3d_header import C3DLayout, check_c3d_layout
 from .formats import _CSV_NUMBER
+from .labels import did_you_mean, duplicates
 
 __all__ = ["MarkerData", "load_markers", "read_bvh", "read_c3d", "read_markers_csv"]
 
@@ -48,11 +51,14 @@ class MarkerData:
         Seconds.
     labels : tuple of str
         The K marker names, in the order of ``markers``.
+    source : str, optional
+        The file they were read from, for messages (not compared).
     """
 
     markers: np.ndarray
     times: np.ndarray
     labels: tuple[str, ...]
+    source: str | None = field(default=None, compare=False, repr=False)
 
     def select(self, labels: list[str] | tuple[str, ...] | None) -> MarkerData:
         """The markers with these labels, in this order (all when None).
@@ -60,20 +66,26 @@ class MarkerData:
         Raises
         ------
         InputError
-            Naming a label the data does not have, with the closest ones it has.
+            Naming a label the data does not have, with the closest ones it has
+            (also across a subject prefix: ``ASISr`` → ``Daphnee:ASISr``), or a
+            label asked for twice; and the file.
         """
         if labels is None:
             return self
+        labels = tuple(labels)
+        where = f" in {self.source}" if self.source else ""
+        twice = duplicates(labels)
+        if twice:
+            raise InputError(f"Markers asked for twice{where}: {', '.join(map(repr, twice))}; name each once.")
         index = []
         for label in labels:
             if label not in self.labels:
-                close = difflib.get_close_matches(label, self.labels, n=3)
-                hint = f" (did you mean {', '.join(close)}?)" if close else ""
                 raise InputError(
-                    f"No marker labelled {label!r}{hint}; the file has {len(self.labels)}: {', '.join(self.labels)}."
+                    f"No marker labelled {label!r}{did_you_mean(label, self.labels)}{where}; "
+                    f"the file has {len(self.labels)}: {', '.join(self.labels)}."
                 )
             index.append(self.labels.index(label))
-        return MarkerData(self.markers[:, index], self.times, tuple(labels))
+        return MarkerData(self.markers[:, index], self.times, labels, self.source)
 
 
 def _missing(module: str) -> ImportError:
@@ -82,6 +94,17 @@ def _missing(module: str) -> ImportError:
 
 def read_c3d(path: str | os.PathLike, labels: list[str] | None = None) -> MarkerData:
     """Marker trajectories from a C3D file (through ``ezc3d``).
+
+    Before ``ezc3d`` reads the file, its header and parameter section are
+    checked in Python against its size (:func:`~affmotion.io.c3d_header.check_c3d_layout`):
+    a damaged file is refused instead of crashing the process or allocating
+    far more memory than the file could hold.
+
+    A truncated file (fewer complete frames than it declares) is refused, not
+    read in part: a cut file is nearly always an interrupted copy or download,
+    and a motion fitted on its first frames, with no error, would silently
+    cover a shorter time than the recording; the message gives the frame
+    counts, so that a partial file can be told from a damaged header.
 
     Parameters
     ----------
@@ -99,9 +122,13 @@ def read_c3d(path: str | os.PathLike, labels: list[str] | None = None) -> Marker
     Raises
     ------
     FileFormatError
-        For a file ezc3d cannot read, or an unknown unit.
+        Naming the file, for a file that is no C3D, is damaged or truncated, has
+        no marker points (a force-plate-only file) or no frames, a point rate that
+        is not a positive number, an unknown unit, fewer labels than points, or a
+        label that names two points.
     InputError
-        For a label the file does not have.
+        For a label the file does not have (naming the closest it has, also
+        across a subject prefix) or a label asked for twice.
     """
     try:
         import ezc3d
@@ -110,12 +137,12 @@ def read_c3d(path: str | os.PathLike, labels: list[str] | None = None) -> Marker
     source = Path(path)
     if not source.is_file():
         raise FileFormatError(f"{source}: no such file")
+    _check_c3d_content(source, _c3d_layout(source))
     try:
         c3d = ezc3d.c3d(str(source))
     except Exception as error:  # ezc3d raises plain RuntimeErrors or ValueErrors
         raise FileFormatError(f"{source}: not a C3D file ezc3d can read ({error})") from error
     point = c3d["parameters"]["POINT"]
-    names = tuple(str(x).strip() for x in point["LABELS"]["value"])
     units = [str(u).strip().lower() for u in point.get("UNITS", {}).get("value", [])]
     unit = units[0] if units and units[0] else "mm"
     if unit not in _UNITS:
@@ -128,11 +155,50 @@ def read_c3d(path: str | os.PathLike, labels: list[str] | None = None) -> Marker
     if residuals is not None and residuals.size:
         markers[np.transpose(residuals[0]) < 0] = np.nan
     rate = float(c3d["header"]["points"]["frame_rate"])
-    if not rate > 0:
+    if not (math.isfinite(rate) and rate > 0):
         raise FileFormatError(f"{source}: the point rate is {rate!r}, not a positive number of frames per second")
     first = int(c3d["header"]["points"]["first_frame"])
     times = (first + np.arange(markers.shape[0])) / rate
-    return MarkerData(markers, times, names[: markers.shape[1]]).select(labels)
+    names = _c3d_labels(source, point, markers.shape[1])
+    return MarkerData(markers, times, names, str(source)).select(labels)
+
+
+def _c3d_layout(source: Path) -> C3DLayout:
+    try:
+        return check_c3d_layout(source)
+    except OSError as error:
+        raise FileFormatError(f"{source}: cannot read it ({error})") from error
+
+
+def _check_c3d_content(source: Path, layout: C3DLayout) -> None:
+    """Refuse a sound C3D file that has nothing to fit: no points, no frames, no positive rate."""
+    if layout.points == 0:
+        analogs = layout.analog_channels
+        only = f"; it holds only {analogs} analog channel{'s' if analogs != 1 else ''} (force plates, EMG, …)"
+        raise FileFormatError(f"{source}: the file has no marker points (POINT:USED is 0){only if analogs else ''}")
+    if layout.frames == 0:
+        raise FileFormatError(f"{source}: the file has {layout.points} marker points but no frames")
+    if not (math.isfinite(layout.rate) and layout.rate > 0):  # POINT:RATE, or the header's rate when that is 0
+        raise Where.file(source).field("POINT:RATE").error("a positive number of frames per second", repr(layout.rate))
+
+
+def _c3d_labels(source: Path, point: dict, count: int) -> tuple[str, ...]:
+    """The labels of the ``count`` points (``POINT:LABELS``, then ``LABELS2``, … as ezc3d joins them), all different."""
+    names: list[str] = []
+    key, i = "LABELS", 2
+    while key in point:
+        names.extend(str(x).strip() for x in point[key]["value"])
+        key, i = f"LABELS{i}", i + 1
+    if len(names) < count:
+        raise Where.file(source).field("POINT:LABELS").error(f"a label for each of the {count} points", f"{len(names)}")
+    names = names[:count]
+    twice = duplicates(names)
+    if twice:
+        raise FileFormatError(
+            f"{source}: POINT:LABELS names more than one point {', '.join(map(repr, twice))}; "
+            "affmotion cannot tell those markers apart"
+        )
+    return tuple(names)
 
 
 def _split_label(name: str) -> tuple[str, int] | None:
@@ -141,6 +207,27 @@ def _split_label(name: str) -> tuple[str, int] | None:
         if len(lowered) > 2 and lowered[-2] == sep and lowered[-1].lower() in "xyz":
             return lowered[:-2], "xyz".index(lowered[-1].lower())
     return None
+
+
+def _marker_columns(where: Path, header: list[str], time_column: int) -> dict[str, list[int | None]]:
+    """Label → the columns of its x, y and z; refusing a second time column or a coordinate given twice."""
+    columns: dict[str, list[int | None]] = {}
+    for j, name in enumerate(header):
+        if j == time_column:
+            continue
+        if name.lower() in ("time", "t"):
+            raise FileFormatError(f"{where}: two time columns, {header[time_column]!r} and {name!r}")
+        split = _split_label(name)
+        if split is None:
+            raise FileFormatError(f"{where}: column {name!r} is neither the time nor LABEL_x, LABEL_y or LABEL_z")
+        axes = columns.setdefault(split[0], [None, None, None])
+        if axes[split[1]] is not None:
+            raise FileFormatError(
+                f"{where}: columns {header[axes[split[1]]]!r} and {name!r} both give marker {split[0]!r}'s "
+                f"{'xyz'[split[1]]}; each coordinate once"
+            )
+        axes[split[1]] = j
+    return columns
 
 
 def read_markers_csv(source: str | os.PathLike, labels: list[str] | None = None) -> MarkerData:
@@ -185,14 +272,7 @@ def read_markers_csv(source: str | os.PathLike, labels: list[str] | None = None)
     time_column = next((lowered.index(n) for n in ("time", "t") if n in lowered), None)
     if time_column is None:
         raise FileFormatError(f"{where}: no `time` (or `t`) column in the header {header}")
-    columns: dict[str, list[int | None]] = {}
-    for j, name in enumerate(header):
-        if j == time_column:
-            continue
-        split = _split_label(name)
-        if split is None:
-            raise FileFormatError(f"{where}: column {name!r} is neither the time nor LABEL_x, LABEL_y or LABEL_z")
-        columns.setdefault(split[0], [None, None, None])[split[1]] = j
+    columns = _marker_columns(where, header, time_column)
     for label, axes in columns.items():
         if None in axes:
             lost = "xyz"[axes.index(None)]
@@ -220,7 +300,7 @@ def read_markers_csv(source: str | os.PathLike, labels: list[str] | None = None)
         raise FileFormatError(f"{where}: line {i + 2} has no time")
     names = tuple(columns)
     markers = np.stack([values[:, columns[name]] for name in names], axis=1)
-    return MarkerData(markers, times, names).select(labels)
+    return MarkerData(markers, times, names, str(where)).select(labels)
 
 
 def load_markers(path: str | os.PathLike, labels: list[str] | None = None) -> MarkerData:
