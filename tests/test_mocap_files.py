@@ -185,15 +185,19 @@ def test_impossible_counts_are_refused(tmp_path):
 
 
 @pytest.mark.parametrize("value", [0.0, float("nan"), float("inf")])
-def test_a_point_rate_that_is_not_positive_is_refused(tmp_path, value):
+@pytest.mark.parametrize("header", [False, True])
+def test_a_point_rate_that_is_not_positive_is_refused(tmp_path, value, header):
     good = write_c3d(tmp_path / "trial.c3d")
     rate = value_at(good.read_bytes(), "POINT", "RATE")
-    bad = patched(good, {rate: struct.pack("<f", value), 20: struct.pack("<f", value)})
+    edits = {rate: struct.pack("<f", value)} | ({20: struct.pack("<f", value)} if header else {})
+    bad = patched(good, edits)  # POINT:RATE alone, or with the header's rate
     with pytest.raises(
         FileFormatError,
         match=r"bad\.c3d: POINT:RATE: expected (a positive number of frames per second|a finite number), got ",
     ):
         read_c3d(bad)
+    header_only = patched(good, {20: struct.pack("<f", value)}, "header.c3d")
+    assert read_c3d(header_only).times[1] == 0.01  # POINT:RATE rules, as in ezc3d
 
 
 def test_a_file_without_points_says_so(tmp_path):

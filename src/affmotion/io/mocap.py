@@ -123,8 +123,8 @@ def read_c3d(path: str | os.PathLike, labels: list[str] | None = None) -> Marker
     ------
     FileFormatError
         Naming the file, for a file that is no C3D, is damaged or truncated, has
-        no marker points (a force-plate-only file) or no frames, a point rate that
-        is not a positive number, an unknown unit, fewer labels than points, or a
+        no marker points (a force-plate-only file) or no frames, a point rate
+        (``POINT:RATE``) that is not a positive number (also when the header's is), an unknown unit, fewer labels than points, or a
         label that names two points.
     InputError
         For a label the file does not have (naming the closest it has, also
@@ -178,8 +178,16 @@ def _check_c3d_content(source: Path, layout: C3DLayout) -> None:
         raise FileFormatError(f"{source}: the file has no marker points (POINT:USED is 0){only if analogs else ''}")
     if layout.frames == 0:
         raise FileFormatError(f"{source}: the file has {layout.points} marker points but no frames")
-    if not (math.isfinite(layout.rate) and layout.rate > 0):  # POINT:RATE, or the header's rate when that is 0
-        raise Where.file(source).field("POINT:RATE").error("a positive number of frames per second", repr(layout.rate))
+    declared = layout.parameter("POINT", "RATE")
+    where = Where.file(source).field("POINT:RATE")
+    if declared is None:
+        raise where.error("a positive number of frames per second", "no such parameter")
+    if not declared.values[0] > 0:  # ezc3d would take the header's rate: a file that contradicts itself is damaged
+        raise where.error(
+            "a positive number of frames per second", f"{declared.values[0]!r} (the header says {layout.rate!r})"
+        )
+    if not (math.isfinite(layout.rate) and layout.rate > 0):
+        raise where.error("a positive number of frames per second", repr(layout.rate))
 
 
 def _c3d_labels(source: Path, point: dict, count: int) -> tuple[str, ...]:
