@@ -362,3 +362,13 @@ def test_cut_and_flipped_real_c3d_files_read_or_are_refused(tmp_path):
     peak = max(r[2] for r in results.values())
     assert peak < 1 << 20  # KiB: well below the 1 GiB limit
     assert max(r[1] for r in results.values()) < 10
+
+
+def test_dec_and_mips_numbers_are_decoded_as_ezc3d_does():
+    from affmotion.io.c3d_header import _Decoder
+
+    ieee = struct.pack("<2f", 100.0, -0.01)
+    dec = b"".join(bytes([b[2], b[3] + 1, b[0], b[1]]) for b in (ieee[:4], ieee[4:]))  # ezc3d's conversion, inverted
+    assert _Decoder("DEC").floats(dec) == struct.unpack("<2f", ieee)
+    assert _Decoder("MIPS").floats(struct.pack(">f", 2.5)) == (2.5,)
+    assert _Decoder("MIPS").signed(struct.pack(">h", -3)) == -3 and _Decoder("DEC").unsigned(b"\x01\x02") == 513

@@ -140,10 +140,10 @@ class _Decoder:
         self.processor = processor
         self.order = ">" if processor == "MIPS" else "<"
 
-    def uint(self, raw: bytes) -> int:
+    def unsigned(self, raw: bytes) -> int:
         return int.from_bytes(raw, "big" if self.order == ">" else "little", signed=False)
 
-    def int(self, raw: bytes) -> int:
+    def signed(self, raw: bytes) -> int:
         return int.from_bytes(raw, "big" if self.order == ">" else "little", signed=True)
 
     def floats(self, raw: bytes) -> tuple[float, ...]:
@@ -175,7 +175,7 @@ def _header(source: _Bytes) -> tuple[_Decoder, int, dict[str, float]]:
             "not 84 (Intel), 85 (DEC) or 86 (MIPS)"
         )
     decode = _Decoder(_PROCESSORS[intro[3]])
-    words = [decode.uint(head[i : i + 2]) for i in range(0, 24, 2)]
+    words = [decode.unsigned(head[i : i + 2]) for i in range(0, 24, 2)]
     fields = {
         "points": words[1],
         "analog_values": words[2],
@@ -194,15 +194,15 @@ def _walk(source: _Bytes, decode: _Decoder, position: int) -> dict[str, dict[str
     names: dict[int, str] = {}
     found: dict[int, dict[str, C3DParameter]] = {}
     while True:
-        length = decode.int(source.take(position, 1, "the parameter section"))
+        length = decode.signed(source.take(position, 1, "the parameter section"))
         if length == 0:
             break
-        gid = decode.int(source.take(position + 1, 1, "the parameter section"))
+        gid = decode.signed(source.take(position + 1, 1, "the parameter section"))
         raw = source.take(position + 2, abs(length), "a parameter name")
         name = raw.split(b"\0")[0].decode("latin-1")
         where = f"{'group' if gid < 0 else 'parameter'} {name!r} at byte {position}"
         offset_at = position + 2 + abs(length)
-        offset = decode.uint(source.take(offset_at, 2, where))
+        offset = decode.unsigned(source.take(offset_at, 2, where))
         if gid < 0:
             end = _description(source, decode, offset_at + 2, where)
             names[-gid] = name
@@ -224,7 +224,7 @@ def _walk(source: _Bytes, decode: _Decoder, position: int) -> dict[str, dict[str
 
 
 def _description(source: _Bytes, decode: _Decoder, position: int, where: str) -> int:
-    length = decode.int(source.take(position, 1, where))
+    length = decode.signed(source.take(position, 1, where))
     if length < 0:
         raise FileFormatError(f"{source.path}: the {where} has a description of {length} characters")
     source.take(position + 1, length, where)
@@ -232,7 +232,7 @@ def _description(source: _Bytes, decode: _Decoder, position: int, where: str) ->
 
 
 def _parameter(source: _Bytes, decode: _Decoder, position: int, where: str) -> tuple[C3DParameter, int]:
-    kind, ndims = (decode.int(source.take(position + i, 1, where)) for i in range(2))
+    kind, ndims = (decode.signed(source.take(position + i, 1, where)) for i in range(2))
     if kind not in _TYPES:
         raise FileFormatError(f"{source.path}: the {where} has type {kind}, not -1, 1, 2 or 4")
     if ndims < 0 or (ndims == 0 and kind == -1):
@@ -245,7 +245,7 @@ def _parameter(source: _Bytes, decode: _Decoder, position: int, where: str) -> t
     elif kind == 4:
         values = decode.floats(data)
     else:
-        values = tuple(decode.int(data[i : i + kind]) for i in range(0, len(data), kind))
+        values = tuple(decode.signed(data[i : i + kind]) for i in range(0, len(data), kind))
     end = _description(source, decode, position + 2 + ndims + len(data), where)
     return C3DParameter(kind, dims, values), end
 
@@ -262,7 +262,7 @@ def _first(path: Path, groups: dict, group: str, name: str, kind: str, default: 
         or (kind == "an integer" and parameter.type == 4)
         or (kind == "a float" and parameter.type != 4)
     ):
-        raise where.error(kind, f"{_TYPES[parameter.type]} data")
+        raise where.error(kind, f"{stored} data")
     if not parameter.values:
         raise where.error(kind, f"no value ({stored} data of dimensions {parameter.dims})")
     value = parameter.values[0]

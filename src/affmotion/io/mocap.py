@@ -2,7 +2,10 @@
 
 One reader per format, each on a well-kept library: C3D through ``ezc3d``,
 BVH through ``bvhio`` (both in the extra ``affmotion[mocap]``); CSV needs
-nothing. Gaps are NaN. Marker coordinates come in metres (C3D's ``POINT:UNITS``
+nothing. A C3D file's header and parameter section are checked in Python
+(:mod:`affmotion.io.c3d_header`) before ``ezc3d`` reads it, so that a damaged
+or truncated file is a :class:`~affmotion.errors.FileFormatError` naming the
+file, never a crash. Gaps are NaN. Marker coordinates come in metres (C3D's ``POINT:UNITS``
 converted; a file that gives none is taken to be in millimetres, the C3D
 default); BVH poses keep the file's units.
 
