@@ -123,6 +123,12 @@ def test_a_damaged_header_is_refused(tmp_path, edit, message):
         read_c3d(bad)
 
 
+def test_a_long_recording_reads_as_before(tmp_path):
+    # beyond 32767 frames, POINT:FRAMES is stored as an unsigned 16-bit integer (40000 = 0x9C40)
+    data = read_c3d(write_c3d(tmp_path / "long.c3d", frames=40000, labels=("A",)))
+    assert data.markers.shape == (40000, 1, 3) and data.times[-1] == 399.99
+
+
 def test_a_short_file_is_refused(tmp_path):
     (tmp_path / "tiny.c3d").write_bytes(b"\x02\x50" + bytes(100))
     with pytest.raises(FileFormatError, match=r"tiny\.c3d: 102 bytes, shorter than the 512-byte C3D header"):

@@ -293,7 +293,7 @@ def _counts(path: Path, groups: dict, head: dict[str, float]) -> dict[str, float
     header_frames = (last - first + 1) % _WRAP
     if not (head["points"] or (per_frame and head["analog_values"] // per_frame) or rotations):
         header_frames = 0
-    frames = int(_first(path, groups, "POINT", "FRAMES", "a number", 0)) % _WRAP
+    frames = _frame_count(path, groups)
     if frames and frames != header_frames:
         last = frames + first - 1
     rate = head["rate"]
@@ -311,6 +311,15 @@ def _counts(path: Path, groups: dict, head: dict[str, float]) -> dict[str, float
     analogs = channels if subframes else 0
     frames = (last - first + 1) % _WRAP if used or analogs or rotations else 0
     return {"points": used, "channels": analogs, "subframes": subframes, "frames": frames, "rate": rate}
+
+
+def _frame_count(path: Path, groups: dict) -> int:
+    """``POINT:FRAMES`` as ezc3d counts it: an integer beyond 32767 is stored as unsigned (a long recording)."""
+    frames = int(_first(path, groups, "POINT", "FRAMES", "a number", 0))
+    stored = groups.get("POINT", {}).get("FRAMES")
+    if frames < 0 and stored is not None and stored.type in (1, 2):
+        frames += 1 << (8 * stored.type)
+    return frames % _WRAP
 
 
 def _need_values(path: Path, groups: dict, group: str, base: str, count: int) -> None:
