@@ -100,10 +100,35 @@ def _normalised_body(body: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     extents = extents / np.sqrt(np.mean(extents**2))
     b = vt.T * extents  # V diag(ẽ/ē)
     normalised = (body - centre) @ np.linalg.inv(b).T
+    # A flat body (3 markers in 3D, 2 in 2D) has no extent across it: its coordinate there is rounding
+    # noise, which made F + μ E barely (not) positive definite in that column of A. Exactly zero, the
+    # column is exactly unseen by the markers and held by the rigid prior's axes alone.
+    flat = np.ones(d, dtype=bool)
+    flat[: singular.size] = singular <= 1e-12 * singular.max()
+    normalised[:, flat] = 0.0
     frame = np.eye(d + 1)
     frame[:d, :d] = np.linalg.inv(b)
     frame[:d, d] = -np.linalg.inv(b) @ centre
     return normalised, frame
+
+
+# The lever arm of the rigid prior's axis points, in units of the body's RMS size (about 1 m for a pelvis).
+_REACH = 10.0
+
+
+def _reach(normalised: np.ndarray) -> float:
+    """The length the fit measures translations against: 10 × the RMS distance of the (normalised) body from its centroid.
+
+    The rigid prior's axis points sit at ±reach along the principal axes, and
+    the unit of a weight (:func:`~affmotion.fitting.smoothing._scale`) weighs a
+    translation by reach²: both scale with the data, so a fit in millimetres is
+    the fit in metres × 1000 (a fixed ±1 made the prior 10⁶ times weaker across
+    the body in millimetres). The factor 10 keeps it near the 1 m of before
+    for clusters of body size.
+    """
+    centred = normalised - normalised.mean(axis=0)
+    size = float(np.sqrt(np.mean(np.sum(centred**2, axis=1))))
+    return _REACH * size if size > 0 else 1.0
 
 
 def _check_spread(points: np.ndarray, name: str) -> None:
@@ -114,7 +139,9 @@ def _check_spread(points: np.ndarray, name: str) -> None:
     rank = int(np.sum(singular > 1e-9 * scale)) if singular[0] > 0 else 0
     if rank < d - 1:
         need = "3 non-collinear markers" if d == 3 else "2 distinct markers"
+        which = ", ".join(str(k) for k in range(K))
         raise InputError(
             f"Expected at least {need} for a motion in {d}D, got {K} marker(s) spanning "
-            f"{['a point', 'a line', 'a plane'][rank]} ({name})."
+            f"{['a point', 'a line', 'a plane'][rank]} ({name}: markers {which} of the cluster, by index; "
+            "the rotation about that line is not determined). Add a marker off the line."
         )

@@ -24,7 +24,7 @@ from ..objectives.energy import Energy, unit_cube_corners
 from ..objectives.rigidity import Rigidity
 from .body import _check_spread, _normalised_body, markers_body
 from .data_term import _DataTerm, _Quadratic
-from .rigid_start import _PRIOR, _rigidity_stage, frame_rigid_fits
+from .rigid_start import _PRIOR, _pose_projection, _rigidity_stage, frame_rigid_fits
 from .smoothing import _check_smoothing, _choose_knots, _energy_stage, _knot_vector
 from .solver import _newton
 
@@ -433,10 +433,9 @@ def rigid_spline(result: FitResult) -> AffineSplineMotion:
     # their weight, only settles what the seen ones leave open (fewer than three seen).
     seen = np.isfinite(result.residuals)
     poses, _ = frame_rigid_fits(fitted, np.where(seen, 1.0, _PRIOR), result.body)
-    homog = np.concatenate([result.body, np.ones((result.body.shape[0], 1))], axis=1)
-    targets = np.einsum("trc,kc->tkr", poses, homog)
     normalised, frame = _normalised_body(result.body)
-    data = _DataTerm(motion.knots, motion.degree, result.times, targets, weights, normalised)
+    layout = _DataTerm(motion.knots, motion.degree, result.times, fitted, weights, normalised)
+    data = _pose_projection(layout, poses, weights, result.body)  # the axes hold the normal of a flat cluster
     shape = motion.coefficients.shape
     penalty = None
     if result.energy > 0:

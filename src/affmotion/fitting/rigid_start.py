@@ -12,6 +12,7 @@ from scipy.interpolate import make_interp_spline
 from scipy.spatial.transform import Rotation
 
 from ..objectives.base import Objective
+from .body import _normalised_body, _reach
 from .data_term import _DataTerm
 from .smoothing import _RIGIDITY_GRID, _Choice, _choose_weight, _gcv_score, _scale
 from .solver import _influence, _newton
@@ -36,7 +37,10 @@ def frame_rigid_fits(markers: np.ndarray, weights: np.ndarray, body: np.ndarray)
     """
     _T, _K, d = markers.shape
     count = weights.sum(axis=1)
-    safe = np.maximum(count, 1.0)[:, None]
+    # The centroids are weighted means: a frame whose weights are all small (nothing seen, the fill-in
+    # at 10⁻²) must not be pulled towards the origin, as dividing by max(Σw, 1) did. Only a frame with
+    # no weight at all gets the identity at the origin, and is not valid.
+    safe = np.where(count > 0, count, 1.0)[:, None]
     body_centre = weights @ body / safe  # (T, d)
     marker_centre = np.einsum("tk,tkr->tr", weights, markers) / safe
     x = body[None] - body_centre[:, None]
@@ -59,11 +63,81 @@ def _rigid_start(data: _DataTerm, penalty: Objective | None, body: np.ndarray) -
     (the penalty bridges them). One banded solve.
     """
     poses, valid = frame_rigid_fits(data.markers, data.weights, body)  # rigid in the body's own coordinates
-    targets = np.einsum("trc,kc->tkr", poses, np.concatenate([body, np.ones((body.shape[0], 1))], axis=1))
-    weights = np.repeat(valid[:, None].astype(float), data.weights.shape[1], axis=1)
-    projected = _DataTerm(data.knots, data.degree, data.times, targets, weights, data.body)
+    # Where the seen markers do not fix a rotation (fewer than three), the start follows those seen
+    # themselves: left to the penalty's extrapolation from the frames around, it could be far from
+    # them, and the prior taken from it then pulled the fit off the markers at the ends of a recording.
+    weights = np.where(valid[:, None], 1.0, data.weights)
+    own = np.where(valid[:, None, None], np.nan, data.markers)
+    projected = _pose_projection(data, _fill_poses(poses, valid, data.times), weights, body, own)
     zero = np.zeros((data.n, data.d, data.d + 1))
     return _newton(projected, penalty, zero, quadratic=True).coefficients
+
+
+def _pose_projection(data: _DataTerm, poses, weights, body, markers: np.ndarray | None = None) -> _DataTerm:
+    """The data term of the markers carried by rigid ``poses`` (weights (T, K)), and of the body's axes at 10⁻⁴.
+
+    The points ±r e_a (r = :func:`~affmotion.fitting.body._reach`) of the
+    normalised body's principal axes, carried by the same poses in every frame (weight 10⁻⁴ of a marker's), hold what the
+    markers leave free: across a flat cluster (3 markers in 3D) no marker
+    shows the column of A normal to its plane, and without them the spline
+    nearest the poses would leave that column at its start (zero), far from
+    rigid. Only for a flat body: otherwise the markers fix A.
+
+    Parameters
+    ----------
+    data : _DataTerm
+        Supplies the knots, degree, times and normalised body coordinates.
+    poses : ndarray, shape (T, d, d+1)
+        Rigid poses ``[U | v]`` in the body's own coordinates, finite in every frame.
+    weights : ndarray, shape (T, K)
+    body : ndarray, shape (K, d)
+    markers : ndarray, shape (T, K, d), optional
+        Targets to use instead of the poses' where finite (the markers seen in frames without a pose).
+
+    Returns
+    -------
+    _DataTerm
+    """
+    d = data.d
+    homog = np.concatenate([body, np.ones((body.shape[0], 1))], axis=1)
+    targets = np.einsum("trc,kc->tkr", poses, homog)
+    if markers is not None:
+        targets = np.where(np.isfinite(markers), markers, targets)
+    projected = _DataTerm(data.knots, data.degree, data.times, targets, weights, data.body)
+    # A body with extent along every axis: the markers fix A, and the axes (carried by poses that are
+    # guesses where fewer than three markers are seen) would only pull it from them. A flat body has
+    # a coordinate exactly zero (see body._normalised_body).
+    if np.all(np.abs(data.body[: data.real]).max(axis=0) > 0):
+        return projected
+    _, frame = _normalised_body(body)  # y = M x̃: the normalised coordinates of a body point x
+    axes = _reach(data.body[: data.real]) * np.concatenate([np.eye(d), -np.eye(d)])
+    axes_body = np.linalg.solve(frame[:d, :d], (axes - frame[:d, d]).T).T  # the axes' body coordinates
+    axes_targets = np.einsum("trc,kc->tkr", poses, np.concatenate([axes_body, np.ones((2 * d, 1))], axis=1))
+    return projected.with_prior(axes, axes_targets, np.full((data.times.size, 2 * d), _AXES))
+
+
+def _fill_poses(poses: np.ndarray, valid: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """Poses where ``valid`` is False filled from the valid frames around: interpolated, then made rigid.
+
+    Each entry of ``[U | v]`` is interpolated linearly in time between the
+    nearest valid frames (held at the first and last beyond them), and U is
+    replaced by its nearest rotation. Only the body's axes (weight 10⁻⁴) lean
+    on these poses; they need to be rigid and near, not accurate.
+    """
+    out = np.array(poses, dtype=float)
+    if valid.all() or not valid.any():
+        return out
+    known = np.flatnonzero(valid)
+    hidden = np.flatnonzero(~valid)
+    flat = out.reshape(out.shape[0], -1)
+    for j in range(flat.shape[1]):
+        flat[hidden, j] = np.interp(times[hidden], times[known], flat[known, j])
+    d = out.shape[1]
+    u, _, vt = np.linalg.svd(out[hidden, :, :d])
+    sign = np.sign(np.linalg.det(u @ vt))
+    u[:, :, -1] *= np.where(sign == 0, 1.0, sign)[:, None]
+    out[hidden, :, :d] = u @ vt
+    return out
 
 
 # The weight of the rigid prior's pseudo-observations against a seen marker's: hidden markers, the body's axes.
@@ -74,18 +148,24 @@ def _rigid_prior(data: _DataTerm, rigid: np.ndarray, axis_weight: float = _AXES)
     """Pseudo-observations of where the near-rigid start puts what no marker shows.
 
     The hidden markers in their gaps (weight 10⁻² of a seen marker's), and the
-    points ±e_a of the normalised body's principal axes in every frame (10⁻⁴):
+    points ±r e_a (r = :func:`~affmotion.fitting.body._reach`, about 1 m for a body of 10 cm) of the normalised
+    body's principal axes in every frame (10⁻⁴):
     the directions the data leave free (through a gap that leaves fewer than
     three markers, past the last frame a marker is seen, across a flat cluster)
     then follow the per-frame rigid fits, bridged smoothly, instead of drifting;
     where markers are seen the prior is too weak to move the fit.
     """
     d = data.d
-    axes = np.concatenate([np.eye(d), -np.eye(d)])
+    axes = _reach(data.body[: data.real]) * np.concatenate([np.eye(d), -np.eye(d)])
     points = np.concatenate([data.body, axes])
     homog = np.concatenate([points, np.ones((points.shape[0], 1))], axis=1)
     targets = np.einsum("trc,kc->tkr", data.evaluate(rigid), homog)
-    weights = np.concatenate([_PRIOR * (1.0 - data.weights), axis_weight * np.ones((data.times.size, 2 * d))], axis=1)
+    # In a frame where no marker is seen the hidden markers carry no prior: over a long blackout the
+    # pseudo-observations would add up to outweigh the seen frames around it, which then pull the fit
+    # there towards the start's extrapolation; the spline (μ E + λ Ω) bridges it from both sides instead.
+    # The body's axes likewise (R* holds the column of A that a flat cluster does not show there).
+    some = data.weights.any(axis=1, keepdims=True).astype(float)
+    weights = np.concatenate([_PRIOR * (1.0 - data.weights) * some, axis_weight * np.repeat(some, 2 * d, 1)], 1)
     return data.with_prior(points, targets, weights)
 
 
@@ -147,9 +227,7 @@ def _polish(data, penalty, energy_term, solution, body, max_iter) -> _Choice:
     if data.d == 3:
         _, valid = frame_rigid_fits(fitted, data.weights, body)
         poses = twist_bridge(poses, valid, data.weights > 0, body, data.times)
-    homog = np.concatenate([body, np.ones((body.shape[0], 1))], axis=1)
-    targets = np.einsum("trc,kc->tkr", poses, homog)
-    guide = _DataTerm(data.knots, data.degree, data.times, targets, np.ones_like(data.weights), data.body)
+    guide = _pose_projection(data, poses, np.ones_like(data.weights), body)
     rigid = _newton(guide, energy_term, solution.coefficients, quadratic=True).coefficients
     prior = _rigid_prior(data, rigid, axis_weight=_POLISH)
     final = _newton(prior, penalty, solution.coefficients, max_iter)

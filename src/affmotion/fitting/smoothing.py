@@ -10,14 +10,14 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq
 
-from .._kernel.influence import influence_trace
 from .._validation import check_array
 from ..errors import InputError
 from ..model.motion import AffineSplineMotion
 from ..objectives.assembly import Assembly
 from ..objectives.base import Objective
+from .body import _reach
 from .data_term import _DataTerm, _Quadratic
-from .solver import _newton, _Solution
+from .solver import _influence, _newton, _Solution
 
 
 def _uniform_knots(times: np.ndarray, seen_frames: np.ndarray, spans: int, degree: int) -> np.ndarray:
@@ -29,8 +29,18 @@ def _uniform_knots(times: np.ndarray, seen_frames: np.ndarray, spans: int, degre
         gaps = np.flatnonzero(np.diff(observed) > (hi - lo) / spans)
         for g in gaps:
             interior = interior[(interior <= observed[g]) | (interior >= observed[g + 1])]
-        # Stretches with no data at the ends of the domain.
+        # Stretches with no data at the ends of the domain: one span each, from a knot where the data
+        # begin (end). Without it the first span reached into the data, and the energy of its long
+        # unobserved part bent the fit of the first (last) frames seen away from them.
+        span = (hi - lo) / spans
         interior = interior[(interior >= observed[0]) & (interior <= observed[-1])]
+        ends = [x for x in (observed[0], observed[-1]) if min(x - lo, hi - x) > span]
+        interior = np.unique(np.concatenate([interior, ends]))
+        if ends:  # a uniform knot closer than half a span to an added one would make a short span
+            keep = np.ones(interior.size, dtype=bool)
+            for x in ends:
+                keep &= (np.abs(interior - x) >= 0.5 * span) | (interior == x)
+            interior = interior[keep]
     return np.concatenate([np.full(degree + 1, lo), interior, np.full(degree + 1, hi)])
 
 
@@ -39,12 +49,19 @@ def _gcv_score(count: int, rss: float, dof: float) -> float:
 
 
 def _scale(data: _DataTerm, objective: Objective, coefficients: np.ndarray) -> float:
-    """tr H_F / tr H_Ω (Gauss–Newton) at the coefficients: the natural unit of Ω's weight."""
+    """tr H_F / tr H_Ω (Gauss–Newton) at the coefficients: the natural unit of Ω's weight.
+
+    The traces weigh the translations' entries by r² (r = :func:`~affmotion.fitting.body._reach`, a length of
+    the body's): they are then those of the Hessians in coefficients of one unit, so the unit scales as F
+    does with the data's length unit (a plain trace mixed entries of length² and of 1).
+    """
     motion = AffineSplineMotion.construct_fast(data.knots, coefficients, data.degree)
     acc = Assembly(motion, gradient=False, hessian=True, gauss_newton=True)
     objective.assemble(acc, 1.0)
-    scale_f = float(np.trace(data.blocks[:, 0], axis1=1, axis2=2).sum())
-    scale_o = float(np.trace(acc.blocks[:, 0], axis1=1, axis2=2).sum())
+    d = data.d
+    metric = np.tile(np.r_[np.ones(d), _reach(data.body[: data.real]) ** 2], d)  # C order: entry (r, c) of [A | v]
+    scale_f = float(np.sum(np.diagonal(data.blocks[:, 0], axis1=1, axis2=2) * metric))
+    scale_o = float(np.sum(np.diagonal(acc.blocks[:, 0], axis1=1, axis2=2) * metric))
     return scale_f / scale_o if scale_o > 0 else 1.0
 
 
@@ -112,13 +129,15 @@ def _energy_stage(data: _DataTerm, energy: Objective, weight: float | None) -> t
     unit = _scale(data, energy, zero)
 
     def solve_at(s: float):
-        solution = _newton(data, unit * 10.0**s * energy, zero, quadratic=True)
-        return solution, influence_trace(solution.factor, data.real_blocks)
+        penalty = unit * 10.0**s * energy
+        solution = _newton(data, penalty, zero, quadratic=True)
+        return solution, _influence(data, penalty, solution, quadratic=True)
 
     if weight is not None:
         # μ = 0: plain least squares (the diagonal shifted only where the data leave it singular).
-        solution = _newton(data, weight * energy if weight > 0 else None, zero, quadratic=True)
-        dof = influence_trace(solution.factor, data.real_blocks)
+        penalty = weight * energy if weight > 0 else None
+        solution = _newton(data, penalty, zero, quadratic=True)
+        dof = _influence(data, penalty, solution, quadratic=True)
         return weight, _Choice(0.0, solution, dof, _gcv_score(data.count, solution.data, dof))
     choice = _choose_weight(data, solve_at, "gcv", 0.0, _ENERGY_GRID)
     return unit * 10.0**choice.weight, choice

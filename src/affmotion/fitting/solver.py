@@ -18,6 +18,7 @@ import scipy.linalg as la
 
 from .._kernel.banded import upper_blocks_to_lower_banded
 from .._kernel.influence import influence_trace
+from ..errors import ComputationError
 from ..model.motion import AffineSplineMotion
 from ..objectives.assembly import Assembly
 from ..objectives.base import Objective
@@ -33,7 +34,10 @@ class _Solution:
     converged: bool
     message: str
     iterations: int
-    factor: np.ndarray | None = None  # Cholesky factor of the exact Hessian at the solution (if PD)
+    # The banded Cholesky factor of the last step's Hessian: the exact one if ``exact``, else the
+    # Gauss–Newton or shifted one actually used. Always a factor that exists, never None.
+    factor: np.ndarray | None = None
+    exact: bool = False
 
 
 def _assemble(data: _DataTerm, penalty: Objective | None, coefficients, hessian=True, gauss_newton=False):
@@ -94,7 +98,7 @@ class _FitNewton:
             _, _, _, gn_blocks = _assemble(self.data, self.penalty, c, True, True)
             factor, banded = _factor(gn_blocks)
             if factor is None:
-                factor = shifted_factor(banded)
+                factor = _shifted(banded)
         flat = grad.ravel()
         direction = -la.cho_solve_banded((factor, True), flat, check_finite=False)
         return _Point(c, phi, f, factor, exact, direction, float(flat @ direction))
@@ -139,13 +143,41 @@ def _newton(data, penalty, start, max_iter=50, tol=1e-12, quadratic=False) -> _S
     last = run.point
     # After the step that solved a quadratic, F is taken at the new coefficients; else at the last point.
     f = data.rss(run.x) if run.x is not last.coefficients else last.data
-    factor = last.factor if last.exact else None
-    return _Solution(run.x, run.history[-1], f, run.stop.converged, run.stop.message, run.iterations, factor)
+    stop = run.stop
+    return _Solution(run.x, run.history[-1], f, stop.converged, stop.message, run.iterations, last.factor, last.exact)
 
 
-def _influence(data: _DataTerm, penalty, solution: _Solution) -> float:
-    """tr S = tr(H⁻¹ H_F) at the solution (exact Hessian; Gauss–Newton where it is not positive definite)."""
-    factor = solution.factor
+def _shifted(banded: np.ndarray) -> np.ndarray:
+    """The factor with the diagonal raised where a pivot fails; :class:`ComputationError` if even that fails.
+
+    A failure is never passed on as None: every solve and every influence
+    trace needs a factor that exists.
+    """
+    if not np.all(np.isfinite(banded)):
+        raise ComputationError(
+            "The fit's Hessian has non-finite entries (overflow in the data or the objective): cannot factorise it."
+        )
+    try:
+        factor = shifted_factor(banded)
+    except la.LinAlgError as error:
+        raise ComputationError(
+            f"The fit's Hessian could not be factorised even with its diagonal raised: {error}."
+        ) from error
+    if not np.all(np.isfinite(factor)):
+        raise ComputationError("The Cholesky factor of the fit's Hessian is not finite (a pivot underflowed).")
+    return factor
+
+
+def _influence(data: _DataTerm, penalty, solution: _Solution, quadratic: bool = False) -> float:
+    """tr S = tr(H⁻¹ H_F) at the solution (exact Hessian; Gauss–Newton where it is not positive definite).
+
+    Where neither is positive definite (a direction no marker and no penalty
+    sees, e.g. across a flat cluster without the prior), the shifted factor:
+    H_F vanishes along such directions, so the shift does not change the trace.
+    With ``quadratic`` the Hessian is the same everywhere and the solve's own
+    factor is used.
+    """
+    factor = solution.factor if (solution.exact or quadratic) else None
     if factor is None:
         *_, blocks = _assemble(data, penalty, solution.coefficients, True, False)
         factor, _ = _factor(blocks)
@@ -153,5 +185,5 @@ def _influence(data: _DataTerm, penalty, solution: _Solution) -> float:
             *_, blocks = _assemble(data, penalty, solution.coefficients, True, True)
             factor, banded = _factor(blocks)
             if factor is None:
-                factor = shifted_factor(banded)
+                factor = _shifted(banded)
     return influence_trace(factor, data.real_blocks)
