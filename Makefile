@@ -2,7 +2,8 @@
 #   make demo   - run the main job on a built-in example
 #   make test   - lint (ruff) and run the whole test suite
 #   make bench  - every benchmark table (minutes; not part of the tests): the optimiser, fitting,
-#                 editing, rigid mode and batch runs; each writes its benchmarks/results*.json
+#                 fitting on real recordings (../shared/realdata), editing, rigid mode and batch runs;
+#                 each writes its benchmarks/results*.json
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
@@ -31,7 +32,7 @@ test: $(TSTAMP)
 	$(BIN)/ruff format --check src tests benchmarks scripts
 	MPLBACKEND=Agg $(BIN)/python -m pytest
 
-BENCHES := bench bench_fit bench_edit bench_rigid bench_batch
+BENCHES := bench bench_fit bench_fit_real bench_edit bench_rigid bench_batch
 
 bench: $(TSTAMP)
 	set -e; for b in $(BENCHES); do $(BIN)/python benchmarks/$$b.py; done
