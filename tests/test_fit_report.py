@@ -193,3 +193,16 @@ def test_errors_about_the_data_name_the_file(tmp_path, capsys):
     write_c3d(tmp_path / "trial.c3d", m)
     assert main(["fit", str(tmp_path / "trial.c3d"), "--markers", "RASI", "LASI", "-o", str(tmp_path / "x.json")]) == 2
     assert capsys.readouterr().err.startswith(f"affmotion: error: {tmp_path / 'trial.c3d'}: Expected at least 3")
+
+
+def test_a_filled_csv_counts_frames_as_the_reader_does(tmp_path):
+    from affmotion.io.filled import write_filled
+    from affmotion.io.mocap import read_markers_csv
+
+    source = tmp_path / "m.csv"
+    source.write_text("time,A_x,A_y,A_z\n0.0,1,2,3\n\n0.1,,,\n,,,\n0.2,4,5,6\n")
+    frames = read_markers_csv(source).markers.shape[0]
+    assert frames == 3  # blank rows are not frames
+    write_filled(source, tmp_path / "f.csv", {"A": np.arange(9.0).reshape(3, 3)})
+    filled = read_markers_csv(tmp_path / "f.csv").markers[:, 0]
+    np.testing.assert_array_equal(filled, [[1, 2, 3], [3, 4, 5], [4, 5, 6]])

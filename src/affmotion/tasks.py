@@ -41,6 +41,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
+from ._kernel.affine import apply_rows
 from ._validation import Where, check_choice, check_instance, check_number, describe
 from .analysis.reports import motion_info, rigid_motion_info
 from .errors import ComputationError, InputError
@@ -657,7 +658,8 @@ def run_fit(path: str | os.PathLike, options: FitOptions) -> FitOutcome:
         poses = read_bvh(path, options.joint)
         result = _naming(path, fit, poses, **keywords)
         labels = [f"test point {k}" for k in range(result.body.shape[0])]
-        markers, unit = _test_point_positions(poses.matrices, result.body), None
+        d = result.body.shape[1]
+        markers, unit = apply_rows(poses.matrices[:, :d, :], result.body), None  # what `fit` fitted
     else:
         if options.joint is not None:
             raise InputError(f"--joint is for BVH files; {path} holds markers (pick them with --markers)")
@@ -725,23 +727,16 @@ def _naming(path: str | os.PathLike, function: Callable[..., FitResult], *args: 
         raise InputError(f"{path}: {error}") from error
 
 
-def _test_point_positions(matrices: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """The test points carried by each pose, (T, K, d): the markers :func:`affmotion.fit` fits a BVH joint by."""
-    d = points.shape[1]
-    return np.einsum("trc,kc->tkr", matrices[:, :d, :d], points) + matrices[:, None, :d, d]
-
-
 def _residuals(motion: AffineSplineMotion, body: np.ndarray, times: np.ndarray, markers: np.ndarray) -> np.ndarray:
     """Each marker's distance to where the motion carries it, (T, K); NaN where it is not seen."""
     return np.linalg.norm(motion.apply(body, times) - markers, axis=2)  # NaN in a gap stays NaN
 
 
 def _rms(residuals: np.ndarray) -> np.ndarray:
-    """The RMS over the frames where each marker is seen (NaN for none)."""
-    seen = np.isfinite(residuals)
-    squares = np.where(seen, residuals, 0.0) ** 2
+    """The RMS over the frames where each marker is seen, as :class:`~affmotion.FitResult` has it (every marker is
+    seen somewhere: the fit refuses one that is not)."""
     with np.errstate(invalid="ignore"):
-        return np.sqrt(squares.sum(axis=0) / seen.sum(axis=0))
+        return np.sqrt(np.nanmean(residuals**2, axis=0))
 
 
 def _fit_info(

@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from threadpoolctl import threadpool_limits
 
+from .._kernel.affine import apply_rows
 from .._validation import check_array
 from ..errors import InputError
 from ..model.keyframes import Keyframes
@@ -389,7 +390,7 @@ def fit(
     points = 2.0 * unit_cube_corners(d) - 1.0 if points is None else check_array(points, "points", ndim=2)
     if points.shape[1] != d:
         raise InputError(f"Expected `points` of shape (P, {d}), got {points.shape}.")
-    markers = np.einsum("trc,kc->tkr", matrices[:, :d, :d], points) + matrices[:, None, :d, d]
+    markers = apply_rows(matrices[:, :d, :], points)
     return fit_markers(
         markers,
         times,

@@ -23,7 +23,7 @@ import numpy as np
 
 from ..errors import FileFormatError, InputError
 from .atomic import write_atomic, write_atomic_with
-from .mocap import _UNITS, _split_label
+from .mocap import _UNITS, _csv_layout
 
 __all__ = ["write_filled"]
 
@@ -104,23 +104,20 @@ def _write_csv(source: Path, target: Path, fills: Mapping[str, np.ndarray], repl
     rows = list(csv.reader(io.StringIO(text)))
     if not rows:
         raise FileFormatError(f"{source}: empty")
-    header, body = rows[0], rows[1:]
-    columns: dict[str, list[int]] = {}
-    for j, name in enumerate(header):
-        split = _split_label(name)
-        if split is not None:
-            columns.setdefault(split[0], [0, 0, 0])[split[1]] = j
+    _, columns = _csv_layout(source, [h.strip() for h in rows[0]])
+    # The frames are the rows with a cell, as the reader counts them; blank rows stay where they are.
+    frames = [row for row in rows[1:] if any(cell.strip() for cell in row)]
     for label, positions in fills.items():
         if label not in columns:
             raise InputError(f"{source}: no marker labelled {label!r} to fill")
-        positions = _checked_fill(positions, len(body), label, source)
-        for i, row in enumerate(body):
+        positions = _checked_fill(positions, len(frames), label, source)
+        for row, position in zip(frames, positions):
             cells = [row[j] if j < len(row) else "" for j in columns[label]]
             missing = any(c.strip() == "" or c.strip().lower() == "nan" for c in cells)
-            if (replace_seen or missing) and np.all(np.isfinite(positions[i])):
+            if (replace_seen or missing) and np.all(np.isfinite(position)):
                 row.extend([""] * (max(columns[label]) + 1 - len(row)))
                 for axis, j in enumerate(columns[label]):
-                    row[j] = repr(float(positions[i, axis]))
+                    row[j] = repr(float(position[axis]))
     out = io.StringIO()
     csv.writer(out, lineterminator=newline).writerows(rows)
     return write_atomic(target, out.getvalue(), inputs=[source])

@@ -240,6 +240,22 @@ def _marker_columns(where: Path, header: list[str], time_column: int) -> dict[st
     return columns
 
 
+def _csv_layout(where: Path, header: list[str]) -> tuple[int, dict[str, list[int]]]:
+    """The time column and each marker's x, y, z columns of a marker CSV header (stripped cells), checked."""
+    lowered = [h.lower() for h in header]
+    time_column = next((lowered.index(n) for n in ("time", "t") if n in lowered), None)
+    if time_column is None:
+        raise FileFormatError(f"{where}: no `time` (or `t`) column in the header {header}")
+    columns = _marker_columns(where, header, time_column)
+    for label, axes in columns.items():
+        if None in axes:
+            lost = "xyz"[axes.index(None)]
+            raise FileFormatError(f"{where}: marker {label!r} has no {lost} column")
+    if not columns:
+        raise FileFormatError(f"{where}: no marker columns (LABEL_x, LABEL_y, LABEL_z) in the header")
+    return time_column, columns
+
+
 def read_markers_csv(source: str | os.PathLike, labels: list[str] | None = None) -> MarkerData:
     """Marker trajectories from CSV (the format in the module docstring).
 
@@ -278,17 +294,7 @@ def read_markers_csv(source: str | os.PathLike, labels: list[str] | None = None)
     if not rows:
         raise FileFormatError(f"{where}: empty; expected a header row and one row per frame")
     header = [h.strip() for h in rows[0]]
-    lowered = [h.lower() for h in header]
-    time_column = next((lowered.index(n) for n in ("time", "t") if n in lowered), None)
-    if time_column is None:
-        raise FileFormatError(f"{where}: no `time` (or `t`) column in the header {header}")
-    columns = _marker_columns(where, header, time_column)
-    for label, axes in columns.items():
-        if None in axes:
-            lost = "xyz"[axes.index(None)]
-            raise FileFormatError(f"{where}: marker {label!r} has no {lost} column")
-    if not columns:
-        raise FileFormatError(f"{where}: no marker columns (LABEL_x, LABEL_y, LABEL_z) in the header")
+    time_column, columns = _csv_layout(where, header)
     body = rows[1:]
     width = len(header)
     for i, row in enumerate(body):
