@@ -22,6 +22,7 @@ from ..model.motion import AffineSplineMotion
 from ..objectives.base import Objective
 from ..objectives.energy import Energy, unit_cube_corners
 from ..objectives.rigidity import Rigidity
+from ..solve.problem import MAX_DEGREE
 from .body import _check_spread, _normalised_body, markers_body
 from .data_term import _DataTerm, _Quadratic
 from .rigid_start import _PRIOR, _pose_projection, _rigidity_stage, frame_rigid_fits
@@ -185,7 +186,8 @@ def fit_markers(
     InputError
         For markers of the wrong shape, a marker NaN in every frame, fewer
         than 3 non-collinear markers in 3D (2 distinct in 2D), times that do
-        not increase, a bad ``smoothing`` or ``knots``.
+        not increase, a bad ``smoothing`` or ``knots``, a degree above
+        :data:`~affmotion.solve.problem.MAX_DEGREE` (25).
 
     Examples
     --------
@@ -252,6 +254,13 @@ def _check_model(degree, objective: Objective | None, d: int) -> tuple[int, Obje
     """The degree and the objective Ω (default R*) of a fit, checked."""
     if isinstance(degree, bool) or not isinstance(degree, (int, np.integer)) or degree < 2:
         raise InputError(f"Expected an integer `degree` >= 2 (R* needs a C1 motion), got {degree!r}.")
+    if degree > MAX_DEGREE:
+        # The optimiser's limit: beyond it the Newton iteration is not tested to stay exact (degree 40
+        # fitted 3 markers without converging, in a minute); more knots do what a higher degree would.
+        raise InputError(
+            f"Expected `degree` <= {MAX_DEGREE} (the limit of affmotion.solve.problem.MAX_DEGREE), got {degree}: "
+            "give more `knots` instead."
+        )
     objective = Rigidity() if objective is None else objective
     if not isinstance(objective, Objective):
         raise InputError(f"Expected `objective` to be an Objective, got {type(objective).__name__}.")

@@ -29,18 +29,8 @@ def _uniform_knots(times: np.ndarray, seen_frames: np.ndarray, spans: int, degre
         gaps = np.flatnonzero(np.diff(observed) > (hi - lo) / spans)
         for g in gaps:
             interior = interior[(interior <= observed[g]) | (interior >= observed[g + 1])]
-        # Stretches with no data at the ends of the domain: one span each, from a knot where the data
-        # begin (end). Without it the first span reached into the data, and the energy of its long
-        # unobserved part bent the fit of the first (last) frames seen away from them.
-        span = (hi - lo) / spans
+        # Stretches with no data at the ends of the domain.
         interior = interior[(interior >= observed[0]) & (interior <= observed[-1])]
-        ends = [x for x in (observed[0], observed[-1]) if min(x - lo, hi - x) > span]
-        interior = np.unique(np.concatenate([interior, ends]))
-        if ends:  # a uniform knot closer than half a span to an added one would make a short span
-            keep = np.ones(interior.size, dtype=bool)
-            for x in ends:
-                keep &= (np.abs(interior - x) >= 0.5 * span) | (interior == x)
-            interior = interior[keep]
     return np.concatenate([np.full(degree + 1, lo), interior, np.full(degree + 1, hi)])
 
 
