@@ -31,7 +31,16 @@ the hidden markers in their gaps (weight 10⁻² of a seen marker's) and of the
 body's principal axes (10⁻⁴), so that what no marker shows (a gap leaving
 fewer than three markers, the direction across a flat cluster, the time past
 the last sight of a marker) follows the rigid start instead of drifting.
-The prior counts in neither the residuals nor the GCV. (4) *Final solve*, at
+The prior counts in neither the residuals nor the GCV. Frames where no marker
+is seen carry no prior (over a long blackout it would outweigh the frames
+around): the spline bridges them from both sides. The axis points sit at
+±r along the axes, r ten times the body's RMS size (about 1 m for a pelvis),
+so that the prior, like everything else in the fit, scales with the data's
+length unit: data in millimetres give the fit in metres × 1000 (λ × 10⁶,
+μ the same; see :class:`FitResult`). A flat cluster (3 markers in 3D, 2 in
+2D) does not show the column of A across it at all (its normalised
+coordinate there is exactly zero): the axes alone hold it, in the start and
+in the rigid projections too. (4) *Final solve*, at
 the chosen λ: the prior is taken instead from the rigid motion nearest the
 fit of (3) (per-frame rigid fits of its markers, the seen ones carrying the
 pose), with the body's axes held to it at 10⁻¹ of a marker's weight, so that
@@ -44,11 +53,12 @@ interpolated across by a C2 cubic from the rigid fits of the frames around
 **The weights μ and λ.** ``"gcv"`` minimises generalised cross-validation,
 V = N · RSS / (N − tr S)², N the number of observed coordinates, over log of
 the weight (a grid of even powers of ten in the weight's natural unit, the
-ratio of the traces of the Hessians, then two halvings of the step around
+ratio of the traces of the Hessians, translations weighed by r², then two halvings of the step around
 the best). S is the influence matrix of the fit at its solution: by the
 implicit function theorem the fitted values move with the data as
 S = J H⁻¹ 2 Jᵀ W, with H the exact Hessian of Φ there (Gauss–Newton's if it is
-not positive definite) and J the data term's Jacobian, so tr S = tr(H⁻¹ H_F)
+not positive definite, the shifted one where neither is, which H_F does not
+see) and J the data term's Jacobian, so tr S = tr(H⁻¹ H_F)
 with H_F = 2 Jᵀ W J: computed exactly from the banded Cholesky factor of H by
 Takahashi's recurrence for the band of H⁻¹ (:mod:`affmotion._kernel.influence`),
 linear in the number of control points. ``{"noise": σ}`` takes the

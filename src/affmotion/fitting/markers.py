@@ -43,7 +43,14 @@ class FitResult:
     body : ndarray, shape (K, d)
         The markers' body coordinates (given, or estimated).
     smoothing : float
-        λ, the weight of the objective against the data term.
+        λ, the weight of the objective against the data term, in the data's
+        units: F is a squared length and R* has none, so data in millimetres
+        report 10⁶ × the λ of the same data in metres (and the fit is the
+        same, its translations × 1000). λ / ``body``'s mean square size is
+        scale-free. A float ``smoothing`` passed back in means the same λ.
+    energy : float
+        μ, the weight of the markers' energy E: F and E are both squared
+        lengths, so μ is scale-free (the same in metres and millimetres).
     residual_rms : ndarray, shape (K,)
         Root mean square distance between each marker's fitted and measured
         positions over the frames where it is seen (NaN for none).
@@ -61,7 +68,8 @@ class FitResult:
     data_term : float
         F, the weighted sum of squared residuals.
     noise : float
-        The noise estimate sqrt(F / (N − dof)) per coordinate.
+        The noise estimate sqrt(F / (N − dof)) per coordinate (data units, as
+        are ``residuals``, ``residual_rms`` and ``data_term``, squared).
     gcv : float
         V(λ), the generalised cross-validation score.
     times : ndarray, shape (T,)
