@@ -163,9 +163,10 @@ def _rigid_prior(data: _DataTerm, rigid: np.ndarray, axis_weight: float = _AXES)
     # In a frame where no marker is seen the hidden markers carry no prior: over a long blackout the
     # pseudo-observations would add up to outweigh the seen frames around it, which then pull the fit
     # there towards the start's extrapolation; the spline (μ E + λ Ω) bridges it from both sides instead.
-    # The body's axes likewise (R* holds the column of A that a flat cluster does not show there).
+    # The body's axes keep their weight there: they hold A rigid through the blackout (without them an
+    # affine extrapolation over a long one drifted to |AᵀA − I| > 1).
     some = data.weights.any(axis=1, keepdims=True).astype(float)
-    weights = np.concatenate([_PRIOR * (1.0 - data.weights) * some, axis_weight * np.repeat(some, 2 * d, 1)], 1)
+    weights = np.concatenate([_PRIOR * (1.0 - data.weights) * some, axis_weight * np.ones((data.times.size, 2 * d))], 1)
     return data.with_prior(points, targets, weights)
 
 
