@@ -73,7 +73,7 @@ def _rigid_start(data: _DataTerm, penalty: Objective | None, body: np.ndarray) -
     return _newton(projected, penalty, zero, quadratic=True).coefficients
 
 
-def _pose_projection(data: _DataTerm, poses, weights, body, markers: np.ndarray | None = None) -> _DataTerm:
+def _pose_projection(data: _DataTerm, poses, weights, body, markers=None) -> _DataTerm:
     """The data term of the markers carried by rigid ``poses`` (weights (T, K)), and of the body's axes at 10⁻⁴.
 
     The points ±r e_a (r = :func:`~affmotion.fitting.body._reach`) of the
@@ -120,8 +120,8 @@ def _fill_poses(poses: np.ndarray, valid: np.ndarray, times: np.ndarray) -> np.n
     """Poses where ``valid`` is False filled from the valid frames around: interpolated, then made rigid.
 
     Each entry of ``[U | v]`` is interpolated linearly in time between the
-    nearest valid frames (held at the first and last beyond them), and U is
-    replaced by its nearest rotation. Only the body's axes (weight 10⁻⁴) lean
+    nearest valid frames, and U is replaced by its nearest rotation; beyond
+    the first and last valid frames U is held and v goes on at their speed. Only the body's axes (weight 10⁻⁴) lean
     on these poses; they need to be rigid and near, not accurate.
     """
     out = np.array(poses, dtype=float)
@@ -133,6 +133,13 @@ def _fill_poses(poses: np.ndarray, valid: np.ndarray, times: np.ndarray) -> np.n
     for j in range(flat.shape[1]):
         flat[hidden, j] = np.interp(times[hidden], times[known], flat[known, j])
     d = out.shape[1]
+    # Beyond the first (last) pose the translation goes on at the speed of the 10 poses there, as the
+    # spline's own extrapolation does: a held one pulled a long end of a recording towards standing
+    # still (a 3-marker cluster 1.3 m off after 2 s, against 0.5 m so).
+    for side, edge, beyond in ((known[:10], known[0], hidden < known[0]), (known[-10:], known[-1], hidden > known[-1])):
+        if side.size >= 2 and beyond.any():
+            slope = np.polyfit(times[side], out[side, :, d], 1)[0]  # (d,)
+            out[hidden[beyond], :, d] = out[edge, :, d] + (times[hidden[beyond]] - times[edge])[:, None] * slope
     u, _, vt = np.linalg.svd(out[hidden, :, :d])
     sign = np.sign(np.linalg.det(u @ vt))
     u[:, :, -1] *= np.where(sign == 0, 1.0, sign)[:, None]
