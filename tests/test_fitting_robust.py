@@ -9,7 +9,7 @@ from scipy.spatial.transform import Rotation
 
 from affmotion import fit_markers
 from affmotion.errors import ComputationError, InputError
-from affmotion.fitting import rigid_spline
+from affmotion.fitting import frame_rigid_fits, rigid_spline
 from affmotion.fitting.solver import _shifted
 from affmotion.solve.problem import MAX_DEGREE
 
@@ -69,6 +69,18 @@ def test_a_failed_factorisation_is_a_computation_error():
     banded[0, 3] = np.nan
     with pytest.raises(ComputationError):
         _shifted(banded)
+
+
+def test_a_frame_with_only_small_weights_is_not_pulled_to_the_origin():
+    # The fill-in of a frame where nothing is seen comes at 10⁻² weight: its rigid fit is still the
+    # weighted mean's (it was divided by max(Σw, 1), a centroid at 4 % of the way from the origin).
+    _, truth = walking(FOUR, 3)
+    weights = np.full((3, 4), 1e-2)
+    poses, _ = frame_rigid_fits(truth + 50.0, weights, FOUR)
+    carried = np.einsum("trc,kc->tkr", poses, np.c_[FOUR, np.ones(4)])
+    assert np.abs(carried - (truth + 50.0)).max() < 1e-9
+    _, none = frame_rigid_fits(truth, np.zeros((3, 4)), FOUR)
+    assert not none.any()
 
 
 @pytest.mark.parametrize("body", [FOUR, THREE], ids=["four", "three"])

@@ -21,7 +21,8 @@ quartic line search of the one Newton, :mod:`affmotion.solve.newton`.
 **Stages.** (1) *Energy*: the convex quadratic F + μ E, μ by GCV (each μ one
 banded solve). (2) *A near-rigid start*: per-frame least-squares rotations
 (Kabsch / Söderkvist–Wedin, :func:`frame_rigid_fits`) where at least three
-markers are seen, and the spline nearest (with μ E) to the markers they carry.
+markers are seen, and the spline nearest (with μ E) to the markers they carry
+(in frames without such a fit, to the markers seen there).
 (3) *Rigidity*: F + μ E + λ Ω, λ by GCV (or as given), every λ solved from
 the start of (2). R* is not convex, and from an affine fit a large λ lowers
 it by shrinking A(t) (it falls with |A|⁴) rather than by making it rigid;
