@@ -58,6 +58,20 @@ def test_a_three_marker_cluster_with_gaps_and_a_high_degree():
         fit_markers(markers, t, degree=40, knots=4)
 
 
+def test_two_markers_fit_a_planar_motion():
+    t = np.arange(300) / 100.0
+    body = np.array([[0.1, 0.02], [-0.12, -0.01]])
+    angle = 0.5 * np.sin(1.5 * t)
+    c, s = np.cos(angle), np.sin(angle)
+    rotation = np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], 1)
+    truth = np.einsum("trc,kc->tkr", rotation, body) + np.stack([t, 0.2 * np.sin(2 * t)], 1)[:, None]
+    markers = truth + np.random.default_rng(0).normal(scale=1e-3, size=truth.shape)
+    result = fit_markers(markers, t)
+    assert rms(result.motion.apply(result.body, t), truth) < 0.5e-3
+    a = result.motion(t)[:, :2, :2]
+    assert np.abs(np.einsum("tki,tkj->tij", a, a) - np.eye(2)).max() < 1e-2
+
+
 def test_collinear_markers_are_refused_by_index():
     t, truth = walking(np.array([[0.1, 0.0, 0.0], [0.0, 0.0, 0.0], [-0.2, 0.0, 0.0]]), 50)
     with pytest.raises(InputError, match="markers 0, 1, 2"):
