@@ -23,6 +23,7 @@ from ..model.motion import AffineSplineMotion
 from ..objectives.base import Objective
 from ..objectives.energy import Energy, unit_cube_corners
 from ..objectives.rigidity import Rigidity
+from ..solve.problem import MAX_DEGREE
 from .body import _check_spread, _normalised_body, markers_body
 from .data_term import _DataTerm, _Quadratic
 from .rigid_start import _PRIOR, _pose_projection, _rigidity_stage, frame_rigid_fits
@@ -43,7 +44,14 @@ class FitResult:
     body : ndarray, shape (K, d)
         The markers' body coordinates (given, or estimated).
     smoothing : float
-        λ, the weight of the objective against the data term.
+        λ, the weight of the objective against the data term, in the data's
+        units: F is a squared length and R* has none, so data in millimetres
+        report 10⁶ × the λ of the same data in metres (and the fit is the
+        same, its translations × 1000). λ / ``body``'s mean square size is
+        scale-free. A float ``smoothing`` passed back in means the same λ.
+    energy : float
+        μ, the weight of the markers' energy E: F and E are both squared
+        lengths, so μ is scale-free (the same in metres and millimetres).
     residual_rms : ndarray, shape (K,)
         Root mean square distance between each marker's fitted and measured
         positions over the frames where it is seen (NaN for none).
@@ -61,7 +69,8 @@ class FitResult:
     data_term : float
         F, the weighted sum of squared residuals.
     noise : float
-        The noise estimate sqrt(F / (N − dof)) per coordinate.
+        The noise estimate sqrt(F / (N − dof)) per coordinate (data units, as
+        are ``residuals``, ``residual_rms`` and ``data_term``, squared).
     gcv : float
         V(λ), the generalised cross-validation score.
     times : ndarray, shape (T,)
@@ -186,7 +195,8 @@ def fit_markers(
     InputError
         For markers of the wrong shape, a marker NaN in every frame, fewer
         than 3 non-collinear markers in 3D (2 distinct in 2D), times that do
-        not increase, a bad ``smoothing`` or ``knots``.
+        not increase, a bad ``smoothing`` or ``knots``, a degree above
+        :data:`~affmotion.solve.problem.MAX_DEGREE` (25).
 
     Examples
     --------
@@ -253,6 +263,13 @@ def _check_model(degree, objective: Objective | None, d: int) -> tuple[int, Obje
     """The degree and the objective Ω (default R*) of a fit, checked."""
     if isinstance(degree, bool) or not isinstance(degree, (int, np.integer)) or degree < 2:
         raise InputError(f"Expected an integer `degree` >= 2 (R* needs a C1 motion), got {degree!r}.")
+    if degree > MAX_DEGREE:
+        # The optimiser's limit: beyond it the Newton iteration is not tested to stay exact (degree 40
+        # fitted 3 markers without converging, in a minute); more knots do what a higher degree would.
+        raise InputError(
+            f"Expected `degree` <= {MAX_DEGREE} (the limit of affmotion.solve.problem.MAX_DEGREE), got {degree}: "
+            "give more `knots` instead."
+        )
     objective = Rigidity() if objective is None else objective
     if not isinstance(objective, Objective):
         raise InputError(f"Expected `objective` to be an Objective, got {type(objective).__name__}.")
