@@ -11,10 +11,10 @@ How Blender maps the files' times to frames (Blender 5.0):
 
 - glTF: seconds x the scene's frame rate (24 in an empty scene), not shifted;
   the seconds are ``time_scale · t``, so frame = 24 · time_scale · t.
-- USD: frame = time code = fps · time_scale · t (our time codes are frames at
-  the export's fps). Blender reads time codes as frames and ignores the
-  stage's ``timeCodesPerSecond`` and ``framesPerSecond``; it sets the scene's
-  range to the stage's start and end time codes.
+- USD: frame = time code = 24 · time_scale · t (our stages have 24 time codes
+  a second, samples at the export's fps). Blender reads time codes as frames
+  and ignores the stage's ``timeCodesPerSecond`` and ``framesPerSecond``; it
+  sets the scene's range to the stage's start and end time codes.
 
 Axes: Blender is Z-up; its glTF importer turns glTF's Y-up back to Z-up, and a
 Z-up stage is imported as it is, so both matrices are compared with M(t) in
@@ -219,7 +219,7 @@ def check_usd(path: Path, motion: object, times: np.ndarray, metres: float, fps:
     out.samples = len(times)
     root = chain(obj)[-1]
     out.notes.append(f"root {root.name} scale {root.scale[0]:g}")
-    frame_of = lambda t: float(time_codes(t, fps, time_scale))  # noqa: E731
+    frame_of = lambda t: float(time_codes(t, time_scale))  # noqa: E731
     out.at_samples, out.midway = compare(obj, motion, times, frame_of, metres, True)
     out.frames = f"{frame_of(times[0]):g}..{frame_of(times[-1]):g} ({frame_range()})"
     return out, mesh_points(obj)

@@ -303,8 +303,9 @@ def test_usd_affine_transform_matches_motion(tmp_path: Path, suffix: str) -> Non
     fps = 10.0
     path = export_usd(motion, vertices, triangles, tmp_path / f"m{suffix}", fps=fps, info=INFO)
     Usd, UsdGeom, stage = open_usd(path)
-    assert stage.GetTimeCodesPerSecond() == fps and stage.GetFramesPerSecond() == fps  # time codes are frames
-    assert stage.GetStartTimeCode() == 0.5 * fps and stage.GetEndTimeCode() == 2.0 * fps
+    # 24 time codes a second (Blender reads them as frames of its default 24 fps scene), samples at fps
+    assert stage.GetTimeCodesPerSecond() == 24.0 and stage.GetFramesPerSecond() == fps
+    assert stage.GetStartTimeCode() == 0.5 * 24 and stage.GetEndTimeCode() == 2.0 * 24
     assert UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.z
     prim = stage.GetPrimAtPath("/affmotion/motion")
     xform = UsdGeom.Xformable(prim)
@@ -312,7 +313,7 @@ def test_usd_affine_transform_matches_motion(tmp_path: Path, suffix: str) -> Non
     assert [o.GetOpName() for o in op] == ["xformOp:transform"]
     samples = np.array(op[0].GetAttr().GetTimeSamples())
     times = frame_times(motion.domain, fps)[1]
-    np.testing.assert_allclose(samples, times * fps, rtol=1e-15)
+    np.testing.assert_allclose(samples, times * 24, rtol=1e-15)
     for code, t in zip(samples, times):
         theirs = np.array(xform.ComputeLocalToWorldTransform(Usd.TimeCode(code)))
         ours = motion(t).T  # USD: row vectors
@@ -336,8 +337,8 @@ def test_usd_fractional_last_frame_and_planar_motion(tmp_path: Path) -> None:
     xform = UsdGeom.Xformable(stage.GetPrimAtPath("/affmotion/motion"))
     samples = np.array(xform.GetOrderedXformOps()[0].GetAttr().GetTimeSamples())
     _, times = frame_times(motion.domain, 20)
-    np.testing.assert_allclose(samples, times * 20, rtol=1e-15)
-    assert samples[-1] == pytest.approx(21.4, rel=1e-15) and stage.GetEndTimeCode() == samples[-1]
+    np.testing.assert_allclose(samples, times * 24, rtol=1e-15)  # 24 time codes a second, samples at 20 fps
+    assert samples[-1] == pytest.approx(1.07 * 24, rel=1e-15) and stage.GetEndTimeCode() == samples[-1]
     for code, t in zip(samples, times):
         m = np.array(xform.ComputeLocalToWorldTransform(Usd.TimeCode(code))).T
         h = motion(t)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import importlib
 import os
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -25,6 +25,7 @@ from ..io import frame_times, json_data, json_text
 from ..model.motion import Motion
 
 __all__ = [
+    "CHUNK",
     "UNITS",
     "Info",
     "animation_times",
@@ -44,6 +45,7 @@ __all__ = [
     "rigid_matrices",
     "rigidifiable",
     "sample",
+    "sample_chunks",
 ]
 
 Info = Mapping[str, Any] | None
@@ -140,9 +142,21 @@ def animation_times(
     keys = keys[(keys >= a) & (keys <= b)]
     if keys.size == 0:
         return grid
-    gap = np.min(np.abs(grid[:, None] - keys[None, :]), axis=1)
-    keep = gap > 1e-3 / rate
+    keep = _distance_to_sorted(grid, np.sort(keys)) > 1e-3 / rate
     return np.unique(np.concatenate([grid[keep], keys]))
+
+
+def _distance_to_sorted(points: np.ndarray, sorted_keys: np.ndarray) -> np.ndarray:
+    """The distance (F,) of each point to the nearest of the sorted keys (K,), in O((F + K) log K) memory O(F).
+
+    The nearest key is one of the two beside the point's place in the sorted
+    keys, so no F × K table of differences is needed (at 200 fps and 3 000
+    keyframes such a table alone asked for 13 GiB).
+    """
+    place = np.searchsorted(sorted_keys, points)
+    left = sorted_keys[np.clip(place - 1, 0, sorted_keys.size - 1)]
+    right = sorted_keys[np.clip(place, 0, sorted_keys.size - 1)]
+    return np.minimum(np.abs(points - left), np.abs(points - right))
 
 
 def require(module: str, package: str, extra: str) -> ModuleType:
@@ -224,12 +238,36 @@ def lift_matrices(matrices: np.ndarray) -> np.ndarray:
     return out
 
 
+# Samples evaluated, converted and written at a time by the animation writers: a long motion at a
+# high rate (3 000 keyframes at 200 fps: 600 000 samples) never has all its matrices, nor the
+# Python objects a writer makes of them, in memory at once (that took 1-3 GiB).
+CHUNK = 8192
+
+
 def sample(
     motion: Motion, fps: float, time_scale: float = 1.0, keyframe_times: ArrayLike | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """The sample times (F,) of :func:`animation_times` and the motion's matrices (F, 4, 4) there."""
     times = animation_times(motion.domain, fps, time_scale, keyframe_times)
     return times, lift_matrices(np.asarray(motion(times), dtype=float).reshape(len(times), *(motion.dim + 1,) * 2))
+
+
+def sample_chunks(
+    motion: Motion, times: np.ndarray, *, rigid: bool = False, size: int = CHUNK
+) -> Iterator[tuple[int, np.ndarray]]:
+    """The motion's (or its rigidified motion's) matrices (m, 4, 4) at ``times``, ``size`` samples at a time.
+
+    Yields ``(start, matrices)``: the matrices at ``times[start:start + m]``.
+    InputError in rigid mode where det A(t) <= 0, naming t.
+    """
+    if rigid:
+        from ..model.rigid_projection import rigidify
+
+        motion = rigidify(motion)
+    shape = (motion.dim + 1,) * 2
+    for start in range(0, len(times), size):
+        part = times[start : start + size]
+        yield start, lift_matrices(np.asarray(motion(part), dtype=float).reshape(len(part), *shape))
 
 
 def move(motion: Motion, vertices: np.ndarray, times: np.ndarray) -> np.ndarray:
@@ -246,9 +284,17 @@ def rigid_matrices(motion: Motion, times: np.ndarray) -> np.ndarray:
     return lift_matrices(np.asarray(rigidify(motion)(times), dtype=float))
 
 
-def quaternions(rotations: np.ndarray) -> np.ndarray:
-    """Unit quaternions (x, y, z, w) of rotation matrices (m, 3, 3), signs chosen so neighbours are close."""
+def quaternions(rotations: np.ndarray, previous: np.ndarray | None = None) -> np.ndarray:
+    """Unit quaternions (x, y, z, w) of rotation matrices (m, 3, 3), signs chosen so neighbours are close.
+
+    ``previous`` (4,): the quaternion before the first, as where the rotations
+    continue a chunk already written; the first then takes its sign from it.
+    """
     q = Rotation.from_matrix(rotations).as_quat()
+    if q.shape[0] == 0:
+        return q
+    if previous is not None and float(q[0] @ previous) < 0:
+        q[0] = -q[0]
     if q.shape[0] > 1:
         flips = np.cumprod(np.where(np.einsum("ij,ij->i", q[1:], q[:-1]) < 0, -1.0, 1.0))
         q[1:] *= flips[:, None]

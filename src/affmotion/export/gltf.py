@@ -31,6 +31,7 @@ from ..model.motion import Motion
 from ._common import (
     UNITS,
     Info,
+    animation_times,
     change_of_basis,
     check_mesh,
     check_suffix,
@@ -40,8 +41,7 @@ from ._common import (
     metadata,
     quaternions,
     require,
-    rigid_matrices,
-    sample,
+    sample_chunks,
 )
 
 __all__ = ["GLTF_SUFFIXES", "export_gltf", "svd_factors"]
@@ -93,7 +93,9 @@ def _aligned(u: np.ndarray, s: np.ndarray, v: np.ndarray, u0: np.ndarray, v0: np
     return u, s, v
 
 
-def svd_factors(linear: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def svd_factors(
+    linear: ArrayLike, previous: tuple[np.ndarray, np.ndarray] | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``A = U diag(σ) Vᵀ`` with rotations U, V, chosen to vary continuously from matrix to matrix.
 
     The factors a glTF node chain animates. numpy's SVD gives orthogonal
@@ -109,6 +111,9 @@ def svd_factors(linear: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     ----------
     linear : array-like, shape (F, 3, 3)
         The matrices A, in order.
+    previous : (ndarray (3, 3), ndarray (3, 3)), optional
+        The factors U, V of the matrix before the first, where these
+        continue a sequence factored in pieces (default: the identity).
 
     Returns
     -------
@@ -135,7 +140,8 @@ def svd_factors(linear: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     u[:, :, 2] *= du[:, None]
     v[:, :, 2] *= dv[:, None]
     s[:, 2] *= du * dv
-    previous_u, previous_v = np.eye(3), np.eye(3)  # the first sample as near the identity as it can be
+    # The first sample as near the identity as it can be, or as the piece before ends.
+    previous_u, previous_v = (np.eye(3), np.eye(3)) if previous is None else previous
     for k in range(len(a)):
         u[k], s[k], v[k] = _aligned(u[k], s[k], v[k], previous_u, previous_v)
         previous_u, previous_v = u[k], v[k]
@@ -229,20 +235,16 @@ def export_gltf(
     check_motion(motion, dims=(2, 3))
     up, units, time_scale = check_up(up), check_units(units), check_time_scale(time_scale)
     v, f = check_mesh(vertices, triangles)
-    times, matrices = sample(motion, fps, time_scale, keyframe_times)
-    if mode == "rigid":
-        matrices = rigid_matrices(motion, times)
-    basis, scale = change_of_basis(up, "y"), UNITS[units]
-    linear = basis @ matrices[:, :3, :3] @ basis.T
-    translation = scale * matrices[:, :3, 3] @ basis.T
+    times = animation_times(motion.domain, fps, time_scale, keyframe_times)
     seconds = (time_scale * times).astype(np.float32)
     if np.any(np.diff(seconds) <= 0):
         raise InputError(
             f"The sample times {time_scale:g} · t are too close together for glTF's float32 near "
             f"t = {times[-1]:g}: lower `fps`."
         )
-    nodes, targets = _nodes(mode, translation, linear)
     g = require("pygltflib", "pygltflib", "gltf")
+    basis, scale = change_of_basis(up, "y"), UNITS[units]
+    nodes, targets = _nodes(mode, _channels(motion, times, mode, basis, scale))
     positions = scale * v @ basis.T
     accessors, views, blob = _buffers(g, positions, f, seconds, [value for _, _, value in targets])
     meta = metadata(info)
@@ -273,20 +275,43 @@ def export_gltf(
     return write_atomic(path, data, inputs=inputs)
 
 
-def _nodes(
-    mode: str, translation: np.ndarray, linear: np.ndarray
-) -> tuple[list[dict[str, Any]], list[tuple[int, str, np.ndarray]]]:
+def _channels(motion: Motion, times: np.ndarray, mode: str, basis: np.ndarray, scale: float) -> list[np.ndarray]:
+    """The animated values (float32) at the samples, in glTF's axes and metres, computed a chunk at a time.
+
+    Rigid: translation (F, 3), rotation (F, 4). Affine: translation, rotation U
+    (F, 4), scale Σ (F, 3), rotation Vᵀ (F, 4) (:func:`svd_factors`). Only the
+    float32 results are kept for every sample; the float64 matrices, factors
+    and quaternions exist for one chunk at a time (:func:`sample_chunks`), each
+    chunk continuing the factors and quaternion signs of the one before.
+    """
+    widths = (3, 4) if mode == "rigid" else (3, 4, 3, 4)
+    out = [np.empty((len(times), w), dtype=np.float32) for w in widths]
+    factors, quats = None, [None, None]
+    for start, matrices in sample_chunks(motion, times, rigid=mode == "rigid"):
+        stop = start + len(matrices)
+        linear = basis @ matrices[:, :3, :3] @ basis.T
+        out[0][start:stop] = scale * matrices[:, :3, 3] @ basis.T
+        if mode == "rigid":
+            rotations = [linear]
+        else:
+            u, sigma, v = svd_factors(linear, factors)
+            factors = (u[-1], v[-1])
+            out[2][start:stop] = sigma
+            rotations = [u, np.swapaxes(v, 1, 2)]
+        for k, (column, rotation) in enumerate(zip((1, 3), rotations)):
+            q = quaternions(rotation, quats[k])
+            quats[k] = q[-1]
+            out[column][start:stop] = q
+    return out
+
+
+def _nodes(mode: str, channels: list[np.ndarray]) -> tuple[list[dict[str, Any]], list[tuple[int, str, np.ndarray]]]:
     """The nodes (keyword arguments, at their first sample) and the animated ``(node, path, values)``."""
     if mode == "rigid":
-        targets = [(0, "translation", translation), (0, "rotation", quaternions(linear))]
+        targets = [(0, "translation", channels[0]), (0, "rotation", channels[1])]
         return [{"name": "motion", "mesh": 0, **_first(targets, 0)}], targets
-    u, sigma, v = svd_factors(linear)
-    targets = [
-        (0, "translation", translation),
-        (0, "rotation", quaternions(u)),
-        (1, "scale", sigma),
-        (2, "rotation", quaternions(np.swapaxes(v, 1, 2))),
-    ]
+    paths = ("translation", "rotation", "scale", "rotation")
+    targets = [(node, path, value) for node, path, value in zip((0, 0, 1, 2), paths, channels)]
     nodes = [
         {"name": "motion", "children": [1], **_first(targets, 0)},
         {"name": "motion scale", "children": [2], **_first(targets, 1)},

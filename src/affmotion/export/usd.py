@@ -4,7 +4,7 @@ An ``Xform`` animated by the full affine matrix (``xformOp:transform``) or
 by the rigidified motion (``xformOp:translate`` and ``xformOp:orient``),
 with the object's ``Mesh`` under it; beside it, unanimated, the exact sweep
 surfaces as ``NurbsPatch``\\ es and point trajectories as ``NurbsCurves``.
-The time code is the motion's parameter t itself. usd-core (``pxr``) is
+Time codes are 24 a second of the motion's time (:data:`TIME_CODES_PER_SECOND`). usd-core (``pxr``) is
 imported only when a stage is written.
 """
 
@@ -13,7 +13,7 @@ from __future__ import annotations
 import importlib
 import os
 import warnings
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +29,7 @@ from ..model.sweep import NurbsCurve, SweepSurface, as_profile
 from ._common import (
     UNITS,
     Info,
+    animation_times,
     check_mesh,
     check_suffix,
     check_time_scale,
@@ -39,11 +40,10 @@ from ._common import (
     metadata,
     quaternions,
     require,
-    rigid_matrices,
-    sample,
+    sample_chunks,
 )
 
-__all__ = ["USD_SUFFIXES", "export_usd", "time_codes"]
+__all__ = ["TIME_CODES_PER_SECOND", "USD_SUFFIXES", "export_usd", "time_codes"]
 
 USD_SUFFIXES = (".usda", ".usdc", ".usd")
 
@@ -83,14 +83,17 @@ def export_usd(
     varying fastest in ``points``), and the curves as one ``NurbsCurves``
     ``/affmotion/trajectories``.
 
-    Conventions: time codes are frames at ``fps``, from t = 0: the sample at
-    the motion's parameter t has the time code ``fps · time_scale · t``
-    (:func:`time_codes`), with ``timeCodesPerSecond = framesPerSecond = fps``,
-    so it plays at ``time_scale · t`` seconds, time offset kept, both where
-    the reader honours ``timeCodesPerSecond`` (usdview) and where it reads
-    time codes as frames (Blender). Samples at :func:`animation_times`: a
-    grid of ``fps`` per second and every keyframe time exactly;
-    ``startTimeCode`` and ``endTimeCode`` are the ends of the domain. The stage keeps the input's axes and units and says
+    Conventions: 24 time codes a second from t = 0 (:data:`TIME_CODES_PER_SECOND`):
+    the sample at the motion's parameter t has the time code
+    ``24 · time_scale · t`` (:func:`time_codes`), ``timeCodesPerSecond = 24``
+    and ``framesPerSecond = fps``, so it plays at ``time_scale · t`` seconds,
+    time offset kept, both where the reader honours ``timeCodesPerSecond``
+    (usdview) and where it reads time codes as frames of a 24 fps scene
+    (Blender's default). Samples at :func:`animation_times`: a grid of
+    ``fps`` per second and every keyframe time exactly (fractional time codes
+    where ``fps`` is not 24); ``startTimeCode`` and ``endTimeCode`` are the
+    ends of the domain. The samples are made and handed to USD a chunk at a
+    time, so memory stays bounded for long motions at high rates. The stage keeps the input's axes and units and says
     which: ``upAxis = up`` and ``metersPerUnit`` of ``units``. What made it is
     in ``customLayerData["affmotion"]`` and the layer's ``doc``.
 
@@ -145,9 +148,7 @@ def export_usd(
         scale = float(meters_per_unit)
     patches = [_check_surface(s) for s in surfaces]
     profiles = [as_profile(c) for c in curves]
-    times, matrices = sample(motion, fps, time_scale, keyframe_times)
-    if rigid:
-        matrices = rigid_matrices(motion, times)
+    times = animation_times(motion.domain, fps, time_scale, keyframe_times)
     Usd = require("pxr.Usd", "usd-core", "usd")
     UsdGeom = importlib.import_module("pxr.UsdGeom")
 
@@ -156,14 +157,14 @@ def export_usd(
     UsdGeom.SetStageMetersPerUnit(stage, scale)
     root = UsdGeom.Xform.Define(stage, "/affmotion")
     stage.SetDefaultPrim(root.GetPrim())
-    codes = time_codes(times, fps, time_scale)
-    _animate(UsdGeom.Xform.Define(stage, "/affmotion/motion"), codes, matrices, rigid)
+    codes = time_codes(times, time_scale)
+    _animate(UsdGeom.Xform.Define(stage, "/affmotion/motion"), codes, sample_chunks(motion, times, rigid=rigid), rigid)
     _add_mesh(stage, v, f)
     for k, surface in enumerate(patches):
         _add_patch(stage, f"/affmotion/sweep_{k}", surface)
     if profiles:
         _add_curves(stage, "/affmotion/trajectories", profiles)
-    stage.SetTimeCodesPerSecond(float(fps))
+    stage.SetTimeCodesPerSecond(TIME_CODES_PER_SECOND)
     stage.SetFramesPerSecond(float(fps))
     stage.SetStartTimeCode(float(codes[0]))
     stage.SetEndTimeCode(float(codes[-1]))
@@ -180,13 +181,24 @@ def _check_surface(surface: Any) -> SweepSurface:
     return surface
 
 
-def time_codes(times: ArrayLike, fps: float, time_scale: float = 1.0) -> np.ndarray:
-    """The USD time codes (frames at ``fps``) of motion parameters: ``fps · time_scale · t``.
+TIME_CODES_PER_SECOND = 24.0
+"""USD time codes per second of every stage written: 24, USD's default and the frame rate of a new Blender scene.
+
+Blender's USD importer (5.0) reads a time code as a frame number and keeps
+the scene's frame rate, ignoring the stage's ``timeCodesPerSecond`` and
+``framesPerSecond``; with 24 time codes a second a stage plays at its real
+speed both there (in a scene at the default 24 fps) and in readers that honour
+``timeCodesPerSecond`` (usdview), whatever ``fps`` sampled it. The samples at
+``fps`` per second sit at fractional time codes where ``fps`` is not 24.
+"""
+
+
+def time_codes(times: ArrayLike, time_scale: float = 1.0) -> np.ndarray:
+    """The USD time codes of motion parameters: ``24 · time_scale · t`` (:data:`TIME_CODES_PER_SECOND`).
 
     Parameters
     ----------
     times : array-like, shape (F,)
-    fps : float
     time_scale : float, default 1
         Seconds per unit of t.
 
@@ -196,28 +208,39 @@ def time_codes(times: ArrayLike, fps: float, time_scale: float = 1.0) -> np.ndar
 
     Examples
     --------
-    >>> time_codes([10.0, 10.5, 13.0], fps=24)   # keyframes at t = 10..13 play from 10 s on
+    >>> time_codes([10.0, 10.5, 13.0])   # keyframes at t = 10..13 play from 10 s on
     array([240., 252., 312.])
+    >>> time_codes([0.0, 1 / 30, 2 / 30]).round(12).tolist()   # samples at 30 fps
+    [0.0, 0.8, 1.6]
     """
-    return np.asarray(times, dtype=float) * (float(fps) * float(time_scale))
+    return np.asarray(times, dtype=float) * (TIME_CODES_PER_SECOND * float(time_scale))
 
 
-def _animate(xform: Any, codes: np.ndarray, matrices: np.ndarray, rigid: bool) -> None:
-    """Time samples at the time codes (F,) of the full matrices (F, 4, 4), or of translate/orient where ``rigid``."""
+def _animate(xform: Any, codes: np.ndarray, chunks: Iterator[tuple[int, np.ndarray]], rigid: bool) -> None:
+    """Time samples at the time codes (F,) of the full matrices, or of translate/orient where ``rigid``.
+
+    ``chunks`` yields ``(start, matrices (m, 4, 4))`` (:func:`sample_chunks`): the
+    Python objects USD is given are made a chunk at a time, never for every sample at once.
+    """
     from pxr import Gf, Usd, UsdGeom
 
     precision = UsdGeom.XformOp.PrecisionDouble
-    codes = [Usd.TimeCode(float(code)) for code in codes]
     if rigid:
         translate, orient = xform.AddTranslateOp(precision), xform.AddOrientOp(precision)
-        quats = quaternions(matrices[:, :3, :3]).tolist()
-        for code, m, (x, y, z, w) in zip(codes, matrices, quats):
-            translate.Set(Gf.Vec3d(*m[:3, 3].tolist()), code)
-            orient.Set(Gf.Quatd(w, Gf.Vec3d(x, y, z)), code)
     else:
         transform = xform.AddTransformOp(precision)
-        for code, m in zip(codes, np.swapaxes(matrices, 1, 2).tolist()):  # USD multiplies row vectors
-            transform.Set(Gf.Matrix4d(m), code)
+    previous = None
+    for start, matrices in chunks:
+        part = [Usd.TimeCode(float(code)) for code in codes[start : start + len(matrices)]]
+        if rigid:
+            quats = quaternions(matrices[:, :3, :3], previous)
+            previous = quats[-1]
+            for code, v, (x, y, z, w) in zip(part, matrices[:, :3, 3].tolist(), quats.tolist()):
+                translate.Set(Gf.Vec3d(*v), code)
+                orient.Set(Gf.Quatd(w, Gf.Vec3d(x, y, z)), code)
+        else:
+            for code, m in zip(part, np.swapaxes(matrices, 1, 2).tolist()):  # USD multiplies row vectors
+                transform.Set(Gf.Matrix4d(m), code)
 
 
 def _add_patch(stage: Any, path: str, surface: SweepSurface) -> None:
@@ -288,8 +311,8 @@ def _describe(
 ) -> None:
     """What made the stage: the layer's ``documentation`` and ``customLayerData["affmotion"]``."""
     time = (
-        f"time code = {float(fps)!r} · {time_scale!r} · t (frames at {float(fps)!r} per second) for the motion's "
-        f"parameter t; seconds = {time_scale!r} · t"
+        f"time code = {TIME_CODES_PER_SECOND!r} · {time_scale!r} · t ({TIME_CODES_PER_SECOND:g} per second; "
+        f"samples at {float(fps)!r} per second) for the motion's parameter t; seconds = {time_scale!r} · t"
     )
     layer.documentation = "; ".join(comment_lines(info)) + f"; {'rigidified' if rigid else 'affine'} motion; {time}"
     layer.customLayerData = {
