@@ -99,19 +99,46 @@ def _add_sample_parser(sub: argparse._SubParsersAction) -> None:
 def _add_convert_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "convert",
-        help="convert a keyframe file (.json, .npy, .npz, .csv or stdin), or a BVH joint's poses, to .json, .npy or .npz",
+        help="convert keyframes (.json, .npy, .npz, .csv or stdin), or an animation (.glb/.gltf, .usda/.usdc/.usd, "
+        ".bvh), to .json, .npy or .npz",
         description="Read keyframes in any format affmotion reads and write them as a keyframe file. NumPy files "
         "cannot hold test vectors, weights, test points, masses or a shape (.npy no times either): writing one "
-        "that would drop them is refused without --force. A BVH file (.bvh) gives the world transforms of the "
-        "joint --joint at its frames, t = frame index * Frame Time, every --every-th frame: the file's own joint "
-        "frames (OFFSET, then the rotations in the CHANNELS order, degrees, intrinsic), rigid to rounding "
-        "(optimize --rigid takes them), lengths in the file's units.",
+        "that would drop them is refused without --force. Animations become keyframes at their sample times: "
+        "glTF (.glb/.gltf): the world matrix of the node --node (composed through its parents; default: the one "
+        "animated node with no animated node below it), converted from glTF's Y-up metres to --up and --units, "
+        "t = seconds / --time-scale; USD (.usda/.usdc/.usd): the world transform of the prim --prim at its time "
+        "samples, t = time code / timeCodesPerSecond / --time-scale, converted from the stage's upAxis and "
+        "metersPerUnit to --up and --units; BVH (.bvh): the world transforms of the joint --joint at its frames, "
+        "t = frame index * Frame Time: the file's own joint frames (OFFSET, then the rotations in the CHANNELS "
+        "order, degrees, intrinsic), rigid to rounding (optimize --rigid takes them), lengths in the file's units. "
+        "Where a file animates several nodes or prims and none is named, the message lists them.",
     )
-    p.add_argument("keyframes", metavar="KEYS", help=KEYS_HELP + "; or a .bvh file with --joint")
+    p.add_argument(
+        "keyframes", metavar="KEYS", help=KEYS_HELP + "; or an animation: .glb, .gltf, .usda, .usdc, .usd, .bvh"
+    )
     p.add_argument("-o", "--output", required=True, help="file to write: .json, .npy or .npz (- for JSON on stdout)")
     p.add_argument("--force", action="store_true", help="write a NumPy file even where it drops what it cannot hold")
+    p.add_argument("--node", metavar="NAME", help="glTF: the node whose world matrices become the keyframes")
+    p.add_argument("--animation", metavar="NAME", help="glTF: which animation, where the file has several")
+    p.add_argument(
+        "--prim", metavar="PATH", help="USD: the prim (/path/to/it) whose world transforms become the keyframes"
+    )
     p.add_argument("--joint", metavar="NAME", help="BVH: the joint whose world transforms become the keyframes")
-    p.add_argument("--every", type=int, metavar="N", help="BVH: keep every N-th frame, from the first (default 1)")
+    p.add_argument(
+        "--every", type=int, metavar="N", help="animations: keep every N-th frame or sample, from the first (default 1)"
+    )
+    p.add_argument(
+        "--up", choices=("z", "y"), default=None, help="glTF, USD: the axis pointing up in the keyframes (default z)"
+    )
+    p.add_argument(
+        "--units",
+        choices=("m", "cm", "mm", "km", "in", "ft"),
+        default=None,
+        help="glTF, USD: the keyframes' length unit (default m)",
+    )
+    p.add_argument(
+        "--time-scale", type=float, default=None, metavar="SECONDS", help="glTF, USD: seconds per unit of t (default 1)"
+    )
     p.add_argument("-q", "--quiet", action="store_true", help="no messages")
     add_reading_options(p)
     p.set_defaults(run=_command_convert)
@@ -167,13 +194,46 @@ def _command_sample(args: argparse.Namespace) -> int:
     return 0
 
 
+# The options of each kind of animation file convert reads: suffixes -> (kind, its options).
+_ANIMATION_OPTIONS = {
+    ".glb": ("glTF", ("node", "animation", "every", "up", "units", "time_scale")),
+    ".gltf": ("glTF", ("node", "animation", "every", "up", "units", "time_scale")),
+    ".usda": ("USD", ("prim", "every", "up", "units", "time_scale")),
+    ".usdc": ("USD", ("prim", "every", "up", "units", "time_scale")),
+    ".usd": ("USD", ("prim", "every", "up", "units", "time_scale")),
+    ".bvh": ("BVH", ("joint", "every")),
+}
+_ALL_ANIMATION_OPTIONS = ("node", "animation", "prim", "joint", "every", "up", "units", "time_scale")
+
+
+def _refuse_options(args: argparse.Namespace, allowed: tuple[str, ...], what: str) -> None:
+    """InputError naming the first option given that the input does not take."""
+    for name in _ALL_ANIMATION_OPTIONS:
+        if name not in allowed and getattr(args, name) is not None:
+            flag = "--" + name.replace("_", "-")
+            raise InputError(f"{flag} is not an option for {what} ({args.keyframes})")
+
+
 def _convert_input(args: argparse.Namespace) -> Scene | Keyframes:
-    """The keyframes to write: a keyframe file's (or standard input's), or a BVH joint's world transforms."""
-    if is_stdio(args.keyframes) or Path(args.keyframes).suffix.lower() != ".bvh":
-        if args.joint is not None or args.every is not None:
-            raise InputError(f"--joint and --every are for a BVH input (.bvh); {args.keyframes} holds keyframes")
+    """The keyframes to write: a keyframe file's (or standard input's), or an animation's sampled transforms."""
+    suffix = "" if is_stdio(args.keyframes) else Path(args.keyframes).suffix.lower()
+    if suffix not in _ANIMATION_OPTIONS:
+        _refuse_options(args, (), "a keyframe file")
         return load_scene_or_stdin(args.keyframes, args)
+    kind, allowed = _ANIMATION_OPTIONS[suffix]
+    _refuse_options(args, allowed, f"a {kind} file")
     every = 1 if args.every is None else check_positive_int(args.every, "--every", minimum=1)
+    frame = {"up": args.up or "z", "units": args.units or "m", "time_scale": args.time_scale or 1.0, "every": every}
+    if args.time_scale is not None and not args.time_scale > 0:
+        raise InputError(f"--time-scale: expected a positive number of seconds, got {args.time_scale}")
+    if kind == "glTF":
+        from ..io.gltf_animation import read_gltf
+
+        return read_gltf(args.keyframes, args.node, animation=args.animation, **frame)
+    if kind == "USD":
+        from ..io.usd_animation import read_usd
+
+        return read_usd(args.keyframes, args.prim, **frame)
     if args.joint is None:
         data = load_bvh(args.keyframes)
         raise InputError(

@@ -22,6 +22,7 @@ from .._validation import check_array, check_motion, check_number
 from .._version import __version__
 from ..errors import InputError
 from ..io import frame_times, json_data, json_text
+from ..io.axes import UNITS, change_of_basis, check_time_scale, check_units, check_up
 from ..model.motion import Motion
 
 __all__ = [
@@ -49,49 +50,6 @@ __all__ = [
 ]
 
 Info = Mapping[str, Any] | None
-
-# The length units an export may declare: name -> metres per unit. Every format below has a
-# field for each of them (USD metersPerUnit, the .3dm unit system; glTF is metres by
-# specification, so its writer scales to metres).
-UNITS: dict[str, float] = {"m": 1.0, "cm": 0.01, "mm": 0.001, "km": 1000.0, "in": 0.0254, "ft": 0.3048}
-_UNIT_NAMES = {"metres": "m", "meters": "m", "centimetres": "cm", "centimeters": "cm", "millimetres": "mm",
-               "millimeters": "mm", "kilometres": "km", "kilometers": "km", "inches": "in", "feet": "ft"}  # fmt: skip
-
-
-def check_units(units: Any) -> str:
-    """The unit name (a key of :data:`UNITS`) of ``units``, also spelt out ("metres", "millimeters")."""
-    name = _UNIT_NAMES.get(units, units) if isinstance(units, str) else units
-    if name not in UNITS:
-        raise InputError(f"Expected `units` to be one of {', '.join(UNITS)}, got {units!r}.")
-    return name
-
-
-def check_up(up: Any) -> str:
-    """``"z"`` or ``"y"``: which axis of the input points up."""
-    if up not in ("z", "y"):
-        raise InputError(f"Expected `up` to be 'z' or 'y' (the axis that points up in the input), got {up!r}.")
-    return up
-
-
-def check_time_scale(time_scale: Any) -> float:
-    """A positive, finite number of seconds per unit of the motion's parameter."""
-    return check_number(
-        time_scale, "time_scale", sign="positive", expected="a positive number of seconds per unit of t"
-    )
-
-
-def change_of_basis(source: str, target: str) -> np.ndarray:
-    """The rotation C (3, 3) taking coordinates with ``source`` up to coordinates with ``target`` up.
-
-    Z-up to Y-up is −90° about x: (x, y, z) ↦ (x, z, −y), so +z goes to +y and
-    +y (forward in a Z-up scene) to −z, as Blender's glTF exporter does; Y-up
-    to Z-up is its inverse (transpose). A point p becomes C p and a motion
-    matrix M becomes C M C⁻¹, so that the moved point C (M p) is the same.
-    """
-    if source == target:
-        return np.eye(3)
-    z_to_y = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
-    return z_to_y if (source, target) == ("z", "y") else z_to_y.T
 
 
 def animation_times(
