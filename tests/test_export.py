@@ -483,8 +483,12 @@ def test_gltf_rigid_animation(tmp_path: Path, suffix: str) -> None:
     assert node.mesh == 0
     primitive = gltf.meshes[node.mesh].primitives[0]
     c = Z_TO_Y[:3, :3]
-    np.testing.assert_array_equal(accessor(primitive.attributes.POSITION), (vertices @ c.T).astype(np.float32))
-    np.testing.assert_array_equal(accessor(primitive.indices).reshape(-1, 3), triangles)
+    # The cube's vertices split at its edges (a normal per face), each triangle's corners where they were.
+    index = accessor(primitive.indices).reshape(-1, 3).astype(int)
+    np.testing.assert_array_equal(
+        accessor(primitive.attributes.POSITION)[index], (vertices @ c.T)[triangles].astype(np.float32)
+    )
+    check_normals(accessor(primitive.attributes.POSITION), index, accessor(primitive.attributes.NORMAL))
 
     times, values = channels(gltf, accessor)
     assert sorted(values) == [(0, "rotation"), (0, "translation")]
@@ -536,12 +540,13 @@ def test_gltf_affine_node_chain_is_the_motion_at_every_sample(tmp_path: Path, na
     assert gltf_motion_error(gltf, accessor, result.motion, expected_times) < 5e-7  # float32
     # In Y-up coordinates the mesh's world point is C (M(t) p).
     _, world = world_matrices(gltf, accessor)
-    p = accessor(gltf.meshes[0].primitives[0].attributes.POSITION).astype(float)
+    primitive = gltf.meshes[0].primitives[0]
+    p = accessor(primitive.attributes.POSITION).astype(float)[accessor(primitive.indices).reshape(-1, 3).astype(int)]
     k = int(np.argmin(np.abs(expected_times - result.times[1])))
     theirs = p @ world[k, :3, :3].T + world[k, :3, 3]
     d = ex.keyframes.dim
     moved = np.c_[result.motion.apply(vertices[:, :d], [result.times[1]])[0], vertices[:, d:]]  # planar: z stays
-    np.testing.assert_allclose(theirs, moved @ Z_TO_Y[:3, :3].T, atol=1e-5)
+    np.testing.assert_allclose(theirs, (moved @ Z_TO_Y[:3, :3].T)[triangles], atol=1e-5)
     assert gltf.asset.extras["motion"].startswith("affine")
 
 
@@ -593,8 +598,9 @@ def test_gltf_units_and_y_up_input(tmp_path: Path) -> None:
     vertices, triangles = cube()
     gltf, accessor = read_gltf(export_gltf(motion, vertices, triangles, tmp_path / "u.glb", units="mm", up="y"))
     times, _ = channels(gltf, accessor)
-    p = accessor(gltf.meshes[0].primitives[0].attributes.POSITION)
-    np.testing.assert_allclose(p, vertices * 1e-3, rtol=1e-6)  # metres; Y-up input is not turned
+    primitive = gltf.meshes[0].primitives[0]
+    p = accessor(primitive.attributes.POSITION)[accessor(primitive.indices).reshape(-1, 3).astype(int)]
+    np.testing.assert_allclose(p, vertices[triangles] * 1e-3, rtol=1e-6)  # metres; Y-up input is not turned
     assert gltf_motion_error(gltf, accessor, motion, times, basis=np.eye(4), scale=1e-3) < 5e-7
     assert gltf.asset.extras["units"].endswith("mm") and "Y-up input" in gltf.asset.extras["axes"]
 
@@ -709,8 +715,35 @@ def test_glb_read_by_trimesh(tmp_path: Path) -> None:
     path = export_gltf(random_motion(13), vertices, triangles, tmp_path / "c.glb")
     scene = trimesh.load(path, process=False)
     (mesh,) = scene.geometry.values()
-    np.testing.assert_array_equal(mesh.vertices, (vertices @ Z_TO_Y[:3, :3].T).astype(np.float32))  # Y-up
-    np.testing.assert_array_equal(mesh.faces, triangles)
+    corners = (vertices @ Z_TO_Y[:3, :3].T)[triangles].astype(np.float32)  # Y-up
+    np.testing.assert_array_equal(mesh.vertices[mesh.faces], corners)
+    # trimesh reads the file's normals: one per face of the cube, each its face's own.
+    np.testing.assert_allclose(
+        mesh.vertex_normals[mesh.faces], np.repeat(mesh.face_normals[:, None], 3, axis=1), atol=1e-6
+    )
+
+
+def check_normals(positions: np.ndarray, triangles: np.ndarray, normals: np.ndarray) -> None:
+    """Unit normals, each on the outside of every triangle that uses its vertex (within 60° of its face)."""
+    np.testing.assert_allclose(np.linalg.norm(normals, axis=1), 1.0, atol=1e-6)
+    p = positions.astype(float)[triangles]
+    face = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    face /= np.linalg.norm(face, axis=1, keepdims=True)
+    assert np.all(np.einsum("fj,fcj->fc", face, normals[triangles]) >= np.cos(np.radians(60)) - 1e-6)
+
+
+def test_gltf_normals_smooth_a_sphere_and_split_a_cube(tmp_path: Path) -> None:
+    pytest.importorskip("pygltflib")
+    sphere = Shape.primitive("sphere")
+    v, f = np.array(sphere.vertices), np.array(sphere.triangles)
+    gltf, accessor = read_gltf(export_gltf(random_motion(2), v, f, tmp_path / "s.glb", up="y"))
+    primitive = gltf.meshes[0].primitives[0]
+    positions, normals = accessor(primitive.attributes.POSITION), accessor(primitive.attributes.NORMAL)
+    index = accessor(primitive.indices).reshape(-1, 3).astype(int)
+    assert len(positions) == len(v)  # smooth: no vertex split
+    check_normals(positions, index, normals)
+    radial = positions / np.linalg.norm(positions, axis=1, keepdims=True)  # the sphere's own normal
+    assert np.min(np.einsum("ij,ij->i", radial, normals)) > np.cos(np.radians(10))
 
 
 # --- the package --------------------------------------------------------------------------
@@ -770,10 +803,12 @@ def test_every_exporter_writes_its_units(tmp_path: Path, units: str) -> None:
     _, UsdGeom, stage = open_usd(export_file(motion, ex.shape, tmp_path / "u.usda", units=units))
     assert UsdGeom.GetStageMetersPerUnit(stage) == {"m": 1.0, "mm": 0.001, "in": 0.0254}[units]
     gltf, accessor = read_gltf(export_file(motion, ex.shape, tmp_path / "u.glb", units=units))
-    vertices, _ = ex.shape.mesh()
+    vertices, triangles = ex.shape.mesh()
     scale = {"m": 1.0, "mm": 0.001, "in": 0.0254}[units]
+    primitive = gltf.meshes[0].primitives[0]
+    index = accessor(primitive.indices).reshape(-1, 3).astype(int)
     np.testing.assert_allclose(
-        accessor(gltf.meshes[0].primitives[0].attributes.POSITION), scale * vertices @ Z_TO_Y[:3, :3].T, atol=1e-7
+        accessor(primitive.attributes.POSITION)[index], (scale * vertices @ Z_TO_Y[:3, :3].T)[triangles], atol=1e-7
     )
     comments, _, _ = parse_obj(export_file(motion, ex.shape, tmp_path / "u.obj", units=units, nu=3, nt=3))
     assert f"units: {units}" in comments

@@ -37,6 +37,7 @@ __all__ = [
     "check_units",
     "check_up",
     "comment_lines",
+    "crease_normals",
     "lift",
     "lift_matrices",
     "metadata",
@@ -182,6 +183,79 @@ def check_mesh(vertices: ArrayLike, triangles: ArrayLike) -> tuple[np.ndarray, n
             f"Expected `triangles` to index the {v.shape[0]} vertices, got indices in [{f.min()}, {f.max()}]."
         )
     return lift(v, 3), f
+
+
+# Above this many corner pairs meeting at vertices (Σ degree² over the vertices) the normals are
+# smooth everywhere instead of split at creases: a fan of 10⁵ triangles would ask for 10¹⁰ pairs.
+_MAX_CORNER_PAIRS = 20_000_000
+
+
+def crease_normals(
+    vertices: np.ndarray, triangles: np.ndarray, crease_degrees: float = 60.0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Unit vertex normals, the mesh split where faces meet at more than ``crease_degrees``.
+
+    Each corner of a triangle gets the area-weighted sum of the normals of the
+    triangles around its vertex that lie within ``crease_degrees`` of its own
+    triangle's (so that the built-in sphere and ellipsoid, whose neighbouring
+    faces meet at up to 45°, are smooth and a cube's faces flat), and corners of
+    one vertex with the same normal share one vertex again. A corner whose
+    sum vanishes takes its triangle's normal, and a degenerate triangle's
+    +z, so that every normal has length 1 (as glTF requires).
+
+    Parameters
+    ----------
+    vertices : ndarray, shape (V, 3)
+    triangles : ndarray of int, shape (F, 3)
+    crease_degrees : float, default 60
+
+    Returns
+    -------
+    vertices : ndarray, shape (W, 3)
+        The vertices used by the triangles, repeated where a crease splits them.
+    triangles : ndarray of int, shape (F, 3)
+    normals : ndarray, shape (W, 3)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from affmotion.model.shapes import Shape
+    >>> cube = Shape.primitive("cube")
+    >>> v, f, n = crease_normals(np.array(cube.vertices), np.array(cube.triangles))
+    >>> v.shape, sorted({tuple(x) for x in n.round(12).tolist()})[:2]   # 6 faces of 4 corners, each flat
+    ((24, 3), [(-1.0, 0.0, 0.0), (0.0, -1.0, 0.0)])
+    """
+    if triangles.size == 0:
+        return vertices, triangles, np.tile([0.0, 0.0, 1.0], (len(vertices), 1))
+    face = np.cross(
+        vertices[triangles[:, 1]] - vertices[triangles[:, 0]], vertices[triangles[:, 2]] - vertices[triangles[:, 0]]
+    )
+    length = np.linalg.norm(face, axis=1)
+    unit = np.where(length[:, None] > 0, face / np.where(length > 0, length, 1.0)[:, None], [0.0, 0.0, 1.0])
+    corners = triangles.ravel()
+    corner_face = np.repeat(np.arange(len(triangles)), 3)
+    order = np.argsort(corners, kind="stable")
+    starts = np.searchsorted(corners[order], corners[order], side="left")
+    degree = np.bincount(corners)[corners[order]]
+    total = int(degree.sum())
+    sums = np.zeros((corners.size, 3))
+    if total <= _MAX_CORNER_PAIRS:
+        first = np.repeat(np.arange(corners.size), degree)  # position in `order` of the corner
+        offset = np.arange(total) - np.repeat(np.cumsum(degree) - degree, degree)
+        second = starts[first] + offset
+        a, b = corner_face[order[first]], corner_face[order[second]]
+        near = np.einsum("ij,ij->i", unit[a], unit[b]) >= np.cos(np.radians(crease_degrees)) - 1e-12
+        for axis in range(3):
+            sums[order, axis] = np.bincount(first, weights=face[b, axis] * near, minlength=corners.size)
+    else:
+        smooth = np.zeros((len(vertices), 3))
+        np.add.at(smooth, corners, face[corner_face])
+        sums = smooth[corners]
+    size = np.linalg.norm(sums, axis=1)
+    normals = np.where(size[:, None] > 1e-300, sums / np.where(size > 1e-300, size, 1.0)[:, None], unit[corner_face])
+    keys = np.concatenate([corners[:, None].astype(float), np.round(normals, 9)], axis=1)
+    _, first_of, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+    return vertices[corners[first_of]], inverse.reshape(-1, 3).astype(np.int64), normals[first_of]
 
 
 def lift_matrices(matrices: np.ndarray) -> np.ndarray:

@@ -38,6 +38,7 @@ from ._common import (
     check_time_scale,
     check_units,
     check_up,
+    crease_normals,
     metadata,
     quaternions,
     require,
@@ -245,8 +246,9 @@ def export_gltf(
     g = require("pygltflib", "pygltflib", "gltf")
     basis, scale = change_of_basis(up, "y"), UNITS[units]
     nodes, targets = _nodes(mode, _channels(motion, times, mode, basis, scale))
-    positions = scale * v @ basis.T
-    accessors, views, blob = _buffers(g, positions, f, seconds, [value for _, _, value in targets])
+    v, f, normals = crease_normals(v, f)  # shading: smooth within 60°, split at sharper edges
+    channels = [value for _, _, value in targets]
+    accessors, views, blob = _buffers(g, scale * v @ basis.T, f, seconds, channels, normals @ basis.T)
     meta = metadata(info)
     meta["motion"] = "rigidified" if mode == "rigid" else "affine: nodes translation·rotation U, scale Σ, rotation Vᵀ"
     meta["time"] = f"seconds = {time_scale!r} · t, the motion's parameter t (not shifted to 0)"
@@ -258,7 +260,12 @@ def export_gltf(
         scenes=[g.Scene(nodes=[0])],
         nodes=[g.Node(**node) for node in nodes],
         meshes=[
-            g.Mesh(name="object", primitives=[g.Primitive(attributes=g.Attributes(POSITION=0), indices=1, material=0)])
+            g.Mesh(
+                name="object",
+                primitives=[
+                    g.Primitive(attributes=g.Attributes(POSITION=0, NORMAL=3 + len(channels)), indices=1, material=0)
+                ],
+            )
         ],
         materials=[g.Material(name="affmotion", doubleSided=True)],
         accessors=accessors,
@@ -326,14 +333,20 @@ def _first(targets: list[tuple[int, str, np.ndarray]], node: int) -> dict[str, l
 
 
 def _buffers(
-    g: ModuleType, vertices: np.ndarray, triangles: np.ndarray, seconds: np.ndarray, channels: list[np.ndarray]
+    g: ModuleType,
+    vertices: np.ndarray,
+    triangles: np.ndarray,
+    seconds: np.ndarray,
+    channels: list[np.ndarray],
+    normals: np.ndarray,
 ) -> tuple[list[Any], list[Any], bytes]:
-    """Accessors and buffer views (0 positions, 1 indices, 2 times, 3… the channels) over one binary blob."""
+    """Accessors and buffer views (0 positions, 1 indices, 2 times, 3… the channels, then the normals) over one blob."""
     blocks: list[tuple[np.ndarray, str, int, int | None]] = [  # data, type, component type, target
         (vertices.astype(np.float32), "VEC3", g.FLOAT, g.ARRAY_BUFFER),
         (triangles.astype(np.uint32).ravel(), "SCALAR", g.UNSIGNED_INT, g.ELEMENT_ARRAY_BUFFER),
         (seconds, "SCALAR", g.FLOAT, None),
     ] + [(value.astype(np.float32), "VEC4" if value.shape[1] == 4 else "VEC3", g.FLOAT, None) for value in channels]
+    blocks.append((normals.astype(np.float32), "VEC3", g.FLOAT, g.ARRAY_BUFFER))
     views, accessors, chunks, offset = [], [], [], 0
     for k, (data, kind, component, target) in enumerate(blocks):
         raw = np.ascontiguousarray(data).tobytes()
