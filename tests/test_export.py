@@ -943,3 +943,29 @@ def test_usd_holds_the_exact_sweeps_and_trajectories(tmp_path: Path) -> None:
         curve = BSpline(knots[k0 : k0 + count + order], points[p0 : p0 + count], order - 1)
         np.testing.assert_allclose(curve(t)[:, :2], motion.apply(x[None], t)[:, 0], atol=1e-6)
         k0, p0 = k0 + count + order, p0 + count
+
+
+def test_3dm_layers_hold_sweeps_trajectories_frames_and_keyframes(tmp_path: Path) -> None:
+    rhino3dm = pytest.importorskip("rhino3dm")
+    ex = examples.get("fig3")
+    result = minimize_distortion(ex.keyframes, ex.objective, **ex.options)
+    path = export_file(result.motion, ex.shape, tmp_path / "k.3dm", keyframe_times=result.times)
+    model = rhino3dm.File3dm.Read(str(path))
+    layer_of = {o.Attributes.Name: model.Layers[o.Attributes.LayerIndex].Name for o in model.Objects}
+    assert sorted({layer.Name for layer in model.Layers}) == ["keyframes", "sweeps", "trajectories"]
+    assert all(layer_of[n] == "sweeps" for n in layer_of if n.startswith("sweep surface"))
+    assert all(layer_of[n] == "trajectories" for n in layer_of if n.startswith("trajectory"))
+    polylines = ex.shape.curves()
+    keyed = [o for o in model.Objects if layer_of[o.Attributes.Name] == "keyframes"]
+    assert len(keyed) == len(result.times) * len(polylines)
+    for obj in keyed:  # the object's polyline vertices moved by M(t_k), read from Rhino's control points
+        name = obj.Attributes.Name
+        k, j = int(name.split()[1]), int(name.split()[-1])
+        points = np.array([[p.X, p.Y] for p in obj.Geometry.Points])
+        expected = result.motion.apply(polylines[j].control_points, [result.times[k]])[0]
+        np.testing.assert_allclose(points, expected, atol=1e-12)
+    # A 3D shape without a profile: the moving mesh on "frames", the mesh at each keyframe on "keyframes".
+    cube_path = export_file(random_motion(3), Shape.primitive("cube"), tmp_path / "c.3dm", keyframe_times=[0.0, 1.5])
+    cube_model = rhino3dm.File3dm.Read(str(cube_path))
+    layers = sorted(cube_model.Layers[o.Attributes.LayerIndex].Name for o in cube_model.Objects)
+    assert layers.count("keyframes") == 2 and layers.count("frames") == 9

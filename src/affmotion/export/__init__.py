@@ -166,16 +166,39 @@ def _write_3dm(job: _Job) -> Path:
         vertices, triangles = job.shape.mesh()
         moved = move(job.motion, lift(vertices, 3), job.instants())
         meshes = [(f"object at t = {t:.6g}", m, triangles) for t, m in zip(job.instants(), moved)]
+    key_curves, key_meshes = _keyframe_objects(job)
     return export_3dm(
         job.path,
         surface=job.sweeps(),
         curves=curves,
         meshes=meshes,
+        keyframe_curves=key_curves,
+        keyframe_meshes=key_meshes,
         up=job.up,
         units=job.units,
         info=job.info,
         inputs=job.inputs,
     )
+
+
+def _keyframe_objects(job: _Job) -> tuple[list[tuple[str, NurbsCurve]], list[tuple[str, np.ndarray, np.ndarray]]]:
+    """The object at each keyframe time (the .3dm layer "keyframes"): its curves moved, or a 3D shape's mesh."""
+    if job.keyframe_times is None:
+        return [], []
+    a, b = job.motion.domain
+    times = job.keyframe_times[(job.keyframe_times >= a) & (job.keyframe_times <= b)]
+    own, d = job.shape.curves(), job.motion.dim
+    if not own:
+        vertices, triangles = job.shape.mesh()
+        moved = move(job.motion, lift(vertices, 3), times)
+        return [], [(f"keyframe {k} (t = {t:.6g})", m, triangles) for k, (t, m) in enumerate(zip(times, moved))]
+    matrices = np.asarray(job.motion(times), dtype=float).reshape(len(times), d + 1, d + 1)
+    curves = []
+    for k, (t, m) in enumerate(zip(times, matrices)):
+        for j, c in enumerate(own):  # a NURBS curve moves with its control points (affine invariance)
+            points = lift(c.control_points, d) @ m[:d, :d].T + m[:d, d]
+            curves.append((f"keyframe {k} (t = {t:.6g}) curve {j}", NurbsCurve(points, c.weights, c.knots, c.degree)))
+    return curves, []
 
 
 def _write_mesh(job: _Job) -> Path:

@@ -129,12 +129,23 @@ def _rhino_mesh(rhino: ModuleType, vertices: np.ndarray, triangles: np.ndarray, 
     return out
 
 
+# The layers of a .3dm file and their display colours (RGBA).
+_LAYER_COLOURS = {
+    "sweeps": (70, 130, 180, 255),
+    "trajectories": (220, 120, 30, 255),
+    "frames": (120, 120, 120, 255),
+    "keyframes": (200, 40, 60, 255),
+}
+
+
 def export_3dm(
     path: str | os.PathLike,
     *,
     surface: SweepSurface | Iterable[SweepSurface] | None = None,
     curves: Iterable[Any] = (),
     meshes: Iterable[tuple[str, ArrayLike, ArrayLike]] = (),
+    keyframe_curves: Iterable[tuple[str, Any]] = (),
+    keyframe_meshes: Iterable[tuple[str, ArrayLike, ArrayLike]] = (),
     up: str = "z",
     units: str = "m",
     info: Info = None,
@@ -149,7 +160,11 @@ def export_3dm(
     Planar geometry is lifted to z = 0. The model's unit system is
     ``units``; Rhino is Z-up, so Y-up input (``up="y"``) is turned by
     :func:`change_of_basis` (exactly: the control points turn, the knots and
-    weights stay). The file is a version-7 archive.
+    weights stay). The file is a version-7 archive. Each kind of object has
+    a layer of its own, so that Rhino shows and hides them apart:
+    ``"sweeps"``, ``"trajectories"``, ``"frames"`` (the meshes) and
+    ``"keyframes"`` (the object at the keyframes); a layer is made only where
+    it has objects.
 
     Parameters
     ----------
@@ -163,6 +178,11 @@ def export_3dm(
         :func:`trajectory_curves`; named ``"trajectory k"``.
     meshes : iterable of (str, array-like (V, 3), array-like (F, 3))
         Named triangle meshes, e.g. the object at instants.
+    keyframe_curves : iterable of (str, curve)
+        Named curves (as ``curves`` takes them) on the layer ``"keyframes"``:
+        the object's curves at the keyframes.
+    keyframe_meshes : iterable of (str, array-like (V, 3), array-like (F, 3))
+        Named meshes on the layer ``"keyframes"``: a 3D object at the keyframes.
     up : {"z", "y"}, default "z"
         The axis pointing up in the input.
     units : str, default "m"
@@ -193,11 +213,14 @@ def export_3dm(
             raise InputError(f"Expected `surface` to be a SweepSurface or several, got {type(s).__name__}.")
     profiles = [as_profile(c) for c in curves]
     solids = [(str(name), *check_mesh(v, f)) for name, v, f in meshes]
-    if not (surfaces or profiles or solids):
+    key_curves = [(str(name), as_profile(c)) for name, c in keyframe_curves]
+    key_solids = [(str(name), *check_mesh(v, f)) for name, v, f in keyframe_meshes]
+    if not (surfaces or profiles or solids or key_curves or key_solids):
         raise InputError("Nothing to write: give a `surface`, `curves` or `meshes`.")
     basis = change_of_basis(check_up(up), "z")
     units = check_units(units)
     dims = [("surface", s.dim) for s in surfaces] + [("curves", c.dim) for c in profiles]
+    dims += [("keyframe_curves", c.dim) for _, c in key_curves]
     for name, dim in dims:
         if dim > 3:
             raise InputError(f"Expected `{name}` in at most 3 dimensions for a .3dm file, got {dim}.")
@@ -211,19 +234,30 @@ def export_3dm(
     model.Strings["affmotion"] = text
     model.Settings.ModelUnitSystem = getattr(rhino.UnitSystem, _RHINO_UNITS[units])
 
-    def attributes(name: str) -> Any:
+    layers: dict[str, int] = {}
+
+    def attributes(name: str, layer: str) -> Any:
+        if layer not in layers:
+            item = rhino.Layer()
+            item.Name, item.Color = layer, _LAYER_COLOURS[layer]
+            layers[layer] = model.Layers.Add(item)
         a = rhino.ObjectAttributes()
         a.Name = name
+        a.LayerIndex = layers[layer]
         a.SetUserString("affmotion", text)
         return a
 
     for k, s in enumerate(surfaces):
         name = "sweep surface" if len(surfaces) == 1 else f"sweep surface {k}"
-        model.Objects.AddSurface(_rhino_surface(rhino, s, basis), attributes(name))
+        model.Objects.AddSurface(_rhino_surface(rhino, s, basis), attributes(name, "sweeps"))
     for k, curve in enumerate(profiles):
-        model.Objects.AddCurve(_rhino_curve(rhino, curve, basis), attributes(f"trajectory {k}"))
+        model.Objects.AddCurve(_rhino_curve(rhino, curve, basis), attributes(f"trajectory {k}", "trajectories"))
     for name, v, f in solids:
-        model.Objects.AddMesh(_rhino_mesh(rhino, v, f, basis), attributes(name))
+        model.Objects.AddMesh(_rhino_mesh(rhino, v, f, basis), attributes(name, "frames"))
+    for name, curve in key_curves:
+        model.Objects.AddCurve(_rhino_curve(rhino, curve, basis), attributes(name, "keyframes"))
+    for name, v, f in key_solids:
+        model.Objects.AddMesh(_rhino_mesh(rhino, v, f, basis), attributes(name, "keyframes"))
 
     def write(temporary: str) -> None:
         if not model.Write(temporary, _RHINO_VERSION):
