@@ -34,6 +34,7 @@ FLOORS = {
     "demo": 8,
     "batch": 9,
     "editor": 9,
+    "blender": 9,  # the add-on's packer; the add-on itself imports nothing of affmotion
     "cli": 10,
     "__main__": 11,
 }

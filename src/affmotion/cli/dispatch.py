@@ -13,7 +13,7 @@ from .parser import build_parser
 from .stdio import is_stdio
 
 # Subcommands whose output format comes from the file name: no `-o -` for them.
-_NAMED_OUTPUT_ONLY = ("plot", "snapshot", "animate", "export", "demo")
+_NAMED_OUTPUT_ONLY = ("plot", "snapshot", "animate", "export", "demo", "blender-addon")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -41,6 +41,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     _add_export_parser(sub)
     _add_sample_parser(sub)
     _add_convert_parser(sub)
+    _add_blender_addon_parser(sub)
 
 
 def _add_export_parser(sub: argparse._SubParsersAction) -> None:
@@ -142,6 +143,32 @@ def _add_convert_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("-q", "--quiet", action="store_true", help="no messages")
     add_reading_options(p)
     p.set_defaults(run=_command_convert)
+
+
+def _add_blender_addon_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "blender-addon",
+        help="write the Blender add-on (least-distortion motion on the selected object; import motion files)",
+        description="Write the affmotion add-on for Blender 4.2 and later as a zip. Install it in Blender with "
+        "Edit > Preferences > Add-ons > Install from Disk. It runs affmotion (Blender's Python -m affmotion where "
+        "affmotion is installed there, else affmotion on the PATH, else the command in its preferences): Object > "
+        "Animation > affmotion: least-distortion motion replaces the active object's transform keyframes by the "
+        "least-distortion motion through them, keyed at every frame; File > Import > affmotion motion imports a "
+        "motion file sampled at the scene's frame rate and sets the scene's frame range.",
+    )
+    p.add_argument("-o", "--output", required=True, metavar="ZIP", help="the zip to write (.zip)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no messages")
+    p.set_defaults(run=_command_blender_addon)
+
+
+def _command_blender_addon(args: argparse.Namespace) -> int:
+    from ..blender import write_addon
+
+    check_suffix(args.output, (".zip",), "the Blender add-on")
+    path = write_addon(args.output)
+    if not args.quiet:
+        print(f"Blender add-on written to {path}; install it with Edit > Preferences > Add-ons > Install from Disk")
+    return 0
 
 
 def _command_export(args: argparse.Namespace) -> int:
