@@ -81,7 +81,7 @@ def test_addon_in_blender_optimises_the_selected_object_and_imports_a_motion(tmp
     out = tmp_path / "report.json"
     fps = 30
     subprocess.run(
-        [str(BPY_PYTHON), str(ROOT / "tests" / "blender_addon_check.py"), str(addon), str(motion_file), str(out), str(fps)],
+        [str(BPY_PYTHON), str(ROOT / "scripts" / "blender_addon_check.py"), str(addon), str(motion_file), str(out), str(fps)],
         env=env, check=True, capture_output=True, timeout=600, stdin=subprocess.DEVNULL,
     )  # fmt: skip
     report = json.loads(out.read_text())

@@ -1,4 +1,4 @@
-"""Drive the affmotion add-on in Blender (the bpy module): run by tests/test_blender_addon.py in the bpy environment.
+"""Drive the affmotion add-on in Blender (the bpy module): run by tests/test_blender_addon.py in the bpy environment (scripts/, as pytest would import it for doctests).
 
 Usage: ``python blender_addon_check.py ADDON.zip MOTION.json OUT.json`` with the bpy environment's Python.
 Installs the zip as a user would (Preferences > Install from Disk: ``preferences.addon_install``), enables it,
