@@ -969,3 +969,30 @@ def test_3dm_layers_hold_sweeps_trajectories_frames_and_keyframes(tmp_path: Path
     cube_model = rhino3dm.File3dm.Read(str(cube_path))
     layers = sorted(cube_model.Layers[o.Attributes.LayerIndex].Name for o in cube_model.Objects)
     assert layers.count("keyframes") == 2 and layers.count("frames") == 9
+
+
+@pytest.mark.parametrize("kind", ["general", "rigid", "uniform scale", "two equal", "reflection"])
+def test_compiled_svd_alignment_matches_the_python_steps(kind: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    import affmotion.export.gltf as gltf_module
+
+    if gltf_module._compiled_alignment() is None:
+        pytest.skip("numba is not installed")
+    rng = np.random.default_rng(7)
+    r = Rotation.from_rotvec(np.cumsum(rng.normal(scale=0.2, size=(300, 3)), axis=0)).as_matrix()
+    stretch = {
+        "general": np.exp(np.cumsum(rng.normal(scale=0.05, size=(300, 1, 3)), axis=0)),
+        "rigid": np.ones(3),
+        "uniform scale": np.linspace(0.5, 2.0, 300)[:, None, None],
+        "two equal": np.array([1.0, 1.0, 1.5]),
+        "reflection": np.array([1.0, -1.0, 1.0]),
+    }[kind]
+    a = r * stretch
+    start = (Rotation.from_rotvec([0.1, 0.2, 0.3]).as_matrix(), np.eye(3))
+    monkeypatch.setattr(gltf_module, "_COMPILED_FROM", 1)
+    compiled = svd_factors(a, start)
+    monkeypatch.setattr(gltf_module, "_COMPILED_FROM", 10**9)
+    python = svd_factors(a, start)
+    for ours, theirs in zip(compiled, python):
+        np.testing.assert_allclose(ours, theirs, rtol=0, atol=1e-12)
+    u, sigma, v = compiled
+    np.testing.assert_allclose(np.einsum("fij,fj,fkj->fik", u, sigma, v), a, atol=1e-13)

@@ -13,9 +13,10 @@ pygltflib is imported only when a file is written.
 from __future__ import annotations
 
 import base64
+import functools
 import os
 import warnings
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from itertools import permutations
 from pathlib import Path
 from types import ModuleType
@@ -94,6 +95,24 @@ def _aligned(u: np.ndarray, s: np.ndarray, v: np.ndarray, u0: np.ndarray, v0: np
     return u, s, v
 
 
+# From this many matrices on, svd_factors aligns them with the compiled loop (when numba imports): the
+# Python loop costs about 0.5 ms a matrix (10 s here), the compiled one about 25 µs once compiled, and
+# compiling it the first time (then cached on disk) about 20 s of CPU.
+_COMPILED_FROM = 20_000
+
+
+@functools.cache
+def _compiled_alignment() -> Callable[..., None] | None:
+    """The compiled alignment loop (:mod:`._svd_numba`), or None without numba or with AFFMOTION_KERNELS=numpy."""
+    if os.environ.get("AFFMOTION_KERNELS", "").lower() == "numpy":
+        return None
+    try:
+        from ._svd_numba import align
+    except ImportError:
+        return None
+    return align
+
+
 def svd_factors(
     linear: ArrayLike, previous: tuple[np.ndarray, np.ndarray] | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -143,6 +162,10 @@ def svd_factors(
     s[:, 2] *= du * dv
     # The first sample as near the identity as it can be, or as the piece before ends.
     previous_u, previous_v = (np.eye(3), np.eye(3)) if previous is None else previous
+    kernel = _compiled_alignment() if len(a) >= _COMPILED_FROM else None
+    if kernel is not None:
+        kernel(u, s, v, np.ascontiguousarray(previous_u, dtype=float), np.ascontiguousarray(previous_v, dtype=float))
+        return u, s, v
     for k in range(len(a)):
         u[k], s[k], v[k] = _aligned(u[k], s[k], v[k], previous_u, previous_v)
         previous_u, previous_v = u[k], v[k]
