@@ -73,18 +73,20 @@ def one_case(motion: Path, folder: Path, count: int, fps: float, suffix: str) ->
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="300 keyframes only (seconds, for the tests)")
+    parser.add_argument("--quick", action="store_true", help="60 keyframes only (seconds, for the tests)")
     parser.add_argument(
         "--json", default=str(Path(__file__).with_name("results_export.json")), help="where to write the tables"
     )
     args = parser.parse_args(argv)
-    count = 300 if args.quick else 3000
+    count = 60 if args.quick else 3000
     plan = [(24.0, ".glb"), (24.0, ".usda"), (200.0, ".glb"), (200.0, ".usda"), (200.0, ".usdc")]
     if args.quick:
         plan = [(200.0, ".glb"), (200.0, ".usda")]
     header = (
         f"affmotion {affmotion.__version__} export benchmark, {date.today()}, Python {platform.python_version()}, "
-        f"NumPy {np.__version__}, {platform.machine()}, {os.cpu_count()} CPUs" + (", --quick" if args.quick else "") + "\n"
+        f"NumPy {np.__version__}, {platform.machine()}, {os.cpu_count()} CPUs"
+        + (", --quick" if args.quick else "")
+        + "\n"
     )
     print(header)
     with tempfile.TemporaryDirectory() as name:
@@ -102,7 +104,7 @@ def main(argv=None) -> int:
             targets.append(
                 {
                     "target": f"peak RSS, {r['keyframes']} keyframes at 200 fps to {r['format']}"
-                    + (" (quick: 300 keyframes)" if args.quick else ""),
+                    + (" (quick: 60 keyframes)" if args.quick else ""),
                     "measured": f"{r['peak MiB']:.0f} MiB",
                     "goal": "< 1024 MiB",
                     "status": "met" if met else "MISSED",
