@@ -32,7 +32,7 @@ test: $(TSTAMP)
 	$(BIN)/ruff format --check src tests benchmarks scripts
 	MPLBACKEND=Agg $(BIN)/python -m pytest
 
-BENCHES := bench bench_fit bench_fit_real bench_edit bench_rigid bench_batch
+BENCHES := bench bench_fit bench_fit_real bench_edit bench_rigid bench_batch bench_export
 
 bench: $(TSTAMP)
 	set -e; for b in $(BENCHES); do $(BIN)/python benchmarks/$$b.py; done

@@ -30,7 +30,8 @@ _EXPORT_DESCRIPTION = (
     "sweep or the object at sampled instants as a mesh; .usda/.usdc/.usd: the object under a time-sampled "
     "affine transform, the exact sweeps (NurbsPatch) and trajectories (NurbsCurves) (needs affmotion[usd]); "
     ".glb/.gltf: a node animation of the affine motion (needs affmotion[gltf]). Conventions: the motion's "
-    "parameter t is time (USD time code = t; glTF seconds = --time-scale * t), every keyframe time is a "
+    "parameter t is time (glTF seconds = --time-scale * t; USD time code = 24 * --time-scale * t, 24 time codes "
+    "a second, samples at --fps), every keyframe time is a "
     "sample; the input is --up z (default) or y and in --units (default m); glTF is converted to Y-up metres, "
     ".3dm to Z-up, USD keeps the input's axes and says so."
 )
@@ -60,7 +61,12 @@ def _add_export_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--profile", metavar="FILE", help="JSON curves to sweep instead of the object's own curves")
     p.add_argument("--count", type=int, default=9, help="instants for the moving mesh (default 9)")
-    p.add_argument("--fps", type=float, default=24.0, help="samples per second for USD and glTF (default 24)")
+    p.add_argument(
+        "--fps",
+        type=float,
+        default=24.0,
+        help="samples per second for USD and glTF (default 24); USD keeps 24 time codes a second at any --fps",
+    )
     p.add_argument(
         "--time-scale",
         type=float,

@@ -43,10 +43,13 @@ Conventions
 - **Time.** The motion's parameter t is the time: one unit lasts
   ``time_scale`` seconds (default 1). USD and glTF sample
   :func:`animation_times` — a grid of ``fps`` samples per second from the
-  start of the domain, its end, and every keyframe time exactly. USD time
-  codes are t itself (``timeCodesPerSecond = 1 / time_scale``,
-  ``startTimeCode`` the first keyframe time); glTF times are the seconds
-  ``time_scale · t``, not shifted to 0.
+  start of the domain, its end, and every keyframe time exactly. USD has
+  24 time codes a second, ``24 · time_scale · t`` (``timeCodesPerSecond =
+  24``, ``framesPerSecond = fps``; Blender reads time codes as frames of its
+  24 fps scene: :data:`~affmotion.export.usd.TIME_CODES_PER_SECOND`); glTF
+  times are the seconds ``time_scale · t``, not shifted to 0. Both writers
+  sample and write a chunk of samples at a time: memory stays bounded for
+  long motions at high rates.
 - **Motion.** USD and glTF animate the affine motion itself by default
   (USD: the matrix; glTF: a chain of nodes from ``A = U Σ Vᵀ``,
   :func:`svd_factors`); ``mode="rigid"`` the rigidified one.

@@ -68,7 +68,10 @@ Modules
 - :mod:`~affmotion.io.motion_files` — motion files;
 - :mod:`~affmotion.io.frames` — :func:`frame_times` and the text of sampled frames;
 - :mod:`~affmotion.io.mocap` — motion-capture markers (C3D, CSV); :mod:`~affmotion.io.bvh` — joint poses (BVH).
-- :mod:`~affmotion.io.filled` — a marker recording written back with its gaps filled from fits.
+- :mod:`~affmotion.io.filled` — a marker recording written back with its gaps filled from fits;
+- :mod:`~affmotion.io.gltf_animation` (pygltflib), :mod:`~affmotion.io.usd_animation` (usd-core) —
+  keyframes from a glTF node's or a USD prim's animation (``affmotion convert``);
+- :mod:`~affmotion.io.axes` — the axes, length units and time scale the exports and those readers share.
 """
 
 from __future__ import annotations

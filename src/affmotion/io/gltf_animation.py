@@ -197,7 +197,9 @@ def _pick_animation(gltf: Any, source: Path, animation: str | int | None) -> Any
         raise FileFormatError(f"{source}: has no animation")
     if animation is None:
         if len(animations) > 1:
-            raise InputError(f"{source}: has {len(animations)} animations; say which with `animation` (--animation NAME; it has: {', '.join(names)})")
+            raise InputError(
+                f"{source}: has {len(animations)} animations; say which with `animation` (--animation NAME; it has: {', '.join(names)})"
+            )
         return animations[0]
     if isinstance(animation, int) and not isinstance(animation, bool) and 0 <= animation < len(animations):
         return animations[animation]
