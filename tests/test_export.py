@@ -972,7 +972,7 @@ def test_3dm_layers_hold_sweeps_trajectories_frames_and_keyframes(tmp_path: Path
 
 
 @pytest.mark.parametrize("kind", ["general", "rigid", "uniform scale", "two equal", "reflection"])
-def test_compiled_svd_alignment_matches_the_python_steps(kind: str, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_compiled_svd_alignment_matches_the_python_steps(kind: str) -> None:
     import affmotion.export.gltf as gltf_module
 
     if gltf_module._compiled_alignment() is None:
@@ -988,10 +988,8 @@ def test_compiled_svd_alignment_matches_the_python_steps(kind: str, monkeypatch:
     }[kind]
     a = r * stretch
     start = (Rotation.from_rotvec([0.1, 0.2, 0.3]).as_matrix(), np.eye(3))
-    monkeypatch.setattr(gltf_module, "_COMPILED_FROM", 1)
-    compiled = svd_factors(a, start)
-    monkeypatch.setattr(gltf_module, "_COMPILED_FROM", 10**9)
-    python = svd_factors(a, start)
+    compiled = svd_factors(a, start, compiled=True)
+    python = svd_factors(a, start, compiled=False)
     for ours, theirs in zip(compiled, python):
         np.testing.assert_allclose(ours, theirs, rtol=0, atol=1e-12)
     u, sigma, v = compiled

@@ -114,7 +114,7 @@ def _compiled_alignment() -> Callable[..., None] | None:
 
 
 def svd_factors(
-    linear: ArrayLike, previous: tuple[np.ndarray, np.ndarray] | None = None
+    linear: ArrayLike, previous: tuple[np.ndarray, np.ndarray] | None = None, *, compiled: bool | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``A = U diag(σ) Vᵀ`` with rotations U, V, chosen to vary continuously from matrix to matrix.
 
@@ -134,6 +134,10 @@ def svd_factors(
     previous : (ndarray (3, 3), ndarray (3, 3)), optional
         The factors U, V of the matrix before the first, where these
         continue a sequence factored in pieces (default: the identity).
+    compiled : bool, optional
+        Align with the compiled loop (numba; the same steps, to rounding)
+        or the Python one; default: compiled from 20 000 matrices on. Where
+        numba does not import, always the Python loop.
 
     Returns
     -------
@@ -162,7 +166,8 @@ def svd_factors(
     s[:, 2] *= du * dv
     # The first sample as near the identity as it can be, or as the piece before ends.
     previous_u, previous_v = (np.eye(3), np.eye(3)) if previous is None else previous
-    kernel = _compiled_alignment() if len(a) >= _COMPILED_FROM else None
+    use = len(a) >= _COMPILED_FROM if compiled is None else compiled
+    kernel = _compiled_alignment() if use else None
     if kernel is not None:
         kernel(u, s, v, np.ascontiguousarray(previous_u, dtype=float), np.ascontiguousarray(previous_v, dtype=float))
         return u, s, v
@@ -315,6 +320,7 @@ def _channels(motion: Motion, times: np.ndarray, mode: str, basis: np.ndarray, s
     chunk continuing the factors and quaternion signs of the one before.
     """
     widths = (3, 4) if mode == "rigid" else (3, 4, 3, 4)
+    compiled = len(times) >= _COMPILED_FROM  # by the whole animation's length, not a chunk's
     out = [np.empty((len(times), w), dtype=np.float32) for w in widths]
     factors, quats = None, [None, None]
     for start, matrices in sample_chunks(motion, times, rigid=mode == "rigid"):
@@ -324,7 +330,7 @@ def _channels(motion: Motion, times: np.ndarray, mode: str, basis: np.ndarray, s
         if mode == "rigid":
             rotations = [linear]
         else:
-            u, sigma, v = svd_factors(linear, factors)
+            u, sigma, v = svd_factors(linear, factors, compiled=compiled)
             factors = (u[-1], v[-1])
             out[2][start:stop] = sigma
             rotations = [u, np.swapaxes(v, 1, 2)]
