@@ -1,6 +1,7 @@
 """Drive the affmotion add-on in Blender (the bpy module): run by tests/test_blender_addon.py in the bpy environment (scripts/, as pytest would import it for doctests).
 
-Usage: ``python blender_addon_check.py ADDON.zip MOTION.json OUT.json`` with the bpy environment's Python.
+Usage: ``python blender_addon_check.py ADDON.zip MOTION.json OUT.json FPS [STAGE.usda]`` with the bpy
+environment's Python (the stage, if given, is imported by Blender's own USD importer into a new scene).
 Installs the zip as a user would (Preferences > Install from Disk: ``preferences.addon_install``), enables it,
 keys a cube at three frames, runs the optimise operator, then imports MOTION.json with the import operator,
 and writes what Blender shows (keyframe matrices, the keyed frames' world matrices, the scene's frame range
@@ -42,7 +43,7 @@ def keyed_cube(scene):
     return cube, keys
 
 
-def main(addon: str, motion: str, out: str, fps: int) -> None:
+def main(addon: str, motion: str, out: str, fps: int, usd: str | None = None) -> None:
     bpy.ops.wm.read_factory_settings(use_empty=True)
     bpy.ops.preferences.addon_install(filepath=addon, overwrite=True)
     bpy.ops.preferences.addon_enable(module="affmotion_blender")
@@ -88,6 +89,17 @@ def main(addon: str, motion: str, out: str, fps: int) -> None:
         report["missing"] = "imported"
     except RuntimeError as error:
         report["missing"] = str(error)
+    if usd:  # Blender's own USD import of a stage written at another rate than 24 fps, in a new scene
+        bpy.ops.wm.read_factory_settings(use_empty=True)
+        bpy.ops.wm.usd_import(filepath=usd)
+        scene = bpy.context.scene
+        mesh = next(o for o in scene.objects if o.type == "MESH")
+        frames = list(range(scene.frame_start, scene.frame_end + 1))
+        matrices = []
+        for frame in frames:
+            scene.frame_set(frame)
+            matrices.append(world(mesh))
+        report["usd"] = {"fps": scene.render.fps, "range": [scene.frame_start, scene.frame_end], "matrices": matrices}
     with open(out, "w") as file:
         json.dump(report, file, allow_nan=False, default=lambda x: None if math.isnan(x) else x)
 
@@ -100,4 +112,4 @@ def _fcurves(obj):
 
 
 if __name__ == "__main__":
-    main(sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4]))
+    main(sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4]), *sys.argv[5:6])

@@ -80,8 +80,11 @@ def test_addon_in_blender_optimises_the_selected_object_and_imports_a_motion(tmp
     env = {**os.environ, "PYTHONPATH": str(ROOT / "src"), "BLENDER_USER_RESOURCES": str(tmp_path / "blender")}
     out = tmp_path / "report.json"
     fps = 30
+    stage = tmp_path / "late.usda"
+    pytest.importorskip("pxr.Usd")
+    assert main(["export", str(motion_file), "-o", str(stage), "--fps", "30"]) == 0
     subprocess.run(
-        [str(BPY_PYTHON), str(ROOT / "scripts" / "blender_addon_check.py"), str(addon), str(motion_file), str(out), str(fps)],
+        [str(BPY_PYTHON), str(ROOT / "scripts" / "blender_addon_check.py"), str(addon), str(motion_file), str(out), str(fps), str(stage)],
         env=env, check=True, capture_output=True, timeout=600, stdin=subprocess.DEVNULL,
     )  # fmt: skip
     report = json.loads(out.read_text())
@@ -110,3 +113,11 @@ def test_addon_in_blender_optimises_the_selected_object_and_imports_a_motion(tmp
     frames = np.array(imported["frames"])
     np.testing.assert_allclose(imported["matrices"], motion(frames / fps), atol=2e-5)  # exact at the frames
     assert "late.json.missing: no such file" in report["missing"]
+    # A stage written at 30 fps plays at its real speed in a new (24 fps) scene: Blender reads time codes as
+    # frames, and the stage has 24 a second; between the 30 fps samples USD interpolates the matrices linearly.
+    played = report["usd"]
+    assert played["fps"] == 24 and played["range"] == [12, 48]  # 0.5 s to 2 s
+    frames = np.arange(12, 49)
+    np.testing.assert_allclose(played["matrices"], motion(frames / 24), atol=1e-3)
+    on_samples = frames[(frames * 30) % 24 == 0]  # frames that fall on a 30 fps sample: exact
+    np.testing.assert_allclose(np.array(played["matrices"])[on_samples - 12], motion(on_samples / 24), atol=2e-5)
