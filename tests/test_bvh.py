@@ -431,7 +431,7 @@ def test_convert_bvh_conventions(tmp_path, capsys):
     assert main(["convert", str(path), "--joint", "Chest", "--every", "0", "-o", str(tmp_path / "k.json")]) == 2
     assert "`--every`" in capsys.readouterr().err
     assert main(["convert", str(tmp_path / "k.npz"), "--joint", "Chest", "-o", str(tmp_path / "k2.json")]) == 2
-    assert "--joint and --every are for a BVH input" in capsys.readouterr().err
+    assert "--joint is for BVH files, not for a keyframe file" in capsys.readouterr().err
     bad = write(tmp_path, CHAIN.replace("Frames: 3", "Frames: 9"), "cut.bvh")
     assert main(["convert", str(bad), "--joint", "Hips", "-o", str(tmp_path / "c.json")]) == 2
     assert "cut.bvh: Frames: 9, but 3 rows" in capsys.readouterr().err

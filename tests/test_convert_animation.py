@@ -83,9 +83,9 @@ def test_convert_command_writes_the_keyframes(tmp_path, capsys):
     np.testing.assert_allclose(keys.matrices, motion(keys.times), atol=3e-7 * np.abs(motion(keys.times)).max())
     # Options of another kind of file are a usage error naming the flag.
     assert main(["convert", str(tmp_path / "m.glb"), "-o", str(tmp_path / "x.json"), "--prim", "/a"]) == 2
-    assert "--prim is not an option for a glTF file" in capsys.readouterr().err
+    assert "--prim is for USD files, not for a glTF file" in capsys.readouterr().err
     assert main(["convert", str(tmp_path / "k.json"), "-o", str(tmp_path / "y.json"), "--up", "y"]) == 2
-    assert "--up is not an option for a keyframe file" in capsys.readouterr().err
+    assert "--up is for glTF and USD files, not for a keyframe file" in capsys.readouterr().err
 
 
 # --- hand-built files: the readers against maths of their own -------------------------------

@@ -240,11 +240,12 @@ _ALL_ANIMATION_OPTIONS = ("node", "animation", "prim", "joint", "every", "up", "
 
 
 def _refuse_options(args: argparse.Namespace, allowed: tuple[str, ...], what: str) -> None:
-    """InputError naming the first option given that the input does not take."""
+    """InputError naming the first option given that the input does not take, and the files that take it."""
     for name in _ALL_ANIMATION_OPTIONS:
         if name not in allowed and getattr(args, name) is not None:
             flag = "--" + name.replace("_", "-")
-            raise InputError(f"{flag} is not an option for {what} ({args.keyframes})")
+            kinds = dict.fromkeys(kind for kind, options in _ANIMATION_OPTIONS.values() if name in options)
+            raise InputError(f"{flag} is for {' and '.join(kinds)} files, not for {what} ({args.keyframes})")
 
 
 def _convert_input(args: argparse.Namespace) -> Scene | Keyframes:
