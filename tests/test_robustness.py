@@ -164,7 +164,7 @@ def test_a_spent_budget_is_reported():
     result = minimize_distortion(keys, target_ratio=1.0001, max_knots=7, elevate=0)
     assert result.target_reached is False and result.ratio > 1.0001
     assert result.stages[-1].knots <= 6 + 7 + 7  # the interpolant's knots, the first round, the budget
-    assert minimize_distortion(keys).target_reached is None
+    assert minimize_distortion(keys, knots_per_interval=1).target_reached is None
     with pytest.raises(InputError, match="target_ratio` >= 1"):
         minimize_distortion(keys, target_ratio=0.99)
 

@@ -105,6 +105,13 @@ def _flag(value: Any, name: str) -> bool:
     return bool(check_choice(value, _where(name), (False, True), expected="True or False"))
 
 
+def _target_ratio(value: Any) -> float | str | None:
+    # "auto" (the default refinement), None or "none" (the knots alone, as the command line spells it), or R.
+    if isinstance(value, str) and value in ("auto", "none"):
+        return None if value == "none" else value
+    return _optional(_real, value, "target_ratio")
+
+
 def _optional(check: Callable[[Any, str], Any], value: Any, name: str) -> Any:
     return None if value is None else check(value, name)
 
@@ -156,11 +163,14 @@ class OptimizeOptions:
         Keyframe parameters for a file that gives none.
     bc : {"natural", "not-a-knot", "clamped"}, default "natural"
     refine : {"uniform", "adaptive", "maximum", "none"}, default "uniform"
-    knots_per_interval : int, default 1
+    knots_per_interval : int, optional
+        Given, it fixes the knots (unless ``target_ratio`` is given too).
     insert : {"all", "one"}, default "all"
     elevate : int, optional
     max_iter : int, default 50
-    target_ratio : float, optional
+    target_ratio : float, "auto" or "none", default "auto"
+        ``"auto"``: refine to :data:`~affmotion.solve.pipeline.DEFAULT_TARGET_RATIO`
+        unless ``knots_per_interval`` is given; ``"none"`` (or None): the knots alone.
     max_knots : int, optional
     rigid : bool, default False
         The rigid mode (R* with the smoothness; ``minimize_distortion(rigid=True)``).
@@ -189,11 +199,11 @@ class OptimizeOptions:
     times: str | None = None
     bc: str = "natural"
     refine: str = "uniform"
-    knots_per_interval: int = 1
+    knots_per_interval: int | None = None
     insert: str = "all"
     elevate: int | None = None
     max_iter: int = 50
-    target_ratio: float | None = None
+    target_ratio: float | str | None = "auto"
     max_knots: int | None = None
     rigid: bool = False
     allow_unknown_fields: bool = False
@@ -207,11 +217,11 @@ class OptimizeOptions:
             times=None if self.times is None else _choice(self.times, "times", TIMES),
             bc=_choice(self.bc, "bc", END_CONDITIONS),
             refine=_choice(self.refine, "refine", REFINEMENTS),
-            knots_per_interval=_integer(self.knots_per_interval, "knots_per_interval"),
+            knots_per_interval=_optional(_integer, self.knots_per_interval, "knots_per_interval"),
             insert=_choice(self.insert, "insert", INSERTIONS),
             elevate=_optional(_integer, self.elevate, "elevate"),
             max_iter=_integer(self.max_iter, "max_iter"),
-            target_ratio=_optional(_real, self.target_ratio, "target_ratio"),
+            target_ratio=_target_ratio(self.target_ratio),
             max_knots=_optional(_integer, self.max_knots, "max_knots"),
             rigid=_flag(self.rigid, "rigid"),
             allow_unknown_fields=_flag(self.allow_unknown_fields, "allow_unknown_fields"),
@@ -403,7 +413,7 @@ def stage_count(keyframes: Keyframes, options: OptimizeOptions) -> int:
     if len(keyframes) == 2:
         rounds = max(options.degree - 1, 0)
     else:
-        rounds = 0 if options.refine == "none" else options.knots_per_interval
+        rounds = 0 if options.refine == "none" else options.knots_per_interval or 1
         if options.insert == "one":
             rounds *= len(keyframes) - 1
     return 1 + rounds + (options.elevate or 0) + len(options.energy or ())

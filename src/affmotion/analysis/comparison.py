@@ -295,10 +295,6 @@ class Comparison:
         return f"<Comparison ({', '.join(self.methods)}; {len(self.keyframes)} keyframes in R^{self.keyframes.dim})>"
 
 
-# The refinement of the "optimized" row unless the caller says otherwise.
-TARGET_RATIO = 1.01
-
-
 def _refinement_text(result: DistortionResult | None) -> str:
     """What refinement the optimized row used, in one sentence."""
     if result is None:
@@ -404,12 +400,10 @@ def compare(
     **options
         Keyword arguments of :func:`~affmotion.minimize_distortion`. Only
         ``times`` and ``bc`` are shared with the baselines; the rest go to
-        ``"optimized"`` alone, which refines by the certificate to
-        ``target_ratio=1.01`` unless told otherwise (``target_ratio=None``
-        for the plain rounds): a fixed knot count loses to Shoemake–Duff's
-        polar decomposition on keyframes with large rotations, refinement to
-        the bound does not wherever a spline can beat it. The table's footer
-        says what was used.
+        ``"optimized"`` alone, with the defaults of ``minimize_distortion``:
+        refinement by the certificate to within 1 % of the bound unless
+        ``knots_per_interval`` fixes the knots or ``target_ratio`` says
+        otherwise. The table's footer says what was used.
 
     Returns
     -------
@@ -489,7 +483,7 @@ def compare(
         try:
             start = time.perf_counter()
             if name == "optimized":
-                result = minimize_distortion(keyframes, objective, **{"target_ratio": TARGET_RATIO, **options})
+                result = minimize_distortion(keyframes, objective, **options)
                 motion = result.motion
             elif name == "rigid":
                 result = minimize_distortion(keyframes, rigid=True, bc=bc, max_iter=options.get("max_iter", 50))

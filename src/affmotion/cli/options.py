@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from ..solve.pipeline import INSERTIONS, REFINEMENTS
+from ..solve.pipeline import DEFAULT_TARGET_RATIO, INSERTIONS, REFINEMENTS
 from ..tasks import END_CONDITIONS, LENGTH_UNITS, RIGIDITIES, TIMES
 
 KEYS_HELP = "keyframe file: .json, .npy, .npz or .csv (t, m00, m01, …); - reads standard input"
@@ -73,9 +73,9 @@ def add_method_options(p: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--knots-per-interval",
         type=int,
-        default=1,
         metavar="K",
-        help="rounds of refinement, one knot into every keyframe interval each (default 1)",
+        help="rounds of refinement, one knot into every keyframe interval each; given, it fixes the knots "
+        "(default 1, then the rounds of --target-ratio auto)",
     )
     g.add_argument(
         "--insert",
@@ -97,13 +97,24 @@ def _add_refinement_options(g: argparse._ArgumentGroup) -> None:
     g.add_argument("--max-iter", type=int, default=50, help="Newton steps per stage at most (default 50)")
     g.add_argument(
         "--target-ratio",
-        type=float,
+        type=_target_ratio,
         metavar="R",
-        help="refine where the certificate says until value / lower bound <= R (e.g. 1.01), or the budget is spent",
+        help="refine where the certificate says until value / lower bound <= R, or the budget is spent; "
+        f"auto (default): {DEFAULT_TARGET_RATIO:g} unless --knots-per-interval is given; none: the knots alone",
     )
     g.add_argument(
         "--max-knots", type=int, metavar="K", help="knot budget of --target-ratio (default 6 per keyframe interval)"
     )
+
+
+def _target_ratio(text: str) -> float | str:
+    """--target-ratio: a number, auto or none."""
+    if text in ("auto", "none"):
+        return text
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, auto or none, got {text!r}") from None
 
 
 def parse_weights(text: str) -> list[float]:

@@ -34,6 +34,7 @@ from .rigid_mode import minimize_rigid
 from .stages import DistortionResult, NewtonProgress, Stage, Stages
 
 __all__ = [
+    "DEFAULT_TARGET_RATIO",
     "INSERTIONS",
     "MAX_KNOTS",
     "MAX_KNOTS_PER_INTERVAL",
@@ -47,6 +48,12 @@ __all__ = [
 
 REFINEMENTS = ("uniform", "adaptive", "maximum", "none")
 INSERTIONS = ("all", "one")
+
+DEFAULT_TARGET_RATIO = 1.01
+"""The ratio value / lower bound the default call refines to (``target_ratio="auto"``). A fixed knot count loses
+to Shoemake–Duff's polar interpolation on keyframes with large rotations (one knot per interval: in 58 of 80
+random 2D/3D sets, by up to 3.4x); within 1 % of the bound no set of the randomised test loses to polar, matrix
+log or componentwise interpolation, at a median cost of 1.3x the one-knot time (benchmarks/bench.py)."""
 
 MAX_KNOTS_PER_INTERVAL = 64
 """Rounds of refinement at most: each is a Newton run on the whole motion, so the work grows as the square of
@@ -139,7 +146,7 @@ def minimize_distortion(
     times: ArrayLike | str | None = None,
     bc: str = "natural",
     refine: str = "uniform",
-    knots_per_interval: int = 1,
+    knots_per_interval: int | None = None,
     insert: str = "all",
     elevate: int | None = None,
     energy: Sequence[float] | None = None,
@@ -148,7 +155,7 @@ def minimize_distortion(
     max_iter: int = 50,
     tol: float = 1e-10,
     damping: float = 1.0,
-    target_ratio: float | None = None,
+    target_ratio: float | str | None = "auto",
     max_knots: int | None = None,
     callback: Callable[[Stage], None] | None = None,
     on_iteration: Callable[[NewtonProgress], None] | None = None,
@@ -183,8 +190,10 @@ def minimize_distortion(
         is largest on the interval, away from existing knots — the paper's
         literal rule (Section 4.2), kept as it is (often worse than uniform).
         ``"none"``: no knots (the interpolant, then elevation if asked).
-    knots_per_interval : int, default 1
-        Rounds of refinement; each inserts one knot into every keyframe interval.
+    knots_per_interval : int, optional
+        Rounds of refinement; each inserts one knot into every keyframe interval
+        (default 1, then the certificate's rounds of ``target_ratio="auto"``;
+        given, it fixes the knots unless ``target_ratio`` is given too).
         Ignored for M = 2. At most 64 (:data:`MAX_KNOTS_PER_INTERVAL`), and at
         most 100 000 interior knots in all (:data:`MAX_KNOTS`): beyond, the work
         or the memory is out of all proportion, and an ``InputError`` says so
@@ -197,8 +206,9 @@ def minimize_distortion(
     elevate : int, optional
         Degrees to add afterwards, one at a time, Newton after each; with
         ``target_ratio`` at most this many, only while the target is missed.
-        Default 0, or 2 with ``target_ratio`` (knots alone stall above 1.01 on
-        keyframes with large rotations, where degree 4 or 5 gets there).
+        Default 0, or 2 with an explicit ``target_ratio`` (knots alone stall
+        above 1.01 on some keyframes with large rotations, where degree 4 or
+        5 gets there, at times only after hundreds of Newton steps).
     energy : sequence of float, optional
         Energy weights w, raised in this order: each stage minimises
         ``objective + w * Energy(energy_points, energy_masses)`` from the last result.
@@ -207,9 +217,13 @@ def minimize_distortion(
     energy_masses : array-like, shape (P,), optional
     max_iter, tol, damping
         Passed to :func:`~affmotion.optimize` for every stage.
-    target_ratio : float, optional
+    target_ratio : float, "auto" or None, default "auto"
         Refine until value / lower bound <= target_ratio (say 1.01: within 1 %
-        of what any interpolating motion can reach). After the
+        of what any interpolating motion can reach). ``"auto"`` (the default):
+        :data:`DEFAULT_TARGET_RATIO` when ``knots_per_interval`` is not given,
+        else none; and none either for two keyframes or a lower bound of 0
+        (rigid keyframes: no spline reaches a ratio there, use ``rigid=True``).
+        ``None``: the ``knots_per_interval`` rounds alone. After the
         ``knots_per_interval`` rounds, in each further round every keyframe
         interval whose integral exceeds its share of the lower bound gets its
         knot spans halved, then Newton, until the ratio reaches the target or
@@ -254,6 +268,7 @@ def minimize_distortion(
     if isinstance(keyframes, Keyframes):  # the one policy of every command and function (singular, huge)
         check_keyframe_values(keyframes.linear, keyframes.translation, "keyframes")
     if rigid:
+        target_ratio = None if isinstance(target_ratio, str) and target_ratio == "auto" else target_ratio
         given = dict(objective=objective, elevate=elevate, energy=energy, target_ratio=target_ratio)
         given.update(energy_points=energy_points, energy_masses=energy_masses, max_knots=max_knots)
         clash = [k for k, v in given.items() if v is not None]
@@ -268,13 +283,17 @@ def minimize_distortion(
             keyframes,
             times=times,
             bc=bc,
-            knots_per_interval=knots_per_interval,
+            knots_per_interval=1 if knots_per_interval is None else knots_per_interval,
             max_iter=max_iter,
             tol=tol,
             damping=damping,
             callback=callback,
             on_iteration=on_iteration,
         )
+    auto = isinstance(target_ratio, str) and target_ratio == "auto"
+    if auto:
+        target_ratio = DEFAULT_TARGET_RATIO if knots_per_interval is None else None
+    knots_per_interval = 1 if knots_per_interval is None else knots_per_interval
     options = dict(
         degree=degree,
         times=times,
@@ -291,6 +310,7 @@ def minimize_distortion(
         target_ratio=target_ratio,
         max_knots=max_knots,
         on_iteration=on_iteration,
+        auto=auto,
     )
     if refine == "adaptive" and knots_per_interval and isinstance(keyframes, Keyframes) and len(keyframes) > 2:
         # Both placements, the better kept (the uniform one without progress reports); the
@@ -323,11 +343,15 @@ def _minimize(
     max_knots,
     callback,
     on_iteration,
+    auto=False,
     run="",
 ) -> DistortionResult:
     """:func:`minimize_distortion` with one knot placement."""
     degree = check_positive_int(degree, "degree", minimum=1)
-    elevate = (0 if target_ratio is None else 2) if elevate is None else check_positive_int(elevate, "elevate")
+    # The default target raises no degree: elevated stages on keyframes with large rotations can creep along
+    # a flat valley for hundreds of Newton steps (not converged), and knots alone already beat the baselines.
+    default_elevate = 0 if target_ratio is None or auto else 2
+    elevate = default_elevate if elevate is None else check_positive_int(elevate, "elevate")
     objective, keys, weights = _checked(keyframes, objective, degree, elevate, times, refine, insert, energy)
     rounds = check_positive_int(knots_per_interval, "knots_per_interval") if refine != "none" else 0
     _check_work(len(keyframes), rounds, insert)
@@ -346,6 +370,10 @@ def _minimize(
         initial = interpolate(work, degree, bc=bc)
         runner.record_start(initial, "interpolate", objective, started)
         motion = _insert_knots(runner, initial, objective, refine, rounds, insert)
+    if auto and target is not None and not (len(work) > 2 and runner.bound(objective)[0] > 0):
+        # The default target needs a certificate: none for two keyframes (no knots go in), none
+        # worth refining to where the bound is 0 (rigid keyframes: the ratio is infinite on any knots).
+        target = None
     if target is not None and len(work) > 2:
         motion = _refine_to_target(runner, motion, objective, target, budget)
     for _ in range(elevate):
