@@ -19,7 +19,8 @@ and translations are cumulative sums of Gaussian steps, stretches uniform in
 1. Paper-size cases: the whole ``minimize_distortion`` pipeline on the built-in
    examples (FIG. 1-7); its total time, its slowest Newton stage, its steps.
 2. Scaling: ``minimize_distortion(keys, knots_per_interval=k)`` for both
-   generators and k = 1, 3 (R*, uniform refinement). Each case runs in a fresh
+   generators and k = 1, 3 (R*, uniform refinement), and the default call
+   ``minimize_distortion(keys)`` (k = "default": refinement by the certificate). Each case runs in a fresh
    child process (``--case``), so that its peak memory can be measured without
    slowing it down: ``peak MiB`` is the growth of the child's maximum resident
    set size (``resource.getrusage(...).ru_maxrss``) from just before the first
@@ -59,6 +60,13 @@ and translations are cumulative sums of Gaussian steps, stretches uniform in
    large enough for the compiled kernels, with an empty numba cache (the
    one-off compilation), then with that cache warm, and with the kernels off
    (``AFFMOTION_KERNELS=numpy``).
+7. Defaults: the default call ``minimize_distortion(keys)`` (refinement by
+   the certificate to ``DEFAULT_TARGET_RATIO``) on the paper's examples
+   (their own options, ``knots_per_interval`` left out) and on ``large_rotations``
+   keyframes (``SETS`` seeds in 2D and 3D; 4 with ``--quick``), against
+   polar, matrix-log and componentwise interpolation (R* of each by
+   :func:`affmotion.analysis.measures.rigidity`), and its time over the
+   one-knot call's.
 
 Targets: the issue's goals ("The optimiser on rough and large data"), each
 with its measured number and met / MISSED, or "n/a (quick)" / "not run" when
@@ -89,6 +97,7 @@ from threadpoolctl import threadpool_limits
 
 import affmotion
 from affmotion import Keyframes, ReducedProblem, Rigidity, examples, interpolate, minimize_distortion, optimize
+from affmotion.analysis import baselines, measures
 
 CASE_BUDGET = 20.0  # seconds a case may spend on repeats beyond its first run
 
@@ -135,6 +144,25 @@ def random_walk(count: int, seed: int = 0) -> Keyframes:
 
 
 GENERATORS = {"smooth": smooth_keyframes, "random-walk": random_walk}
+
+
+def large_rotations(seed: int, dim: int) -> Keyframes:
+    """4–8 keyframes: rotation steps of 0.2–1.5 rad (random axes in 3D, random sense in 2D), stretches
+    exp(±0.3) per axis, shears 0.1·N(0, 1): where a fixed knot count loses to polar interpolation
+    (tests/test_defaults.py uses them too)."""
+    rng = np.random.default_rng([seed, dim])
+    count = int(rng.integers(4, 9))
+    sizes = rng.uniform(0.2, 1.5, count)
+    if dim == 3:
+        axes = rng.normal(size=(count, 3))
+        steps = Rotation.from_rotvec(axes / np.linalg.norm(axes, axis=1, keepdims=True) * sizes[:, None])
+        rotations = np.stack([np.linalg.multi_dot([np.eye(3), *steps[: i + 1].as_matrix()]) for i in range(count)])
+    else:
+        a = np.cumsum(rng.choice([-1.0, 1.0], count) * sizes)
+        rotations = np.stack([np.stack([np.cos(a), -np.sin(a)], -1), np.stack([np.sin(a), np.cos(a)], -1)], -2)
+    shear = np.eye(dim) + np.triu(rng.normal(scale=0.1, size=(count, dim, dim)), 1)
+    stretch = np.exp(rng.uniform(-0.3, 0.3, size=(count, 1, dim)))
+    return Keyframes(linear=rotations @ (shear * stretch), translation=np.cumsum(rng.normal(size=(count, dim)), 0))
 
 
 # --- tables -------------------------------------------------------------------------------
@@ -196,13 +224,14 @@ def max_rss_mib() -> float:
     return peak / 2**20 if sys.platform == "darwin" else peak / 2**10
 
 
-def scaling_case(generator: str, count: int, knots_per_interval: int, repeats: int) -> dict:
+def scaling_case(generator: str, count: int, knots_per_interval: int | str, repeats: int) -> dict:
     """One row of table 2, measured in this (fresh) process; see the module docstring."""
     keys = GENERATORS[generator](count)
+    options = {} if knots_per_interval == "default" else {"knots_per_interval": knots_per_interval}
     gc.collect()
     before = max_rss_mib()
     with threadpool_limits(limits=1, user_api="blas"):
-        seconds, result = median_time(lambda: minimize_distortion(keys, knots_per_interval=knots_per_interval), repeats)
+        seconds, result = median_time(lambda: minimize_distortion(keys, **options), repeats)
     newton = [s for s in result.stages if s.action != "interpolate"]
     iterations = sum(s.iterations for s in newton)
     return {
@@ -496,6 +525,79 @@ def cold_start(count: int) -> tuple[str, list[dict]]:
     return table(title, [(key, key) for key in records[0]], records), records
 
 
+# --- 7. defaults ---------------------------------------------------------------------------
+
+SETS = 40
+BASELINES = {"polar": baselines.polar, "matrix log": baselines.matrix_log, "componentwise": baselines.componentwise}
+
+
+def _baseline_rstar(method, keys: Keyframes) -> float | None:
+    try:
+        return measures.rigidity(method(keys), order=2)
+    except affmotion.InputError:  # a keyframe without a real logarithm: matrix_log has no motion
+        return None
+
+
+def default_sets(count: int, repeats: int) -> list[dict]:
+    records = []
+    for dim in (2, 3):
+        for seed in range(count):
+            keys = large_rotations(seed, dim)
+            seconds, result = median_time(lambda: minimize_distortion(keys), repeats)
+            fixed_seconds, fixed = median_time(lambda: minimize_distortion(keys, knots_per_interval=1), repeats)
+            record = {"d": dim, "seed": seed, "M": len(keys), "default ms": seconds * 1e3}
+            record["1-knot ms"] = fixed_seconds * 1e3
+            record["value / bound"] = result.ratio if np.isfinite(result.ratio) else None
+            record["converged"] = bool(result.converged)
+            for name, method in BASELINES.items():
+                value = _baseline_rstar(method, keys)
+                record[f"default / {name}"] = None if value is None else result.value / value
+                record[f"1 knot / {name}"] = None if value is None else fixed.value / value
+            records.append(record)
+    return records
+
+
+def defaults(count: int, repeats: int):
+    paper = []
+    for name in examples.names():
+        ex = examples.get(name)
+        options = {k: v for k, v in ex.options.items() if k != "knots_per_interval"}
+        seconds, result = median_time(lambda: minimize_distortion(ex.keyframes, ex.objective, **options), repeats)
+        ratio = result.ratio if np.isfinite(result.ratio) else None  # a bound of 0: no ratio
+        paper.append({"example": name, "default ms": seconds * 1e3, "value / bound": ratio})
+    sets = default_sets(count, repeats)
+    summary = []
+    for name in BASELINES:
+        for who in ("default", "1 knot"):
+            ratios = [r[f"{who} / {name}"] for r in sets if r[f"{who} / {name}"] is not None]
+            summary.append(
+                {
+                    "baseline": name,
+                    "ours": who,
+                    "sets": len(ratios),
+                    "ours below it": sum(q < 1 for q in ratios),
+                    "worst ours / it": max(ratios),
+                    "median ours / it": statistics.median(ratios),
+                }
+            )
+    slower = [r["default ms"] / r["1-knot ms"] for r in sets]
+    timing = {"median default / 1-knot time": statistics.median(slower), "max": max(slower)}
+    timing["median default ms"] = statistics.median(r["default ms"] for r in sets)
+    timing["not converged"] = sum(not r["converged"] for r in sets)
+    text = "\n\n".join(
+        [
+            table("7a. Default call on the paper's examples", [(k, k) for k in paper[0]], paper),
+            table(
+                f"7b. Default call vs baselines: large_rotations, {count} sets each in 2D and 3D (R*)",
+                [(k, k) for k in summary[0]],
+                summary,
+            ),
+            table("7c. Default call: time over the one-knot call's", [(k, k) for k in timing], [timing]),
+        ]
+    )
+    return text, {"paper": paper, "sets": sets, "summary": summary, "timing": timing}
+
+
 # --- targets ------------------------------------------------------------------------------
 
 
@@ -548,8 +650,29 @@ def targets(results: dict, quick: bool) -> tuple[str, list[dict]]:
     polar = next(r for r in results["evaluation"] if r["method"] == "polar")
     fps = polar["ours / this"]
     found.append(target("frames/s ours / polar [earlier issue]", fps, ">= 10", fps is not None and fps >= 10, quick))
+    found += default_targets(results, quick)
     columns = [("target", "target"), ("measured", "measured"), ("goal", "goal"), ("", "status")]
-    return table("Targets (issue: the optimiser on rough and large data)", columns, found), found
+    return table("Targets (issues: the optimiser on rough and large data; an honest solver)", columns, found), found
+
+
+def default_targets(results: dict, quick: bool) -> list[dict]:
+    """Issue #22 item 2: the default never loses to a baseline, and costs little."""
+    found = []
+    for row in results["defaults"]["summary"]:
+        if row["ours"] == "default":
+            name = f"default below {row['baseline']} (sets)"
+            found.append(
+                target(name, f"{row['ours below it']}/{row['sets']}", "all", row["ours below it"] == row["sets"], quick)
+            )
+    slowest = max(r["default ms"] for r in results["defaults"]["paper"])
+    found.append(target("default call, slowest paper example (ms)", slowest, "<= 100", slowest <= 100, quick))
+    rows = {(r["generator"], r["knots / interval"], r["M"]): r for r in results["scaling"]}
+    for generator in GENERATORS:
+        auto, fixed = rows.get((generator, "default", 10000)), rows.get((generator, 1, 10000))
+        ratio = auto["total s"] / fixed["total s"] if auto and fixed else None
+        name = f"default / 1-knot time, {generator}, M = 10 000"
+        found.append(target(name, ratio, "<= 1.5", ratio is not None and ratio <= 1.5, quick))
+    return found
 
 
 # --- main ---------------------------------------------------------------------------------
@@ -558,8 +681,10 @@ def targets(results: dict, quick: bool) -> tuple[str, list[dict]]:
 def scaling_plan(quick: bool) -> dict[tuple[str, int], list[int]]:
     """Sizes of table 2 per (generator, knots per interval); M = 1 000 gives time(10 000)/time(1 000)."""
     if quick:
-        return {(generator, knots): [20, 200] for generator in GENERATORS for knots in (1, 3)}
+        return {(generator, knots): [20, 200] for generator in GENERATORS for knots in (1, 3, "default")}
     return {
+        ("smooth", "default"): [200, 10000],
+        ("random-walk", "default"): [200, 10000],
         ("smooth", 1): [200, 1000, 2000, 10000],
         ("random-walk", 1): [200, 1000, 2000, 10000],
         ("smooth", 3): [200, 1000, 2000, 10000],
@@ -575,6 +700,7 @@ def sections(quick: bool, repeats: int) -> list[tuple[str, object]]:
         ("floor", lambda: floor([20] if quick else [200, 2000, 10000], repeats)),
         ("evaluation", lambda: evaluation(10_000 if quick else 1_000_000, repeats)),
         ("cold start", lambda: cold_start(200 if quick else 1000)),
+        ("defaults", lambda: defaults(4 if quick else SETS, repeats)),
     ]
 
 
@@ -596,7 +722,8 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     if args.case:
         generator, count, knots, repeats = args.case
-        print(json.dumps(scaling_case(generator, int(count), int(knots), int(repeats))))
+        knots = knots if knots == "default" else int(knots)
+        print(json.dumps(scaling_case(generator, int(count), knots, int(repeats))))
         return 0
     quick = args.quick
     header = (

@@ -4,6 +4,10 @@ Run ``python benchmarks/bench_rigid.py`` (``--quick`` for a few sets, as CI
 does; ``--json PATH``, default benchmarks/results_rigid.json). Prints tables
 and a targets block (met / MISSED) and writes them as JSON.
 
+The true optimum: ∫ |ω̇|² of the Riemannian cubic through the keyframes with free ends (the least over
+all rotation curves), computed independently by multiple shooting (``riemannian_cubic.py``); ``ours /
+optimum`` can be no less than 1. Table 3 times the rigid mode beside RotationSpline at M = 6, 100, 500.
+
 Keyframes: the issue's generator — rotation vectors a random walk (steps of
 ``step`` rad in uniformly random directions), translations Gaussian, times
 0…5, uniform or random spacing (interval lengths uniform in [0.5, 1.5],
@@ -48,6 +52,7 @@ import affmotion
 from affmotion import Keyframes, minimize_distortion, rigidify
 from affmotion.analysis.baselines import rotation_spline
 from affmotion.analysis.measures import angular_acceleration_energy
+from riemannian_cubic import riemannian_cubic  # beside this script
 
 COUNTS = (6, 10, 14, 20)
 STEPS = (0.35, 0.7, 1.05)
@@ -107,6 +112,7 @@ def one_set(seed: int, count: int, step: float, spacing: str, repeats: int) -> d
     baseline = rotation_spline(keys)
     ours = angular_acceleration_energy(result.rigid_motion)
     theirs = angular_acceleration_energy(baseline)
+    optimum = riemannian_cubic(keys.linear, keys.times, steps=128)
     check = max(abs(check_ours(result.motion) / ours - 1), abs(check_rotation_spline(keys) / theirs - 1))
     a = result.motion.linear(np.linspace(0.0, 5.0, 20001))
     deviation = float(np.abs(np.linalg.svd(a, compute_uv=False) ** 2 - 1).max())
@@ -118,6 +124,10 @@ def one_set(seed: int, count: int, step: float, spacing: str, repeats: int) -> d
         "ours": ours,
         "RotationSpline": theirs,
         "ratio": ours / theirs,
+        "optimum": optimum.energy,
+        "ours / optimum": ours / optimum.energy,
+        "RotationSpline / optimum": theirs / optimum.energy,
+        "shooting residual": optimum.residual,
         "deviation": deviation,
         "keyframe error (polynomial)": float(np.abs(result.motion(keys.times) - keys.matrices).max()),
         "keyframe error (rigid)": float(np.abs(result.rigid_motion(keys.times) - keys.matrices).max()),
@@ -134,7 +144,7 @@ def cell(value) -> str:
         return value
     if isinstance(value, (int, np.integer)):
         return str(value)
-    return f"{value:.4g}"
+    return f"{value:.6g}"
 
 
 def table(title: str, columns: list[str], records: list[dict]) -> str:
@@ -158,18 +168,42 @@ def summary(records: list[dict], key: str) -> dict:
     }
 
 
-def targets(records: list[dict]) -> tuple[str, list[dict]]:
+def timing(counts: tuple[int, ...], repeats: int) -> list[dict]:
+    """Table 3: the rigid mode's time beside RotationSpline's (keyframes and rotations made beforehand)."""
+    records = []
+    for count in counts:
+        keys = rigid_keyframes(0, count, 0.7, "random")
+        rotations = Rotation.from_matrix(keys.linear)
+        minimize_distortion(keys, rigid=True)  # compiled kernels loaded, caches warm
+        ours, theirs = [], []
+        for _ in range(repeats):
+            start = time.perf_counter()
+            result = minimize_distortion(keys, rigid=True)
+            ours.append(time.perf_counter() - start)
+            start = time.perf_counter()
+            RotationSpline(keys.times, rotations)
+            theirs.append(time.perf_counter() - start)
+        records.append(
+            {
+                "M": count,
+                "ours ms": statistics.median(ours) * 1e3,
+                "RotationSpline ms": statistics.median(theirs) * 1e3,
+                "ours / RotationSpline": statistics.median(ours) / statistics.median(theirs),
+                "Newton its": sum(s.iterations for s in result.stages),
+            }
+        )
+    return records
+
+
+def targets(records: list[dict], timings: list[dict]) -> tuple[str, list[dict]]:
     ratios = np.array([r["ratio"] for r in records])
+    optimal = np.array([r["ours / optimum"] for r in records])
+    lowest = min(min(r["ours / optimum"], r["RotationSpline / optimum"]) for r in records)
     paper = [r["ms"] for r in records if r["M"] == 6]
     rows = [
-        (
-            "ours <= RotationSpline in >= 90 % of sets",
-            float(np.mean(ratios <= 1.0)),
-            ">= 0.9",
-            np.mean(ratios <= 1) >= 0.9,
-        ),
-        ("median ratio <= 0.95", float(np.median(ratios)), "<= 0.95", np.median(ratios) <= 0.95),
-        ("never worse than 1.1x", float(ratios.max()), "<= 1.1", ratios.max() <= 1.1),
+        ("ours / true optimum, every set", float(optimal.max()), "<= 1.002", optimal.max() <= 1.002),
+        ("ours / RotationSpline, every set", float(ratios.max()), "<= 1", ratios.max() <= 1.0),
+        ("nothing below the optimum (shooting check)", lowest, ">= 1 - 1e-8", lowest >= 1 - 1e-8),
         (
             "max |AᵀA − I| before rigidification",
             max(r["deviation"] for r in records),
@@ -182,7 +216,6 @@ def targets(records: list[dict]) -> tuple[str, list[dict]]:
             "<= 1e-12",
             max(max(r["keyframe error (polynomial)"], r["keyframe error (rigid)"]) for r in records) <= 1e-12,
         ),
-        ("paper size (M = 6): median ms", float(np.median(paper)), "< 100", np.median(paper) < 100),
         ("paper size (M = 6): slowest ms", float(np.max(paper)), "< 100", np.max(paper) < 100),
         (
             "measurement cross-check (rel.)",
@@ -191,6 +224,10 @@ def targets(records: list[dict]) -> tuple[str, list[dict]]:
             max(r["check"] for r in records) <= 1e-6,
         ),
     ]
+    for row in timings:
+        if row["M"] >= 100:
+            q = row["ours / RotationSpline"]
+            rows.append((f"time ours / RotationSpline, M = {row['M']}", q, "<= 20", q <= 20))
     records_out = [
         {"target": name, "measured": float(measured), "goal": goal, "status": "met" if met else "MISSED"}
         for name, measured, goal, met in rows
@@ -224,7 +261,8 @@ def main(argv=None) -> int:
         for count, step, spacing in grid:
             for seed in range(seeds):
                 records.append(one_set(seed, count, step, spacing, repeats))
-    columns = ["M", "step", "spacing", "seed", "ours", "RotationSpline", "ratio", "deviation", "ms", "Newton its"]
+    columns = ["M", "step", "spacing", "seed", "ours", "RotationSpline", "ratio", "ours / optimum"]
+    columns += ["RotationSpline / optimum", "deviation", "ms", "Newton its"]
     print("\n" + table("1. Every set: ∫|ω̇|² of the rigid motions", columns + ["final weight", "check"], records))
     groups = []
     for key in ("M", "step", "spacing"):
@@ -239,9 +277,13 @@ def main(argv=None) -> int:
             groups,
         )
     )
-    text, target_records = targets(records)
+    with threadpool_limits(limits=1, user_api="blas"):
+        timings = timing((20, 100) if quick else (6, 100, 500), repeats)
+    print("\n" + table("3. Time beside RotationSpline (random spacing, step 0.7)", list(timings[0]), timings))
+    text, target_records = targets(records, timings)
     print("\n" + text)
-    results = {"header": header, "quick": quick, "sets": records, "distribution": groups, "targets": target_records}
+    results = {"header": header, "quick": quick, "sets": records, "distribution": groups, "timing": timings}
+    results["targets"] = target_records
     Path(args.json).write_text(json.dumps(results, indent=1, allow_nan=False, default=str) + "\n")
     print(f"\nwritten to {args.json}")
     return 0

@@ -12,10 +12,11 @@ independently of our objective (:func:`affmotion.analysis.measures.rigidity`).
 from __future__ import annotations
 
 import argparse
+import importlib.util
+from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
 
 from affmotion import InputError, Keyframes, examples, minimize_distortion
 from affmotion.analysis import baselines
@@ -25,23 +26,10 @@ from affmotion.io import Scene
 from affmotion.solve.pipeline import DEFAULT_TARGET_RATIO
 from affmotion.tasks import OptimizeOptions
 
-
-def large_rotations(seed: int, dim: int) -> Keyframes:
-    """4–8 keyframes: rotation steps of 0.2–1.5 rad (random axes in 3D, random sense in 2D), stretches
-    exp(±0.3) per axis, shears 0.1·N(0, 1)."""
-    rng = np.random.default_rng([seed, dim])
-    count = int(rng.integers(4, 9))
-    sizes = rng.uniform(0.2, 1.5, count)
-    if dim == 3:
-        axes = rng.normal(size=(count, 3))
-        steps = Rotation.from_rotvec(axes / np.linalg.norm(axes, axis=1, keepdims=True) * sizes[:, None])
-        rotations = np.stack([np.linalg.multi_dot([np.eye(3), *steps[: i + 1].as_matrix()]) for i in range(count)])
-    else:
-        a = np.cumsum(rng.choice([-1.0, 1.0], count) * sizes)
-        rotations = np.stack([np.stack([np.cos(a), -np.sin(a)], -1), np.stack([np.sin(a), np.cos(a)], -1)], -2)
-    shear = np.eye(dim) + np.triu(rng.normal(scale=0.1, size=(count, dim, dim)), 1)
-    stretch = np.exp(rng.uniform(-0.3, 0.3, size=(count, 1, dim)))
-    return Keyframes(linear=rotations @ (shear * stretch), translation=np.cumsum(rng.normal(size=(count, dim)), 0))
+_SPEC = importlib.util.spec_from_file_location("bench", Path(__file__).parents[1] / "benchmarks" / "bench.py")
+bench = importlib.util.module_from_spec(_SPEC)
+_SPEC.loader.exec_module(bench)
+large_rotations = bench.large_rotations  # the benchmark's keyframes (its table 7)
 
 
 def _baseline(method, keys: Keyframes) -> float:
@@ -81,7 +69,7 @@ def test_an_explicit_knot_count_fixes_the_knots():
         assert [s.action for s in result.stages[1:]] == [f"insert {len(keys) - 1} knots"] * kpi
         assert result.target_reached is None
     both = minimize_distortion(keys, knots_per_interval=2, target_ratio=1.001)
-    assert both.target_reached is not None and both.ratio <= 1.001 or both.target_reached is False
+    assert (both.target_reached and both.ratio <= 1.001) or both.target_reached is False
     none = minimize_distortion(keys, target_ratio=None)
     assert none.target_reached is None and len(none.stages) == 2
 

@@ -244,7 +244,7 @@ def minimize_distortion(
         motion minimising μ R* + :class:`~affmotion.Smoothness`, μ raised until
         max ‖AᵀA − I‖₂ <= 1e-4, and its rigid projection as
         :attr:`DistortionResult.rigid_motion`. Uses ``times``, ``bc``,
-        ``knots_per_interval``, ``max_iter``, ``tol``, ``damping``,
+        ``knots_per_interval`` (default 2 here), ``max_iter``, ``tol``, ``damping``,
         ``callback`` and ``on_iteration``; refuses the other options and
         keyframes that are not rotations.
 
@@ -283,7 +283,7 @@ def minimize_distortion(
             keyframes,
             times=times,
             bc=bc,
-            knots_per_interval=1 if knots_per_interval is None else knots_per_interval,
+            knots_per_interval=2 if knots_per_interval is None else knots_per_interval,
             max_iter=max_iter,
             tol=tol,
             damping=damping,

@@ -14,13 +14,15 @@ below are pure numbers):
 1. start from the C2 cubic interpolant (natural ends unless ``bc`` says
    otherwise; for two keyframes the linear Bézier motion);
 2. insert ``knots_per_interval`` uniform knots into every keyframe interval
-   (default 1) and raise the degree to :data:`RIGID_DEGREE` = 5 (for two
+   (default 2: with one, ∫ |ω̇|² of the projection is up to 1.0022 times the
+   true optimum on the benchmark's sets, with two at most 1.00012, measured
+   against the Riemannian cubic of ``benchmarks/riemannian_cubic.py``) and raise the degree to :data:`RIGID_DEGREE` = 5 (for two
    keyframes: raise, then insert), without optimising in between: a cubic C2 spline cannot be both nearly rigid and
    smooth in A'' (it is piecewise linear), a quintic can (measured: R* of the
    best quintic with one knot per interval is 10⁻⁶ of the best cubic's with three);
 3. minimise μ R* + S with :class:`~affmotion.Smoothness` (w_v = 0: the
    translation stays the interpolant's natural cubic spline, which already has
-   the least ∫ |v''|² through the keyframes) for μ = 10, 100, 1000, …
+   the least ∫ |v''|² through the keyframes) for μ = 1000, 10⁴, …
    (:data:`RIGID_WEIGHTS`), each stage starting from the last, until the
    motion's deviation from rigid, max ‖A(t)ᵀA(t) − I‖₂ sampled on every knot
    span, is at most :data:`RIGID_TOLERANCE` (10⁻⁴, ten times below the
@@ -64,8 +66,11 @@ __all__ = [
 RIGID_DEGREE = 5
 """The degree of the rigid mode's motion."""
 
-RIGID_WEIGHTS = (10.0, 100.0, 1e3, 1e4, 1e5, 1e6)
-"""The weights μ of R* in μ R* + S, raised in turn until the motion is rigid to :data:`RIGID_TOLERANCE`."""
+RIGID_WEIGHTS = (1e3, 1e4, 1e5, 1e6)
+"""The weights μ of R* in μ R* + S, raised in turn until the motion is rigid to :data:`RIGID_TOLERANCE`.
+
+The first is 1000: from 10 or 100 the same sets took 2.3 times the Newton steps in all (48 sets of
+``bench_rigid.py``, two knots per interval: 200 against 87) for an energy the same to 1e-6."""
 
 RIGID_TOLERANCE = 1e-4
 """max ‖AᵀA − I‖₂ at which the rigid mode stops raising μ."""
@@ -97,7 +102,7 @@ def minimize_rigid(
     *,
     times: ArrayLike | str | None = None,
     bc: str = "natural",
-    knots_per_interval: int = 1,
+    knots_per_interval: int = 2,
     max_iter: int = 50,
     tol: float = 1e-10,
     damping: float = 1.0,
@@ -112,7 +117,7 @@ def minimize_rigid(
         M >= 2 rigid keyframes.
     times, bc, max_iter, tol, damping, callback, on_iteration
         As for :func:`~affmotion.minimize_distortion`.
-    knots_per_interval : int, default 1
+    knots_per_interval : int, default 2
         Uniform knots inserted into every keyframe interval (0 allowed).
 
     Returns
@@ -138,7 +143,7 @@ def minimize_rigid(
     >>> keys = Keyframes(linear=turns.as_matrix(), translation=np.eye(4, 3), times=[0, 1, 2, 3])
     >>> result = minimize_distortion(keys, rigid=True)
     >>> [stage.action for stage in result.stages]
-    ['interpolate', 'rigid weight 10', 'rigid weight 100']
+    ['interpolate', 'rigid weight 1000']
     >>> result.motion.degree, bool(deviation_from_rigid(result.motion) <= 1e-4)
     (5, True)
     >>> rigid = result.rigid_motion                 # x -> v(t) + U(t) x, U(t) a rotation
