@@ -50,7 +50,14 @@ from .model.keyframes import Keyframes
 from .model.motion import AffineSplineMotion
 from .objectives.base import Objective
 from .objectives.rigidity import Rigidity
-from .solve.pipeline import INSERTIONS, REFINEMENTS, DistortionResult, NewtonProgress, minimize_distortion
+from .solve.pipeline import (
+    DEFAULT_MAX_ITER,
+    INSERTIONS,
+    REFINEMENTS,
+    DistortionResult,
+    NewtonProgress,
+    minimize_distortion,
+)
 
 if TYPE_CHECKING:
     from .fitting import FitResult
@@ -167,7 +174,7 @@ class OptimizeOptions:
         Given, it fixes the knots (unless ``target_ratio`` is given too).
     insert : {"all", "one"}, default "all"
     elevate : int, optional
-    max_iter : int, default 50
+    max_iter : int, default 200 (:data:`~affmotion.solve.pipeline.DEFAULT_MAX_ITER`)
     target_ratio : float, "auto" or "none", default "auto"
         ``"auto"``: refine to :data:`~affmotion.solve.pipeline.DEFAULT_TARGET_RATIO`
         unless ``knots_per_interval`` is given; ``"none"`` (or None): the knots alone.
@@ -202,7 +209,7 @@ class OptimizeOptions:
     knots_per_interval: int | None = None
     insert: str = "all"
     elevate: int | None = None
-    max_iter: int = 50
+    max_iter: int = DEFAULT_MAX_ITER
     target_ratio: float | str | None = "auto"
     max_knots: int | None = None
     rigid: bool = False

@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from ..solve.pipeline import DEFAULT_TARGET_RATIO, INSERTIONS, REFINEMENTS
+from ..solve.pipeline import DEFAULT_MAX_ITER, DEFAULT_TARGET_RATIO, INSERTIONS, REFINEMENTS
 from ..tasks import END_CONDITIONS, LENGTH_UNITS, RIGIDITIES, TIMES
 
 KEYS_HELP = "keyframe file: .json, .npy, .npz or .csv (t, m00, m01, …); - reads standard input"
@@ -94,7 +94,12 @@ def add_method_options(p: argparse.ArgumentParser) -> None:
 
 def _add_refinement_options(g: argparse._ArgumentGroup) -> None:
     """Newton's budget and the certificate-driven refinement."""
-    g.add_argument("--max-iter", type=int, default=50, help="Newton steps per stage at most (default 50)")
+    g.add_argument(
+        "--max-iter",
+        type=int,
+        default=DEFAULT_MAX_ITER,
+        help=f"Newton steps per stage at most (default {DEFAULT_MAX_ITER})",
+    )
     g.add_argument(
         "--target-ratio",
         type=_target_ratio,

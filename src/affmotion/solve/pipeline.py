@@ -34,6 +34,7 @@ from .rigid_mode import minimize_rigid
 from .stages import DistortionResult, NewtonProgress, Stage, Stages
 
 __all__ = [
+    "DEFAULT_MAX_ITER",
     "DEFAULT_TARGET_RATIO",
     "INSERTIONS",
     "MAX_KNOTS",
@@ -54,6 +55,11 @@ DEFAULT_TARGET_RATIO = 1.01
 to Shoemake–Duff's polar interpolation on keyframes with large rotations (one knot per interval: in 58 of 80
 random 2D/3D sets, by up to 3.4x); within 1 % of the bound no set of the randomised test loses to polar, matrix
 log or componentwise interpolation, at a median cost of 1.3x the one-knot time (benchmarks/bench.py)."""
+
+DEFAULT_MAX_ITER = 200
+"""Newton steps per stage at most, by default. Most stages converge in 3–30; a stage whose minimum is
+degenerate (the bound nearly attained, a flat valley after the certificate's knots) converges only linearly:
+fig4 with R at the default target needs 70 in its last round, which 50 cut short as "not converged"."""
 
 MAX_KNOTS_PER_INTERVAL = 64
 """Rounds of refinement at most: each is a Newton run on the whole motion, so the work grows as the square of
@@ -152,7 +158,7 @@ def minimize_distortion(
     energy: Sequence[float] | None = None,
     energy_points: ArrayLike | None = None,
     energy_masses: ArrayLike | None = None,
-    max_iter: int = 50,
+    max_iter: int = DEFAULT_MAX_ITER,
     tol: float = 1e-10,
     damping: float = 1.0,
     target_ratio: float | str | None = "auto",
@@ -216,7 +222,8 @@ def minimize_distortion(
         Test points for the energy; default the corners of the unit cube.
     energy_masses : array-like, shape (P,), optional
     max_iter, tol, damping
-        Passed to :func:`~affmotion.optimize` for every stage.
+        Passed to :func:`~affmotion.optimize` for every stage; ``max_iter`` default
+        :data:`DEFAULT_MAX_ITER` (200).
     target_ratio : float, "auto" or None, default "auto"
         Refine until value / lower bound <= target_ratio (say 1.01: within 1 %
         of what any interpolating motion can reach). ``"auto"`` (the default):
