@@ -21,6 +21,7 @@ from affmotion import Keyframes, cli
 from affmotion.cli import main
 from affmotion.cli import progress as cli_progress
 from affmotion.io import load_motion, load_scene, save_keyframes
+from affmotion.io.atomic import temporary_host
 
 matplotlib.use("Agg")
 
@@ -316,14 +317,19 @@ def test_a_later_run_removes_the_temporary_of_a_killed_writer(workspace, tmp_pat
     writer.send_signal(signal.SIGKILL)
     writer.wait(timeout=30)
     stale = _temporaries(tmp_path)
-    assert len(stale) == 1 and stale[0].startswith(f".out.json.affmotion-{writer.pid}-")
-    # A temporary of a running process (this one) and the user's own files stay.
-    alive = tmp_path / f".other.json.affmotion-{os.getpid()}-abcd1234.tmp.json"
-    alive.write_text("{")
+    host = temporary_host()
+    assert len(stale) == 1 and stale[0].startswith(f".out.json.affmotion-{host}-{writer.pid}-")
+    # A temporary of a running process (this one), one of another machine (whose processes this one
+    # cannot see: the dead writer's id, another host), one named as before hosts were, and the user's
+    # own files stay.
+    alive = tmp_path / f".other.json.affmotion-{host}-{os.getpid()}-abcd1234.tmp.json"
+    elsewhere = tmp_path / f".out.json.affmotion-{host}x-{writer.pid}-abcd1234.tmp.json"
+    older = tmp_path / f".out.json.affmotion-{writer.pid}-abcd1234.tmp.json"
     mine = tmp_path / ".notes.tmp.json"
-    mine.write_text("mine")
+    for path in (alive, elsewhere, older, mine):
+        path.write_text("{")
     assert main(["sample", str(motion), "-o", str(tmp_path / "frames.csv"), "--count", "3"]) == 0
-    assert _temporaries(tmp_path) == sorted([alive.name, mine.name])
+    assert _temporaries(tmp_path) == sorted([alive.name, elsewhere.name, older.name, mine.name])
     assert not target.exists()
 
 

@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
 import sys
+import threading
 import traceback
+from collections.abc import Iterator
 
 from .. import examples
 from ..errors import InputError
+from ..io.atomic import clear_interrupt, note_interrupt
 from ..tasks import error_line
 from .parser import build_parser
 from .stdio import is_stdio
@@ -23,10 +28,47 @@ def main(argv: list[str] | None = None) -> int:
     or input, 130 interrupted (Ctrl-C), 141 standard output closed by its reader.
     """
     try:
-        return _main(argv)
+        with _interrupts() as interrupted:
+            code = _main(argv)
+        if interrupted.is_set() and code != 130:  # an interrupt that a library swallowed: the command finished
+            print("affmotion: interrupted", file=sys.stderr)
+            return 130
+        return code
     except KeyboardInterrupt:  # before the arguments were parsed, or while the traceback of --debug printed
         print("affmotion: interrupted", file=sys.stderr)
         return 130
+
+
+@contextlib.contextmanager
+def _interrupts() -> Iterator[threading.Event]:
+    """SIGINT raises KeyboardInterrupt as Python's own handler does, and is remembered (the event yielded).
+
+    Remembered because a library may catch the KeyboardInterrupt and go on
+    (usd-core does, in its import): from the first SIGINT on, no output file
+    is committed (:func:`affmotion.io.atomic.note_interrupt`), and a command
+    that finishes all the same exits 130. Only where Python's handler is in
+    place (the main thread; not under ``nohup``, whose SIGINT is ignored).
+    """
+    interrupted = threading.Event()
+    clear_interrupt()
+    if threading.current_thread() is not threading.main_thread():
+        yield interrupted
+        return
+    if signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+        yield interrupted
+        return
+
+    def handler(signum: int, frame: object) -> None:
+        interrupted.set()
+        note_interrupt()
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, handler)
+    try:
+        yield interrupted
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        clear_interrupt()
 
 
 def _main(argv: list[str] | None) -> int:
@@ -55,8 +97,9 @@ def _main(argv: list[str] | None) -> int:
     except BrokenPipeError:
         # The reader of standard output left (`affmotion sample m.json -o - | head`): stop quietly, as
         # a Unix tool killed by SIGPIPE would (128 + 13), and keep Python from complaining at exit.
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
+        if sys.stdout is not None:  # None: descriptor 1 was closed from the start (`>&-`)
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
         return 141
     except Exception as error:  # one line (a failure nobody foresaw too), the exit code by the error's type
         if args.debug:

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from .._validation import check_positive_int
 from ..errors import InputError
-from ..io import Scene, check_not_input, frame_times, load_motion_with_info, samples_to_text, save_keyframes
+from ..io import Scene, check_not_input, frame_times, load_motion_with_info, sample_text, save_keyframes
 from ..io.bvh import load_bvh, read_bvh
 from ..model.keyframes import Keyframes
 from .drawing import keyframes_for, shape_for
@@ -20,6 +20,7 @@ from .stdio import (
     load_motion_or_stdin,
     load_scene_or_stdin,
     messages_stream,
+    write_pieces,
     write_text,
 )
 
@@ -162,7 +163,8 @@ def _command_sample(args: argparse.Namespace) -> int:
         from ..model.rigid_projection import rigidify
 
         motion = rigidify(motion)
-    where = write_text(args.output, samples_to_text(times, motion(times), suffix), file_paths(args.motion))
+    # Evaluated chunk by chunk as the text is written: `sample -o - | head` gets its first line at once.
+    where = write_pieces(args.output, sample_text(times, motion, suffix), file_paths(args.motion))
     print(f"{times.size} frames written to {where}", file=messages_stream(args))
     return 0
 

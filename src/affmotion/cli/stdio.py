@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Iterable
 from pathlib import Path
 from typing import IO, Any
 
@@ -22,6 +23,7 @@ from ..io import (
     read_motion_with_info,
     read_scene,
     write_atomic,
+    write_atomic_with,
 )
 
 # The file name that means standard input or output.
@@ -43,28 +45,70 @@ def messages_stream(args: argparse.Namespace) -> IO[str]:
     return sys.stderr if is_stdio(getattr(args, "output", None)) else sys.stdout
 
 
+def read_stdin() -> bytes:
+    """The bytes of standard input.
+
+    Raises
+    ------
+    InputError
+        When there is no standard input to read (closed: ``affmotion optimize - <&-``).
+    """
+    stream = sys.stdin
+    if stream is None:  # Python's stand-in for a closed file descriptor 0
+        raise InputError("-: standard input is closed; give a file name, or pipe the file in (… < keys.json)")
+    try:
+        return stream.buffer.read()
+    except (OSError, ValueError) as error:  # a descriptor that cannot be read, or a closed stream
+        raise InputError(f"-: cannot read standard input: {error}") from None
+
+
 def load_scene_or_stdin(path: str, args: argparse.Namespace) -> Scene:
     """The keyframe file ``path``, or standard input for ``-``."""
     if is_stdio(path):
-        return read_scene(sys.stdin.buffer.read(), allow_unknown_fields=args.allow_unknown_fields)
+        return read_scene(read_stdin(), allow_unknown_fields=args.allow_unknown_fields)
     return load_scene(path, allow_unknown_fields=args.allow_unknown_fields)
 
 
 def load_motion_or_stdin(path: str, args: argparse.Namespace) -> tuple[Any, dict[str, Any]]:
     """The motion file ``path`` and its ``info``, or standard input's for ``-``."""
     if is_stdio(path):
-        return read_motion_with_info(sys.stdin.buffer.read(), allow_unknown_fields=args.allow_unknown_fields)
+        return read_motion_with_info(read_stdin(), allow_unknown_fields=args.allow_unknown_fields)
     return load_motion_with_info(path, allow_unknown_fields=args.allow_unknown_fields)
 
 
 def write_text(path: str, text: str, inputs: list[str]) -> str:
     """Write ``text`` to the file ``path`` atomically, or to standard output for ``-``; say where it went."""
     if is_stdio(path):
-        sys.stdout.write(text)
-        sys.stdout.flush()
-        return "standard output"
+        return write_pieces(path, [text], inputs)
     check_not_input(path, inputs)
     write_atomic(path, text, inputs=inputs)
+    return str(path)
+
+
+def write_pieces(path: str, pieces: Iterable[str], inputs: list[str]) -> str:
+    """Write text made piece by piece (as it is computed) to ``path`` atomically, or to standard output for ``-``.
+
+    Standard output gets each piece at once (a reader of the pipe sees the
+    first line before the last is computed); a reader that left ends the
+    command with :class:`BrokenPipeError` (exit code 141), before it says
+    where the output went. Returns where it went.
+    """
+    if is_stdio(path):
+        out = sys.stdout
+        if out is None:  # file descriptor 1 closed (`>&-`): as a reader that left
+            raise BrokenPipeError("standard output is closed")
+        for piece in pieces:
+            out.write(piece)
+            out.flush()
+        return "standard output"
+
+    def write(temporary: str) -> None:
+        with open(temporary, "w", encoding="utf-8", newline="") as stream:
+            for piece in pieces:
+                stream.write(piece)
+
+    check_not_input(path, inputs)
+    write_atomic_with(path, write, inputs=inputs)
     return str(path)
 
 

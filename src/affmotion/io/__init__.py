@@ -78,7 +78,7 @@ from ..errors import FileFormatError as FileFormatError
 from ..errors import InputError as InputError
 from .atomic import check_not_input, remove_stale_temporaries, write_atomic, write_atomic_with
 from .formats import KEYFRAME_FORMAT, MOTION_FORMAT, MOTION_VERSION, NONFINITE_SUFFIX, VERSION, json_data, json_text
-from .frames import frame_times, samples_to_text
+from .frames import frame_times, matrix_column, sample_text, samples_to_text
 from .keyframe_files import (
     Scene,
     dropped_by,
@@ -115,10 +115,12 @@ __all__ = [
     "load_motion_info",
     "load_motion_with_info",
     "load_scene",
+    "matrix_column",
     "motion_to_json",
     "read_motion_with_info",
     "read_scene",
     "remove_stale_temporaries",
+    "sample_text",
     "samples_to_text",
     "save_keyframes",
     "save_motion",

@@ -37,6 +37,7 @@ from .formats import (
     _read_text,
     json_text,
 )
+from .frames import matrix_column
 
 __all__ = ["Scene", "dropped_by", "keyframes_to_json", "load_keyframes", "load_scene", "read_scene", "save_keyframes"]
 
@@ -56,7 +57,8 @@ _NUMPY_ARRAYS = ("matrices", "times")
 _NPY_SIGNATURE = b"\x93NUMPY"
 _ZIP_SIGNATURES = (b"PK\x03\x04", b"PK\x05\x06")  # an archive with members, an empty archive
 _NUMPY_ERRORS = (ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error)
-_CSV_ENTRY = re.compile(r"m([0-9])([0-9])")
+# mRC (matrices up to 10 x 10) or mR_C (any size; `sample` writes it above 10 x 10): frames.matrix_column.
+_CSV_ENTRY = re.compile(r"m([0-9])([0-9])|m([0-9]+)_([0-9]+)")
 _CSV_OTHER_COLUMNS = ("frame", "t", "time")
 
 
@@ -291,27 +293,28 @@ def _keyframes_from_csv(text: str, where: Where, allow_unknown: bool) -> Keyfram
     if len(set(header)) != len(header):
         twice = next(name for i, name in enumerate(header) if name in header[:i])
         raise where.problem(f'the column "{twice}" appears twice')
-    entries = {(int(m[1]), int(m[2])): j for j, m in enumerate(map(_CSV_ENTRY.fullmatch, header)) if m}
+    entries = {_csv_entry(m): j for j, m in enumerate(map(_CSV_ENTRY.fullmatch, header)) if m}
+    if len(entries) != sum(1 for name in header if _CSV_ENTRY.fullmatch(name)):
+        raise where.problem("a matrix entry has two columns (say m01 and m0_1)")
     if not entries:
         raise where.problem(f"no matrix columns (m00, m01, …) in the header {','.join(header)!r}")
     size = max(max(key) for key in entries) + 1
-    grid = [f"m{r}{c}" for r in range(size) for c in range(size)]
     check_mapping(
-        dict.fromkeys(name for name in header if name not in grid),
+        dict.fromkeys(name for name in header if not _CSV_ENTRY.fullmatch(name)),
         where,
         fields=_CSV_OTHER_COLUMNS,
         allow_unknown=allow_unknown,
         what="column",
     )
-    missing = [f"m{r}{c}" for r in range(size - 1) for c in range(size) if (r, c) not in entries]
+    missing = [matrix_column(r, c, size) for r in range(size - 1) for c in range(size) if (r, c) not in entries]
     if missing or size < 2:
         raise where.problem(
             f"the matrix columns are incomplete: missing {', '.join(missing) or 'm01'} "
-            f"(expected m00 … m{size - 2}{size - 1}, the last row optional)"
+            f"(expected m00 … {matrix_column(size - 2, size - 1, size)}, the last row optional)"
         )
     last_row = [entries.get((size - 1, c)) for c in range(size)]
     if any(j is None for j in last_row) and any(j is not None for j in last_row):
-        given = [f"m{size - 1}{c}" for c, j in enumerate(last_row) if j is not None]
+        given = [matrix_column(size - 1, c, size) for c, j in enumerate(last_row) if j is not None]
         raise where.problem(f"give the whole last matrix row or none of it, got only {', '.join(given)}")
     if "t" in header and "time" in header:
         raise where.problem('both "t" and "time" columns; give the times once')
@@ -332,6 +335,11 @@ def _keyframes_from_csv(text: str, where: Where, allow_unknown: bool) -> Keyfram
     except ValueError as error:
         raise where.problem(str(error)) from None
     return _computable(keys, where.field("keyframes"))
+
+
+def _csv_entry(match: re.Match[str]) -> tuple[int, int]:
+    """The (row, column) of a matrix column's name: ``m12`` or ``m1_2``."""
+    return (int(match[1]), int(match[2])) if match[1] is not None else (int(match[3]), int(match[4]))
 
 
 def _computable(keys: Keyframes, where: Where) -> Keyframes:
