@@ -325,6 +325,9 @@ def test_bar_progress_on_a_terminal_shows_done_failed_running():
         (["LIB", "--task", "fit", "--smoothing", "lots"], "--smoothing 'lots'"),
         (["LIB", "--retries", "-1"], "--retries"),
         (["LIBDIR"], "is a folder"),
+        (["LIB", "--markers", "RASI", "LASI"], "batch: --markers is an option of --task fit; --task optimize does not"),
+        (["LIB", "--task", "fit", "--refine", "none"], "--refine is an option of --task optimize; --task fit does not"),
+        (["LIB", "--timeout", "0"], "--timeout: expected a positive number of seconds, got 0.0"),
     ],
 )
 def test_usage_errors_exit_2_with_one_line(library, tmp_path, capsys, argv, message):
@@ -430,6 +433,85 @@ def test_outputs_inside_the_input_glob_are_not_taken_for_inputs(cluster, tmp_pat
         report = batch.run([lib / "**" / "*"], out_dir=lib / "out", client=cluster)
         assert [Path(e.input).name for e in report.entries] == ["fig3.json"] and report.exit_code == 0
     assert report.entries[0].skipped
+    assert sorted(Path(p).name for p in report.left_out) == sorted(
+        ["fig3.motion.json", batch.REPORT_JSON, batch.REPORT_MARKDOWN]
+    )
+
+
+def test_an_input_named_like_an_output_in_the_output_folder_is_left_out_and_never_overwritten(
+    cluster, tmp_path, capsys
+):
+    # `affmotion batch lib/walk.json out/walk.motion.json -o out`: walk.motion.json is the user's keyframe
+    # file, and walk.json's output would be out/walk.motion.json. Before: dropped silently, then overwritten.
+    lib, out = tmp_path / "lib", tmp_path / "out"
+    lib.mkdir()
+    out.mkdir()
+    save_keyframes(Scene(examples.get("fig3").keyframes), lib / "walk.json")
+    theirs = save_keyframes(Scene(examples.get("fig4").keyframes), out / "walk.motion.json").read_bytes()
+    argv = ["batch", str(lib / "walk.json"), str(out / "walk.motion.json"), "-o", str(out), "-q"]
+    argv += ["--scheduler", cluster.scheduler.address]
+    assert main(argv) == 1
+    err = capsys.readouterr().err
+    assert f"left out 1 inputs in the output folder {out} named like its outputs" in err
+    assert str(out / "walk.motion.json") in err
+    report = json.loads((out / batch.REPORT_JSON).read_text())
+    (entry,) = report["entries"]
+    assert entry["input"] == str(lib / "walk.json") and entry["status"] == "failed"
+    assert entry["error"].startswith(f"affmotion: error: refusing to overwrite {out / 'walk.motion.json'}: no batch")
+    assert report["left_out"] == [str(out / "walk.motion.json")]
+    assert (out / "walk.motion.json").read_bytes() == theirs
+    (out / "walk.motion.json").rename(tmp_path / "moved.json")  # out of the way: the next run computes it
+    assert main(argv[:2] + argv[3:]) == 0
+    assert load_motion_with_info(out / "walk.motion.json")[1]["batch"]["input"] == str(lib / "walk.json")
+
+
+def test_two_batches_into_one_folder_merge_their_reports(cluster, library, tmp_path):
+    out = tmp_path / "out"
+    batch.run([library / "fig3.json"], out_dir=out, client=cluster)
+    batch.run([library / "fig4.json", library / "corrupt.json"], out_dir=out, client=cluster, knots_per_interval=2)
+    report = json.loads((out / batch.REPORT_JSON).read_text())
+    entries = _by_name(report)
+    assert sorted(entries) == ["corrupt.json", "fig3.json", "fig4.json"]
+    assert report["options"]["knots_per_interval"] == 2 and report["counts"]["ok"] == 2
+    # the entry of the first batch says its options, which are not the report's
+    assert entries["fig3.json"]["options"]["knots_per_interval"] == 1 and "options" not in entries["fig4.json"]
+    assert "1 of an earlier batch with another task or options" in (out / batch.REPORT_MARKDOWN).read_text()
+    # a rerun of the first batch finds its own entry and output, and keeps them
+    again = batch.run([library / "fig3.json"], out_dir=out)
+    assert again.entries[0].skipped and again.exit_code == 0
+    assert sorted(_by_name(json.loads((out / batch.REPORT_JSON).read_text()))) == sorted(entries)
+
+
+def test_a_reader_that_crashes_or_hangs_fails_alone(library, tmp_path, monkeypatch):
+    # One worker, one chunk: before, the segfault killed the worker and the whole chunk (KilledWorker, the
+    # good files after it never written), and the hang stalled the batch for ever.
+    tests = str(Path(__file__).resolve().parent)
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([PACKAGE_ROOT, tests, os.environ.get("PYTHONPATH", "")]))
+    monkeypatch.setenv("AFFMOTION_SANDBOX_IMPORT", "sandbox_hooks")
+    lib = tmp_path / "lib"
+    lib.mkdir()
+    names = ["a", "segfault", "b", "hang", "c"]
+    for name in names:
+        save_keyframes(Scene(examples.get("fig3").keyframes), lib / f"{name}.json")
+    files = [lib / f"{name}.json" for name in names]
+    start = time.perf_counter()
+    report = batch.run(files, out_dir=tmp_path / "out", workers=1, chunk=len(files), timeout=10, retries=0)
+    assert time.perf_counter() - start < 120
+    status = {Path(e.input).stem: (e.status, e.error) for e in report.entries}
+    for name in ("a", "b", "c"):
+        assert status[name] == ("ok", None)
+        load_motion_with_info(tmp_path / "out" / f"{name}.motion.json")
+    assert status["segfault"] == (
+        "failed",
+        f"affmotion: computation failed: {lib / 'segfault.json'}: its process died of SIGSEGV while on it; "
+        "the other inputs are not affected",
+    )
+    assert status["hang"] == (
+        "failed",
+        f"affmotion: computation failed: {lib / 'hang.json'}: took longer than 10 s (--timeout); stopped",
+    )
+    assert not (tmp_path / "out" / "segfault.motion.json").exists()
+    assert not [p for p in (tmp_path / "out").iterdir() if ".tmp" in p.name]
 
 
 def test_local_cluster_pins_its_workers_and_leaves_this_process_environment_alone(monkeypatch):

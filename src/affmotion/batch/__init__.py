@@ -25,7 +25,15 @@ one line ``affmotion optimize`` would print for it (``affmotion: error: …``).
 An input on which Newton's method did not converge in its budget gets status
 ``"unconverged"``: its motion is written (it meets the keyframes; its file says
 ``converged: false``) and the error column holds the command's warning line.
-Both make the command exit with 1. A worker process that dies (killed, out of
+Both make the command exit with 1. Each input runs in a process apart from
+its worker (:class:`Sandbox`): an input whose reader crashes (a segmentation
+fault in a C library) or that runs past ``timeout`` seconds fails alone, its
+error naming the signal or the time, and the worker goes on with its other
+files. Inputs in the output folder named like its outputs are left out
+(``BatchReport.left_out``);
+an output that a batch did not write (the user's own file) is never
+overwritten: that input fails. Two batches into one folder merge their
+reports. A worker process that dies (killed, out of
 memory) costs a rerun of its tasks on another worker, not a result: the Dask
 scheduler reschedules them by itself, up to ``retries`` + 1 attempts for a
 local cluster (Dask's ``distributed.scheduler.allowed-failures``; an existing
@@ -50,7 +58,7 @@ Modules
 -------
 ``report`` (the entries and the report files), ``task`` (the kinds of work),
 ``paths`` (inputs and outputs), ``resume`` (what an earlier run left),
-``work`` (what a worker does), ``cluster`` (Dask), ``runner`` (:func:`run`),
+``work`` (what a worker does), ``sandbox`` (the process apart each input runs in), ``cluster`` (Dask), ``runner`` (:func:`run`),
 ``progress`` (the display of ``affmotion batch``).
 """
 
@@ -61,11 +69,13 @@ from .paths import expand_inputs, output_paths
 from .progress import Progress
 from .report import REPORT_FORMAT, REPORT_JSON, REPORT_MARKDOWN, REPORT_VERSION, STATUSES, BatchEntry, BatchReport
 from .resume import file_sha256
-from .runner import chunk_size, run
+from .runner import DEFAULT_TIMEOUT, chunk_size, run
+from .sandbox import Sandbox
 from .task import TASKS, Task
 from .work import process_files, process_one
 
 __all__ = [
+    "DEFAULT_TIMEOUT",
     "INSTALL_HINT",
     "REPORT_FORMAT",
     "REPORT_JSON",
@@ -77,6 +87,7 @@ __all__ = [
     "BatchEntry",
     "BatchReport",
     "Progress",
+    "Sandbox",
     "Task",
     "chunk_size",
     "connect",

@@ -53,11 +53,24 @@ def expand_inputs(patterns: Iterable[str | os.PathLike]) -> list[Path]:
 
 
 def made_by_batch(path: Path, out: Path) -> bool:
-    """Whether ``path`` is a batch's output or report in ``out`` (a glob over the inputs that spans ``out``)."""
+    """Whether ``path`` is named like a batch's output or report and lies in ``out`` or below it.
+
+    Such an input is left out of the batch (:func:`affmotion.batch.run`, which
+    says so): an output there is never taken for an input (a glob over the
+    inputs that spans ``out``), and a file named like one would be overwritten
+    by another input's output (``out/walk.motion.json`` by ``walk.json``'s).
+
+    Examples
+    --------
+    >>> from pathlib import Path
+    >>> from affmotion.batch.paths import made_by_batch
+    >>> made_by_batch(Path("out/a/keys.motion.json"), Path("out")), made_by_batch(Path("out/keys.json"), Path("out"))
+    (True, False)
+    """
     names = (REPORT_JSON, REPORT_MARKDOWN)
     if not (path.name in names or any(path.name.endswith(task.suffix) for task in TASKS.values())):
         return False
-    return path.resolve().parent == out.resolve() or out.resolve() in path.resolve().parents
+    return out.resolve() in path.resolve().parents
 
 
 def output_paths(inputs: Sequence[Path], out_dir: Path, task: Task) -> list[Path]:

@@ -10,7 +10,6 @@ would raise again.
 from __future__ import annotations
 
 import hashlib
-import json
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -21,13 +20,24 @@ from .._version import __version__
 from ..errors import InputError
 from ..io import load_motion_with_info
 from ..tasks import error_line
-from .report import REPORT_FORMAT, REPORT_JSON, BatchEntry
+from .report import BatchEntry, read_report
 from .task import Task
 
-__all__ = ["INPUT_ERROR", "ResumePlan", "earlier_entries", "file_sha256", "kept_entry", "kept_info", "plan_resume"]
+__all__ = [
+    "INPUT_ERROR",
+    "ResumePlan",
+    "batch_info",
+    "earlier_entries",
+    "file_sha256",
+    "kept_entry",
+    "kept_info",
+    "plan_resume",
+]
 
 # How the line of an input's own error begins (exit code 2 of the single-file command).
 INPUT_ERROR = "affmotion: error: "
+# An output in the way, not the input's error: tried again on the next run (the user may have moved it).
+_FOREIGN = f"{INPUT_ERROR}refusing to overwrite "
 
 
 def file_sha256(path: str | os.PathLike) -> str:
@@ -39,46 +49,53 @@ def file_sha256(path: str | os.PathLike) -> str:
     return digest.hexdigest()
 
 
-def kept_info(output: Path, task: Task, sha: str, options: Any) -> dict[str, Any] | None:
-    """The ``info`` of a complete output made from these bytes with these options, else None."""
+def batch_info(output: Path) -> dict[str, Any] | None:
+    """The ``info`` of ``output`` if it is a motion file a batch wrote (one with a ``batch`` record), else None."""
     if not output.is_file():
         return None
     try:
         _, info = load_motion_with_info(output)
     except (InputError, OSError, ValueError):
         return None
-    record = info.get("batch")
-    if not isinstance(record, dict):
+    return info if isinstance(info.get("batch"), dict) else None
+
+
+def kept_info(output: Path, task: Task, sha: str, options: Any) -> dict[str, Any] | None:
+    """The ``info`` of a complete output made from these bytes with these options, else None."""
+    return _matching(batch_info(output), task, sha, options)
+
+
+def _matching(info: dict[str, Any] | None, task: Task, sha: str, options: Any) -> dict[str, Any] | None:
+    """``info`` if its batch record says it was made from these bytes with this task and options, else None."""
+    if info is None:
         return None
-    want = task.record("", sha, options)
+    record, want = info["batch"], task.record("", sha, options)
     same = all(record.get(k) == want[k] for k in ("task", "input_sha256", "options"))
     return info if same else None
 
 
 def earlier_entries(out: Path, task: Task, options: Any) -> dict[tuple[str, str], dict[str, Any]]:
-    """The entries of the earlier report in ``out`` (same task, options, version), by (resolved input, SHA-256).
+    """The entries of the earlier report in ``out`` of this task and options (and version), by (resolved input, SHA-256).
 
-    A failed input is kept only for an error of the input itself
-    (``affmotion: error: …``, exit code 2 of the single-file command), which
-    the same bytes would raise again; a computation that failed, or a worker
-    lost too often, is tried again.
+    A report may hold the entries of several batches into the folder (merged,
+    each with its own task and options where they differ from the report's):
+    only those of this task and these options count. A failed input is kept
+    only for an error of the input itself (``affmotion: error: …``, exit code
+    2 of the single-file command), which the same bytes would raise again; a
+    computation that failed, or a worker lost too often, is tried again.
     """
-    try:
-        data = json.loads((out / REPORT_JSON).read_text(encoding="utf-8"))
-        if (data.get("format"), data.get("affmotion"), data.get("task"), data.get("options")) != (
-            REPORT_FORMAT,
-            __version__,
-            task.name,
-            options.to_dict(),
-        ):
-            return {}
-        return {
-            (str(Path(entry["input"]).resolve()), entry["input_sha256"]): entry
-            for entry in data["entries"]
-            if isinstance(entry, dict) and entry.get("input_sha256")
-        }
-    except (OSError, ValueError, TypeError, KeyError, AttributeError):
-        return {}  # no report, or not one of ours: nothing is kept
+    data = read_report(out)
+    if data is None or data.get("affmotion") != __version__:
+        return {}
+    wanted = (task.name, options.to_dict())
+    kept = {}
+    for entry in data["entries"]:
+        if not isinstance(entry, dict) or not isinstance(entry.get("input_sha256"), str):
+            continue
+        own = (entry.get("task") or data.get("task"), entry.get("options") or data.get("options"))
+        if own == wanted and isinstance(entry.get("input"), str):
+            kept[(str(Path(entry["input"]).resolve()), entry["input_sha256"])] = entry
+    return kept
 
 
 def _seconds(before: dict[str, Any]) -> float | None:
@@ -134,12 +151,15 @@ def plan_resume(
         except OSError as error:
             plan.entries[i] = BatchEntry(str(given), "failed", error=error_line(error)[1])
             continue
-        info = None if force else kept_info(output, task, sha, options)
+        found = batch_info(output)
+        info = None if force else _matching(found, task, sha, options)
         before = earlier.get((str(given.resolve()), sha), {})
         error = before.get("error")
-        if info is not None:
+        if found is None and output.exists():  # the user's own file (or another program's)
+            plan.entries[i] = BatchEntry(str(given), "failed", error=_foreign(output), input_sha256=sha)
+        elif info is not None:
             plan.entries[i] = kept_entry(given, output, info, sha, before)
-        elif before.get("status") == "failed" and isinstance(error, str) and error.startswith(INPUT_ERROR):
+        elif _own_error(before):
             # the input's own error: the same bytes would raise it again
             plan.entries[i] = BatchEntry(
                 str(given), "failed", skipped=True, seconds=_seconds(before), error=error, input_sha256=sha
@@ -147,3 +167,14 @@ def plan_resume(
         else:
             plan.todo.append(i)
     return plan
+
+
+def _own_error(before: dict[str, Any]) -> bool:
+    """Whether an earlier entry failed for the input's own error, which the same bytes would raise again."""
+    error = before.get("error")
+    own = isinstance(error, str) and error.startswith(INPUT_ERROR) and not error.startswith(_FOREIGN)
+    return before.get("status") == "failed" and own
+
+
+def _foreign(output: Path) -> str:
+    return f"{_FOREIGN}{output}: no batch wrote it (it has no batch record); move it, or give -o another folder"

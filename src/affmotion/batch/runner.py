@@ -18,7 +18,11 @@ from .resume import ResumePlan, plan_resume
 from .task import Task, task_named
 from .work import process_files
 
-__all__ = ["chunk_size", "run"]
+__all__ = ["DEFAULT_TIMEOUT", "chunk_size", "run"]
+
+# Seconds a file may take by default (--timeout): far above any file's need (the largest fits, 10^5 frames,
+# take under a minute), so that only a stalled reader reaches it.
+DEFAULT_TIMEOUT = 1800.0
 
 ProgressCallback = Callable[[BatchEntry, dict[str, int]], None]
 
@@ -34,6 +38,7 @@ def run(
     force: bool = False,
     chunk: int | None = None,
     progress: ProgressCallback | None = None,
+    timeout: float | None = DEFAULT_TIMEOUT,
     **options: Any,
 ) -> BatchReport:
     """Run a task over many files on a Dask cluster; write the outputs and the report into ``out_dir``.
@@ -63,6 +68,12 @@ def run(
     progress : callable, optional
         Called as ``progress(entry, counts)`` after each input finishes, with
         ``counts`` of ``done``, ``failed``, ``running`` and ``total``.
+    timeout : float or None, default ``DEFAULT_TIMEOUT`` (1800 s)
+        Seconds one input may take (None: no limit). Each input runs in a
+        process apart from its worker (:mod:`affmotion.batch.sandbox`): one
+        that runs longer is stopped, and one whose process dies (a reader's
+        segmentation fault) fails alone; both are ``"failed"`` with the reason,
+        and the worker goes on with its next file.
     **options
         The task's options, named as ``affmotion optimize``'s with dashes as
         underscores: ``rigidity="r"``, ``knots_per_interval=2``,
@@ -73,12 +84,17 @@ def run(
     Returns
     -------
     BatchReport
-        Also written as ``batch-report.json`` and ``batch-report.md`` into ``out_dir``.
+        This run's entries. Also written as ``batch-report.json`` and
+        ``batch-report.md`` into ``out_dir``, merged with the report an
+        earlier batch into ``out_dir`` left there (its entries of other
+        inputs are kept). Inputs inside ``out_dir`` are not run: the report
+        lists them as ``left_out``.
 
     Raises
     ------
     InputError
-        For an unknown task or option, a glob matching nothing, two inputs with one output.
+        For an unknown task or option, a glob matching nothing, two inputs with one output, every input
+        named like an output in ``out_dir``, a ``timeout`` that is not a positive number.
     ImportError
         Without dask.distributed (only when there is work to do and no ``client``).
 
@@ -102,10 +118,14 @@ def run(
     opts = spec.options_from_kwargs(options)
     if workers is not None and workers < 1:
         raise InputError(f"batch: expected at least 1 worker, got {workers}")
+    if timeout is not None and not (isinstance(timeout, (int, float)) and 0 < timeout < float("inf")):
+        raise InputError(f"--timeout: expected a positive number of seconds, got {timeout!r}")
     out = Path(out_dir)
-    inputs = [p for p in expand_inputs(paths) if not made_by_batch(p, out)]
+    given = expand_inputs(paths)
+    inputs = [p for p in given if not made_by_batch(p, out)]
+    left_out = tuple(str(p) for p in given if made_by_batch(p, out))
     if not inputs:
-        raise InputError(f"batch: every input is an output or report of a batch in {out}")
+        raise InputError(f"batch: every input is named like an output or report of a batch in {out}")
     out.mkdir(parents=True, exist_ok=True)
     outputs = output_paths(inputs, out, spec)
     plan = plan_resume(inputs, outputs, spec, opts, out, force)
@@ -113,7 +133,8 @@ def run(
     try:
         if plan.todo:
             with client_for(client, workers, retries) as c:
-                _compute(c, _Work(spec, opts, inputs, outputs, plan, start_wall), retries, progress, chunk)
+                work = _Work(spec, opts, inputs, outputs, plan, start_wall, timeout)
+                _compute(c, work, retries, progress, chunk)
     except KeyboardInterrupt:
         interrupted = True
         raise
@@ -122,7 +143,8 @@ def run(
             e if e is not None else BatchEntry(str(inputs[i]), "failed", error="affmotion: interrupted")
             for i, e in enumerate(plan.entries)
         )
-        report = BatchReport(spec.name, opts.to_dict(), str(out), done, time.perf_counter() - start, interrupted)
+        seconds = time.perf_counter() - start
+        report = BatchReport(spec.name, opts.to_dict(), str(out), done, seconds, interrupted, left_out)
         report.write()
     return report
 
@@ -151,6 +173,7 @@ class _Work:
     outputs: Sequence[Path]
     plan: ResumePlan
     since: float  # the batch's start: a chunk rerun after its worker died keeps the outputs written after it
+    timeout: float | None  # seconds per input
 
     def jobs(self, part: Sequence[int]) -> list[tuple[str, str, str | None]]:
         """``(input, output, sha256)`` of each input of a chunk: the arguments of :func:`process_files`."""
@@ -181,6 +204,7 @@ def _compute(client: Any, work: _Work, retries: int, progress: ProgressCallback 
         [work.jobs(part) for part in chunks],
         [work.options] * len(chunks),
         [work.since] * len(chunks),
+        [work.timeout] * len(chunks),
         retries=retries,
         pure=False,
     )

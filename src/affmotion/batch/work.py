@@ -17,6 +17,7 @@ from typing import Any
 from ..io import write_atomic
 from ..tasks import error_line
 from .resume import file_sha256, kept_entry, kept_info
+from .sandbox import sandbox_for_thread
 from .task import task_named
 
 __all__ = ["process_files", "process_one"]
@@ -71,15 +72,23 @@ def process_one(task: str, path: str, output: str, options: Any) -> dict[str, An
 
 
 def process_files(
-    task: str, jobs: Sequence[tuple[str, str, str]], options: Any, since: float = math.inf
+    task: str,
+    jobs: Sequence[tuple[str, str, str]],
+    options: Any,
+    since: float = math.inf,
+    timeout: float | None = None,
 ) -> list[dict[str, Any]]:
-    """:func:`process_one` for each ``(input, output, sha256)`` of a chunk: one Dask task.
+    """:func:`process_one` for each ``(input, output, sha256)`` of a chunk, each in this thread's sandbox: one Dask task.
 
-    An output already written since ``since`` (a time stamp, the batch's
-    start) from the same bytes and options is kept, not recomputed: a chunk
-    rerun after its worker died redoes only the files it had not finished.
+    Each input runs in a process apart (:class:`affmotion.batch.sandbox.Sandbox`):
+    one that crashes it, or runs past ``timeout`` seconds (None: no limit),
+    fails alone, with the reason, and the next input gets a new process. An
+    output already written since ``since`` (a time stamp, the batch's start)
+    from the same bytes and options is kept, not recomputed: a chunk rerun
+    after its worker died redoes only the files it had not finished.
     """
     spec = task_named(task)
+    sandbox = sandbox_for_thread()
     results = []
     for path, output, sha in jobs:
         target = Path(output)
@@ -91,5 +100,5 @@ def process_files(
             entry = asdict(kept_entry(Path(path), target, info, sha, {}))
             results.append({k: v for k, v in entry.items() if k not in ("input", "skipped", "input_sha256")})
         else:
-            results.append(process_one(task, path, output, options))
+            results.append(sandbox.run(task, path, output, options, timeout=timeout))
     return results

@@ -95,6 +95,14 @@ def _add_batch_parser(sub: argparse._SubParsersAction) -> None:
         metavar="N",
         help="files per Dask task (default: about 8 tasks per worker, 16 files at most)",
     )
+    p.add_argument(
+        "--timeout",
+        type=float,
+        default=batch.DEFAULT_TIMEOUT,
+        metavar="SECONDS",
+        help="seconds one input may take; past it the input fails (each input runs in a process apart from its "
+        "worker, so a reader that crashes or stalls costs that input only; default %(default)g)",
+    )
     p.add_argument("-q", "--quiet", action="store_true", help="no progress and no summary")
     add_reading_options(p)
     _add_task_options(p)
@@ -114,16 +122,39 @@ _TASK_OPTIONS: dict[str, Callable[[argparse.ArgumentParser], None]] = {
 }
 
 
+def _task_actions(task: str) -> list[argparse.Action]:
+    """The options of one batch task, as its single-file command declares them."""
+    scratch = argparse.ArgumentParser(add_help=False)
+    _TASK_OPTIONS[task](scratch)
+    return [action for action in scratch._actions if action.option_strings]
+
+
 def _add_task_options(parser: argparse.ArgumentParser) -> None:
-    """Every task's options on the ``batch`` parser, a group per task; an option two tasks share is added once."""
+    """Every task's options on the ``batch`` parser, a group per task; an option two tasks share is added once.
+
+    None has a default here (an option not given is absent from the parsed
+    arguments: the task's options object has the defaults), so that an option
+    given for another task than ``--task`` is seen (:func:`_check_task_options`).
+    """
     for task in batch.TASKS.values():
-        scratch = argparse.ArgumentParser(add_help=False)
-        _TASK_OPTIONS[task.name](scratch)
         group = parser.add_argument_group(f"--task {task.name} (the options of affmotion {task.name})")
-        for action in scratch._actions:
+        for action in _task_actions(task.name):
             if any(s in parser._option_string_actions for s in action.option_strings):
                 continue  # the same option of an earlier task
+            action.default = argparse.SUPPRESS
             group._add_action(action)
+
+
+def _check_task_options(args: argparse.Namespace) -> None:
+    """Refuse (usage error) an option of another task than ``--task``: the task would silently ignore it."""
+    own = {action.dest for action in _task_actions(args.task)} | {"allow_unknown_fields"}  # that one: every reader's
+    for task in batch.TASKS:
+        for action in _task_actions(task):
+            if action.dest not in own and hasattr(args, action.dest):
+                raise InputError(
+                    f"batch: {action.option_strings[-1]} is an option of --task {task}; "
+                    f"--task {args.task} does not take it"
+                )
 
 
 def _add_edit_parser(sub: argparse._SubParsersAction) -> None:
@@ -174,6 +205,7 @@ def _command_batch(args: argparse.Namespace) -> int:
     if args.retries < 0:
         raise InputError(f"--retries: expected a number >= 0, got {args.retries}")
     task = batch.TASKS[args.task]
+    _check_task_options(args)
     task.check_available()
     options = task.options_from_args(args)
     progress = batch_progress(args)
@@ -189,6 +221,7 @@ def _command_batch(args: argparse.Namespace) -> int:
             force=args.force,
             chunk=args.chunk,
             progress=progress,
+            timeout=args.timeout,
             **dataclasses.asdict(options),
         )
     finally:
@@ -196,6 +229,15 @@ def _command_batch(args: argparse.Namespace) -> int:
             progress.close()
         if client is not None:
             client.close()
+    if report.left_out:  # on standard error even with --quiet: inputs the user named were not run
+        shown = ", ".join(report.left_out[:4]) + (
+            f" and {len(report.left_out) - 4} more" if len(report.left_out) > 4 else ""
+        )
+        print(
+            f"affmotion batch: left out {len(report.left_out)} inputs in the output folder {args.output} named like "
+            f"its outputs or reports (an output is never taken for an input): {shown}",
+            file=sys.stderr,
+        )
     if progress is not None and progress.use_bar:  # the bar is gone: say which failed
         for entry in report.entries:
             if entry.status != "ok":
