@@ -2,12 +2,18 @@
 
 from __future__ import annotations
 
+import os
+import re
+import subprocess
+import sys
+import tomllib
 from pathlib import Path
 
 import matplotlib
 import numpy as np
 import pytest
 
+import affmotion
 from affmotion import AffineSplineMotion, InputError, Keyframes
 from affmotion.analysis import baselines
 from affmotion.demo import export_bundle, run
@@ -65,3 +71,56 @@ def test_polar_baseline_refuses_singular_keyframes_with_an_input_error() -> None
     keys = Keyframes(linear=[np.eye(2), np.zeros((2, 2)), np.eye(2)], translation=np.zeros((3, 2)))
     with pytest.raises(InputError):
         baselines.polar(keys)
+
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# A bare `pip install affmotion`: none of the optional packages of the figures and exports.
+_BARE = """
+import sys
+for name in ("matplotlib", "pxr", "rhino3dm", "pygltflib"):
+    sys.modules[name] = None  # import name now raises ImportError
+from affmotion.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def test_without_the_optional_packages_the_demo_writes_the_rest_and_names_what_it_skipped(tmp_path: Path) -> None:
+    # Before: the demo failed on matplotlib after writing 2 files, and skipped exports without a word.
+    package = str(Path(affmotion.__file__).resolve().parents[1])
+    done = subprocess.run(
+        [sys.executable, "-c", _BARE, "demo", "fig1", "-o", str(tmp_path / "out"), "--animate", "fig1", "-q"],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "PYTHONPATH": package + os.pathsep + os.environ.get("PYTHONPATH", "")},
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr
+    names = sorted(p.name for p in (tmp_path / "out").iterdir())
+    assert names == [
+        ".affmotion-demo.json", "fig1-frames.obj", "fig1-keyframes.json", "fig1-motion.json", "fig1-sweep.obj",
+        "summary.md",
+    ]  # fmt: skip
+    lines = done.stderr.splitlines()
+    assert lines[0] == "affmotion demo: skipped 6 files whose optional packages are not installed:"
+    assert lines[1:-1] == [
+        "  fig1-inner-products.png, fig1-snapshot.png, fig1.gif: Plotting needs matplotlib: pip install "
+        "'affmotion[plot]'",
+        "  fig1-sweep.3dm: This export needs the optional package 'rhino3dm': pip install 'affmotion[rhino]'",
+        "  fig1.usda: This export needs the optional package 'usd-core': pip install 'affmotion[usd]'",
+        "  fig1.glb: This export needs the optional package 'pygltflib': pip install 'affmotion[gltf]'",
+    ]
+    assert "pip install 'affmotion[plot,export]'" in lines[-1]
+
+
+def test_the_environment_of_make_demo_has_every_package_the_demo_writes_with() -> None:
+    # On a fresh clone `make demo` wrote 42 files of 63: its environment had no exporter.
+    makefile = (ROOT / "Makefile").read_text()
+    recipe = makefile.split("$(STAMP):", 1)[1].split("\n\n", 1)[0]
+    (extras,) = re.findall(r"pip install --quiet -e '\.\[([a-z0-9,]+)\]'", recipe)
+    optional = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["optional-dependencies"]
+    installed = {
+        re.split(r"[<>=\[ ]", requirement)[0] for extra in extras.split(",") for requirement in optional[extra]
+    }
+    # what the demo's files need: the figures and animations, and each export kind of export_bundle
+    assert {"matplotlib", "rhino3dm", "usd-core", "pygltflib"} <= installed

@@ -10,9 +10,11 @@ interpolating motion can beat, and writes into one folder:
 - one file of each export kind (:func:`export_bundle`);
 - ``{name}.gif`` for the examples to animate;
 
-and ``summary.md``, one table row per example. Figures need
-``affmotion[plot]`` (matplotlib); an export whose optional package is
-missing is skipped.
+and ``summary.md``, one table row per example. Figures and animations need
+``affmotion[plot]`` (matplotlib), the exports ``affmotion[export]`` (``make
+demo`` installs both); a file whose optional package is missing is skipped,
+and the demo ends by naming the files it skipped and the ``pip install`` that
+brings each.
 
 The folder's manifest ``.affmotion-demo.json`` lists the files the demo
 wrote there; a file of the same name as one the demo would write, but not in
@@ -24,8 +26,9 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import sys
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -60,6 +63,21 @@ class _Row:
     result: DistortionResult
     seconds: float
     error: float
+
+
+# The files skipped for want of an optional package: the missing package's message ("… pip install …") → files.
+_Skipped = dict[str, list[str]]
+
+
+@contextlib.contextmanager
+def _optional(skipped: _Skipped, *files: str) -> Iterator[None]:
+    """Skip ``files`` (note them in ``skipped``) when an optional package they need is missing."""
+    try:
+        yield
+    except ImportError as error:
+        if "pip install" not in str(error):  # not a missing optional package of ours: a real error
+            raise
+        skipped.setdefault(str(error), []).extend(files)
 
 
 def run(
@@ -99,8 +117,10 @@ def run(
     InputError
         For an unknown example, an ``output`` that exists and is not a folder,
         or files there the demo would overwrite but did not write (without ``force``).
-    ImportError
-        Without matplotlib.
+
+    Without matplotlib the figures and animations are skipped, without an
+    exporter's package its files: the demo says which, and how to get them
+    (standard error), and writes the rest.
 
     Examples
     --------
@@ -126,16 +146,30 @@ def run(
     if not force:
         _refuse_foreign(out, owned, [file for files in planned.values() for file in files] + ["summary.md"])
     out.mkdir(parents=True, exist_ok=True)
-    rows = []
+    rows, skipped = [], {}
     for name in chosen:
-        rows.append(_run_example(examples.get(name), out, animate=name in animated, export=export, quiet=quiet))
+        ex = examples.get(name)
+        rows.append(_run_example(ex, out, animate=name in animated, export=export, quiet=quiet, skipped=skipped))
         # After every example, so that an interrupted demo still knows the files it wrote.
         owned |= {file for file in planned[name] if (out / file).exists()}
         _write_manifest(out, owned)
     summary = write_atomic(out / "summary.md", _summary(rows))
     _write_manifest(out, owned | {"summary.md"})
     print(f"\nFigures, motions and the summary table ({summary}) written to {out}/")
+    _say_skipped(skipped)
     return summary
+
+
+def _say_skipped(skipped: _Skipped) -> None:
+    """Name the files skipped for want of an optional package, and how to get them (standard error)."""
+    if not skipped:
+        return
+    count = sum(len(files) for files in skipped.values())
+    print(f"affmotion demo: skipped {count} files whose optional packages are not installed:", file=sys.stderr)
+    for why, files in skipped.items():
+        shown = ", ".join(files[:6]) + (f" and {len(files) - 6} more" if len(files) > 6 else "")
+        print(f"  {shown}: {why}", file=sys.stderr)
+    print("  (all of them: pip install 'affmotion[plot,export]'; make demo installs them)", file=sys.stderr)
 
 
 def _planned_files(name: str, *, animate: bool, export: bool) -> list[str]:
@@ -186,8 +220,10 @@ def _write_manifest(out: Path, owned: set[str]) -> None:
     write_atomic(out / MANIFEST, json_text(data) + "\n")
 
 
-def _run_example(ex: examples.Example, out: Path, *, animate: bool, export: bool, quiet: bool) -> _Row:
-    """Optimise one example, write its files, print its stages (unless quiet)."""
+def _run_example(
+    ex: examples.Example, out: Path, *, animate: bool, export: bool, quiet: bool, skipped: _Skipped
+) -> _Row:
+    """Optimise one example, write its files, print its stages (unless quiet); note in ``skipped`` what it could not."""
     started = time.perf_counter()
     result = minimize_distortion(ex.keyframes, ex.objective, **ex.options)
     seconds = time.perf_counter() - started
@@ -196,20 +232,22 @@ def _run_example(ex: examples.Example, out: Path, *, animate: bool, export: bool
     save_keyframes(Scene(keys, shape=ex.shape), out / f"{ex.name}-keyframes.json")
     info = motion_info(result, {k: v for k, v in ex.options.items() if k != "energy_points"})
     save_motion(result.motion, out / f"{ex.name}-motion.json", info=info, keyframe_times=result.times)
-    _figures(ex, result, keys, out)
+    with _optional(skipped, f"{ex.name}-inner-products.png", f"{ex.name}-snapshot.png"):
+        _figures(ex, result, keys, out)
     if export:
-        export_bundle(result.motion, ex.shape, out, ex.name, info=info, keyframe_times=result.times)
+        _export_jobs(result.motion, ex.shape, out, ex.name, skipped, info=info, keyframe_times=result.times)
     if animate:
-        from .plotting import animate as write_animation
+        with _optional(skipped, f"{ex.name}.gif"):
+            from .plotting import animate as write_animation
 
-        write_animation(
-            result.motion,
-            ex.shape,
-            out / f"{ex.name}.gif",
-            keyframes=keys,
-            times=result.times,
-            title=f"{ex.name}: optimised motion",
-        )
+            write_animation(
+                result.motion,
+                ex.shape,
+                out / f"{ex.name}.gif",
+                keyframes=keys,
+                times=result.times,
+                title=f"{ex.name}: optimised motion",
+            )
     if not quiet:
         print(f"\n{ex.name}: {ex.title}")
         print(stage_table(result.stages))
@@ -314,7 +352,7 @@ def export_bundle(
     - ``{name}.glb``: the object animated by the affine motion (pygltflib).
 
     See :func:`affmotion.export.export_file`. A kind whose optional package
-    is missing is skipped.
+    is missing is skipped (the demo names them).
 
     Parameters
     ----------
@@ -336,12 +374,29 @@ def export_bundle(
         The files written, keyed by kind: ``"3dm"``, ``"sweep"``, ``"frames"``,
         ``"usd"``, ``"gltf"``.
     """
+    return _export_jobs(
+        motion, shape, folder, name, {}, info=info, fps=fps, keyframe_times=keyframe_times, inputs=inputs
+    )
+
+
+def _export_jobs(
+    motion: AffineSplineMotion,
+    shape: Shape,
+    folder: str | os.PathLike,
+    name: str,
+    skipped: _Skipped,
+    *,
+    info: dict[str, Any] | None = None,
+    fps: float = 24.0,
+    keyframe_times: Any = None,
+    inputs: Iterable[str | os.PathLike] = (),
+) -> dict[str, Path]:
+    """:func:`export_bundle`, noting in ``skipped`` the files whose optional package is missing."""
     out = Path(folder)
     inputs = tuple(inputs)
-    jobs = _bundle_jobs(name, sweep=bool(shape.curves()))
     written: dict[str, Path] = {}
-    for kind, (filename, options) in jobs.items():
-        with contextlib.suppress(ImportError):  # the optional package of this kind is missing
+    for kind, (filename, options) in _bundle_jobs(name, sweep=bool(shape.curves())).items():
+        with _optional(skipped, filename):
             written[kind] = export_file(
                 motion, shape, out / filename, fps=fps, keyframe_times=keyframe_times, info=info, inputs=inputs,
                 **options,
