@@ -63,6 +63,7 @@ __all__ = [
     "Outcome",
     "convergence_warnings",
     "error_line",
+    "flag_names",
     "run_fit",
     "run_optimize",
     "stage_count",
@@ -375,9 +376,15 @@ def run_optimize(
     # Checked here, per input, not when the options are made: a batch reports it as each file's failure, as before.
     if options.rigid and options.rigidity != "rstar":
         raise InputError("--rigid minimises R* with the smoothness; drop --rigidity")
-    result = minimize_distortion(
-        scene.keyframes, options.objective(scene), on_iteration=on_iteration, rigid=options.rigid, **keywords
-    )
+    try:
+        result = minimize_distortion(
+            scene.keyframes, options.objective(scene), on_iteration=on_iteration, rigid=options.rigid, **keywords
+        )
+    except InputError as error:  # a range of an option: named as the command line (and the batch) spell it
+        text = flag_names(str(error), _NUMERIC_OPTIONS)
+        if text == str(error):
+            raise
+        raise InputError(text) from error
     # The test points are the scene's, recorded in the keyframe file: the motion file names only the options.
     recorded = {k: v for k, v in keywords.items() if k not in ("energy_points", "energy_masses")}
     info = motion_info(result, {**recorded, "rigid": True} if options.rigid else recorded)
@@ -837,6 +844,23 @@ def _fit_info(
 
 
 # --- errors -----------------------------------------------------------------------------
+
+# The options of optimize whose values the library checks under the same name (`degree`, `knots_per_interval`, …).
+_NUMERIC_OPTIONS = ("degree", "knots_per_interval", "elevate", "max_iter", "target_ratio", "max_knots", "energy")
+
+
+def flag_names(text: str, names: tuple[str, ...]) -> str:
+    """``text`` with each library parameter of ``names`` (`` `max_iter` ``) written as its option (``--max-iter``).
+
+    Examples
+    --------
+    >>> from affmotion.tasks import flag_names
+    >>> flag_names("Expected `knots_per_interval` to be an integer >= 0, got -1.", ("knots_per_interval",))
+    'Expected --knots-per-interval to be an integer >= 0, got -1.'
+    """
+    for name in names:
+        text = text.replace(f"`{name}`", f"--{name.replace('_', '-')}")
+    return text
 
 
 def error_line(error: BaseException) -> tuple[int, str]:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import os
 import signal
@@ -105,5 +106,19 @@ def _main(argv: list[str] | None) -> int:
         if args.debug:
             raise
         code, line = error_line(error)
-        print(line, file=sys.stderr)
+        print(_flags_named(line, parser, args.command), file=sys.stderr)
         return code
+
+
+def _flags_named(line: str, parser: argparse.ArgumentParser, command: str) -> str:
+    """An error line whose library parameters (`` `degree` ``) are written as the subcommand's options (``--degree``).
+
+    Only the options that take a number or a list of them (a ``type``): their
+    values reach the library as the parameter of the same name, while a file
+    option's name (``--keyframes``) is also what a file's own fields are called.
+    """
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices[command]
+    for action in sub._actions:
+        if action.option_strings and action.type is not None:
+            line = line.replace(f"`{action.dest}`", action.option_strings[-1])
+    return line

@@ -31,7 +31,8 @@ _EXPORT_DESCRIPTION = (
     "sweep or the object at sampled instants as a mesh; .usda/.usdc/.usd: the object under a time-sampled "
     "affine transform, the exact sweeps (NurbsPatch) and trajectories (NurbsCurves) (needs affmotion[usd]); "
     ".glb/.gltf: a node animation of the affine motion (needs affmotion[gltf]). Conventions: the motion's "
-    "parameter t is time (USD time code = t; glTF seconds = --time-scale * t), every keyframe time is a "
+    "parameter t is time (glTF seconds = --time-scale * t; USD time code = --fps * --time-scale * t at "
+    "timeCodesPerSecond = --fps), every keyframe time is a "
     "sample; the input is --up z (default) or y and in --units (default m); glTF is converted to Y-up metres, "
     ".3dm to Z-up, USD keeps the input's axes and says so."
 )
@@ -50,7 +51,7 @@ def _add_export_parser(sub: argparse._SubParsersAction) -> None:
         help="export for other tools: .3dm (exact NURBS), .obj/.ply/.stl, .usda/.usdc/.usd, .glb/.gltf",
         description=_EXPORT_DESCRIPTION,
     )
-    add_figure_options(p, "motion file")
+    add_figure_options(p, "motion file", title=False)  # no file kind shows a title
     p.add_argument(
         "--content",
         choices=("sweep", "frames"),
@@ -142,7 +143,8 @@ def _command_export(args: argparse.Namespace) -> int:
         info=info,
         inputs=inputs,
     )
-    print(f"exported to {path}")
+    if not args.quiet:
+        print(f"exported to {path}")
     return 0
 
 
@@ -165,7 +167,8 @@ def _command_sample(args: argparse.Namespace) -> int:
         motion = rigidify(motion)
     # Evaluated chunk by chunk as the text is written: `sample -o - | head` gets its first line at once.
     where = write_pieces(args.output, sample_text(times, motion, suffix), file_paths(args.motion))
-    print(f"{times.size} frames written to {where}", file=messages_stream(args))
+    if not args.quiet:
+        print(f"{times.size} frames written to {where}", file=messages_stream(args))
     return 0
 
 

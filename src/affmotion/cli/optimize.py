@@ -56,6 +56,7 @@ def _add_compare_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("keyframes", metavar="KEYS", help=KEYS_HELP)
     p.add_argument("--markdown", metavar="FILE", help="also write the table as Markdown (- for standard output only)")
     p.add_argument("--json", action="store_true", help="print the table as JSON (Comparison.to_dict)")
+    p.add_argument("-q", "--quiet", action="store_true", help="print no table (only --markdown and --json write it)")
     add_method_options(p)
     add_reading_options(p)
     p.set_defaults(run=_command_compare)
@@ -128,10 +129,10 @@ def _command_compare(args: argparse.Namespace) -> int:
     table = compare(scene.keyframes, objective=options.objective(scene), **keywords)
     if args.json:
         print(json_text(table.to_dict()))
-    elif not markdown_out:
+    elif not markdown_out and not args.quiet:
         print(table)
     if args.markdown:
         where = write_text(args.markdown, table.to_markdown() + "\n", inputs)
-        if not markdown_out:
+        if not markdown_out and not args.quiet:
             print(f"table written to {where}", file=sys.stderr if args.json else sys.stdout)
     return 0

@@ -153,13 +153,14 @@ def add_fit_options(p: argparse.ArgumentParser) -> None:
     )
 
 
-def add_figure_options(p: argparse.ArgumentParser, motion_help: str) -> None:
-    """The motion, output, keyframes, shape and title of ``snapshot``, ``animate`` and ``export``."""
+def add_figure_options(p: argparse.ArgumentParser, motion_help: str, *, title: bool = True) -> None:
+    """The motion, output, keyframes, shape and (``title``) title of ``snapshot``, ``animate`` and ``export``."""
     p.add_argument("motion", help=motion_help)
     p.add_argument("-o", "--output", required=True, help="file to write")
     p.add_argument("--keyframes", metavar="KEYS", help="keyframe file: highlights the keyframes and gives the shape")
     p.add_argument("--shape", help="a named shape to draw instead (see affmotion.model.shapes.Shape.names())")
-    p.add_argument("--title", help="figure title")
+    if title:
+        p.add_argument("--title", help="figure title")
     add_reading_options(p)
 
 

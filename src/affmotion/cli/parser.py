@@ -24,4 +24,8 @@ def build_parser() -> argparse.ArgumentParser:
         group.add_parsers(sub)
     for subcommand in sub.choices.values():  # --debug before the subcommand or after it
         add_debug_option(subcommand)
+        if "-q" not in subcommand._option_string_actions:  # -q on every subcommand, its own help where it has one
+            subcommand.add_argument(
+                "-q", "--quiet", action="store_true", help="no messages on success (warnings and errors still show)"
+            )
     return parser

@@ -92,7 +92,8 @@ def _command_plot(args: argparse.Namespace) -> int:
         dpi=args.dpi,
     )
     _save_picture(figure, args)
-    print(f"figure written to {args.output}")
+    if not args.quiet:
+        print(f"figure written to {args.output}")
     return 0
 
 
@@ -106,7 +107,8 @@ def _plot_residuals(args: argparse.Namespace, motions: dict[str, Any], infos: li
         raise InputError(f"--residuals: {missing} was not made by affmotion fit (its info has no fit)")
     figure = residuals_figure(fits, list(motions), title=args.title, size=args.size, dpi=args.dpi)
     _save_picture(figure, args)
-    print(f"figure written to {args.output}")
+    if not args.quiet:
+        print(f"figure written to {args.output}")
     return 0
 
 
@@ -161,7 +163,8 @@ def _command_snapshot(args: argparse.Namespace) -> int:
         dpi=args.dpi,
     )
     _save_picture(figure, args)
-    print(f"figure written to {args.output}")
+    if not args.quiet:
+        print(f"figure written to {args.output}")
     return 0
 
 
@@ -183,5 +186,6 @@ def _command_animate(args: argparse.Namespace) -> int:
         size=args.size,
         dpi=args.dpi,
     )
-    print(f"animation written to {args.output}")
+    if not args.quiet:
+        print(f"animation written to {args.output}")
     return 0

@@ -3,17 +3,19 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
+import io
 import sys
 from collections.abc import Callable
 from pathlib import Path
 
 from .. import batch, examples
 from ..errors import InputError
-from ..io import check_not_input, load_scene
+from ..io import Scene, check_not_input, keyframes_to_json, load_scene, save_keyframes
 from .options import add_fit_options, add_method_options, add_reading_options, add_rigid_option
 from .progress import batch_progress
-from .stdio import check_suffix, file_paths, is_stdio
+from .stdio import check_suffix, file_paths, is_stdio, write_text
 
 _BATCH_DESCRIPTION = (
     "Run one task on every input on a Dask cluster (a local one of -j worker processes, one thread "
@@ -33,7 +35,17 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
 
 
 def _add_examples_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("examples", help="list the built-in examples")
+    p = sub.add_parser(
+        "examples",
+        help="list the built-in examples, or write one's keyframes",
+        description="List the built-in examples (the paper's FIG. 1-7); with NAME -o KEYS.json write that example's "
+        "keyframes, with their times, shape and test points, as a keyframe file (- for standard output).",
+    )
+    p.add_argument("name", nargs="?", metavar="NAME", help="the example whose keyframes to write (with -o)")
+    p.add_argument(
+        "-o", "--output", metavar="KEYS.json", help="keyframe file to write (.json, .npy, .npz; - for stdout)"
+    )
+    p.add_argument("-q", "--quiet", action="store_true", help="with -o: no message")
     p.set_defaults(run=_command_examples)
 
 
@@ -175,13 +187,30 @@ def _add_edit_parser(sub: argparse._SubParsersAction) -> None:
         "--rigidity", choices=("r", "rstar"), default="rstar", help="r = R (eq. 12), rstar = R* (eq. 13; default)"
     )
     p.add_argument("--energy", type=float, default=0.0, help="weight of the test points' energy (default: 0)")
+    p.add_argument(
+        "-q", "--quiet", action="store_true", help="print nothing, not even the address (the browser opens it)"
+    )
     add_reading_options(p)
     p.set_defaults(run=_command_edit)
 
 
 def _command_examples(args: argparse.Namespace) -> int:
-    for name in examples.names():
-        print(f"{name}  {examples.get(name).title}")
+    if args.name is None and args.output is None:
+        if not args.quiet:
+            for name in examples.names():
+                print(f"{name}  {examples.get(name).title}")
+        return 0
+    if args.name is None or args.output is None:
+        raise InputError("affmotion examples NAME -o KEYS.json writes one example's keyframes: give both")
+    if args.name not in examples.names():
+        raise InputError(f"unknown example {args.name!r}; the built-in ones are {', '.join(examples.names())}")
+    scene = _example_scene(args.name)
+    if is_stdio(args.output):
+        write_text(args.output, keyframes_to_json(scene), [])
+        return 0
+    path = save_keyframes(scene, args.output)
+    if not args.quiet:
+        print(f"{args.name}: {len(scene.keyframes)} keyframes written to {path}")
     return 0
 
 
@@ -197,6 +226,22 @@ def _command_demo(args: argparse.Namespace) -> int:
         force=args.force,
     )
     return 0
+
+
+def _example_scene(name: str) -> Scene:
+    """An example's keyframes as a keyframe file holds them: with their times, test vectors, test points and shape."""
+    ex = examples.get(name)
+    keys = ex.keyframes
+    if keys.times is None:  # the parameters the example's optimisation uses (uniform unless it says otherwise)
+        keys = keys.with_times(ex.options.get("times", "uniform"))
+    rigidity = ex.objective
+    return Scene(
+        keys,
+        test_vectors=getattr(rigidity, "test_vectors", None),
+        weights=getattr(rigidity, "weights", None),
+        test_points=ex.options.get("energy_points"),
+        shape=ex.shape,
+    )
 
 
 def _command_batch(args: argparse.Namespace) -> int:
@@ -272,5 +317,6 @@ def _command_edit(args: argparse.Namespace) -> int:
         order=1 if args.rigidity == "r" else 2,
         energy=args.energy,
     )
-    serve(editor, host=args.host, port=args.port or 0, open_browser=not args.no_browser)
+    with contextlib.redirect_stdout(io.StringIO()) if args.quiet else contextlib.nullcontext():
+        serve(editor, host=args.host, port=args.port or 0, open_browser=not args.no_browser)
     return 0

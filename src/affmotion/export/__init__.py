@@ -44,8 +44,9 @@ Conventions
   ``time_scale`` seconds (default 1). USD and glTF sample
   :func:`animation_times` — a grid of ``fps`` samples per second from the
   start of the domain, its end, and every keyframe time exactly. USD time
-  codes are t itself (``timeCodesPerSecond = 1 / time_scale``,
-  ``startTimeCode`` the first keyframe time); glTF times are the seconds
+  codes are frames, ``fps · time_scale · t`` (``timeCodesPerSecond =
+  framesPerSecond = fps``, ``startTimeCode`` that of the domain's start:
+  :func:`~affmotion.export.usd.time_codes`); glTF times are the seconds
   ``time_scale · t``, not shifted to 0.
 - **Motion.** USD and glTF animate the affine motion itself by default
   (USD: the matrix; glTF: a chain of nodes from ``A = U Σ Vᵀ``,
