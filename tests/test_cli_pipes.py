@@ -159,3 +159,65 @@ def test_sample_csv_reads_back_in_ten_dimensions(tmp_path, capsys):
     assert scene.keyframes.dim == 10
     assert np.array_equal(scene.keyframes.matrices, motion(np.linspace(0, 1, 4)))
     capsys.readouterr()
+
+
+# --- conventions ------------------------------------------------------------------------------
+
+
+def test_every_subcommand_takes_quiet_and_no_subcommand_lists_a_dead_title():
+    from affmotion.cli import build_parser
+
+    parser = build_parser()
+    (sub,) = [a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction"]
+    for name, command in sub.choices.items():
+        assert "-q" in command._option_string_actions and "--quiet" in command._option_string_actions, name
+    assert "--title" not in sub.choices["export"]._option_string_actions  # no export file shows a title
+    assert "--title" in sub.choices["snapshot"]._option_string_actions
+    help_text = sub.choices["export"].format_help()
+    assert "USD time code = --fps * --time-scale * t" in " ".join(help_text.split())
+
+
+@pytest.mark.parametrize(
+    ("argv", "flag"),
+    [
+        (["optimize", "KEYS", "-o", "OUT", "--degree", "4"], "--degree"),
+        (["optimize", "KEYS", "-o", "OUT", "--knots-per-interval", "-1"], "--knots-per-interval"),
+        (["sample", "MOTION", "-o", "OUT", "--count", "1"], "--count"),
+        (["animate", "MOTION", "-o", "OUT.gif", "--duration", "0"], "--duration"),
+    ],
+)
+def test_option_errors_name_the_flag_not_the_parameter(workspace, tmp_path, capsys, argv, flag):
+    _, keys, motion = workspace
+    given = {"KEYS": str(keys), "MOTION": str(motion), "OUT": str(tmp_path / "o.json")}
+    argv = [given.get(a, a.replace("OUT", str(tmp_path / "o"))) for a in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert f"Expected {flag} " in err or f"odd {flag} " in err
+    assert "`" not in err
+
+
+def test_quiet_silences_the_messages(workspace, tmp_path, capsys):
+    _, keys, motion = workspace
+    assert main(["sample", str(motion), "-o", str(tmp_path / "f.csv"), "--count", "3", "-q"]) == 0
+    assert main(["export", str(motion), "-o", str(tmp_path / "m.obj"), "-q"]) == 0
+    assert main(["snapshot", str(motion), "-o", str(tmp_path / "s.png"), "-q"]) == 0
+    assert main(["compare", str(keys), "--markdown", str(tmp_path / "t.md"), "-q"]) == 0
+    assert main(["examples", "-q"]) == 0
+    captured = capsys.readouterr()
+    assert captured.out == "" and captured.err == ""
+    assert (tmp_path / "f.csv").exists() and (tmp_path / "t.md").exists() and (tmp_path / "s.png").exists()
+
+
+def test_examples_writes_one_examples_keyframes(tmp_path, capsys):
+    from affmotion import examples
+
+    out = tmp_path / "keys.json"
+    assert main(["examples", "fig5", "-o", str(out)]) == 0
+    assert capsys.readouterr().out == f"fig5: 5 keyframes written to {out}\n"
+    scene, ex = load_scene(out), examples.get("fig5")
+    assert np.array_equal(scene.keyframes.matrices, ex.keyframes.matrices)
+    assert np.array_equal(scene.test_points, ex.options["energy_points"]) and scene.shape is not None
+    assert main(["examples", "fig5"]) == 2
+    assert "give both" in capsys.readouterr().err
+    assert main(["examples", "fig9", "-o", str(tmp_path / "x.json")]) == 2
+    assert "unknown example 'fig9'" in capsys.readouterr().err
