@@ -252,7 +252,7 @@ def test_cli_refuses_bad_arguments(workspace, capsys):
     assert main(["edit", "keys.json", "--port", "70000", "--no-browser"]) == 2
     assert "--port" in capsys.readouterr().err
     assert main(["edit", "keys.json", "--knots-per-interval", "99", "--no-browser"]) == 2
-    assert "knots_per_interval" in capsys.readouterr().err
+    assert "--knots-per-interval" in capsys.readouterr().err  # the option as typed
     assert Path("keys.json").exists()
 
 
