@@ -260,7 +260,7 @@ def test_huge_knot_counts_are_refused_at_once(keys, options, match):
 def test_the_command_line_refuses_1000_knots_per_interval(tmp_path, capsys):
     keys = save_keyframes(Scene(FIG3.keyframes[:3]), tmp_path / "keys.json")
     assert main(["optimize", str(keys), "-o", str(tmp_path / "m.json"), "--knots-per-interval", "1000"]) == 2
-    assert "`knots_per_interval` <= 64, got 1000" in capsys.readouterr().err
+    assert "--knots-per-interval <= 64, got 1000" in capsys.readouterr().err  # the option as typed
     assert not (tmp_path / "m.json").exists()
 
 

@@ -598,6 +598,7 @@ def test_temporaries_carry_the_pid_and_stale_ones_of_dead_processes_go(tmp_path)
     import sys
 
     from affmotion.io import remove_stale_temporaries, write_atomic_with
+    from affmotion.io.atomic import temporary_host
 
     names = []
 
@@ -607,11 +608,12 @@ def test_temporaries_carry_the_pid_and_stale_ones_of_dead_processes_go(tmp_path)
             stream.write("{}")
 
     write_atomic_with(tmp_path / "out.json", write)
-    assert names[0].startswith(f".out.json.affmotion-{os.getpid()}-") and names[0].endswith(".tmp.json")
+    host = temporary_host()  # the machine's name too: a folder shared by machines keeps their writers' temporaries
+    assert names[0].startswith(f".out.json.affmotion-{host}-{os.getpid()}-") and names[0].endswith(".tmp.json")
     dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
     pid = int(dead.stdout)
-    stale = tmp_path / f".out.json.affmotion-{pid}-abcd_123.tmp.json"
-    live = tmp_path / f".out.json.affmotion-{os.getpid()}-abcd_123.tmp.json"
+    stale = tmp_path / f".out.json.affmotion-{host}-{pid}-abcd_123.tmp.json"
+    live = tmp_path / f".out.json.affmotion-{host}-{os.getpid()}-abcd_123.tmp.json"
     other = tmp_path / f".out.json.someone-{pid}-abcd_123.tmp.json"
     for path in (stale, live, other):
         path.write_text("{")
