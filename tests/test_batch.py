@@ -129,7 +129,7 @@ def test_non_convergence_is_its_own_status_with_the_warning_and_a_written_motion
     assert entry["status"] == "unconverged" and entry["converged"] is False
     assert entry["error"].startswith("affmotion: warning: stage 2 (insert 7 knots) did not converge: reached max_iter")
     _, info = load_motion_with_info(out / "slow.motion.json")
-    assert info["converged"] is False and info["stages"][1]["iterations"] == 50
+    assert info["converged"] is False and info["stages"][1]["iterations"] == 200
 
 
 def test_markdown_report_has_a_row_per_input(first_run):
