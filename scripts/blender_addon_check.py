@@ -28,14 +28,20 @@ POSES = [
 ]
 
 
-def keyed_cube(scene):
-    """A new cube, active, with location and rotation keys at POSES; its world matrices there."""
+SCALES = [(1.0, 1.0, 1.0), (1.4, 1.0, 0.8), (1.0, 0.7, 1.2)]  # the affine mode's keyframes stretch
+
+
+def keyed_cube(scene, stretched: bool):
+    """A new cube, active, with location and rotation (and scale) keys at POSES; its world matrices there."""
     bpy.ops.mesh.primitive_cube_add()
     cube = bpy.context.active_object
-    for frame, location, angles in POSES:
+    for (frame, location, angles), scale in zip(POSES, SCALES):
         cube.location, cube.rotation_euler = location, angles
         cube.keyframe_insert("location", frame=frame)
         cube.keyframe_insert("rotation_euler", frame=frame)
+        if stretched:
+            cube.scale = scale
+            cube.keyframe_insert("scale", frame=frame)
     keys = []
     for frame, _, _ in POSES:
         scene.frame_set(frame)
@@ -51,8 +57,7 @@ def main(addon: str, motion: str, out: str, fps: int, usd: str | None = None) ->
     scene.render.fps = fps
     report = {"key_frames": [p[0] for p in POSES], "fps": fps}
     for mode in ("RIGID", "AFFINE"):  # each on a cube of its own, keyed at the three poses
-        cube, keys = keyed_cube(scene)
-        report["keyframes"] = keys
+        cube, keys = keyed_cube(scene, stretched=mode == "AFFINE")
         result = bpy.ops.affmotion.optimize(mode=mode)
         frames = sorted({k.co[0] for fc in _fcurves(cube) for k in fc.keyframe_points})
         matrices = []
@@ -60,6 +65,7 @@ def main(addon: str, motion: str, out: str, fps: int, usd: str | None = None) ->
             scene.frame_set(int(frame))
             matrices.append(world(cube))
         report[mode] = {
+            "keyframes": keys,
             "result": sorted(result),
             "frames": frames,
             "matrices": matrices,

@@ -88,11 +88,14 @@ def test_addon_in_blender_optimises_the_selected_object_and_imports_a_motion(tmp
         env=env, check=True, capture_output=True, timeout=600, stdin=subprocess.DEVNULL,
     )  # fmt: skip
     report = json.loads(out.read_text())
-    # The keyframes Blender had, as affmotion reads them: times frame / fps.
-    keys = Keyframes(matrices=report["keyframes"], times=np.array(report["key_frames"]) / fps)
-    save_keyframes(keys, tmp_path / "keys.json")
     for mode, extra in (("RIGID", ["--rigid"]), ("AFFINE", [])):
-        assert main(["optimize", str(tmp_path / "keys.json"), "-o", str(tmp_path / f"{mode}.json"), "-q", *extra]) == 0
+        # The keyframes Blender had (rigid; for the affine mode stretched too), as affmotion reads them.
+        keys = Keyframes(matrices=report[mode]["keyframes"], times=np.array(report["key_frames"]) / fps)
+        save_keyframes(keys, tmp_path / f"{mode}-keys.json")
+        assert (
+            main(["optimize", str(tmp_path / f"{mode}-keys.json"), "-o", str(tmp_path / f"{mode}.json"), "-q", *extra])
+            == 0
+        )
         motion = load_motion(tmp_path / f"{mode}.json")
         expected = rigidify(motion) if mode == "RIGID" else motion
         got = report[mode]
@@ -102,8 +105,8 @@ def test_addon_in_blender_optimises_the_selected_object_and_imports_a_motion(tmp
         error = np.abs(np.array(got["matrices"]) - expected(frames / fps)).max()
         if mode == "RIGID":  # exact, to Blender's float32
             assert error < 2e-5 and got["dropped"] < 2e-5
-        else:  # the shear of the least-distortion motion of rigid keyframes is small, and reported as it is
-            assert 1e-5 < error < 1e-2 and got["dropped"] == pytest.approx(error, rel=0.05, abs=2e-5)
+        else:  # stretched keyframes: the motion shears between them, Blender drops it, the add-on says how much
+            assert 5e-5 < error < 0.2 and got["dropped"] == pytest.approx(error, rel=0.05, abs=2e-5)
         at_keys = np.array(got["matrices"])[np.isin(frames, report["key_frames"])]
         np.testing.assert_allclose(at_keys, keys.matrices, atol=2e-5)  # through the keyframes
     imported = report["import"]

@@ -50,7 +50,14 @@ from .model.keyframes import Keyframes
 from .model.motion import AffineSplineMotion
 from .objectives.base import Objective
 from .objectives.rigidity import Rigidity
-from .solve.pipeline import INSERTIONS, REFINEMENTS, DistortionResult, NewtonProgress, minimize_distortion
+from .solve.pipeline import (
+    DEFAULT_MAX_ITER,
+    INSERTIONS,
+    REFINEMENTS,
+    DistortionResult,
+    NewtonProgress,
+    minimize_distortion,
+)
 
 if TYPE_CHECKING:
     from .fitting import FitResult
@@ -63,6 +70,7 @@ __all__ = [
     "Outcome",
     "convergence_warnings",
     "error_line",
+    "flag_names",
     "run_fit",
     "run_optimize",
     "stage_count",
@@ -103,6 +111,13 @@ def _real(value: Any, name: str) -> float:
 
 def _flag(value: Any, name: str) -> bool:
     return bool(check_choice(value, _where(name), (False, True), expected="True or False"))
+
+
+def _target_ratio(value: Any) -> float | str | None:
+    # "auto" (the default refinement), None or "none" (the knots alone, as the command line spells it), or R.
+    if isinstance(value, str) and value in ("auto", "none"):
+        return None if value == "none" else value
+    return _optional(_real, value, "target_ratio")
 
 
 def _optional(check: Callable[[Any, str], Any], value: Any, name: str) -> Any:
@@ -156,11 +171,14 @@ class OptimizeOptions:
         Keyframe parameters for a file that gives none.
     bc : {"natural", "not-a-knot", "clamped"}, default "natural"
     refine : {"uniform", "adaptive", "maximum", "none"}, default "uniform"
-    knots_per_interval : int, default 1
+    knots_per_interval : int, optional
+        Given, it fixes the knots (unless ``target_ratio`` is given too).
     insert : {"all", "one"}, default "all"
     elevate : int, optional
-    max_iter : int, default 50
-    target_ratio : float, optional
+    max_iter : int, default 200 (:data:`~affmotion.solve.pipeline.DEFAULT_MAX_ITER`)
+    target_ratio : float, "auto" or "none", default "auto"
+        ``"auto"``: refine to :data:`~affmotion.solve.pipeline.DEFAULT_TARGET_RATIO`
+        unless ``knots_per_interval`` is given; ``"none"`` (or None): the knots alone.
     max_knots : int, optional
     rigid : bool, default False
         The rigid mode (R* with the smoothness; ``minimize_distortion(rigid=True)``).
@@ -189,11 +207,11 @@ class OptimizeOptions:
     times: str | None = None
     bc: str = "natural"
     refine: str = "uniform"
-    knots_per_interval: int = 1
+    knots_per_interval: int | None = None
     insert: str = "all"
     elevate: int | None = None
-    max_iter: int = 50
-    target_ratio: float | None = None
+    max_iter: int = DEFAULT_MAX_ITER
+    target_ratio: float | str | None = "auto"
     max_knots: int | None = None
     rigid: bool = False
     allow_unknown_fields: bool = False
@@ -207,11 +225,11 @@ class OptimizeOptions:
             times=None if self.times is None else _choice(self.times, "times", TIMES),
             bc=_choice(self.bc, "bc", END_CONDITIONS),
             refine=_choice(self.refine, "refine", REFINEMENTS),
-            knots_per_interval=_integer(self.knots_per_interval, "knots_per_interval"),
+            knots_per_interval=_optional(_integer, self.knots_per_interval, "knots_per_interval"),
             insert=_choice(self.insert, "insert", INSERTIONS),
             elevate=_optional(_integer, self.elevate, "elevate"),
             max_iter=_integer(self.max_iter, "max_iter"),
-            target_ratio=_optional(_real, self.target_ratio, "target_ratio"),
+            target_ratio=_target_ratio(self.target_ratio),
             max_knots=_optional(_integer, self.max_knots, "max_knots"),
             rigid=_flag(self.rigid, "rigid"),
             allow_unknown_fields=_flag(self.allow_unknown_fields, "allow_unknown_fields"),
@@ -375,9 +393,15 @@ def run_optimize(
     # Checked here, per input, not when the options are made: a batch reports it as each file's failure, as before.
     if options.rigid and options.rigidity != "rstar":
         raise InputError("--rigid minimises R* with the smoothness; drop --rigidity")
-    result = minimize_distortion(
-        scene.keyframes, options.objective(scene), on_iteration=on_iteration, rigid=options.rigid, **keywords
-    )
+    try:
+        result = minimize_distortion(
+            scene.keyframes, options.objective(scene), on_iteration=on_iteration, rigid=options.rigid, **keywords
+        )
+    except InputError as error:  # a range of an option: named as the command line (and the batch) spell it
+        text = flag_names(str(error), _NUMERIC_OPTIONS)
+        if text == str(error):
+            raise
+        raise InputError(text) from error
     # The test points are the scene's, recorded in the keyframe file: the motion file names only the options.
     recorded = {k: v for k, v in keywords.items() if k not in ("energy_points", "energy_masses")}
     info = motion_info(result, {**recorded, "rigid": True} if options.rigid else recorded)
@@ -403,7 +427,7 @@ def stage_count(keyframes: Keyframes, options: OptimizeOptions) -> int:
     if len(keyframes) == 2:
         rounds = max(options.degree - 1, 0)
     else:
-        rounds = 0 if options.refine == "none" else options.knots_per_interval
+        rounds = 0 if options.refine == "none" else options.knots_per_interval or 1
         if options.insert == "one":
             rounds *= len(keyframes) - 1
     return 1 + rounds + (options.elevate or 0) + len(options.energy or ())
@@ -837,6 +861,23 @@ def _fit_info(
 
 
 # --- errors -----------------------------------------------------------------------------
+
+# The options of optimize whose values the library checks under the same name (`degree`, `knots_per_interval`, …).
+_NUMERIC_OPTIONS = ("degree", "knots_per_interval", "elevate", "max_iter", "target_ratio", "max_knots", "energy")
+
+
+def flag_names(text: str, names: tuple[str, ...]) -> str:
+    """``text`` with each library parameter of ``names`` (`` `max_iter` ``) written as its option (``--max-iter``).
+
+    Examples
+    --------
+    >>> from affmotion.tasks import flag_names
+    >>> flag_names("Expected `knots_per_interval` to be an integer >= 0, got -1.", ("knots_per_interval",))
+    'Expected --knots-per-interval to be an integer >= 0, got -1.'
+    """
+    for name in names:
+        text = text.replace(f"`{name}`", f"--{name.replace('_', '-')}")
+    return text
 
 
 def error_line(error: BaseException) -> tuple[int, str]:

@@ -3,17 +3,19 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
+import io
 import sys
 from collections.abc import Callable
 from pathlib import Path
 
 from .. import batch, examples
 from ..errors import InputError
-from ..io import check_not_input, load_scene
+from ..io import Scene, check_not_input, keyframes_to_json, load_scene, save_keyframes
 from .options import add_fit_options, add_method_options, add_reading_options, add_rigid_option
 from .progress import batch_progress
-from .stdio import check_suffix, file_paths, is_stdio
+from .stdio import check_suffix, file_paths, is_stdio, write_text
 
 _BATCH_DESCRIPTION = (
     "Run one task on every input on a Dask cluster (a local one of -j worker processes, one thread "
@@ -33,7 +35,17 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
 
 
 def _add_examples_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("examples", help="list the built-in examples")
+    p = sub.add_parser(
+        "examples",
+        help="list the built-in examples, or write one's keyframes",
+        description="List the built-in examples (the paper's FIG. 1-7); with NAME -o KEYS.json write that example's "
+        "keyframes, with their times, shape and test points, as a keyframe file (- for standard output).",
+    )
+    p.add_argument("name", nargs="?", metavar="NAME", help="the example whose keyframes to write (with -o)")
+    p.add_argument(
+        "-o", "--output", metavar="KEYS.json", help="keyframe file to write (.json, .npy, .npz; - for stdout)"
+    )
+    p.add_argument("-q", "--quiet", action="store_true", help="with -o: no message")
     p.set_defaults(run=_command_examples)
 
 
@@ -95,6 +107,14 @@ def _add_batch_parser(sub: argparse._SubParsersAction) -> None:
         metavar="N",
         help="files per Dask task (default: about 8 tasks per worker, 16 files at most)",
     )
+    p.add_argument(
+        "--timeout",
+        type=float,
+        default=batch.DEFAULT_TIMEOUT,
+        metavar="SECONDS",
+        help="seconds one input may take; past it the input fails (each input runs in a process apart from its "
+        "worker, so a reader that crashes or stalls costs that input only; default %(default)g)",
+    )
     p.add_argument("-q", "--quiet", action="store_true", help="no progress and no summary")
     add_reading_options(p)
     _add_task_options(p)
@@ -114,16 +134,39 @@ _TASK_OPTIONS: dict[str, Callable[[argparse.ArgumentParser], None]] = {
 }
 
 
+def _task_actions(task: str) -> list[argparse.Action]:
+    """The options of one batch task, as its single-file command declares them."""
+    scratch = argparse.ArgumentParser(add_help=False)
+    _TASK_OPTIONS[task](scratch)
+    return [action for action in scratch._actions if action.option_strings]
+
+
 def _add_task_options(parser: argparse.ArgumentParser) -> None:
-    """Every task's options on the ``batch`` parser, a group per task; an option two tasks share is added once."""
+    """Every task's options on the ``batch`` parser, a group per task; an option two tasks share is added once.
+
+    None has a default here (an option not given is absent from the parsed
+    arguments: the task's options object has the defaults), so that an option
+    given for another task than ``--task`` is seen (:func:`_check_task_options`).
+    """
     for task in batch.TASKS.values():
-        scratch = argparse.ArgumentParser(add_help=False)
-        _TASK_OPTIONS[task.name](scratch)
         group = parser.add_argument_group(f"--task {task.name} (the options of affmotion {task.name})")
-        for action in scratch._actions:
+        for action in _task_actions(task.name):
             if any(s in parser._option_string_actions for s in action.option_strings):
                 continue  # the same option of an earlier task
+            action.default = argparse.SUPPRESS
             group._add_action(action)
+
+
+def _check_task_options(args: argparse.Namespace) -> None:
+    """Refuse (usage error) an option of another task than ``--task``: the task would silently ignore it."""
+    own = {action.dest for action in _task_actions(args.task)} | {"allow_unknown_fields"}  # that one: every reader's
+    for task in batch.TASKS:
+        for action in _task_actions(task):
+            if action.dest not in own and hasattr(args, action.dest):
+                raise InputError(
+                    f"batch: {action.option_strings[-1]} is an option of --task {task}; "
+                    f"--task {args.task} does not take it"
+                )
 
 
 def _add_edit_parser(sub: argparse._SubParsersAction) -> None:
@@ -144,13 +187,30 @@ def _add_edit_parser(sub: argparse._SubParsersAction) -> None:
         "--rigidity", choices=("r", "rstar"), default="rstar", help="r = R (eq. 12), rstar = R* (eq. 13; default)"
     )
     p.add_argument("--energy", type=float, default=0.0, help="weight of the test points' energy (default: 0)")
+    p.add_argument(
+        "-q", "--quiet", action="store_true", help="print nothing, not even the address (the browser opens it)"
+    )
     add_reading_options(p)
     p.set_defaults(run=_command_edit)
 
 
 def _command_examples(args: argparse.Namespace) -> int:
-    for name in examples.names():
-        print(f"{name}  {examples.get(name).title}")
+    if args.name is None and args.output is None:
+        if not args.quiet:
+            for name in examples.names():
+                print(f"{name}  {examples.get(name).title}")
+        return 0
+    if args.name is None or args.output is None:
+        raise InputError("affmotion examples NAME -o KEYS.json writes one example's keyframes: give both")
+    if args.name not in examples.names():
+        raise InputError(f"unknown example {args.name!r}; the built-in ones are {', '.join(examples.names())}")
+    scene = _example_scene(args.name)
+    if is_stdio(args.output):
+        write_text(args.output, keyframes_to_json(scene), [])
+        return 0
+    path = save_keyframes(scene, args.output)
+    if not args.quiet:
+        print(f"{args.name}: {len(scene.keyframes)} keyframes written to {path}")
     return 0
 
 
@@ -168,12 +228,29 @@ def _command_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _example_scene(name: str) -> Scene:
+    """An example's keyframes as a keyframe file holds them: with their times, test vectors, test points and shape."""
+    ex = examples.get(name)
+    keys = ex.keyframes
+    if keys.times is None:  # the parameters the example's optimisation uses (uniform unless it says otherwise)
+        keys = keys.with_times(ex.options.get("times", "uniform"))
+    rigidity = ex.objective
+    return Scene(
+        keys,
+        test_vectors=getattr(rigidity, "test_vectors", None),
+        weights=getattr(rigidity, "weights", None),
+        test_points=ex.options.get("energy_points"),
+        shape=ex.shape,
+    )
+
+
 def _command_batch(args: argparse.Namespace) -> int:
     if is_stdio(args.output):
         raise InputError("affmotion batch writes a folder of outputs: give -o a folder name, not -")
     if args.retries < 0:
         raise InputError(f"--retries: expected a number >= 0, got {args.retries}")
     task = batch.TASKS[args.task]
+    _check_task_options(args)
     task.check_available()
     options = task.options_from_args(args)
     progress = batch_progress(args)
@@ -189,6 +266,7 @@ def _command_batch(args: argparse.Namespace) -> int:
             force=args.force,
             chunk=args.chunk,
             progress=progress,
+            timeout=args.timeout,
             **dataclasses.asdict(options),
         )
     finally:
@@ -196,6 +274,15 @@ def _command_batch(args: argparse.Namespace) -> int:
             progress.close()
         if client is not None:
             client.close()
+    if report.left_out:  # on standard error even with --quiet: inputs the user named were not run
+        shown = ", ".join(report.left_out[:4]) + (
+            f" and {len(report.left_out) - 4} more" if len(report.left_out) > 4 else ""
+        )
+        print(
+            f"affmotion batch: left out {len(report.left_out)} inputs in the output folder {args.output} named like "
+            f"its outputs or reports (an output is never taken for an input): {shown}",
+            file=sys.stderr,
+        )
     if progress is not None and progress.use_bar:  # the bar is gone: say which failed
         for entry in report.entries:
             if entry.status != "ok":
@@ -230,5 +317,6 @@ def _command_edit(args: argparse.Namespace) -> int:
         order=1 if args.rigidity == "r" else 2,
         energy=args.energy,
     )
-    serve(editor, host=args.host, port=args.port or 0, open_browser=not args.no_browser)
+    with contextlib.redirect_stdout(io.StringIO()) if args.quiet else contextlib.nullcontext():
+        serve(editor, host=args.host, port=args.port or 0, open_browser=not args.no_browser)
     return 0

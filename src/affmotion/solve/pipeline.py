@@ -34,6 +34,8 @@ from .rigid_mode import minimize_rigid
 from .stages import DistortionResult, NewtonProgress, Stage, Stages
 
 __all__ = [
+    "DEFAULT_MAX_ITER",
+    "DEFAULT_TARGET_RATIO",
     "INSERTIONS",
     "MAX_KNOTS",
     "MAX_KNOTS_PER_INTERVAL",
@@ -47,6 +49,17 @@ __all__ = [
 
 REFINEMENTS = ("uniform", "adaptive", "maximum", "none")
 INSERTIONS = ("all", "one")
+
+DEFAULT_TARGET_RATIO = 1.01
+"""The ratio value / lower bound the default call refines to (``target_ratio="auto"``). A fixed knot count loses
+to Shoemake–Duff's polar interpolation on keyframes with large rotations (one knot per interval: in 58 of 80
+random 2D/3D sets, by up to 3.4x); within 1 % of the bound no set of the randomised test loses to polar, matrix
+log or componentwise interpolation, at a median cost of 1.3x the one-knot time (benchmarks/bench.py)."""
+
+DEFAULT_MAX_ITER = 200
+"""Newton steps per stage at most, by default. Most stages converge in 3–30; a stage whose minimum is
+degenerate (the bound nearly attained, a flat valley after the certificate's knots) converges only linearly:
+fig4 with R at the default target needs 70 in its last round, which 50 cut short as "not converged"."""
 
 MAX_KNOTS_PER_INTERVAL = 64
 """Rounds of refinement at most: each is a Newton run on the whole motion, so the work grows as the square of
@@ -139,16 +152,16 @@ def minimize_distortion(
     times: ArrayLike | str | None = None,
     bc: str = "natural",
     refine: str = "uniform",
-    knots_per_interval: int = 1,
+    knots_per_interval: int | None = None,
     insert: str = "all",
     elevate: int | None = None,
     energy: Sequence[float] | None = None,
     energy_points: ArrayLike | None = None,
     energy_masses: ArrayLike | None = None,
-    max_iter: int = 50,
+    max_iter: int = DEFAULT_MAX_ITER,
     tol: float = 1e-10,
     damping: float = 1.0,
-    target_ratio: float | None = None,
+    target_ratio: float | str | None = "auto",
     max_knots: int | None = None,
     callback: Callable[[Stage], None] | None = None,
     on_iteration: Callable[[NewtonProgress], None] | None = None,
@@ -183,8 +196,10 @@ def minimize_distortion(
         is largest on the interval, away from existing knots — the paper's
         literal rule (Section 4.2), kept as it is (often worse than uniform).
         ``"none"``: no knots (the interpolant, then elevation if asked).
-    knots_per_interval : int, default 1
-        Rounds of refinement; each inserts one knot into every keyframe interval.
+    knots_per_interval : int, optional
+        Rounds of refinement; each inserts one knot into every keyframe interval
+        (default 1, then the certificate's rounds of ``target_ratio="auto"``;
+        given, it fixes the knots unless ``target_ratio`` is given too).
         Ignored for M = 2. At most 64 (:data:`MAX_KNOTS_PER_INTERVAL`), and at
         most 100 000 interior knots in all (:data:`MAX_KNOTS`): beyond, the work
         or the memory is out of all proportion, and an ``InputError`` says so
@@ -197,8 +212,9 @@ def minimize_distortion(
     elevate : int, optional
         Degrees to add afterwards, one at a time, Newton after each; with
         ``target_ratio`` at most this many, only while the target is missed.
-        Default 0, or 2 with ``target_ratio`` (knots alone stall above 1.01 on
-        keyframes with large rotations, where degree 4 or 5 gets there).
+        Default 0, or 2 with an explicit ``target_ratio`` (knots alone stall
+        above 1.01 on some keyframes with large rotations, where degree 4 or
+        5 gets there, at times only after hundreds of Newton steps).
     energy : sequence of float, optional
         Energy weights w, raised in this order: each stage minimises
         ``objective + w * Energy(energy_points, energy_masses)`` from the last result.
@@ -206,10 +222,15 @@ def minimize_distortion(
         Test points for the energy; default the corners of the unit cube.
     energy_masses : array-like, shape (P,), optional
     max_iter, tol, damping
-        Passed to :func:`~affmotion.optimize` for every stage.
-    target_ratio : float, optional
+        Passed to :func:`~affmotion.optimize` for every stage; ``max_iter`` default
+        :data:`DEFAULT_MAX_ITER` (200).
+    target_ratio : float, "auto" or None, default "auto"
         Refine until value / lower bound <= target_ratio (say 1.01: within 1 %
-        of what any interpolating motion can reach). After the
+        of what any interpolating motion can reach). ``"auto"`` (the default):
+        :data:`DEFAULT_TARGET_RATIO` when ``knots_per_interval`` is not given,
+        else none; and none either for two keyframes or a lower bound of 0
+        (rigid keyframes: no spline reaches a ratio there, use ``rigid=True``).
+        ``None``: the ``knots_per_interval`` rounds alone. After the
         ``knots_per_interval`` rounds, in each further round every keyframe
         interval whose integral exceeds its share of the lower bound gets its
         knot spans halved, then Newton, until the ratio reaches the target or
@@ -230,7 +251,7 @@ def minimize_distortion(
         motion minimising μ R* + :class:`~affmotion.Smoothness`, μ raised until
         max ‖AᵀA − I‖₂ <= 1e-4, and its rigid projection as
         :attr:`DistortionResult.rigid_motion`. Uses ``times``, ``bc``,
-        ``knots_per_interval``, ``max_iter``, ``tol``, ``damping``,
+        ``knots_per_interval`` (default 2 here), ``max_iter``, ``tol``, ``damping``,
         ``callback`` and ``on_iteration``; refuses the other options and
         keyframes that are not rotations.
 
@@ -254,6 +275,7 @@ def minimize_distortion(
     if isinstance(keyframes, Keyframes):  # the one policy of every command and function (singular, huge)
         check_keyframe_values(keyframes.linear, keyframes.translation, "keyframes")
     if rigid:
+        target_ratio = None if isinstance(target_ratio, str) and target_ratio == "auto" else target_ratio
         given = dict(objective=objective, elevate=elevate, energy=energy, target_ratio=target_ratio)
         given.update(energy_points=energy_points, energy_masses=energy_masses, max_knots=max_knots)
         clash = [k for k, v in given.items() if v is not None]
@@ -268,13 +290,17 @@ def minimize_distortion(
             keyframes,
             times=times,
             bc=bc,
-            knots_per_interval=knots_per_interval,
+            knots_per_interval=2 if knots_per_interval is None else knots_per_interval,
             max_iter=max_iter,
             tol=tol,
             damping=damping,
             callback=callback,
             on_iteration=on_iteration,
         )
+    auto = isinstance(target_ratio, str) and target_ratio == "auto"
+    if auto:
+        target_ratio = DEFAULT_TARGET_RATIO if knots_per_interval is None else None
+    knots_per_interval = 1 if knots_per_interval is None else knots_per_interval
     options = dict(
         degree=degree,
         times=times,
@@ -291,6 +317,7 @@ def minimize_distortion(
         target_ratio=target_ratio,
         max_knots=max_knots,
         on_iteration=on_iteration,
+        auto=auto,
     )
     if refine == "adaptive" and knots_per_interval and isinstance(keyframes, Keyframes) and len(keyframes) > 2:
         # Both placements, the better kept (the uniform one without progress reports); the
@@ -323,11 +350,15 @@ def _minimize(
     max_knots,
     callback,
     on_iteration,
+    auto=False,
     run="",
 ) -> DistortionResult:
     """:func:`minimize_distortion` with one knot placement."""
     degree = check_positive_int(degree, "degree", minimum=1)
-    elevate = (0 if target_ratio is None else 2) if elevate is None else check_positive_int(elevate, "elevate")
+    # The default target raises no degree: elevated stages on keyframes with large rotations can creep along
+    # a flat valley for hundreds of Newton steps (not converged), and knots alone already beat the baselines.
+    default_elevate = 0 if target_ratio is None or auto else 2
+    elevate = default_elevate if elevate is None else check_positive_int(elevate, "elevate")
     objective, keys, weights = _checked(keyframes, objective, degree, elevate, times, refine, insert, energy)
     rounds = check_positive_int(knots_per_interval, "knots_per_interval") if refine != "none" else 0
     _check_work(len(keyframes), rounds, insert)
@@ -346,6 +377,10 @@ def _minimize(
         initial = interpolate(work, degree, bc=bc)
         runner.record_start(initial, "interpolate", objective, started)
         motion = _insert_knots(runner, initial, objective, refine, rounds, insert)
+    if auto and target is not None and not (len(work) > 2 and runner.bound(objective)[0] > 0):
+        # The default target needs a certificate: none for two keyframes (no knots go in), none
+        # worth refining to where the bound is 0 (rigid keyframes: the ratio is infinite on any knots).
+        target = None
     if target is not None and len(work) > 2:
         motion = _refine_to_target(runner, motion, objective, target, budget)
     for _ in range(elevate):
