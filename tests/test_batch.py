@@ -474,7 +474,7 @@ def test_two_batches_into_one_folder_merge_their_reports(cluster, library, tmp_p
     assert sorted(entries) == ["corrupt.json", "fig3.json", "fig4.json"]
     assert report["options"]["knots_per_interval"] == 2 and report["counts"]["ok"] == 2
     # the entry of the first batch says its options, which are not the report's
-    assert entries["fig3.json"]["options"]["knots_per_interval"] == 1 and "options" not in entries["fig4.json"]
+    assert entries["fig3.json"]["options"]["knots_per_interval"] is None and "options" not in entries["fig4.json"]
     assert "1 of an earlier batch with another task or options" in (out / batch.REPORT_MARKDOWN).read_text()
     # a rerun of the first batch finds its own entry and output, and keeps them
     again = batch.run([library / "fig3.json"], out_dir=out)

@@ -43,7 +43,7 @@ def test_quick_benchmark_runs_and_writes_its_tables(quick_benchmark):
             assert keys <= set(record), (section, keys - set(record))
     assert len(results["paper"]) == 7
     assert {r["generator"] for r in results["scaling"]} == {"smooth", "random-walk"}
-    assert {r["knots / interval"] for r in results["scaling"]} == {1, 3}
+    assert {r["knots / interval"] for r in results["scaling"]} == {1, 3, "default"}
     for record in results["scaling"]:
         assert record["its / stage"] and all(isinstance(n, int) for n in record["its / stage"])
     for record in results["peers"]:

@@ -103,7 +103,7 @@ def test_progress_shows_stage_newton_step_value_gradient_and_time_left(tmp_path,
     )  # draw every step: the stage may take a tenth of a second
     assert main(["optimize", str(keys), "-o", str(tmp_path / "m.json")]) == 0
     shown = terminal.getvalue()
-    assert "stage 2/2: insert 599 knots | Newton " in shown and "/50" in shown
+    assert "stage 2/2: insert 599 knots | Newton " in shown and "/200" in shown
     assert ", value " in shown and "|gradient| " in shown and "up to " in shown and "s/step" in shown
     assert "insert 599 knots" in capsys.readouterr().out  # the table still goes to stdout
     assert cli_progress._progress_wanted(cli.build_parser().parse_args(["optimize", "k", "-o", "m"]), terminal)

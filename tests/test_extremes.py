@@ -347,7 +347,7 @@ def test_compare_on_keyframes_beyond_a_double_warns_nothing_and_claims_nothing(s
 
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        table = compare(scaled(FIG3.keyframes, s), knots_per_interval=1)
+        table = compare(scaled(FIG3.keyframes, s))
     assert table.lower_bounds["R*"] == (np.inf if s > 1 else 0.0)
     assert all(table.ratio(method) is None for method in ("componentwise", "polar", "matrix_log"))
     ratio = table["optimized"].result.ratio

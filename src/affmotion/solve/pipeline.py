@@ -377,7 +377,7 @@ def _minimize(
         initial = interpolate(work, degree, bc=bc)
         runner.record_start(initial, "interpolate", objective, started)
         motion = _insert_knots(runner, initial, objective, refine, rounds, insert)
-    if auto and target is not None and not (len(work) > 2 and runner.bound(objective)[0] > 0):
+    if auto and target is not None and not (len(work) > 2 and runner.bound(objective)[1] > 0):
         # The default target needs a certificate: none for two keyframes (no knots go in), none
         # worth refining to where the bound is 0 (rigid keyframes: the ratio is infinite on any knots).
         target = None
