@@ -353,3 +353,88 @@ def test_merge_never_continues_across_an_undo_or_another_edit(fig3):
     np.testing.assert_array_equal(session.keyframes.linear[1], rot2(1.0))
     session.undo()
     assert session.keyframes == start and first != start
+
+
+def many_keyframes(count, dim, seed=3):
+    """A long random walk of keyframes (smooth enough that the optimum is a regular motion)."""
+    rng = np.random.default_rng(seed)
+    if dim == 2:
+        linear = np.array([rot2(a) for a in np.cumsum(rng.normal(0, 0.3, count))])
+    else:
+        linear = Rotation.from_rotvec(np.cumsum(rng.normal(0, 0.3, (count, 3)), axis=0)).as_matrix()
+    linear = linear * np.exp(rng.normal(0, 0.1, (count, 1, dim)))
+    translation = np.cumsum(rng.normal(0, 1, (count, dim)), axis=0)
+    return Keyframes(linear=linear, translation=translation, times=np.arange(count, dtype=float))
+
+
+@pytest.fixture(scope="module")
+def long_session_pair():
+    """Two sessions on the same 120 keyframes (one knot per interval): one for window moves, one for full ones."""
+    keys = many_keyframes(120, 2)
+    return keys, EditSession(keys, knots_per_interval=1), EditSession(keys, knots_per_interval=1)
+
+
+def test_window_move_changes_the_motion_near_the_move_only_and_settles_to_the_whole_optimum(long_session_pair):
+    keys, windowed, full = long_session_pair
+    before = windowed.motion.coefficients
+    i, matrix = 60, keys.matrices[60] @ np.diag([1.0, 1.0, 1.0])
+    matrix[:2, :2] = rot2(0.2) @ keys.linear[60] @ np.diag([1.1, 0.95])
+    matrix[:2, 2] += [0.3, -0.2]
+    motion = windowed.move(i, matrix, settle=False)
+    assert not windowed.settled
+    np.testing.assert_allclose(motion(keys.times[[i]])[0], matrix, atol=1e-12)
+    np.testing.assert_allclose(motion(keys.times), windowed.keyframes.matrices, atol=1e-12)
+    changed = np.flatnonzero(np.any(motion.coefficients != before, axis=(1, 2)))
+    # Only control points between the window's first and last keyframes (8 intervals each side) changed.
+    assert (
+        changed.size > 0
+        and keys.times[44] <= motion.knots[changed[0]]
+        and motion.knots[changed[-1] + 4] <= keys.times[76]
+    )
+    # Its value is the objective's, summed incrementally from the window's change.
+    assert windowed.value == pytest.approx(windowed.objective.value(motion), rel=1e-11)
+    # Near the optimum already: the whole problem does not get much lower.
+    reference = full.move(i, matrix)
+    assert full.settled and full.converged
+    assert windowed.value >= full.value * (1 - 1e-12)
+    assert windowed.value <= full.value * (1 + 1e-5)
+    assert windowed.settle()
+    assert windowed.settled and windowed.converged and not windowed.settle()  # nothing left to do
+    # At rest: the whole problem's optimum, to the tolerance of a full move.
+    assert windowed.value == pytest.approx(full.value, rel=1e-9)
+    np.testing.assert_allclose(windowed.motion.coefficients, reference.coefficients, atol=1e-4)
+    np.testing.assert_allclose(windowed.motion(keys.times), full.keyframes.matrices, atol=1e-12)
+    assert windowed.lower_bound == full.lower_bound
+
+
+def test_settle_is_cancelled_and_a_cancelled_or_superseded_settle_changes_nothing(long_session_pair):
+    _, windowed, _ = long_session_pair
+    windowed.move(10, translation=windowed.keyframes.translation[10] + [0.2, 0.1], settle=False)
+    state = windowed.motion
+    assert not windowed.settle(cancel=lambda: True)
+    assert windowed.motion is state and not windowed.settled
+    # A lower bound asked for while unsettled is the keyframes' own.
+    assert windowed.lower_bound == windowed.objective.lower_bound(windowed.keyframes)
+    windowed.undo()
+    assert windowed.settled  # the state before was settled
+    windowed.redo()
+    assert windowed.settle() and windowed.converged
+
+
+def test_move_several_moves_them_together_and_undoes_in_one_step(fig3):
+    session = EditSession(fig3, knots_per_interval=2)
+    keys = session.keyframes
+    shifted = {i: keys.matrices[i] + np.pad([[0, 0, 0.5], [0, 0, -0.25]], ((0, 1), (0, 0))) for i in (1, 2)}
+    motion = session.move_several(shifted)
+    np.testing.assert_allclose(motion(keys.times[[1, 2]]), [shifted[1], shifted[2]], atol=1e-12)
+    assert session.converged
+    reference = EditSession(fig3, knots_per_interval=2)
+    reference.move(1, shifted[1])
+    reference.move(2, shifted[2])
+    assert session.value == pytest.approx(reference.value, rel=1e-9)
+    session.undo()
+    np.testing.assert_array_equal(session.keyframes.matrices, keys.matrices)
+    with pytest.raises(InputError, match="mapping"):
+        session.move_several({})
+    with pytest.raises(InputError, match="singular"):
+        session.move_several({1: np.diag([0.0, 1.0, 1.0])})

@@ -30,7 +30,11 @@ References
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
 import functools
+import threading
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -47,7 +51,8 @@ from ..model.motion import AffineSplineMotion
 from ..objectives.base import Objective
 from ..objectives.normalization import Normalization
 from ..objectives.rigidity import Rigidity
-from .optimization import OptimizationResult, run_newton
+from .edit_window import Window, window_bounds
+from .optimization import Iteration, OptimizationResult, run_newton
 from .pipeline import minimize_distortion
 from .problem import ReducedProblem
 
@@ -74,6 +79,28 @@ def _threadpools() -> ThreadpoolController:
     return ThreadpoolController()
 
 
+_BLAS_LOCK = threading.Lock()
+_BLAS_USERS = [0, None]  # how many optimisations run now (any thread), and the limit they share
+
+
+@contextlib.contextmanager
+def _one_blas_thread():
+    """BLAS on one thread while any session optimises: the limit is the process's, so the first in sets it
+    and the last out lifts it (a settle() in another thread must not lift it under a move)."""
+    with _BLAS_LOCK:
+        if _BLAS_USERS[0] == 0:
+            _BLAS_USERS[1] = _threadpools().limit(limits=1, user_api="blas")
+        _BLAS_USERS[0] += 1
+    try:
+        yield
+    finally:
+        with _BLAS_LOCK:
+            _BLAS_USERS[0] -= 1
+            if _BLAS_USERS[0] == 0:
+                _BLAS_USERS[1].restore_original_limits()
+                _BLAS_USERS[1] = None
+
+
 @dataclass(frozen=True)
 class _Layout:
     """What a session keeps while keyframe values change: fixed knots, times, objective, elimination."""
@@ -85,6 +112,7 @@ class _Layout:
     knots: np.ndarray  # the refined knot vector
     predictor: np.ndarray | None  # (n, M): coefficients of the interpolant of unit keyframe data
     problem: list  # [ReducedProblem]: the latest, whose elimination (and reduction map) is reused
+    windows: dict  # (a, b) -> Window: the windows of moves so far (they depend only on the times)
 
 
 @dataclass(frozen=True)
@@ -100,6 +128,11 @@ class _State:
     message: str
     layout: _Layout
     action: str
+    settled: bool = True  # False after a window re-optimisation, until settle() finishes the whole problem
+
+
+class _Cancelled(Exception):
+    """Raised inside the Newton iteration of :meth:`EditSession.settle` to stop it."""
 
 
 class EditSession:
@@ -177,6 +210,7 @@ class EditSession:
         self._undo: list[_State] = []
         self._redo: list[_State] = []
         self._last = ""  # the last edit, if it was a move ("move i"): what merge=True may continue
+        self._lock = threading.Lock()  # settle() may run in another thread: the state changes under it
         # Load (and on a new machine compile) the kernels, and work out the reduction map, now
         # rather than at the first move.
         self._optimize(self._state.layout.problem[0])
@@ -216,12 +250,19 @@ class EditSession:
     @property
     def lower_bound(self) -> float:
         """float: what no motion through the keyframes can beat (the certificate)."""
-        return self._state.lower_bound
+        state = self._state
+        if np.isnan(state.lower_bound):  # a window move leaves it to be worked out when asked
+            fresh = dataclasses.replace(state, lower_bound=state.layout.objective.lower_bound(state.keyframes))
+            with self._lock:
+                if self._state is state:
+                    self._state = fresh
+            return fresh.lower_bound
+        return state.lower_bound
 
     @property
     def ratio(self) -> float:
         """float: value / lower bound; 1 is optimal, ``inf`` for a zero bound and a positive value."""
-        bound, value = self._state.lower_bound, self._state.value
+        bound, value = self.lower_bound, self._state.value
         return value / bound if bound > 0 else (1.0 if value == 0 else float("inf"))
 
     @property
@@ -266,6 +307,7 @@ class EditSession:
         linear: ArrayLike | None = None,
         translation: ArrayLike | None = None,
         merge: bool = False,
+        settle: bool = True,
     ) -> AffineSplineMotion:
         """Give keyframe ``index`` a new value and re-optimise from the last motion.
 
@@ -282,6 +324,11 @@ class EditSession:
         merge : bool, default False
             This move continues the previous edit if that was a move of the same
             keyframe (a drag): :meth:`undo` then goes back to before the whole drag.
+        settle : bool, default True
+            Re-optimise the whole problem before returning. With False, on many
+            keyframes only a window of keyframes around the move is re-optimised
+            (milliseconds at any M; the motion outside it does not change) and
+            :attr:`settled` is False until :meth:`settle` finishes the whole problem.
 
         Returns
         -------
@@ -295,44 +342,139 @@ class EditSession:
             matrix that is not affine or a singular linear part. The session
             is then unchanged.
         """
+        keys = self._state.keyframes
+        i = _check_index(index, len(keys))
+        return self.move_several({i: _new_value(keys, i, matrix, linear, translation)}, merge=merge, settle=settle)
+
+    def move_several(
+        self, changes: Mapping[int, ArrayLike], *, merge: bool = False, settle: bool = True
+    ) -> AffineSplineMotion:
+        """Give several keyframes new values at once (one edit); as :meth:`move`.
+
+        Parameters
+        ----------
+        changes : mapping of int to array-like
+            Keyframe index -> its new homogeneous matrix (d+1, d+1), or a pair (linear, translation).
+        merge, settle : bool
+            As for :meth:`move`; ``merge`` continues a previous move of the same keyframes.
+        """
         state = self._state
         keys = state.keyframes
-        i = _check_index(index, len(keys))
-        lin, trans = _new_value(keys, i, matrix, linear, translation)
-        new_linear, new_translation = keys.linear.copy(), keys.translation.copy()
-        new_linear[i], new_translation[i] = lin, trans
-        new_linear.setflags(write=False)
-        new_translation.setflags(write=False)
-        new = Keyframes._fast(new_linear, new_translation, keys.times)
+        new, moved = _moved_keyframes(keys, changes)
         _check_editable(new)
         layout = state.layout
         start = state.motion.coefficients
         if layout.predictor is not None:
-            change = (new.coefficients - keys.coefficients)[i]
-            start = start + layout.predictor[:, i, None, None] * change
-        problem = layout.problem[0].retargeted(new, state.motion.with_coefficients(start))
-        bound = layout.objective.lower_bound(new)
-        result = self._optimize(problem, bound)
-        layout.problem[0] = problem  # its reduction map is worked out now: the next move reuses it
-        action = f"move {i}"
-        # Only a move right after a move of the same keyframe continues it (not one after an undo).
+            change = _matrices(new, moved) - _matrices(keys, moved)
+            start = start + np.tensordot(layout.predictor[:, moved], change, axes=1)
+        bounds = None if settle else window_bounds(moved, len(keys), layout.knots_per_interval)
+        if bounds is None:
+            fresh = self._settled_state(new, state.motion.with_coefficients(start), layout, state.action)
+        else:
+            with _one_blas_thread():  # small dense algebra: threads cost more than they give
+                fresh = self._window_state(state, new, start, bounds)
+        action = "move " + ",".join(map(str, moved))
+        # Only a move right after a move of the same keyframes continues it (not one after an undo).
         continued = merge and self._undo and self._last == action
-        self._push(
-            _State(
-                new,
-                result.motion,
-                result.value,
-                bound,
-                result.converged,
-                result.iterations,
-                result.message,
-                layout,
-                action,
-            ),
-            record=not continued,
-        )
+        with self._lock:
+            self._push(dataclasses.replace(fresh, action=action), record=not continued)
         self._last = action
-        return result.motion
+        return self._state.motion
+
+    @property
+    def settled(self) -> bool:
+        """bool: whether the motion is the optimum of the whole problem (False after ``move(..., settle=False)``)."""
+        return self._state.settled
+
+    def settle(self, cancel: Callable[[], bool] | None = None) -> bool:
+        """Re-optimise the whole problem from the current motion (after window moves); keeps the undo step.
+
+        Safe to run in another thread than the edits: it works on the state it
+        started from and replaces the current state only if that is still it.
+
+        Parameters
+        ----------
+        cancel : callable, optional
+            Asked between Newton steps; True stops the iteration.
+
+        Returns
+        -------
+        bool
+            Whether the state was replaced (False: already settled, cancelled, or edited meanwhile).
+        """
+        state = self._state
+        if state.settled:
+            return False
+
+        def stop(_: Iteration) -> None:
+            if self._state is not state or (cancel is not None and cancel()):
+                raise _Cancelled
+
+        try:
+            fresh = self._settled_state(state.keyframes, state.motion, state.layout, state.action, stop)
+        except _Cancelled:
+            return False
+        with self._lock:
+            if self._state is not state:
+                return False
+            self._state = fresh
+        return True
+
+    def _settled_state(self, keys: Keyframes, start: AffineSplineMotion, layout: _Layout, action: str, callback=None):
+        problem = layout.problem[0].retargeted(keys, start)
+        bound = layout.objective.lower_bound(keys)
+        result = self._optimize(problem, bound, callback)
+        layout.problem[0] = problem  # its reduction map is worked out now: the next move reuses it
+        return _State(
+            keys,
+            result.motion,
+            result.value,
+            bound,
+            result.converged,
+            result.iterations,
+            result.message,
+            layout,
+            action,
+        )
+
+    def _window_state(self, state: _State, keys: Keyframes, start: np.ndarray, bounds: tuple[int, int]) -> _State:
+        """The state after re-optimising the window ``bounds`` of keyframes (see :mod:`.edit_window`)."""
+        layout, motion = state.layout, state.motion
+        window = layout.windows.get(bounds)
+        if window is None:
+            d = keys.dim
+            entries = np.flatnonzero(np.tile(layout.objective.active_columns(d), d))
+            window = Window.of(motion.relative_knots, motion.degree, motion.relative(keys.times), *bounds, entries)
+            layout.windows[bounds] = window
+        part = slice(window.first, window.first + window.size)
+        p, origin = motion.degree, motion.origin
+        targets = np.zeros((len(keys), keys.dim * (keys.dim + 1)))
+        targets[window.keys] = _matrices(keys, window.keys).reshape(window.keys.size, -1)
+        predicted = motion.coefficients[part].copy()  # only the unknowns move: the rest is shared with outside
+        predicted[window.free] = start[part][window.free]
+        with _kernels.forced():
+            met = window.meet(predicted, targets)
+            optimum, steps = window.optimize(met, layout.objective, p, origin)
+            old = motion.coefficients[part]
+            # The value changes only on the window's spans: the change there, computed as such (accurate).
+            change = layout.objective.change(
+                window.copy_motion(old, p, origin), np.tensordot(window.to_copy, optimum - old, axes=1)
+            )
+        coefficients = motion.coefficients.copy()
+        coefficients[part] = optimum
+        message = f"window of keyframes {bounds[0]}..{bounds[1]} re-optimised; the whole problem pending"
+        return _State(
+            keys,
+            motion.with_coefficients(coefficients),
+            state.value + change,
+            np.nan,
+            False,
+            steps,
+            message,
+            layout,
+            state.action,
+            settled=False,
+        )
 
     def insert(self, t: float, matrix: ArrayLike) -> AffineSplineMotion:
         """Insert a keyframe at parameter ``t`` (strictly between the first and last times, at no other).
@@ -427,11 +569,11 @@ class EditSession:
 
     # --- internals -----------------------------------------------------------------
 
-    def _optimize(self, problem: ReducedProblem, bound: float = -np.inf) -> OptimizationResult:
+    def _optimize(self, problem: ReducedProblem, bound: float = -np.inf, callback=None) -> OptimizationResult:
         """Newton from the problem's start (one Gauss–Newton step), compiled kernels, one BLAS thread; converged
         by the one rule (:class:`~affmotion.solve.newton.Convergence`) with the certificate ``bound``."""
-        with _threadpools().limit(limits=1, user_api="blas"), _kernels.forced():
-            return run_newton(problem, self._max_iter, self._tol, 1.0, None, _GAUSS_NEWTON_STEPS, lower_bound=bound)
+        with _one_blas_thread(), _kernels.forced():
+            return run_newton(problem, self._max_iter, self._tol, 1.0, callback, _GAUSS_NEWTON_STEPS, lower_bound=bound)
 
     def _push(self, state: _State, record: bool = True) -> None:
         if record:
@@ -465,6 +607,7 @@ def _build(keyframes: Keyframes, objective: Objective, knots_per_interval: int, 
         motion.relative_knots,
         _predictor(result.keyframes, motion),
         [problem],
+        {},
     )
     return _State(
         result.keyframes,
@@ -537,6 +680,33 @@ def _check_matrix(matrix: ArrayLike, d: int, name: str) -> tuple[np.ndarray, np.
         raise InputError(f"`{name}` is not affine: its last row must be {last.tolist()}, got {m[d].tolist()}.")
     check_keyframe_values(m[:d, :d], m[:d, d], name)
     return m[:d, :d], m[:d, d]
+
+
+def _matrices(keys: Keyframes, indices) -> np.ndarray:
+    """``[A_i | v_i]`` (k, d, d+1) of some keyframes only (:attr:`Keyframes.coefficients` makes all M)."""
+    return np.concatenate([keys.linear[indices], keys.translation[indices][:, :, None]], axis=2)
+
+
+def _moved_keyframes(keys: Keyframes, changes: Mapping[int, ArrayLike]) -> tuple[Keyframes, list[int]]:
+    """The keyframes with ``changes`` (index -> matrix or (linear, translation)) made, and the sorted indices."""
+    if not isinstance(changes, Mapping) or not changes:
+        raise InputError("Expected `changes`: a mapping of keyframe indices to their new values.")
+    lin, trans = keys.linear.copy(), keys.translation.copy()
+    moved = []
+    for index, value in changes.items():
+        i = _check_index(index, len(keys))
+        if isinstance(value, tuple) and len(value) == 2:
+            lin[i] = check_array(value[0], "linear", shape=(keys.dim, keys.dim))
+            trans[i] = check_array(value[1], "translation", shape=(keys.dim,))
+            check_keyframe_values(lin[i], trans[i], "linear")
+        else:
+            lin[i], trans[i] = _check_matrix(value, keys.dim, "matrix")
+        moved.append(i)
+    if len(set(moved)) != len(moved):
+        raise InputError("Expected each keyframe at most once in `changes`.")
+    lin.setflags(write=False)
+    trans.setflags(write=False)
+    return Keyframes._fast(lin, trans, keys.times), sorted(moved)
 
 
 def _new_value(keys: Keyframes, i: int, matrix, linear, translation) -> tuple[np.ndarray, np.ndarray]:
