@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.interpolate import BSpline
 
 from affmotion import examples
 from affmotion.cli import main
@@ -46,14 +47,13 @@ def test_move_reply_and_motion_meet_the_new_keyframe(editor):
     reply = editor.handle({"type": "move", "index": 1, "matrix": matrix.tolist(), "seq": 3})
     assert reply["type"] == "state" and reply["seq"] == 3 and reply["converged"]
     np.testing.assert_array_equal(np.array(reply["keyframes"][1]), matrix)
-    frames, samples = np.array(reply["frames"]), np.array(reply["samples"])
-    np.testing.assert_allclose(frames, editor.session.motion(samples), atol=1e-15)
+    # The first state a page gets is whole: the motion as its B-spline, which the page evaluates.
+    assert reply["full"] and reply["degree"] == editor.session.degree
+    sent = BSpline(np.array(reply["knots"]), np.array(reply["coefficients"]), reply["degree"])
+    t = np.linspace(0, 3, 37)
+    np.testing.assert_allclose(sent(t), editor.session.motion(t)[:, :2, :], atol=1e-15)
     np.testing.assert_allclose(editor.session.motion(1.0), matrix, atol=1e-12)
-    # The inner products are those of the sampled motion: g_ij = (A q_i)·(A q_j) for the unit axes.
-    pairs = reply["inner"]["pairs"]
-    linear = frames[:, :2, :2]
-    for k, (i, j) in enumerate(pairs):
-        np.testing.assert_allclose(reply["inner"]["values"][k], linear[:, :, i].__mul__(linear[:, :, j]).sum(axis=1))
+    np.testing.assert_array_equal(reply["test_vectors"], np.eye(2))
     assert reply["ratio"] == pytest.approx(reply["value"] / reply["lower_bound"])
     json.dumps(reply, allow_nan=False)  # what the server sends is strict JSON
 
@@ -159,7 +159,11 @@ def test_export_uses_the_exporters(editor, workspace):
 def test_setup_message(editor):
     setup = editor.setup()
     assert setup["dim"] == 2 and setup["shape"]["polylines"]
-    assert setup["paths"] == {"keyframes": "keys-edited.json", "motion": "motion.json", "export": "motion.glb"}
+    assert setup["paths"] == {
+        "keyframes": "keys-edited.json",
+        "motion": "motion.json",
+        "export": f"motion-{editor.stamp}.glb",
+    }
 
 
 # --- the server, as a subprocess ----------------------------------------------------------------

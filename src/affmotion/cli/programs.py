@@ -13,7 +13,7 @@ from ..errors import InputError
 from ..io import check_not_input, load_scene
 from .options import add_fit_options, add_method_options, add_reading_options, add_rigid_option
 from .progress import batch_progress
-from .stdio import check_suffix, file_paths, is_stdio
+from .stdio import check_suffix, file_paths, is_stdio, load_scene_or_stdin
 
 _BATCH_DESCRIPTION = (
     "Run one task on every input on a Dask cluster (a local one of -j worker processes, one thread "
@@ -132,13 +132,21 @@ def _add_edit_parser(sub: argparse._SubParsersAction) -> None:
         help="edit keyframes in the browser, the motion re-optimised as you drag",
         description="Serve a local web page that shows the keyframes and the least-distortion motion through them; "
         "dragging a keyframe's handles re-optimises the motion at once. Saving writes only the -o file and files "
-        "below the working directory, never the keyframe file. Needs affmotion[editor] (aiohttp).",
+        "below the working directory, never the keyframe file. Every change is autosaved to a recovery file "
+        "(OUT.recovery.json next to -o, else KEYS.recovery.json in the working directory); Ctrl-C saves "
+        "the unsaved edits there (and the motion to -o) before exiting, and --resume continues them. "
+        "Needs affmotion[editor] (aiohttp).",
     )
-    p.add_argument("keyframes", metavar="KEYS", help="keyframe file (.json, .npy, .npz or .csv)")
+    p.add_argument(
+        "keyframes", metavar="KEYS", help="keyframe file (.json, .npy, .npz or .csv), or - for standard input"
+    )
     p.add_argument("-o", "--output", metavar="MOTION.json", help="motion file the page's save button writes")
     p.add_argument("--port", type=int, default=0, help="port to listen on (default: a free one)")
     p.add_argument("--host", default="127.0.0.1", help="address to listen on (default: %(default)s, this machine only)")
     p.add_argument("--no-browser", action="store_true", help="only print the address; do not open a browser")
+    p.add_argument(
+        "--resume", action="store_true", help="continue the edits kept in the recovery file of an earlier session"
+    )
     p.add_argument("--knots-per-interval", type=int, default=3, help="knots in every keyframe interval (default: 3)")
     p.add_argument(
         "--rigidity", choices=("r", "rstar"), default="rstar", help="r = R (eq. 12), rstar = R* (eq. 13; default)"
@@ -212,23 +220,44 @@ def _command_batch(args: argparse.Namespace) -> int:
 
 def _command_edit(args: argparse.Namespace) -> int:
     from ..editor import Editor
+    from ..editor.protocol import recovery_path
     from ..editor.server import aiohttp_modules
     from ..editor.server import run as serve
 
     aiohttp_modules()  # "needs aiohttp: pip install 'affmotion[editor]'" before any work
     if args.output is not None:
+        if is_stdio(args.output):
+            raise InputError("affmotion edit writes its motion file when asked: give -o a file name, not -")
         check_suffix(args.output, (".json",), "a motion")
         check_not_input(args.output, file_paths(args.keyframes))
     if args.port is not None and not 0 <= args.port <= 65535:
         raise InputError(f"--port must be in 0..65535, got {args.port}")
-    scene = load_scene(args.keyframes, allow_unknown_fields=args.allow_unknown_fields)
+    source = None if is_stdio(args.keyframes) else args.keyframes
+    recovery = recovery_path(args.output, source, Path.cwd())
+    if args.resume:
+        if not recovery.exists():
+            raise InputError(
+                f"--resume: there is no recovery file {recovery} (it is removed when a session ends saved)"
+            )
+        scene = load_scene(recovery, allow_unknown_fields=args.allow_unknown_fields)
+    else:
+        if recovery.exists():
+            raise InputError(
+                f"{recovery} holds the unsaved edits of an earlier session: --resume continues them; "
+                "delete the file to start afresh"
+            )
+        scene = load_scene_or_stdin(args.keyframes, args)
     editor = Editor(
         scene,
-        source=args.keyframes,
+        source=source,
         output=args.output,
         knots_per_interval=args.knots_per_interval,
         order=1 if args.rigidity == "r" else 2,
         energy=args.energy,
+        recovery=recovery,
     )
+    if args.resume:
+        editor.saved_keys = None  # the recovered edits are not saved anywhere else yet
+        print(f"affmotion edit: resuming the edits in {recovery}", flush=True, file=sys.stderr)
     serve(editor, host=args.host, port=args.port or 0, open_browser=not args.no_browser)
     return 0

@@ -514,12 +514,19 @@ class EditSession:
         keep = np.delete(np.arange(len(keys)), i)
         return self._rebuild(keys[keep], action=f"remove {i}")
 
-    def retime(self, times: ArrayLike) -> AffineSplineMotion:
-        """Give the keyframes other parameters (strictly increasing, shape (M,)) and re-optimise."""
+    def retime(self, times: ArrayLike, *, merge: bool = False) -> AffineSplineMotion:
+        """Give the keyframes other parameters (strictly increasing, shape (M,)) and re-optimise.
+
+        ``merge``: this retime continues the previous edit if that was a retime (a drag of a time
+        handle): :meth:`undo` then goes back to before the whole drag.
+        """
         keys = self._state.keyframes
         times = check_array(times, "times", shape=(len(keys),))
         check_increasing(times, "times")
-        return self._rebuild(keys.with_times(times), action="retime")
+        continued = merge and self._undo and self._last == "retime"
+        motion = self._rebuild(keys.with_times(times), action="retime", record=not continued)
+        self._last = "retime"
+        return motion
 
     def reconfigure(
         self,
@@ -547,8 +554,9 @@ class EditSession:
         """
         if not self._undo:
             raise InputError("Nothing to undo.")
-        self._redo.append(self._state)
-        self._state = self._undo.pop()
+        with self._lock:
+            self._redo.append(self._state)
+            self._state = self._undo.pop()
         self._last = ""
         return self._state.motion
 
@@ -562,8 +570,9 @@ class EditSession:
         """
         if not self._redo:
             raise InputError("Nothing to redo.")
-        self._undo.append(self._state)
-        self._state = self._redo.pop()
+        with self._lock:
+            self._undo.append(self._state)
+            self._state = self._redo.pop()
         self._last = ""
         return self._state.motion
 
@@ -582,11 +591,13 @@ class EditSession:
         self._redo.clear()
         self._state = state
 
-    def _rebuild(self, keyframes: Keyframes, action: str, **changes) -> AffineSplineMotion:
+    def _rebuild(self, keyframes: Keyframes, action: str, record: bool = True, **changes) -> AffineSplineMotion:
         layout = self._state.layout
         options = dict(objective=layout.objective, knots_per_interval=layout.knots_per_interval, degree=layout.degree)
         options.update(changes)
-        self._push(_build(keyframes, action=action, **options))
+        state = _build(keyframes, action=action, **options)
+        with self._lock:
+            self._push(state, record=record)
         self._last = ""
         return self._state.motion
 
