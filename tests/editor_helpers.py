@@ -10,12 +10,16 @@ from pathlib import Path
 import affmotion
 
 
-def start_editor(folder, *arguments):
-    """`affmotion edit ...` in ``folder`` on a free port: (root URL, token, process); the caller stops it."""
+def start_editor(folder, *arguments, stdin=None):
+    """`affmotion edit ...` in ``folder`` on a free port: (root URL, token, process); the caller stops it.
+
+    ``stdin``: bytes for the editor's standard input (``affmotion edit -``).
+    """
     package = str(Path(affmotion.__file__).resolve().parents[1])
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([package, os.environ.get("PYTHONPATH", "")])}
     process = subprocess.Popen(
         [sys.executable, "-m", "affmotion", "edit", *arguments, "--no-browser", "--port", "0"],
+        stdin=subprocess.DEVNULL if stdin is None else subprocess.PIPE,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -25,9 +29,30 @@ def start_editor(folder, *arguments):
         # editor would then never see the Ctrl-C the tests send it.
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
+    if stdin is not None:
+        process.stdin.write(stdin.decode())
+        process.stdin.close()
     line = process.stdout.readline()
     found = re.search(r"(http://127\.0\.0\.1:\d+/)([\w-]+)/", line)
     if not found:
         process.kill()
         raise AssertionError(f"affmotion edit did not start: {line!r} {process.communicate(timeout=20)[1]}")
     return found.group(1), found.group(2), process
+
+
+def long_keyframes(count, dim=2, seed=3):
+    """``count`` keyframes of a random walk, one time unit apart: rotations, stretches of 10 %, unit steps."""
+    import numpy as np
+    from scipy.spatial.transform import Rotation
+
+    from affmotion import Keyframes
+
+    rng = np.random.default_rng(seed)
+    if dim == 2:
+        angles = np.cumsum(rng.normal(0, 0.3, count))
+        linear = np.stack([[[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]] for a in angles])
+    else:
+        linear = Rotation.from_rotvec(np.cumsum(rng.normal(0, 0.3, (count, 3)), axis=0)).as_matrix()
+    linear = linear * np.exp(rng.normal(0, 0.1, (count, 1, dim)))
+    translation = np.cumsum(rng.normal(0, 1, (count, dim)), axis=0)
+    return Keyframes(linear=linear, translation=translation, times=np.arange(count, dtype=float))

@@ -12,11 +12,12 @@ import numpy as np
 import pytest
 from scipy.interpolate import BSpline
 
-from affmotion import examples
+from affmotion import InputError, Keyframes, examples
 from affmotion.cli import main
 from affmotion.editor import Editor
+from affmotion.editor.protocol import MAX_KEYFRAMES
 from affmotion.io import Scene, load_motion, load_scene, save_keyframes
-from editor_helpers import start_editor
+from editor_helpers import long_keyframes, start_editor
 
 aiohttp = pytest.importorskip("aiohttp")
 
@@ -272,3 +273,238 @@ def test_ctrl_c_stops_the_server_with_exit_code_130(workspace):
     assert process.returncode == 130
     assert "affmotion: interrupted" in err
     assert (workspace / "keys.json").exists() and not (workspace / "motion.json").exists()
+
+
+# --- many keyframes, bad messages, nothing lost ------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def long_editor(tmp_path_factory):
+    """An editor on 150 keyframes (one knot per interval): moves re-optimise a window, then settle."""
+    folder = tmp_path_factory.mktemp("long")
+    return Editor(Scene(long_keyframes(150)), root=folder, knots_per_interval=1, recovery=folder / "r.json")
+
+
+def apply_update(page, reply):
+    """What the page does with a state: the whole one replaces, a partial one patches (returns the new one)."""
+    if reply["full"]:
+        return {"keyframes": np.array(reply["keyframes"]), "coefficients": np.array(reply["coefficients"])}
+    keyframes, coefficients = page["keyframes"].copy(), page["coefficients"].copy()
+    for index, matrix in reply["changed"].items():
+        keyframes[int(index)] = matrix
+    patch = reply["patch"]
+    if patch["coefficients"]:
+        coefficients[patch["first"] : patch["first"] + len(patch["coefficients"])] = patch["coefficients"]
+    return {"keyframes": keyframes, "coefficients": coefficients}
+
+
+def test_a_move_on_many_keyframes_sends_a_window_then_the_settled_motion(long_editor):
+    editor = long_editor
+    page = apply_update(None, editor.state())
+    matrix = matrix_of(editor, 70).copy()
+    matrix[:2, 2] += [0.4, -0.3]
+    reply = editor.handle({"type": "move", "index": 70, "matrix": matrix.tolist(), "seq": 1})
+    assert reply["type"] == "state" and not reply["full"] and not reply["settled"]
+    assert list(reply["changed"]) == ["70"] and reply["lower_bound"] is None
+    # Only a window of control points: 8 keyframe intervals each side, 2 spans each, of about 300.
+    assert 0 < len(reply["patch"]["coefficients"]) <= 40
+    page = apply_update(page, reply)
+    np.testing.assert_array_equal(page["coefficients"], editor.session.motion.coefficients)
+    np.testing.assert_array_equal(page["keyframes"], editor.session.keyframes.matrices)
+    assert editor.settle()
+    reply = editor.update()
+    assert reply["settled"] and reply["converged"] and reply["lower_bound"] > 0
+    page = apply_update(page, reply)
+    np.testing.assert_array_equal(page["coefficients"], editor.session.motion.coefficients)
+    assert reply["changed"] == {}
+    assert editor.unsaved
+    written = editor.autosave()
+    assert load_scene(written).keyframes == editor.session.keyframes
+
+
+BAD_MESSAGES = [
+    (None, "got null"),
+    ([], "got array"),
+    ("move", "got string"),
+    (7, "got number"),
+    ({}, "type"),
+    ({"type": None}, "type"),
+    ({"type": "fly"}, "type"),
+    ({"type": "move", "index": "1", "matrix": np.eye(3).tolist()}, "index"),
+    ({"type": "move", "index": 1.0, "matrix": np.eye(3).tolist()}, "index"),
+    ({"type": "move", "index": True, "matrix": np.eye(3).tolist()}, "index"),
+    ({"type": "move", "index": 1, "matrix": "eye"}, "matrix"),
+    ({"type": "move", "index": 1, "matrix": [[1, 0], [0, 1]]}, "shape"),
+    ({"type": "move", "index": 1, "matrix": [[1, 0, "x"], [0, 1, 0], [0, 0, 1]]}, "matrix"),
+    ({"type": "move", "index": 1, "matrix": [[1e200, 0, 0], [0, 1e200, 0], [0, 0, 1]]}, "size"),
+    ({"type": "move", "index": 1, "matrix": [[1, 0, 1e200], [0, 1, 0], [0, 0, 1]]}, "size"),
+    ({"type": "move", "index": 1, "matrix": [[1e308, 0, 0], [0, 1e308, 0], [0, 0, 1]]}, "magnitude"),
+    ({"type": "move", "index": 1, "matrix": [[1, 0, 1e308], [0, 1, -1e308], [0, 0, 1]]}, "magnitude"),
+    ({"type": "move", "index": 1, "matrix": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "drag": "yes"}, "drag"),
+    ({"type": "move", "indices": [1, 1], "matrices": [np.eye(3).tolist()] * 2}, "at most once"),
+    ({"type": "move", "indices": [1], "matrices": []}, "same length"),
+    ({"type": "retime", "index": 1, "t": 5.0}, "between"),
+    ({"type": "retime", "index": 1, "t": "soon"}, "t"),
+    ({"type": "insert", "t": [1]}, "t"),
+    ({"type": "configure", "order": "2"}, "order"),
+    ({"type": "save", "what": "motion", "path": 5}, "path"),
+    ({"type": "move", "index": 1, "matrix": np.eye(3).tolist(), "deep": json.loads("[" * 20 + "]" * 20)}, "deep"),
+]
+
+
+@pytest.mark.parametrize("message, match", BAD_MESSAGES)
+def test_every_bad_message_gets_an_error_and_changes_nothing(editor, message, match):
+    session = editor.session
+    before = (session.keyframes, session.motion, session.can_undo)
+    reply = editor.handle(message)
+    assert reply["type"] == "error", reply
+    assert re.search(match, reply["message"]), reply["message"]
+    assert (session.keyframes, session.motion, session.can_undo) == before
+    json.dumps(reply, allow_nan=False)
+    # Still usable afterwards.
+    matrix = matrix_of(editor, 2).copy()
+    matrix[:2, 2] += 0.1
+    assert editor.handle({"type": "move", "index": 2, "matrix": matrix.tolist()})["type"] == "state"
+
+
+def test_an_unforeseen_failure_is_an_error_reply_too(editor, monkeypatch, capsys):
+    def broken(*args, **kwargs):
+        raise np.linalg.LinAlgError("Matrix is not positive definite")
+
+    monkeypatch.setattr(editor.session, "move", broken)
+    before = editor.session.motion
+    reply = editor.handle({"type": "move", "index": 1, "matrix": matrix_of(editor, 1).tolist(), "seq": 4})
+    assert reply == {"type": "error", "message": reply["message"], "seq": 4}
+    assert "LinAlgError" in reply["message"] and "nothing changed" in reply["message"]
+    assert editor.session.motion is before
+    assert "LinAlgError" in capsys.readouterr().err
+
+
+def test_retime_moves_a_keyframe_in_time_and_a_drag_is_one_undo_step(editor):
+    times = editor.session.keyframes.times.copy()
+    for t, drag in ((1.2, False), (1.3, True), (1.4, True)):
+        reply = editor.handle({"type": "retime", "index": 1, "t": t, "drag": drag})
+        assert reply["type"] == "state" and reply["full"] and reply["times"][1] == t
+    np.testing.assert_allclose(editor.session.motion(1.4), matrix_of(editor, 1), atol=1e-12)
+    editor.handle({"type": "undo"})
+    np.testing.assert_array_equal(editor.session.keyframes.times, times)
+
+
+def test_several_keyframes_move_together(editor):
+    editor.state()  # what the page has: the next state tells what changed
+    matrices = [matrix_of(editor, i).copy() for i in (1, 2)]
+    for m in matrices:
+        m[:2, 2] += [0.3, 0.2]
+    reply = editor.handle({"type": "move", "indices": [1, 2], "matrices": [m.tolist() for m in matrices]})
+    assert reply["type"] == "state" and sorted(reply["changed"]) == ["1", "2"]
+    np.testing.assert_allclose(editor.session.motion([1.0, 2.0]), matrices, atol=1e-12)
+    editor.handle({"type": "undo"})
+    assert not editor.session.can_undo
+
+
+def test_existing_files_are_replaced_only_after_a_confirmation(editor, workspace):
+    (workspace / "mine.glb").write_bytes(b"precious")
+    reply = editor.handle({"type": "export", "path": "mine.glb", "seq": 2})
+    assert reply["type"] == "confirm" and "exists" in reply["message"] and reply["seq"] == 2
+    assert (workspace / "mine.glb").read_bytes() == b"precious"
+    assert reply["request"] == {"type": "export", "path": "mine.glb", "overwrite": True}
+    assert editor.handle(reply["request"])["type"] == "saved"
+    assert (workspace / "mine.glb").read_bytes()[:4] == b"glTF"
+    # A file this session wrote is replaced without asking again; a save asks as an export does.
+    assert editor.handle({"type": "export", "path": "mine.glb"})["type"] == "saved"
+    (workspace / "other.json").write_text("{}")
+    assert editor.handle({"type": "save", "what": "motion", "path": "other.json"})["type"] == "confirm"
+    assert (workspace / "other.json").read_text() == "{}"
+
+
+def test_default_export_names_differ_between_sessions(workspace):
+    scene = load_scene(workspace / "keys.json")
+    first = Editor(scene, knots_per_interval=1)
+    first.stamp = "20261221-101500"
+    second = Editor(scene, knots_per_interval=1)
+    assert first.default_paths()["export"] == "motion-20261221-101500.glb"
+    assert second.default_paths()["export"] != first.default_paths()["export"]
+    assert re.fullmatch(r"motion-\d{8}-\d{6}\.glb", second.default_paths()["export"])
+
+
+def test_unsaved_autosave_and_discard(workspace):
+    recovery = workspace / "keys.recovery.json"
+    editor = Editor(load_scene(workspace / "keys.json"), knots_per_interval=1, recovery=recovery)
+    assert not editor.unsaved and editor.autosave() is None and not recovery.exists()
+    matrix = matrix_of(editor, 1).copy()
+    matrix[:2, 2] += 0.5
+    assert editor.handle({"type": "move", "index": 1, "matrix": matrix.tolist()})["unsaved"]
+    assert editor.autosave() == recovery
+    np.testing.assert_array_equal(load_scene(recovery).keyframes.matrices[1], matrix)
+    editor.discard_recovery()
+    assert recovery.exists()  # not while there are unsaved edits
+    assert editor.handle({"type": "save", "what": "keyframes", "path": "edited.json"})["unsaved"] is False
+    editor.discard_recovery()
+    assert not recovery.exists()
+
+
+def test_the_keyframe_limit_is_stated(workspace):
+    keys = Keyframes(linear=np.tile(np.eye(2), (MAX_KEYFRAMES + 1, 1, 1)), translation=np.zeros((MAX_KEYFRAMES + 1, 2)))
+    with pytest.raises(InputError, match=f"at most {MAX_KEYFRAMES} keyframes, got {MAX_KEYFRAMES + 1}"):
+        Editor(Scene(keys))
+
+
+def test_edit_reads_standard_input(workspace):
+    data = (workspace / "keys.json").read_bytes()
+    root, token, process = start_editor(workspace, "-", "-o", "piped.json", stdin=data)
+    try:
+        _, body = status(f"{root}{token}/api/keyframes")
+        np.testing.assert_array_equal(
+            json.loads(body)["matrices"], load_scene(workspace / "keys.json").keyframes.matrices
+        )
+    finally:
+        process.terminate()
+        process.wait(timeout=20)
+
+
+def move_over_websocket(root, token, index, shift):
+    async def talk():
+        async with aiohttp.ClientSession() as client:
+            async with client.ws_connect(root.replace("http", "ws") + token + "/ws") as ws:
+                await ws.receive_json()
+                state = await ws.receive_json()
+                matrix = np.array(state["keyframes"][index])
+                matrix[:2, 2] += shift
+                await ws.send_json({"type": "move", "index": index, "matrix": matrix.tolist(), "seq": 1})
+                while (reply := await ws.receive_json())["seq"] != 1:
+                    pass
+                assert reply["type"] == "state"
+                return matrix
+
+    return asyncio.run(talk())
+
+
+def interrupt(process):
+    process.send_signal(signal.SIGINT)
+    try:
+        _, err = process.communicate(timeout=30)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    return err
+
+
+def test_ctrl_c_after_an_edit_keeps_it_and_resume_continues_it(workspace):
+    root, token, process = start_editor(workspace, "keys.json", "-o", "out.json")
+    moved = move_over_websocket(root, token, 1, [0.7, -0.2])
+    err = interrupt(process)
+    assert process.returncode == 130 and "affmotion: interrupted" in err
+    recovery = workspace / "out.recovery.json"
+    assert "out.recovery.json" in err and "--resume" in err
+    np.testing.assert_array_equal(load_scene(recovery).keyframes.matrices[1], moved)
+    np.testing.assert_allclose(load_motion(workspace / "out.json")(1.0), moved, atol=1e-12)
+    assert load_scene(workspace / "keys.json").keyframes.matrices[1].tolist() != moved.tolist()  # never written
+    # Starting again without --resume would lose them: refused; with it, the edit is there.
+    assert main(["edit", "keys.json", "-o", "out.json", "--no-browser"]) == 2
+    root, token, process = start_editor(workspace, "keys.json", "-o", "out.json", "--resume")
+    try:
+        _, body = status(f"{root}{token}/api/keyframes")
+        np.testing.assert_array_equal(json.loads(body)["matrices"][1], moved)
+    finally:
+        interrupt(process)
+    assert recovery.exists()  # still unsaved: kept again
