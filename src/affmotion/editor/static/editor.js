@@ -273,16 +273,23 @@ function keyMatrix(i) {
   return app.preview.get(i) || app.server.keyframes[i];
 }
 
-// A change of the first selected keyframe from `before` to `after`, made to every selected one:
-// K -> D K with D = after · before⁻¹ (the same move, turn and stretch in the world's axes).
-function moveSelected(before, after, drag) {
+// The selected keyframes when a drag starts: what every move of the drag changes.
+function dragBases() {
+  return new Map(app.selected.map((i) => [i, clone(keyMatrix(i))]));
+}
+
+// A change of the first selected keyframe from `before` to `after`, made to every selected one (as they
+// were at the drag's start, `bases`): K -> D K with D = after · before⁻¹ (the same move, turn and stretch
+// in the world's axes).
+function moveSelected(before, after, drag, bases) {
   const D = multiply(after, inverse(before));
   const indices = app.selected.slice(), matrices = [];
   for (const i of indices) {
-    const m = i === indices[0] ? after : multiply(D, app.server.keyframes[i]);
+    const m = i === indices[0] ? after : multiply(D, bases ? bases.get(i) : app.server.keyframes[i]);
     m[m.length - 1] = [...Array(m.length - 1).fill(0), 1];
     matrices.push(m);
     app.preview.set(i, m);
+    app.previewVersion = (app.previewVersion || 0) + 1;
   }
   const message = indices.length === 1 ? { type: "move", index: indices[0], matrix: matrices[0] } : { type: "move", indices, matrices };
   if (drag) sendDragged(message);
@@ -375,15 +382,16 @@ function showNumbers() {
   $("selection").textContent = app.selected.length > 1 ? `${i} (+${app.selected.length - 1} more)` : String(i);
   for (const name of fieldNames(s.d)) {
     const input = $("field-" + name);
-    if (document.activeElement !== input) input.value = Number(values[name].toPrecision(10));
+    // Rounding noise (a shear of 1e-17) shows as 0: the fields are for typing, not for reading digits.
+    if (document.activeElement !== input) input.value = Math.abs(values[name]) < 1e-12 ? 0 : Number(values[name].toPrecision(10));
   }
   $("field-t").disabled = app.selected.length > 1;
 }
 
 // A typed value: the selected keyframes take it (a time only for one), and move exactly as a drag would.
 function typed(name) {
-  const s = app.server, value = Number($("field-" + name).value);
-  if (!Number.isFinite(value)) { say(`${name}: expected a number`, "error"); showNumbers(); return; }
+  const s = app.server, text = $("field-" + name).value, value = Number(text);
+  if (text.trim() === "" || !Number.isFinite(value)) { say(`${name}: expected a number`, "error"); showNumbers(); return; }
   if (name === "t") { send({ type: "retime", index: app.selected[0], t: value }); return; }
   const indices = app.selected.slice();
   const matrices = indices.map((i) => { const v = decompose(s.keyframes[i]); v[name] = value; return compose(v, s.d); });
@@ -491,18 +499,27 @@ function drawGrid(ctx, w, h) {
 function drawTrajectory(ctx, p) {
   const { frames } = app.samples, D = app.server.D;
   const { scale, ox, oy } = app.view;
+  const w = canvas.clientWidth, h = canvas.clientHeight;
+  const outside = (u, v) => u < -50 || u > w + 50 || v < -50 || v > h + 50;
   ctx.beginPath();
-  let lu = null, lv = null;
+  let lu = null, lv = null, wasOut = true;
   for (let j = 0; j < frames.length; j += D) {
     const x = frames[j] * p[0] + frames[j + 1] * p[1] + frames[j + 2];
     const y = frames[j + 3] * p[0] + frames[j + 4] * p[1] + frames[j + 5];
-    const u = ox + scale * x, v = oy - scale * y;
-    if (lu === null) ctx.moveTo(u, v);
-    else if (Math.abs(u - lu) + Math.abs(v - lv) < 1.5 && j + D < frames.length) continue;
+    const u = ox + scale * x, v = oy - scale * y, out = outside(u, v);
+    if (lu !== null && Math.abs(u - lu) + Math.abs(v - lv) < 2 && j + D < frames.length) continue;
+    if (lu === null || (out && wasOut)) ctx.moveTo(u, v); // off the screen: no segment to draw
     else ctx.lineTo(u, v);
-    lu = u; lv = v;
+    lu = u; lv = v; wasOut = out;
   }
   ctx.stroke();
+}
+
+// Level of detail: on many keyframes the trajectories of three of the object's points, not eight.
+function trajectoryPoints() {
+  const points = app.setup.trajectory_points;
+  if (app.server.keyframes.length <= SHAPES_AT_MOST || points.length <= 3) return points;
+  return [points[0], points[Math.floor(points.length / 2)], points[points.length - 1]];
 }
 
 function ghostTimes() {
@@ -532,7 +549,7 @@ function draw2d() {
   if (app.show.grid) drawGrid(ctx, w, h);
   if (app.show.paths) {
     ctx.strokeStyle = "#999"; ctx.lineWidth = 1;
-    for (const p of app.setup.trajectory_points) drawTrajectory(ctx, p);
+    for (const p of trajectoryPoints()) drawTrajectory(ctx, p);
   }
   if (app.show.ghosts) for (const t of ghostTimes()) stroke(poseAt(t), "#555", 1, 0.3);
   const visible = visibleKeys(), primary = app.selected[0];
@@ -631,7 +648,7 @@ function setUp2d() {
     if (!app.selected.includes(hit.index) || hit.kind !== "translate") select(hit.index, false);
     else if (app.selected[0] !== hit.index) { app.selected = [hit.index, ...app.selected.filter((i) => i !== hit.index)]; showNumbers(); }
     const hs = handles(hit.index);
-    grab = { ...hit, start: [u, v], matrix: clone(keyMatrix(hit.index)), a1: hs.a1, a2: hs.a2 };
+    grab = { ...hit, start: [u, v], matrix: clone(keyMatrix(hit.index)), a1: hs.a1, a2: hs.a2, bases: dragBases() };
     app.dragging = true;
     startDrag();
     app.frameTimes = []; app.drawTimes = [];
@@ -643,7 +660,7 @@ function setUp2d() {
     const u = event.clientX - rect.left, v = event.clientY - rect.top;
     if (pan) { app.view.ox = pan.ox + u - pan.u; app.view.oy = pan.oy + v - pan.v; app.dirty = true; return; }
     if (!grab) return;
-    moveSelected(grab.matrix, dragged2d(grab, u, v), true);
+    moveSelected(grab.matrix, dragged2d(grab, u, v), true, grab.bases);
     showNumbers();
   });
   const release = () => {
@@ -751,13 +768,14 @@ async function setUp3d() {
 
 function setUpGizmo(t) {
   const { THREE, gizmo, handle, orbit } = t;
-  let base = null;
+  let base = null, bases = null;
   gizmo.addEventListener("dragging-changed", (event) => {
     orbit.enabled = !event.value;
     app.dragging = event.value;
     if (event.value) {
       startDrag();
       base = clone(keyMatrix(app.selected[0]));
+      bases = dragBases();
       app.frameTimes = []; app.drawTimes = []; app.lastFrame = null;
     } else {
       base = null;
@@ -774,7 +792,7 @@ function setUpGizmo(t) {
     const M = H.multiply(new THREE.Matrix4().makeTranslation(-o.x, -o.y, -o.z)).multiply(B);
     const e = M.elements; // column-major
     const matrix = [0, 1, 2, 3].map((r) => [0, 1, 2, 3].map((c) => e[c * 4 + r]));
-    moveSelected(base, matrix, true);
+    moveSelected(base, matrix, true, bases);
     showNumbers();
   });
 }
@@ -863,14 +881,21 @@ function draw3d() {
   const w = canvas.clientWidth, h = canvas.clientHeight;
   const size = t.renderer.getSize(new THREE.Vector2());
   if (size.x !== w || size.y !== h) { t.renderer.setPixelRatio(app.pixelRatio); t.renderer.setSize(w, h, false); t.camera.aspect = w / h; t.camera.updateProjectionMatrix(); }
-  const colour = new THREE.Color();
-  for (let i = 0; i < s.keyframes.length; i++) {
-    t.keys.setMatrixAt(i, matrix4(THREE, keyMatrix(i)));
-    t.keys.setColorAt(i, colour.set(app.selected.includes(i) ? "#ffbf00" : COLOURS[i % COLOURS.length]));
+  // The keyframes' instances change only with the state, a drag or the selection: not while playing.
+  const version = `${app.moves}/${app.previewVersion}/${app.selected.join(",")}`;
+  if (t.keysVersion !== version) {
+    const colour = new THREE.Color(), m = new THREE.Matrix4();
+    const indices = t.keysVersion && app.moves === t.keysMoves && !app.preview.size ? null : [...Array(s.keyframes.length).keys()];
+    for (const i of indices || [...new Set([...app.selected, ...(t.keysSelected || [])])]) {
+      if (i >= s.keyframes.length) continue;
+      t.keys.setMatrixAt(i, m.set(...keyMatrix(i).flat()));
+      t.keys.setColorAt(i, colour.set(app.selected.includes(i) ? "#ffbf00" : COLOURS[i % COLOURS.length]));
+    }
+    t.keys.instanceMatrix.needsUpdate = true;
+    if (t.keys.instanceColor) t.keys.instanceColor.needsUpdate = true;
+    if (indices) t.keys.computeBoundingSphere();
+    t.keysVersion = version; t.keysMoves = app.moves; t.keysSelected = app.selected.slice();
   }
-  t.keys.instanceMatrix.needsUpdate = true;
-  if (t.keys.instanceColor) t.keys.instanceColor.needsUpdate = true;
-  t.keys.computeBoundingSphere();
   ghostTimes().forEach((time, k) => t.ghosts.setMatrixAt(k, matrix4(THREE, poseAt(time))));
   t.ghosts.instanceMatrix.needsUpdate = true;
   t.ghosts.computeBoundingSphere();
@@ -1002,7 +1027,7 @@ function nearestTime(x) {
 function togglePlay() {
   app.playing = !app.playing;
   $("play").textContent = app.playing ? "pause" : "play";
-  app.playTimes = [];
+  if (app.playing) { app.playTimes = []; app.drawTimes = []; }
   app.lastPlay = null;
 }
 app.togglePlay = togglePlay;
