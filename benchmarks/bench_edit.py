@@ -28,10 +28,26 @@ benchmarks/results_edit.json): one list of records per table, and ``targets``.
    interval), ``remove`` of it, ``retime`` (the times stretched by 1.1), an
    ``undo`` and a ``redo``, each timed once: they rebuild with the whole
    pipeline (undo and redo only restore a state).
+3. Many keyframes, as the editor moves them (issue #23): M = 2000 keyframes of
+   a random walk (``long_keyframes``: rotations N(0, 0.3²) rad a step, 10 %
+   stretches, unit steps), 1 knot per interval, R*, in 2D and 3D. Ten drags of
+   random keyframes, each 20 moves like mouse events (the linear part turned by
+   N(0, 0.02²) rad and stretched 1 %, the origin moved N(0, 0.03²) per axis),
+   each move ``EditSession.move(..., merge=True, settle=False)``: the window of
+   keyframes around the move re-optimised (what the editor shows at once).
+   ``move`` median / p90 are over all moves but the first of each drag (which
+   also sets up its window: ``first ms``); ``settle ms`` is the median of
+   ``settle()`` after each drag (the whole problem, what the editor finishes in
+   the background); ``full ms`` the median of one settled ``move`` of another
+   session to the drag's final keyframe value (the editor without windows), and
+   ``value diff`` the largest relative difference of the settled value from
+   that session's (the motion at rest is the whole optimum).
 
 Targets (issue #14): median ≤ 4 ms and 99th percentile ≤ 16 ms on fig3 and
 fig4, median ≤ 16 ms on fig6 and fig7, every motion meeting all keyframes to
-1e-12 and converged. With ``--quick`` the timing targets read "n/a (quick)".
+1e-12 and converged. Issue #23: the move median ≤ 16 ms at M = 2000 (2D and
+3D), the settled value that of the whole optimum to 1e-9, every motion
+meeting the keyframes to 1e-11 (--quick: M = 200, two drags). With ``--quick`` the timing targets read "n/a (quick)".
 BLAS is pinned to one thread by the session itself. The machine may be
 shared with other work: expect noise, worst in the maxima.
 """
@@ -171,6 +187,99 @@ def structural_case(name: str) -> dict:
     return record
 
 
+def long_keyframes(count: int, dim: int, seed: int = 3) -> Keyframes:
+    """``count`` keyframes of a random walk, one time unit apart (as the editor tests' ``long_keyframes``)."""
+    rng = np.random.default_rng(seed)
+    if dim == 2:
+        angles = np.cumsum(rng.normal(0, 0.3, count))
+        linear = np.stack([[[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]] for a in angles])
+    else:
+        linear = Rotation.from_rotvec(np.cumsum(rng.normal(0, 0.3, (count, 3)), axis=0)).as_matrix()
+    linear = linear * np.exp(rng.normal(0, 0.1, (count, 1, dim)))
+    translation = np.cumsum(rng.normal(0, 1, (count, dim)), axis=0)
+    return Keyframes(linear=linear, translation=translation, times=np.arange(count, dtype=float))
+
+
+def drag_move(rng: np.random.Generator, keys: Keyframes, i: int) -> tuple[np.ndarray, np.ndarray]:
+    d = keys.dim
+    if d == 2:
+        a = rng.normal(0.0, 0.02)
+        rotation = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+    else:
+        rotation = Rotation.from_rotvec(rng.normal(0.0, 0.02, 3)).as_matrix()
+    linear = rotation @ keys.linear[i] @ np.diag(np.exp(rng.normal(0.0, 0.01, d)))
+    return linear, keys.translation[i] + rng.normal(0.0, 0.03, d)
+
+
+def long_case(dim: int, count: int, drags: int, moves: int) -> dict:
+    keys = long_keyframes(count, dim)
+    started = time.perf_counter()
+    session = EditSession(keys, knots_per_interval=1)
+    build = time.perf_counter() - started
+    reference = EditSession(keys, knots_per_interval=1)
+    rng = np.random.default_rng(23)
+    times, first, settles, full, diff, error, converged = [], [], [], [], 0.0, 0.0, True
+    for _ in range(drags):
+        i = int(rng.integers(count))
+        for k in range(moves):
+            linear, translation = drag_move(rng, session.keyframes, i)
+            started = time.perf_counter()
+            motion = session.move(i, linear=linear, translation=translation, merge=True, settle=False)
+            (first if k == 0 else times).append(time.perf_counter() - started)
+            current = session.keyframes
+            error = max(
+                error,
+                float(
+                    np.abs(
+                        motion(current.times[max(0, i - 12) : i + 13]) - current.matrices[max(0, i - 12) : i + 13]
+                    ).max()
+                ),
+            )
+        started = time.perf_counter()
+        session.settle()
+        settles.append(time.perf_counter() - started)
+        started = time.perf_counter()
+        reference.move(i, session.keyframes.matrices[i])
+        full.append(time.perf_counter() - started)
+        converged = converged and session.converged and reference.converged
+        diff = max(diff, abs(session.value - reference.value) / reference.value)
+        error = max(error, float(np.abs(session.motion(session.keyframes.times) - session.keyframes.matrices).max()))
+    ms = np.array(times) * 1e3
+    return {
+        "d": dim,
+        "M": count,
+        "moves": len(times) + len(first),
+        "move median ms": float(np.median(ms)),
+        "move p90 ms": float(np.percentile(ms, 90)),
+        "first ms": float(np.median(first) * 1e3),
+        "settle ms": float(np.median(settles) * 1e3),
+        "full ms": float(np.median(full) * 1e3),
+        "value diff": diff,
+        "keyframe error": error,
+        "converged": bool(converged),
+        "build s": build,
+    }
+
+
+def long_targets(records: list[dict], quick: bool) -> list[dict]:
+    found = []
+    for r in records:
+        name = f"M={r['M']} {r['d']}D"
+        found.append(
+            target(f"{name} move median ms", r["move median ms"], "<= 16", r["move median ms"] <= 16, True, quick)
+        )
+        found.append(
+            target(f"{name} settled = whole optimum", r["value diff"], "<= 1e-9", r["value diff"] <= 1e-9, False, quick)
+        )
+        found.append(
+            target(
+                f"{name} keyframe error", r["keyframe error"], "<= 1e-11", r["keyframe error"] <= 1e-11, False, quick
+            )
+        )
+        found.append(target(f"{name} every settle converged", r["converged"], "yes", r["converged"], False, quick))
+    return found
+
+
 def target(name: str, measured: float | bool, goal: str, met: bool, timing: bool, quick: bool) -> dict:
     status = "n/a (quick)" if timing and quick else ("met" if met else "MISSED")
     return {"target": name, "measured": measured, "goal": goal, "status": status}
@@ -238,9 +347,26 @@ def main(argv=None) -> int:
     )
     structural = [structural_case(name) for name in CASES]
     print("\n" + table("2. Structural edits (each timed once)", list(structural[0]), structural))
-    found = targets(moves, quick)
+    count, drags = (200, 2) if quick else (2000, 10)
+    long = [long_case(dim, count, drags, 20) for dim in (2, 3)]
+    print(
+        "\n"
+        + table(
+            f"3. Many keyframes: EditSession.move(settle=False) in drags, M = {count}, 1 knot per interval",
+            list(long[0]),
+            long,
+        )
+    )
+    found = targets(moves, quick) + long_targets(long, quick)
     print("\n" + table("Targets", ["target", "measured", "goal", "status"], found))
-    results = {"header": header, "quick": quick, "move": moves, "structural": structural, "targets": found}
+    results = {
+        "header": header,
+        "quick": quick,
+        "move": moves,
+        "structural": structural,
+        "long": long,
+        "targets": found,
+    }
     Path(args.json).write_text(json.dumps(results, indent=1, allow_nan=False) + "\n")
     print(f"\nwritten to {args.json}")
     return 0
