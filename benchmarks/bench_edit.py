@@ -40,13 +40,15 @@ benchmarks/results_edit.json): one list of records per table, and ``targets``.
    ``settle()`` after each drag (the whole problem, what the editor finishes in
    the background); ``full ms`` the median of one settled ``move`` of another
    session to the drag's final keyframe value (the editor without windows), and
-   ``value diff`` the largest relative difference of the settled value from
-   that session's (the motion at rest is the whole optimum).
+   ``value diff max`` / ``min`` the largest and smallest relative difference
+   (settled − full) / full of the values after each drag: at rest the motion is
+   the whole problem's optimum, no worse than a settled move's (R* is not
+   convex: a negative difference is another, lower local optimum).
 
 Targets (issue #14): median ≤ 4 ms and 99th percentile ≤ 16 ms on fig3 and
 fig4, median ≤ 16 ms on fig6 and fig7, every motion meeting all keyframes to
 1e-12 and converged. Issue #23: the move median ≤ 16 ms at M = 2000 (2D and
-3D), the settled value that of the whole optimum to 1e-9, every motion
+3D), the settled value no more than 1e-9 above a settled move's, every motion
 meeting the keyframes to 1e-11 (--quick: M = 200, two drags). With ``--quick`` the timing targets read "n/a (quick)".
 BLAS is pinned to one thread by the session itself. The machine may be
 shared with other work: expect noise, worst in the maxima.
@@ -218,7 +220,7 @@ def long_case(dim: int, count: int, drags: int, moves: int) -> dict:
     build = time.perf_counter() - started
     reference = EditSession(keys, knots_per_interval=1)
     rng = np.random.default_rng(23)
-    times, first, settles, full, diff, error, converged = [], [], [], [], 0.0, 0.0, True
+    times, first, settles, full, diffs, error, converged = [], [], [], [], [], 0.0, True
     for _ in range(drags):
         i = int(rng.integers(count))
         for k in range(moves):
@@ -242,7 +244,7 @@ def long_case(dim: int, count: int, drags: int, moves: int) -> dict:
         reference.move(i, session.keyframes.matrices[i])
         full.append(time.perf_counter() - started)
         converged = converged and session.converged and reference.converged
-        diff = max(diff, abs(session.value - reference.value) / reference.value)
+        diffs.append((session.value - reference.value) / reference.value)
         error = max(error, float(np.abs(session.motion(session.keyframes.times) - session.keyframes.matrices).max()))
     ms = np.array(times) * 1e3
     return {
@@ -254,7 +256,8 @@ def long_case(dim: int, count: int, drags: int, moves: int) -> dict:
         "first ms": float(np.median(first) * 1e3),
         "settle ms": float(np.median(settles) * 1e3),
         "full ms": float(np.median(full) * 1e3),
-        "value diff": diff,
+        "value diff max": max(diffs),
+        "value diff min": min(diffs),
         "keyframe error": error,
         "converged": bool(converged),
         "build s": build,
