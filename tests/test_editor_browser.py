@@ -521,7 +521,9 @@ def test_2000_keyframes_load_drag_settle_to_the_optimum_and_play(browser, tmp_pa
         assert state["converged"] and state["settled"] and state["value"] <= reference.value * (1 + 1e-9)
         if state["value"] == pytest.approx(reference.value, rel=1e-9):  # the same optimum: the same motion
             # The linear parts: R* does not depend on the translations, which spread the move over the window.
-            np.testing.assert_allclose(served.coefficients[:, :, :2], reference.motion.coefficients[:, :, :2], atol=1e-6)
+            np.testing.assert_allclose(
+                served.coefficients[:, :, :2], reference.motion.coefficients[:, :, :2], atol=1e-6
+            )
         # Playing over all 2000 keyframes.
         page.select_option("#speed", "16")
         page.click("#play")
