@@ -271,9 +271,8 @@ def long_targets(records: list[dict], quick: bool) -> list[dict]:
         found.append(
             target(f"{name} move median ms", r["move median ms"], "<= 16", r["move median ms"] <= 16, True, quick)
         )
-        found.append(
-            target(f"{name} settled = whole optimum", r["value diff"], "<= 1e-9", r["value diff"] <= 1e-9, False, quick)
-        )
+        worst = r["value diff max"]
+        found.append(target(f"{name} settled no worse than a full move", worst, "<= 1e-9", worst <= 1e-9, False, quick))
         found.append(
             target(
                 f"{name} keyframe error", r["keyframe error"], "<= 1e-11", r["keyframe error"] <= 1e-11, False, quick

@@ -29,3 +29,11 @@ def test_quick_editing_benchmark_runs_and_writes_its_tables(quick_benchmark):
     assert set(statuses.values()) <= {"met", "MISSED", "n/a (quick)"}
     assert statuses["fig3 move median ms"] == "n/a (quick)"
     assert statuses["fig4 keyframe error"] == "met"
+    # Section 3 (issue #23): window moves on many keyframes (M = 200 with --quick), settled to the optimum.
+    assert "3. Many keyframes" in stdout
+    assert [(r["d"], r["M"]) for r in results["long"]] == [(2, 200), (3, 200)]
+    for record in results["long"]:
+        assert record["converged"] is True and record["keyframe error"] <= 1e-11
+        assert record["value diff max"] <= 1e-9
+    assert statuses["M=200 2D move median ms"] == "n/a (quick)"
+    assert statuses["M=200 3D settled no worse than a full move"] == "met"

@@ -134,7 +134,7 @@ class _Live:
             session = self.editor.session
             before = (session.keyframes, session.motion)
             reply = await asyncio.to_thread(self.editor.handle, parsed) if _slow(parsed) else self.editor.handle(parsed)
-            changed = before != (session.keyframes, session.motion) or reply["type"] == "saved"
+            changed = before[0] is not session.keyframes or before[1] is not session.motion or reply["type"] == "saved"
             await self.send(reply, ws)
         if changed:
             self.start("settle", self.settle)
