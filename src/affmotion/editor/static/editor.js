@@ -40,6 +40,7 @@ window.__editor = app;
 app.send = (message) => send(message);  // for tests and the console
 app.idle = () => !app.inflight && !app.pending && !app.dragging;
 app.settled = () => app.idle() && app.server && app.server.settled;
+app.drawNow = () => { const t0 = performance.now(); if (app.setup.dim === 2) draw2d(); else draw3d(); const t1 = performance.now(); drawTimeline(); return [t1 - t0, performance.now() - t1]; };
 
 // --- the connection ------------------------------------------------------------------------
 
@@ -557,12 +558,19 @@ function draw2d() {
     // Level of detail: shapes for a few keyframes (a window around the selection when there are many).
     const shaped = visible.length <= SHAPES_AT_MOST ? visible : visible.filter((i) => Math.abs(i - primary) <= 10 || app.selected.includes(i));
     for (const i of shaped) stroke(keyMatrix(i), COLOURS[i % COLOURS.length], app.selected.includes(i) ? 2.5 : 1.4, 1);
+    // Knobs (or, on many keyframes, small squares) in one path per colour: a fill per colour, not per keyframe.
     const knobs = visible.length <= KNOBS_AT_MOST;
+    const paths = COLOURS.map(() => new Path2D());
     for (const i of visible) {
+      const m = keyMatrix(i), [u, v] = toScreen([m[0][2], m[1][2]]), path = paths[i % COLOURS.length];
+      if (knobs || app.selected.includes(i)) { path.moveTo(u + KNOB, v); path.arc(u, v, KNOB, 0, 2 * Math.PI); }
+      else path.rect(u - 2, v - 2, 4, 4);
+    }
+    paths.forEach((path, k) => { ctx.fillStyle = COLOURS[k]; ctx.fill(path); });
+    ctx.strokeStyle = "#000"; ctx.lineWidth = 2;
+    for (const i of app.selected) {
       const m = keyMatrix(i), [u, v] = toScreen([m[0][2], m[1][2]]);
-      ctx.fillStyle = COLOURS[i % COLOURS.length];
-      ctx.beginPath(); ctx.arc(u, v, knobs || app.selected.includes(i) ? KNOB : 2.5, 0, 2 * Math.PI); ctx.fill();
-      if (app.selected.includes(i)) { ctx.strokeStyle = "#000"; ctx.lineWidth = 2; ctx.stroke(); }
+      ctx.beginPath(); ctx.arc(u, v, KNOB, 0, 2 * Math.PI); ctx.stroke();
     }
   }
   app.drawnPose = poseAt(app.playhead);
@@ -916,11 +924,14 @@ function resetTimeline() {
   app.playhead = Math.min(Math.max(app.playhead, t0), t1);
 }
 
-const timeToX = (t) => 10 + (timeline.clientWidth - 20) * (t - app.timeline.t0) / (app.timeline.t1 - app.timeline.t0);
-const xToTime = (x) => app.timeline.t0 + (x - 10) * (app.timeline.t1 - app.timeline.t0) / (timeline.clientWidth - 20);
+// The timeline's width is read once a frame (reading clientWidth per keyframe costs milliseconds on thousands).
+let timelineWidth = 800;
+const timeToX = (t) => 10 + (timelineWidth - 20) * (t - app.timeline.t0) / (app.timeline.t1 - app.timeline.t0);
+const xToTime = (x) => app.timeline.t0 + (x - 10) * (app.timeline.t1 - app.timeline.t0) / (timelineWidth - 20);
 
 function drawTimeline() {
   const ctx = timeline.getContext("2d"), w = timeline.clientWidth, h = timeline.clientHeight;
+  timelineWidth = w;
   if (timeline.width !== w * devicePixelRatio || timeline.height !== h * devicePixelRatio) { timeline.width = w * devicePixelRatio; timeline.height = h * devicePixelRatio; }
   ctx.setTransform(devicePixelRatio, 0, 0, devicePixelRatio, 0, 0);
   ctx.clearRect(0, 0, w, h);
@@ -935,24 +946,30 @@ function drawTimeline() {
   const first = lowerBound(s.times, t0), last = lowerBound(s.times, t1 + 1e-12);
   const dense = (last - first) > w / 6; // then ticks, not diamonds: zoom in to grab one
   ctx.strokeStyle = "#ccc"; ctx.beginPath(); ctx.moveTo(0, KEY_Y); ctx.lineTo(w, KEY_Y); ctx.stroke();
+  const paths = COLOURS.map(() => new Path2D()), chosen = new Path2D();
   for (let i = first; i < last; i++) {
     const t = app.retiming && app.retiming.index === i ? app.retiming.t : s.times[i], x = timeToX(t);
-    ctx.fillStyle = app.selected.includes(i) ? "#000" : COLOURS[i % COLOURS.length];
-    if (dense && !app.selected.includes(i)) { ctx.fillRect(x, KEY_Y - 5, 1, 10); continue; }
-    ctx.beginPath(); ctx.moveTo(x, KEY_Y - 7); ctx.lineTo(x + 6, KEY_Y); ctx.lineTo(x, KEY_Y + 7); ctx.lineTo(x - 6, KEY_Y); ctx.fill();
+    const path = app.selected.includes(i) ? chosen : paths[i % COLOURS.length];
+    if (dense && path !== chosen) { path.rect(x, KEY_Y - 5, 1, 10); continue; }
+    path.moveTo(x, KEY_Y - 7); path.lineTo(x + 6, KEY_Y); path.lineTo(x, KEY_Y + 7); path.lineTo(x - 6, KEY_Y); path.closePath();
   }
+  paths.forEach((path, k) => { ctx.fillStyle = COLOURS[k]; ctx.fill(path); });
+  ctx.fillStyle = "#000"; ctx.fill(chosen);
   const x = timeToX(app.playhead);
   ctx.strokeStyle = "#e00"; ctx.lineWidth = 2; ctx.beginPath(); ctx.moveTo(x, 0); ctx.lineTo(x, h); ctx.stroke();
   ctx.fillStyle = "#e00"; ctx.fillText(`t = ${app.playhead.toPrecision(5)}`, Math.min(x + 4, w - 70), h - 6);
-  if (document.activeElement !== $("playhead")) $("playhead").value = Number(app.playhead.toPrecision(8));
+  const shown = String(Number(app.playhead.toPrecision(8))), field = $("playhead");
+  if (document.activeElement !== field && field.value !== shown) field.value = shown;
 }
 
 app.timeHandlePosition = (i) => {
   const rect = timeline.getBoundingClientRect();
+  timelineWidth = timeline.clientWidth;
   return [rect.left + timeToX(app.server.times[i]), rect.top + KEY_Y];
 };
 app.rulerPosition = (t) => {
   const rect = timeline.getBoundingClientRect();
+  timelineWidth = timeline.clientWidth;
   return [rect.left + timeToX(t), rect.top + RULER / 2];
 };
 
