@@ -816,7 +816,11 @@ function setUpPicking(t) {
     const ray = new t.THREE.Raycaster();
     ray.setFromCamera(pointer, t.camera);
     const hit = ray.intersectObject(t.keys, false)[0];
-    if (hit && hit.instanceId !== undefined) select(hit.instanceId, event.shiftKey);
+    if (hit && hit.instanceId !== undefined) { select(t.keyIndex[hit.instanceId], event.shiftKey); return; }
+    if (!t.dots) return;
+    ray.params.Points.threshold = t.dotPick;
+    const dot = ray.intersectObject(t.dots, false)[0];
+    if (dot) select(dot.index, event.shiftKey);
   });
 }
 
@@ -834,23 +838,38 @@ function syncThree() {
   const count = s.keyframes.length;
   if (t.built !== count) {
     if (t.keys) { t.groups.keys.remove(t.keys); t.keys.dispose(); }
-    t.keys = new THREE.InstancedMesh(t.geometry, new t.Shaded({ color: 0xffffff, side: THREE.DoubleSide }), count);
+    if (t.dots) { t.groups.keys.remove(t.dots); t.dots.geometry.dispose(); t.dots = null; }
+    // Level of detail: on many keyframes, shapes for a window around the selection and a dot for every one.
+    const many = count > SHAPES_AT_MOST;
+    t.keys = new THREE.InstancedMesh(t.geometry, new t.Shaded({ color: 0xffffff, side: THREE.DoubleSide }), many ? 64 : count);
+    t.keyIndex = Array.from({ length: many ? 64 : count }, (_, k) => k);
     t.groups.keys.add(t.keys);
+    if (many) {
+      const geometry = new THREE.BufferGeometry();
+      geometry.setAttribute("position", new THREE.Float32BufferAttribute(new Float32Array(count * 3), 3));
+      const colours = new Float32Array(count * 3), colour = new THREE.Color();
+      for (let i = 0; i < count; i++) colour.set(COLOURS[i % COLOURS.length]).toArray(colours, 3 * i);
+      geometry.setAttribute("color", new THREE.Float32BufferAttribute(colours, 3));
+      t.dots = new THREE.Points(geometry, new THREE.PointsMaterial({ size: 4, sizeAttenuation: false, vertexColors: true }));
+      t.groups.keys.add(t.dots);
+    }
     for (const g of [t.groups.paths]) for (const child of [...g.children]) { g.remove(child); child.geometry.dispose(); }
     const grey = new THREE.LineBasicMaterial({ color: 0x999999 });
-    for (const _ of app.setup.trajectory_points) {
+    for (const _ of trajectoryPoints()) {
       const geometry = new THREE.BufferGeometry();
       geometry.setAttribute("position", new THREE.Float32BufferAttribute(new Float32Array(app.samples.t.length * 3), 3));
       t.groups.paths.add(new THREE.Line(geometry, grey));
     }
     t.built = count;
   }
-  const { frames } = app.samples, D = s.D;
+  // Level of detail: at most about 1500 vertices a trajectory (a software rasteriser pays per vertex).
+  const { frames } = app.samples, D = s.D, S = app.samples.t.length, stride = Math.ceil(S / 1000);
+  const vertices = Math.ceil(S / stride);
   t.groups.paths.children.forEach((line, k) => {
-    const p = app.setup.trajectory_points[k], position = line.geometry.attributes.position;
-    if (position.count !== app.samples.t.length) line.geometry.setAttribute("position", new THREE.Float32BufferAttribute(new Float32Array(app.samples.t.length * 3), 3));
+    const p = trajectoryPoints()[k], position = line.geometry.attributes.position;
+    if (position.count !== vertices) line.geometry.setAttribute("position", new THREE.Float32BufferAttribute(new Float32Array(vertices * 3), 3));
     const array = line.geometry.attributes.position.array;
-    for (let j = 0, n = 0; j < frames.length; j += D, n += 3) {
+    for (let j = 0, n = 0; j < frames.length; j += D * stride, n += 3) {
       for (let r = 0; r < 3; r++) array[n + r] = frames[j + 4 * r] * p[0] + frames[j + 4 * r + 1] * p[1] + frames[j + 4 * r + 2] * p[2] + frames[j + 4 * r + 3];
     }
     line.geometry.attributes.position.needsUpdate = true;
@@ -892,17 +911,28 @@ function draw3d() {
   // The keyframes' instances change only with the state, a drag or the selection: not while playing.
   const version = `${app.moves}/${app.previewVersion}/${app.selected.join(",")}`;
   if (t.keysVersion !== version) {
-    const colour = new THREE.Color(), m = new THREE.Matrix4();
-    const indices = t.keysVersion && app.moves === t.keysMoves && !app.preview.size ? null : [...Array(s.keyframes.length).keys()];
-    for (const i of indices || [...new Set([...app.selected, ...(t.keysSelected || [])])]) {
-      if (i >= s.keyframes.length) continue;
-      t.keys.setMatrixAt(i, m.set(...keyMatrix(i).flat()));
-      t.keys.setColorAt(i, colour.set(app.selected.includes(i) ? "#ffbf00" : COLOURS[i % COLOURS.length]));
-    }
+    const colour = new THREE.Color(), m = new THREE.Matrix4(), count = s.keyframes.length;
+    let slots;
+    if (t.dots) {  // the shapes of the selection and of a window around the first selected
+      const near = [];
+      for (let i = Math.max(0, app.selected[0] - 10); i <= Math.min(count - 1, app.selected[0] + 10); i++) near.push(i);
+      slots = [...new Set([...app.selected, ...near])].slice(0, t.keyIndex.length);
+      t.keys.count = slots.length;
+      const array = t.dots.geometry.attributes.position.array;
+      for (let i = 0; i < count; i++) { const k = keyMatrix(i); array[3 * i] = k[0][3]; array[3 * i + 1] = k[1][3]; array[3 * i + 2] = k[2][3]; }
+      t.dots.geometry.attributes.position.needsUpdate = true;
+      t.dots.geometry.computeBoundingSphere();
+      t.dotPick = 0.01 * (t.dots.geometry.boundingSphere.radius || 1);
+    } else slots = [...Array(count).keys()];
+    slots.forEach((i, k) => {
+      t.keyIndex[k] = i;
+      t.keys.setMatrixAt(k, m.set(...keyMatrix(i).flat()));
+      t.keys.setColorAt(k, colour.set(app.selected.includes(i) ? "#ffbf00" : COLOURS[i % COLOURS.length]));
+    });
     t.keys.instanceMatrix.needsUpdate = true;
     if (t.keys.instanceColor) t.keys.instanceColor.needsUpdate = true;
-    if (indices) t.keys.computeBoundingSphere();
-    t.keysVersion = version; t.keysMoves = app.moves; t.keysSelected = app.selected.slice();
+    t.keys.computeBoundingSphere();
+    t.keysVersion = version;
   }
   ghostTimes().forEach((time, k) => t.ghosts.setMatrixAt(k, matrix4(THREE, poseAt(time))));
   t.ghosts.instanceMatrix.needsUpdate = true;
