@@ -344,7 +344,12 @@ class EditSession:
         """
         keys = self._state.keyframes
         i = _check_index(index, len(keys))
-        return self.move_several({i: _new_value(keys, i, matrix, linear, translation)}, merge=merge, settle=settle)
+        lin, trans = _new_value(keys, i, matrix, linear, translation)
+        new_linear, new_translation = keys.linear.copy(), keys.translation.copy()
+        new_linear[i], new_translation[i] = lin, trans
+        new_linear.setflags(write=False)
+        new_translation.setflags(write=False)
+        return self._move(Keyframes._fast(new_linear, new_translation, keys.times), [i], merge, settle)
 
     def move_several(
         self, changes: Mapping[int, ArrayLike], *, merge: bool = False, settle: bool = True
@@ -358,9 +363,13 @@ class EditSession:
         merge, settle : bool
             As for :meth:`move`; ``merge`` continues a previous move of the same keyframes.
         """
+        new, moved = _moved_keyframes(self._state.keyframes, changes)
+        return self._move(new, moved, merge, settle)
+
+    def _move(self, new: Keyframes, moved: list[int], merge: bool, settle: bool) -> AffineSplineMotion:
+        """The edit of :meth:`move` and :meth:`move_several`: keyframes ``moved`` (sorted) have their ``new`` values."""
         state = self._state
         keys = state.keyframes
-        new, moved = _moved_keyframes(keys, changes)
         _check_editable(new)
         layout = state.layout
         start = state.motion.coefficients
