@@ -20,6 +20,7 @@ from affmotion import (
 )
 from affmotion._kernel import compiled as _kernels
 from affmotion.solve.edit_session import _predictor
+from editor_helpers import long_keyframes
 
 
 def rot2(a):
@@ -355,22 +356,10 @@ def test_merge_never_continues_across_an_undo_or_another_edit(fig3):
     assert session.keyframes == start and first != start
 
 
-def many_keyframes(count, dim, seed=3):
-    """A long random walk of keyframes (smooth enough that the optimum is a regular motion)."""
-    rng = np.random.default_rng(seed)
-    if dim == 2:
-        linear = np.array([rot2(a) for a in np.cumsum(rng.normal(0, 0.3, count))])
-    else:
-        linear = Rotation.from_rotvec(np.cumsum(rng.normal(0, 0.3, (count, 3)), axis=0)).as_matrix()
-    linear = linear * np.exp(rng.normal(0, 0.1, (count, 1, dim)))
-    translation = np.cumsum(rng.normal(0, 1, (count, dim)), axis=0)
-    return Keyframes(linear=linear, translation=translation, times=np.arange(count, dtype=float))
-
-
 @pytest.fixture(scope="module")
 def long_session_pair():
     """Two sessions on the same 120 keyframes (one knot per interval): one for window moves, one for full ones."""
-    keys = many_keyframes(120, 2)
+    keys = long_keyframes(120, 2)
     return keys, EditSession(keys, knots_per_interval=1), EditSession(keys, knots_per_interval=1)
 
 

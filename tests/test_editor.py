@@ -508,3 +508,29 @@ def test_ctrl_c_after_an_edit_keeps_it_and_resume_continues_it(workspace):
     finally:
         interrupt(process)
     assert recovery.exists()  # still unsaved: kept again
+
+
+def test_the_server_answers_null_deep_and_binary_messages_and_keeps_the_socket(server):
+    root, token, _ = server
+
+    async def talk():
+        async with aiohttp.ClientSession() as client:
+            async with client.ws_connect(root.replace("http", "ws") + token + "/ws") as ws:
+                await ws.receive_json()
+                state = await ws.receive_json()
+                for text in ("null", "[" * 100_000 + "]" * 100_000, '{"type": "move", "index": 1, "matrix": 1e999}'):
+                    await ws.send_str(text)
+                    reply = await ws.receive_json()
+                    assert reply["type"] == "error" and reply["message"], (text[:20], reply)
+                await ws.send_bytes(b"\x00\x01")
+                assert (await ws.receive_json())["type"] == "error"
+                matrix = np.array(state["keyframes"][1])
+                matrix[:2, 2] += 0.25
+                await ws.send_json({"type": "move", "index": 1, "matrix": matrix.tolist(), "seq": 9})
+                reply = await ws.receive_json()
+                assert reply["type"] == "state" and reply["seq"] == 9
+                return matrix
+
+    matrix = asyncio.run(talk())
+    _, body = status(f"{root}{token}/api/keyframes")
+    np.testing.assert_array_equal(json.loads(body)["matrices"][1], matrix)
