@@ -107,16 +107,21 @@ class SmallMoves:
         self.count, self.dim = len(keyframes), keyframes.dim
 
     def __call__(self, keyframes: Keyframes) -> tuple[int, np.ndarray, np.ndarray]:
-        rng, d = self.rng, self.dim
-        i = int(rng.integers(self.count))
-        if d == 2:
-            a = rng.normal(0.0, 0.02)
-            rotation = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
-        else:
-            rotation = Rotation.from_rotvec(rng.normal(0.0, 0.02, 3)).as_matrix()
-        linear = rotation @ keyframes.linear[i] @ np.diag(np.exp(rng.normal(0.0, 0.01, d)))
-        translation = keyframes.translation[i] + rng.normal(0.0, 0.01 * self.extent, d)
-        return i, linear, translation
+        i = int(self.rng.integers(self.count))
+        return (i, *small_move(self.rng, keyframes, i, 0.01 * self.extent))
+
+
+def small_move(rng: np.random.Generator, keys: Keyframes, i: int, shift: float) -> tuple[np.ndarray, np.ndarray]:
+    """Keyframe i's linear part turned by N(0, 0.02²) rad (per axis in 3D) and stretched by 1 % per axis,
+    its origin moved by N(0, shift²) per axis."""
+    d = keys.dim
+    if d == 2:
+        a = rng.normal(0.0, 0.02)
+        rotation = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+    else:
+        rotation = Rotation.from_rotvec(rng.normal(0.0, 0.02, 3)).as_matrix()
+    linear = rotation @ keys.linear[i] @ np.diag(np.exp(rng.normal(0.0, 0.01, d)))
+    return linear, keys.translation[i] + rng.normal(0.0, shift, d)
 
 
 def moved(keyframes: Keyframes, i: int, linear: np.ndarray, translation: np.ndarray) -> Keyframes:
@@ -202,17 +207,6 @@ def long_keyframes(count: int, dim: int, seed: int = 3) -> Keyframes:
     return Keyframes(linear=linear, translation=translation, times=np.arange(count, dtype=float))
 
 
-def drag_move(rng: np.random.Generator, keys: Keyframes, i: int) -> tuple[np.ndarray, np.ndarray]:
-    d = keys.dim
-    if d == 2:
-        a = rng.normal(0.0, 0.02)
-        rotation = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
-    else:
-        rotation = Rotation.from_rotvec(rng.normal(0.0, 0.02, 3)).as_matrix()
-    linear = rotation @ keys.linear[i] @ np.diag(np.exp(rng.normal(0.0, 0.01, d)))
-    return linear, keys.translation[i] + rng.normal(0.0, 0.03, d)
-
-
 def long_case(dim: int, count: int, drags: int, moves: int) -> dict:
     keys = long_keyframes(count, dim)
     started = time.perf_counter()
@@ -224,7 +218,7 @@ def long_case(dim: int, count: int, drags: int, moves: int) -> dict:
     for _ in range(drags):
         i = int(rng.integers(count))
         for k in range(moves):
-            linear, translation = drag_move(rng, session.keyframes, i)
+            linear, translation = small_move(rng, session.keyframes, i, 0.03)
             started = time.perf_counter()
             motion = session.move(i, linear=linear, translation=translation, merge=True, settle=False)
             (first if k == 0 else times).append(time.perf_counter() - started)
