@@ -34,6 +34,7 @@ from importlib import resources
 from typing import Any
 
 from ..io import json_text
+from ..io.atomic import clear_interrupt
 from .protocol import Editor
 
 __all__ = ["AUTOSAVE_SECONDS", "MAX_MESSAGE_BYTES", "make_app", "run"]
@@ -271,6 +272,9 @@ def save_on_exit(editor: Editor) -> None:
     if not editor.unsaved:
         editor.discard_recovery()
         return
+    # The command line's SIGINT handler stops every write after Ctrl-C (a swallowed interrupt must not
+    # commit a half-made file); these writes are what Ctrl-C asks of the editor, so they go ahead.
+    clear_interrupt()
     editor.settle()
     kept = editor.autosave()
     if kept is not None:
