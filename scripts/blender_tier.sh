@@ -10,9 +10,15 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PYTHON311=${PYTHON311:-python3.11}
-if [ ! -x .bpy-venv/bin/python ]; then
-    "$PYTHON311" -m venv .bpy-venv
-    .bpy-venv/bin/python -m pip install --quiet bpy==5.0.1 numpy scipy threadpoolctl tqdm numba pygltflib
+if [ ! -x .bpy-venv/bin/.installed ]; then
+    # An optional tier: where the wheel cannot be had (no network, no CPython 3.11), say so and skip it;
+    # once installed, its tests must pass.
+    if ! { "$PYTHON311" -m venv .bpy-venv &&
+        .bpy-venv/bin/python -m pip install --quiet bpy==5.0.1 numpy scipy threadpoolctl tqdm numba pygltflib; }; then
+        echo "blender tier: skipped (could not install bpy 5.0.1 into .bpy-venv/)" >&2
+        exit 0
+    fi
+    touch .bpy-venv/bin/.installed
 fi
 AFFMOTION_BPY_PYTHON="$PWD/.bpy-venv/bin/python" .venv/bin/python -m pytest -q -p no:cacheprovider \
     tests/test_blender_addon.py -rs
