@@ -54,7 +54,7 @@ DEFAULT_TARGET_RATIO = 1.01
 """The ratio value / lower bound the default call refines to (``target_ratio="auto"``). A fixed knot count loses
 to Shoemake–Duff's polar interpolation on keyframes with large rotations (one knot per interval: in 58 of 80
 random 2D/3D sets, by up to 3.4x); within 1 % of the bound no set of the randomised test loses to polar, matrix
-log or componentwise interpolation, at a median cost of 1.3x the one-knot time (benchmarks/bench.py)."""
+log or componentwise interpolation (tests/test_defaults.py; its cost over the one-knot call: bench.py's table 7)."""
 
 DEFAULT_MAX_ITER = 200
 """Newton steps per stage at most, by default. Most stages converge in 3–30; a stage whose minimum is
