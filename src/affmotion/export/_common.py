@@ -6,7 +6,6 @@ modules import from here, and only from here, across the package.
 
 from __future__ import annotations
 
-import importlib
 import os
 from collections.abc import Iterator, Mapping
 from pathlib import Path
@@ -21,7 +20,7 @@ from .._kernel.affine import apply_rows
 from .._validation import check_array, check_motion, check_number
 from .._version import __version__
 from ..errors import InputError
-from ..io import frame_times, json_data, json_text
+from ..io import frame_times, json_data, json_text, optional
 from ..io.axes import UNITS, change_of_basis, check_time_scale, check_units, check_up
 from ..model.motion import Motion
 
@@ -119,13 +118,8 @@ def _distance_to_sorted(points: np.ndarray, sorted_keys: np.ndarray) -> np.ndarr
 
 
 def require(module: str, package: str, extra: str) -> ModuleType:
-    """Import an optional dependency, or say which ``pip install`` brings it."""
-    try:
-        return importlib.import_module(module)
-    except ImportError as error:
-        raise ImportError(
-            f"This export needs the optional package {package!r}: pip install 'affmotion[{extra}]'"
-        ) from error
+    """Import an optional dependency of an export, or say which ``pip install`` brings it."""
+    return optional.require(module, package, extra, "This export")
 
 
 def _jsonable(value: Any) -> Any:

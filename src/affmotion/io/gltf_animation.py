@@ -31,7 +31,6 @@ than two sample times.
 from __future__ import annotations
 
 import base64
-import importlib
 import os
 import warnings
 from dataclasses import dataclass
@@ -45,6 +44,7 @@ from .._validation import check_positive_int, did_you_mean
 from ..errors import FileFormatError, InputError
 from ..model.keyframes import Keyframes
 from .axes import UNITS, change_of_basis, check_time_scale, check_units, check_up, convert_matrices
+from .optional import require
 
 __all__ = ["GLTF_SUFFIXES", "read_gltf"]
 
@@ -138,12 +138,7 @@ def read_gltf(
 
 
 def _load(source: Path) -> Any:
-    try:
-        pygltflib = importlib.import_module("pygltflib")
-    except ImportError as error:
-        raise ImportError(
-            "Reading glTF needs the optional package 'pygltflib': pip install 'affmotion[gltf]'"
-        ) from error
+    pygltflib = require("pygltflib", "pygltflib", "gltf", "Reading glTF")
     if not source.is_file():
         raise FileFormatError(f"{source}: no such file")
     try:

@@ -18,7 +18,6 @@ than two samples, is a :class:`~affmotion.errors.FileFormatError` naming the fil
 
 from __future__ import annotations
 
-import importlib
 import os
 from pathlib import Path
 from typing import Any
@@ -29,6 +28,7 @@ from .._validation import check_positive_int, did_you_mean
 from ..errors import FileFormatError, InputError
 from ..model.keyframes import Keyframes
 from .axes import UNITS, change_of_basis, check_time_scale, check_units, check_up, convert_matrices
+from .optional import require
 
 __all__ = ["USD_SUFFIXES", "read_usd"]
 
@@ -101,10 +101,7 @@ def read_usd(
 
 
 def _modules() -> tuple[Any, Any]:
-    try:
-        return importlib.import_module("pxr.Usd"), importlib.import_module("pxr.UsdGeom")
-    except ImportError as error:
-        raise ImportError("Reading USD needs the optional package 'usd-core': pip install 'affmotion[usd]'") from error
+    return tuple(require(name, "usd-core", "usd", "Reading USD") for name in ("pxr.Usd", "pxr.UsdGeom"))
 
 
 def _open(Usd: Any, source: Path) -> Any:
