@@ -195,7 +195,7 @@ def structural_case(name: str) -> dict:
 
 
 def long_keyframes(count: int, dim: int, seed: int = 3) -> Keyframes:
-    """``count`` keyframes of a random walk, one time unit apart (as the editor tests' ``long_keyframes``)."""
+    """``count`` keyframes of a random walk, one time unit apart (the editor tests take theirs from here)."""
     rng = np.random.default_rng(seed)
     if dim == 2:
         angles = np.cumsum(rng.normal(0, 0.3, count))

@@ -10,6 +10,7 @@ import pytest
 from affmotion import examples
 from affmotion.cli import main
 from affmotion.io import Scene, save_keyframes
+from benchmark_modules import BENCHMARKS
 
 
 @pytest.fixture(scope="module")
@@ -24,9 +25,6 @@ def workspace(tmp_path_factory):
     motion = folder / "fig3-motion.json"
     assert main(["optimize", str(keys), "-o", str(motion), "--quiet"]) == 0
     return folder, keys, motion
-
-
-BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
 
 
 @pytest.fixture

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import affmotion
+from benchmark_modules import load
 
 
 def start_editor(folder, *arguments, stdin=None):
@@ -41,18 +42,5 @@ def start_editor(folder, *arguments, stdin=None):
 
 
 def long_keyframes(count, dim=2, seed=3):
-    """``count`` keyframes of a random walk, one time unit apart: rotations, stretches of 10 %, unit steps."""
-    import numpy as np
-    from scipy.spatial.transform import Rotation
-
-    from affmotion import Keyframes
-
-    rng = np.random.default_rng(seed)
-    if dim == 2:
-        angles = np.cumsum(rng.normal(0, 0.3, count))
-        linear = np.stack([[[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]] for a in angles])
-    else:
-        linear = Rotation.from_rotvec(np.cumsum(rng.normal(0, 0.3, (count, 3)), axis=0)).as_matrix()
-    linear = linear * np.exp(rng.normal(0, 0.1, (count, 1, dim)))
-    translation = np.cumsum(rng.normal(0, 1, (count, dim)), axis=0)
-    return Keyframes(linear=linear, translation=translation, times=np.arange(count, dtype=float))
+    """``count`` keyframes of a random walk, one time unit apart: the editing benchmark's (``bench_edit.py``)."""
+    return load("bench_edit").long_keyframes(count, dim, seed)

@@ -12,8 +12,6 @@ independently of our objective (:func:`affmotion.analysis.measures.rigidity`).
 from __future__ import annotations
 
 import argparse
-import importlib.util
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -25,11 +23,9 @@ from affmotion.cli.options import add_method_options
 from affmotion.io import Scene
 from affmotion.solve.pipeline import DEFAULT_TARGET_RATIO
 from affmotion.tasks import OptimizeOptions
+from benchmark_modules import load
 
-_SPEC = importlib.util.spec_from_file_location("bench", Path(__file__).parents[1] / "benchmarks" / "bench.py")
-bench = importlib.util.module_from_spec(_SPEC)
-_SPEC.loader.exec_module(bench)
-large_rotations = bench.large_rotations  # the benchmark's keyframes (its table 7)
+large_rotations = load("bench").large_rotations  # the benchmark's keyframes (its table 7)
 
 
 def _baseline(method, keys: Keyframes) -> float:

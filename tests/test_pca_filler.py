@@ -1,16 +1,12 @@
 """The benchmarks' PCA gap filler (after Gløersen & Federolf 2016) on synthetic markers whose truth is known."""
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-_PATH = Path(__file__).resolve().parents[1] / "benchmarks" / "pca_filler.py"
-_SPEC = importlib.util.spec_from_file_location("pca_filler", _PATH)
-pca_filler = importlib.util.module_from_spec(_SPEC)
-_SPEC.loader.exec_module(pca_filler)
+from benchmark_modules import load
+
+pca_filler = load("pca_filler")
 
 
 def rigid_markers(count=6, frames=400, seed=0):

@@ -9,10 +9,6 @@ cubic spline of the angle.
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 from scipy.integrate import quad
@@ -22,20 +18,10 @@ from scipy.spatial.transform import Rotation
 from affmotion import minimize_distortion
 from affmotion.analysis.baselines import rotation_spline
 from affmotion.analysis.measures import angular_acceleration_energy
+from benchmark_modules import load
 
-BENCHMARKS = Path(__file__).parents[1] / "benchmarks"
-
-
-def _load(name: str):
-    spec = importlib.util.spec_from_file_location(name, BENCHMARKS / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module  # bench_rigid imports riemannian_cubic, its neighbour, by name
-    spec.loader.exec_module(module)
-    return module
-
-
-riemannian_cubic = _load("riemannian_cubic").riemannian_cubic
-rigid_keyframes = _load("bench_rigid").rigid_keyframes
+riemannian_cubic = load("riemannian_cubic").riemannian_cubic
+rigid_keyframes = load("bench_rigid").rigid_keyframes
 
 
 def test_the_shooting_meets_the_closed_form_about_one_axis():
