@@ -274,9 +274,9 @@ def minimize_distortion(
     """
     if isinstance(keyframes, Keyframes):  # the one policy of every command and function (singular, huge)
         check_keyframe_values(keyframes.linear, keyframes.translation, "keyframes")
+    auto = isinstance(target_ratio, str) and target_ratio == "auto"
     if rigid:
-        target_ratio = None if isinstance(target_ratio, str) and target_ratio == "auto" else target_ratio
-        given = dict(objective=objective, elevate=elevate, energy=energy, target_ratio=target_ratio)
+        given = dict(objective=objective, elevate=elevate, energy=energy, target_ratio=None if auto else target_ratio)
         given.update(energy_points=energy_points, energy_masses=energy_masses, max_knots=max_knots)
         clash = [k for k, v in given.items() if v is not None]
         clash += [
@@ -297,7 +297,6 @@ def minimize_distortion(
             callback=callback,
             on_iteration=on_iteration,
         )
-    auto = isinstance(target_ratio, str) and target_ratio == "auto"
     if auto:
         target_ratio = DEFAULT_TARGET_RATIO if knots_per_interval is None else None
     knots_per_interval = 1 if knots_per_interval is None else knots_per_interval
